@@ -1,0 +1,2 @@
+//! driftfuse-features: placeholder, filled in by its issue.
+#![deny(missing_docs)]

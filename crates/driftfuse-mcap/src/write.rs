@@ -1,0 +1,1 @@
+//! Writing MCAP files (used by the simulator and by `apply`).

@@ -1,0 +1,2 @@
+//! driftfuse-models: placeholder, filled in by its issue.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! driftfuse-report: placeholder, filled in by its issue.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! driftfuse-sim: placeholder, filled in by its issue.
+#![deny(missing_docs)]

@@ -1,0 +1,21 @@
+# driftfuse task runner. Every recipe mirrors a plain cargo command, so a machine
+# without `just` can run the same thing (see README.md).
+
+default:
+    @just --list
+
+# Run the whole test suite (the README's test command).
+test:
+    cargo test --workspace
+
+# Format check and clippy with warnings as errors, as CI runs them.
+lint:
+    cargo fmt --all -- --check
+    cargo clippy --workspace --all-targets -- -D warnings
+
+# Field-aware summary of an MCAP file.
+inspect FILE:
+    cargo run --release -- inspect {{FILE}}
+
+# All benchmarks.
+bench: bench-ingest bench-allan bench-sim bench-models

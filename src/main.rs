@@ -1,0 +1,47 @@
+//! `driftfuse`: the command-line front end.
+//!
+//! The binary is thin on purpose: each subcommand lives in `src/commands/<name>.rs`, parses its
+//! flags with clap, calls one library crate, and prints. Libraries never print; errors come back
+//! typed and are rendered here with their context (file, channel, TOML key) and a hint.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Ring-laser-gyro bias-drift compensation from MCAP test logs, judged by Allan variance.
+#[derive(Debug, Parser)]
+#[command(name = "driftfuse", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Show what an MCAP file holds: channels, rates, numeric field paths, damage.
+    Inspect(commands::inspect::Args),
+    /// Allan-variance analysis of a rate or angle series (CSV, Parquet or MCAP).
+    Allan(commands::allan::Args),
+    /// Simulate a mechanically dithered RLG in a thermal chamber and write the log as MCAP.
+    Sim(commands::sim::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect(args) => commands::inspect::run(args),
+        Command::Allan(args) => commands::allan::run(args),
+        Command::Sim(args) => commands::sim::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err}");
+            for cause in err.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
