@@ -1,2 +1,84 @@
-//! driftfuse-features: placeholder, filled in by its issue.
+//! driftfuse-features: from per-signal logs to feature tables.
+//!
+//! The middle stage of the pipeline. It takes per-signal polars frames (`t_ns: i64` ns since the log
+//! epoch, `value: f64`, sorted by time, as `driftfuse-mcap` reads them) and produces:
+//!
+//! 1. [`resample`] → [`Aligned`]: every signal on one regular grid of a chosen period
+//!    ([`TimeSpan::parse`]`("10s")` for the fit grid, `"1s"` for the evaluation grid). Each bin is
+//!    `[t_ns, t_ns + period)`, aggregated by polars' `group_by_dynamic`. A signal's value is the mean of
+//!    its samples in the bin. The gyro signal carries integer pulse counts per sample interval, so its
+//!    rate is `Σ pulses × pulse_equivalent_deg / covered duration × 3600` deg/h, where the covered
+//!    duration is the sum of the intervals of the bin's samples (each sample covers the time since the
+//!    previous one, or one nominal interval after a gap): a bin half-covered by data gets the rate of
+//!    the data it has, not half of it. `bias_dph = rate_dph − reference_rate_dph` is the model target.
+//! 2. The gap policy, reported in a [`GapReport`]: a bin where any signal covers less than
+//!    `coverage_min_fraction` of it is dropped (the gyro with no samples counts as uncovered); an empty
+//!    bin of another signal is linearly interpolated from its neighbouring bins when they are at most
+//!    `max_gap` apart, else dropped. The gyro is never interpolated.
+//! 3. [`FeatureExpr::parse`] → [`derive`] → [`FeatureTable`]: named derivations written as strings
+//!    (so the pipeline TOML can list them), parsed into an AST with errors that point at the column
+//!    and suggest names. Grammar in [`expr`]: signals by name, `+ - * /`, `x^2` / `pow(x,2)`,
+//!    `mean(a,b,..)`, `grad(a,b)` = a − b, `lag(x, D)`, and `d/dt(x)@W`, the least-squares slope per
+//!    second over a window `W` that is causal by default (only the row and earlier bins, so a fitted
+//!    model can run in real time) or centred ([`DeriveOptions`]). Each feature column is named by its
+//!    expression string. Windows and lags are counted in time on the full grid, with the gap policy's
+//!    holes undefined; a row where any feature is undefined (warm-up, lag, too sparse a window) is
+//!    dropped and counted in [`DeriveReport`], never filled.
+//! 4. [`FeatureTable::to_matrix`] → `ndarray::Array2<f64>` in a chosen feature order, with `t_ns`, and
+//!    [`FeatureTable::target_dph`], for `driftfuse-models`.
+//!
+//! Both grids use the same derivations: resample the same signals at the evaluation period and call
+//! [`derive`] with the same expressions (windows and lags must be whole multiples of both periods).
+//!
+//! Not here: standardization. Its statistics must be fitted on training rows only and travel with the
+//! model, so `driftfuse-models` fits them and stores them in the model artifact.
+//!
+//! Spec types ([`ResampleSpec`], [`GyroSpec`], [`DeriveOptions`], [`TimeSpan`], [`FeatureExpr`])
+//! deserialize from TOML, rejecting unknown keys. The crate never prints; errors are
+//! [`FeatureError`] and name the signal, feature or key concerned. Same inputs give the same bytes:
+//! every computation is sequential and order-fixed.
+//!
+//! ```
+//! use driftfuse_features::{derive, resample, DeriveOptions, FeatureExpr, GyroSpec, ResampleSpec, TimeSpan};
+//! use polars::prelude::{Column, DataFrame};
+//!
+//! let frame = |f: &dyn Fn(i64) -> f64| {
+//!     let t: Vec<i64> = (0..600).map(|i| i * 100_000_000).collect(); // 10 Hz for 60 s
+//!     let v: Vec<f64> = t.iter().map(|&t| f(t)).collect();
+//!     DataFrame::new(600, vec![Column::new("t_ns".into(), t), Column::new("value".into(), v)])
+//! };
+//! let signals = vec![
+//!     ("gyro_pulses".to_string(), frame(&|_| 2.0)?),
+//!     ("T_a".to_string(), frame(&|t| 20.0 + t as f64 * 1e-9)?),
+//! ];
+//! let spec = ResampleSpec {
+//!     period: TimeSpan::parse("1s")?,
+//!     coverage_min_fraction: 0.9,
+//!     max_gap: TimeSpan::parse("5s")?,
+//!     gyro: GyroSpec { signal: "gyro_pulses".into(), pulse_equivalent_deg: 1e-4, reference_rate_dph: 0.0 },
+//! };
+//! let aligned = resample(&signals, &spec)?;
+//! let features = [FeatureExpr::parse("T_a")?, FeatureExpr::parse("d/dt(T_a)@10s")?];
+//! let table = derive(&aligned, &features, &DeriveOptions::default())?;
+//! let (x, t_ns) = table.to_matrix(&["T_a", "d/dt(T_a)@10s"])?;
+//! assert_eq!(x.nrows(), 51); // 60 bins, the first 9 lack a full 10 s window
+//! assert!((x[[0, 1]] - 1.0).abs() < 1e-9); // 1 °C/s
+//! assert_eq!(t_ns[0], 9_000_000_000);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![deny(missing_docs)]
+
+mod derive;
+mod error;
+pub mod expr;
+mod resample;
+mod timespan;
+
+pub use derive::{derive, DeriveOptions, DeriveReport, FeatureTable, SlopeWindow};
+pub use error::FeatureError;
+pub use expr::FeatureExpr;
+pub use resample::{
+    resample, Aligned, GapReport, GyroSpec, ResampleSpec, SignalGaps, BIAS_COLUMN, RATE_COLUMN,
+    TIME_COLUMN, VALUE_COLUMN,
+};
+pub use timespan::TimeSpan;

@@ -1,0 +1,427 @@
+//! Evaluate feature expressions over an aligned table into a feature table.
+
+use ndarray::{Array1, Array2};
+use polars::prelude::{Column, DataFrame, NamedFrom, Series};
+use polars::series::IsSorted;
+use serde::{Deserialize, Serialize};
+
+use crate::error::closest;
+use crate::expr::{BinOp, Node};
+use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
+use crate::{Aligned, FeatureError, FeatureExpr, TimeSpan};
+
+/// Where a `d/dt(x)@W` window sits relative to the row it is computed for.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SlopeWindow {
+    /// Only the row and the `W/period - 1` bins before it: uses no future samples, so a fitted model
+    /// can run in real time. The default.
+    #[default]
+    Causal,
+    /// `W/(2 period)` bins either side of the row (an odd number of bins in all). Not causal.
+    #[serde(alias = "centered")]
+    Centred,
+}
+
+/// Settings for [`derive`]. Deserializes from TOML with unknown keys rejected; missing keys take the
+/// defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeriveOptions {
+    /// Window placement for every `d/dt(...)@W`.
+    pub slope: SlopeWindow,
+    /// Smallest fraction of a slope window's bins that must be present (not dropped by the gap
+    /// policy) for the slope to be defined, in (0, 1]. At least two bins are always required.
+    pub min_window_fraction: f64,
+}
+
+impl Default for DeriveOptions {
+    fn default() -> Self {
+        Self {
+            slope: SlopeWindow::Causal,
+            min_window_fraction: 0.75,
+        }
+    }
+}
+
+/// How many rows derivation dropped, and why.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct DeriveReport {
+    /// Rows of the aligned table.
+    pub input_rows: usize,
+    /// Rows of the feature table: those where every feature is defined.
+    pub output_rows: usize,
+    /// For each feature (in order), the aligned rows where it was undefined (window warm-up, lag
+    /// before the start, too few bins in a window, division by zero). A row can count under several.
+    pub undefined_rows: Vec<(String, usize)>,
+}
+
+/// Features on a grid: columns `t_ns`, one `f64` column per feature (named by its expression),
+/// `rate_dph` and `bias_dph` (the target). Every value is finite.
+#[derive(Debug, Clone)]
+pub struct FeatureTable {
+    /// The table.
+    pub frame: DataFrame,
+    /// Feature column names, in the order given to [`derive`].
+    pub features: Vec<String>,
+    /// Rows dropped and why.
+    pub report: DeriveReport,
+    /// The grid period.
+    pub period: TimeSpan,
+}
+
+impl FeatureTable {
+    /// The features `names` (in that order) as an `n × d` matrix, with the rows' `t_ns`.
+    ///
+    /// # Errors
+    /// [`FeatureError::UnknownFeature`] for a name that is not a feature column.
+    pub fn to_matrix<S: AsRef<str>>(
+        &self,
+        names: &[S],
+    ) -> Result<(Array2<f64>, Vec<i64>), FeatureError> {
+        let mut cols = Vec::with_capacity(names.len());
+        for name in names {
+            let name = name.as_ref();
+            if !self.features.iter().any(|f| f == name) {
+                return Err(FeatureError::UnknownFeature {
+                    name: name.to_string(),
+                    suggestion: closest(name, self.features.iter().map(String::as_str)),
+                    available: self.features.clone(),
+                });
+            }
+            cols.push(self.f64_column(name)?);
+        }
+        let n = self.frame.height();
+        let m = Array2::from_shape_fn((n, cols.len()), |(i, j)| cols[j][i]);
+        Ok((m, self.times_ns()?))
+    }
+
+    /// The target, `bias_dph`, one value per row.
+    ///
+    /// # Errors
+    /// Only if the frame was altered and lost the column.
+    pub fn target_dph(&self) -> Result<Array1<f64>, FeatureError> {
+        Ok(Array1::from(self.f64_column(BIAS_COLUMN)?))
+    }
+
+    /// The measured rate, `rate_dph`, one value per row.
+    ///
+    /// # Errors
+    /// Only if the frame was altered and lost the column.
+    pub fn rate_dph(&self) -> Result<Array1<f64>, FeatureError> {
+        Ok(Array1::from(self.f64_column(RATE_COLUMN)?))
+    }
+
+    /// The rows' times, ns since the log epoch (bin starts).
+    ///
+    /// # Errors
+    /// Only if the frame was altered and lost the column.
+    pub fn times_ns(&self) -> Result<Vec<i64>, FeatureError> {
+        let c = self
+            .frame
+            .column(TIME_COLUMN)
+            .map_err(FeatureError::polars("reading t_ns of the feature table"))?;
+        Ok(c.i64()
+            .map_err(FeatureError::polars("reading t_ns of the feature table"))?
+            .into_no_null_iter()
+            .collect())
+    }
+
+    fn f64_column(&self, name: &str) -> Result<Vec<f64>, FeatureError> {
+        let c = self
+            .frame
+            .column(name)
+            .map_err(FeatureError::polars(format!("reading column `{name}`")))?;
+        Ok(c.f64()
+            .map_err(FeatureError::polars(format!("reading column `{name}`")))?
+            .iter()
+            .map(|x| x.unwrap_or(f64::NAN))
+            .collect())
+    }
+}
+
+/// Derive `features` on the grid of `aligned`.
+///
+/// Features are evaluated over the full regular grid from the first to the last aligned row, with the
+/// gap policy's holes undefined, so lags and windows measure time, not rows. A row is kept when every
+/// feature is defined and finite there; the rest are dropped and counted in the report.
+///
+/// # Errors
+/// An unknown signal (with the position in the expression and the closest name), a feature reading
+/// the target, a window or lag that is not a multiple of the grid period, duplicate feature names, or
+/// no rows left.
+pub fn derive(
+    aligned: &Aligned,
+    features: &[FeatureExpr],
+    options: &DeriveOptions,
+) -> Result<FeatureTable, FeatureError> {
+    if !(options.min_window_fraction > 0.0 && options.min_window_fraction <= 1.0) {
+        return Err(FeatureError::InvalidSpec {
+            key: "min_window_fraction",
+            reason: format!("must be in (0, 1], got {}", options.min_window_fraction),
+        });
+    }
+    for (i, f) in features.iter().enumerate() {
+        if features[..i].iter().any(|g| g.name() == f.name()) {
+            return Err(FeatureError::FeatureName {
+                name: f.name().to_string(),
+                problem: "is given twice; list each feature once".into(),
+            });
+        }
+    }
+    let frame = &aligned.frame;
+    let t: Vec<i64> = frame
+        .column(TIME_COLUMN)
+        .and_then(|c| c.i64().map(|ca| ca.into_no_null_iter().collect()))
+        .map_err(FeatureError::polars("reading t_ns of the aligned table"))?;
+    let period_ns = aligned.period.as_ns();
+    let t0 = t.first().copied().unwrap_or(0);
+    let index: Vec<usize> = t.iter().map(|&x| ((x - t0) / period_ns) as usize).collect();
+    let len = index.last().map_or(0, |k| k + 1);
+    let ctx = Ctx {
+        aligned,
+        index: &index,
+        len,
+        period: aligned.period,
+        options,
+    };
+
+    let mut values = Vec::with_capacity(features.len());
+    for f in features {
+        values.push(ctx.eval(f, f.root())?);
+    }
+    let mut keep = Vec::with_capacity(index.len());
+    let mut undefined = vec![0usize; features.len()];
+    for &k in &index {
+        let mut ok = true;
+        for (j, v) in values.iter().enumerate() {
+            if !v[k].is_finite() {
+                undefined[j] += 1;
+                ok = false;
+            }
+        }
+        if ok {
+            keep.push(k);
+        }
+    }
+    let report = DeriveReport {
+        input_rows: index.len(),
+        output_rows: keep.len(),
+        undefined_rows: features
+            .iter()
+            .zip(&undefined)
+            .map(|(f, n)| (f.name().to_string(), *n))
+            .collect(),
+    };
+    if keep.is_empty() && !index.is_empty() {
+        let detail: Vec<String> = report
+            .undefined_rows
+            .iter()
+            .map(|(f, n)| format!("`{f}` undefined on {n}"))
+            .collect();
+        return Err(FeatureError::NoRows {
+            reason: format!(
+                "no row of {} has every feature defined ({}); shorten windows/lags or use a longer log",
+                index.len(),
+                detail.join(", ")
+            ),
+        });
+    }
+
+    // Rows of the aligned table at the kept grid positions, for t_ns, rate and bias.
+    let mut row_of = vec![usize::MAX; len];
+    for (row, &k) in index.iter().enumerate() {
+        row_of[k] = row;
+    }
+    let rows: Vec<usize> = keep.iter().map(|&k| row_of[k]).collect();
+    let mut ts = Series::new(
+        TIME_COLUMN.into(),
+        rows.iter().map(|&r| t[r]).collect::<Vec<i64>>(),
+    );
+    ts.set_sorted_flag(IsSorted::Ascending);
+    let mut columns = vec![Column::from(ts)];
+    for (f, v) in features.iter().zip(&values) {
+        let col: Vec<f64> = keep.iter().map(|&k| v[k]).collect();
+        columns.push(Column::new(f.name().into(), col));
+    }
+    for name in [RATE_COLUMN, BIAS_COLUMN] {
+        let src = ctx.column(name)?;
+        let col: Vec<f64> = keep.iter().map(|&k| src[k]).collect();
+        columns.push(Column::new(name.into(), col));
+    }
+    let out = DataFrame::new(keep.len(), columns)
+        .map_err(FeatureError::polars("assembling the feature table"))?;
+    Ok(FeatureTable {
+        frame: out,
+        features: features.iter().map(|f| f.name().to_string()).collect(),
+        report,
+        period: aligned.period,
+    })
+}
+
+struct Ctx<'a> {
+    aligned: &'a Aligned,
+    /// Grid position of each aligned row.
+    index: &'a [usize],
+    /// Grid length.
+    len: usize,
+    period: TimeSpan,
+    options: &'a DeriveOptions,
+}
+
+impl Ctx<'_> {
+    /// A column of the aligned table spread onto the full grid, NaN in the holes.
+    fn column(&self, name: &str) -> Result<Vec<f64>, FeatureError> {
+        let ca = self
+            .aligned
+            .frame
+            .column(name)
+            .and_then(|c| {
+                c.f64()
+                    .map(|ca| ca.iter().map(|x| x.unwrap_or(f64::NAN)).collect::<Vec<_>>())
+            })
+            .map_err(FeatureError::polars(format!("reading column `{name}`")))?;
+        let mut out = vec![f64::NAN; self.len];
+        for (row, &k) in self.index.iter().enumerate() {
+            out[k] = ca[row];
+        }
+        Ok(out)
+    }
+
+    /// Whole periods in `span`, at least `min`.
+    fn periods(
+        &self,
+        f: &FeatureExpr,
+        what: &'static str,
+        span: TimeSpan,
+        min: i64,
+    ) -> Result<usize, FeatureError> {
+        let p = self.period.as_ns();
+        let n = span.as_ns() / p;
+        if span.as_ns() % p != 0 || n < min {
+            return Err(FeatureError::NotGridMultiple {
+                feature: f.name().to_string(),
+                what,
+                span: span.to_string(),
+                period: self.period.to_string(),
+                min_periods: min,
+            });
+        }
+        Ok(n as usize)
+    }
+
+    fn eval(&self, f: &FeatureExpr, node: &Node) -> Result<Vec<f64>, FeatureError> {
+        Ok(match node {
+            Node::Number(x) => vec![*x; self.len],
+            Node::Signal { name, pos } => {
+                if name == BIAS_COLUMN || name == RATE_COLUMN {
+                    return Err(f.error_at(
+                        *pos,
+                        format!(
+                            "`{name}` is the gyro output (the target); a feature may not read it"
+                        ),
+                        None,
+                    ));
+                }
+                if !self.aligned.signals.iter().any(|s| s == name) {
+                    let hint = closest(name, self.aligned.signals.iter().map(String::as_str))
+                        .map(|s| format!("did you mean `{s}`?"))
+                        .unwrap_or_else(|| format!("signals: {}", self.aligned.signals.join(", ")));
+                    return Err(f.error_at(*pos, format!("unknown signal `{name}`"), Some(hint)));
+                }
+                self.column(name)?
+            }
+            Node::Neg(a) => self.eval(f, a)?.into_iter().map(|x| -x).collect(),
+            Node::Binary(op, a, b) => {
+                let (a, b) = (self.eval(f, a)?, self.eval(f, b)?);
+                let op = *op;
+                a.iter()
+                    .zip(&b)
+                    .map(|(x, y)| match op {
+                        BinOp::Add => x + y,
+                        BinOp::Sub => x - y,
+                        BinOp::Mul => x * y,
+                        BinOp::Div => x / y,
+                    })
+                    .collect()
+            }
+            Node::Grad(a, b) => {
+                let (a, b) = (self.eval(f, a)?, self.eval(f, b)?);
+                a.iter().zip(&b).map(|(x, y)| x - y).collect()
+            }
+            Node::Pow(a, p) => {
+                let a = self.eval(f, a)?;
+                let p = *p;
+                if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
+                    let n = p as i32;
+                    a.into_iter().map(|x| x.powi(n)).collect()
+                } else {
+                    a.into_iter().map(|x| x.powf(p)).collect()
+                }
+            }
+            Node::Mean(args) => {
+                let mut acc = vec![0.0; self.len];
+                for a in args {
+                    for (s, x) in acc.iter_mut().zip(self.eval(f, a)?) {
+                        *s += x;
+                    }
+                }
+                let n = args.len() as f64;
+                acc.into_iter().map(|s| s / n).collect()
+            }
+            Node::Lag { arg, by, .. } => {
+                let m = self.periods(f, "lag", *by, 1)?;
+                let a = self.eval(f, arg)?;
+                (0..self.len)
+                    .map(|k| if k >= m { a[k - m] } else { f64::NAN })
+                    .collect()
+            }
+            Node::Slope { arg, window, .. } => {
+                let n = self.periods(f, "window", *window, 2)?;
+                let a = self.eval(f, arg)?;
+                slope(&a, n, self.options, self.period.as_secs_f64())
+            }
+        })
+    }
+}
+
+/// Least-squares slope per second of `a` over a window of `n` bins ending at (causal) or centred on
+/// each position. NaN where the window leaves the grid or holds too few finite values.
+fn slope(a: &[f64], n: usize, options: &DeriveOptions, period_s: f64) -> Vec<f64> {
+    let len = a.len();
+    let (before, after) = match options.slope {
+        SlopeWindow::Causal => (n - 1, 0),
+        SlopeWindow::Centred => (n / 2, n / 2),
+    };
+    let width = before + after + 1;
+    let need = ((options.min_window_fraction * width as f64).ceil() as usize).max(2);
+    let mut out = vec![f64::NAN; len];
+    for (k, o) in out.iter_mut().enumerate() {
+        if k < before || k + after >= len {
+            continue;
+        }
+        let w = &a[k - before..=k + after];
+        let (mut cnt, mut sx, mut sy) = (0usize, 0.0, 0.0);
+        for (j, y) in w.iter().enumerate() {
+            if y.is_finite() {
+                cnt += 1;
+                sx += j as f64;
+                sy += y;
+            }
+        }
+        if cnt < need {
+            continue;
+        }
+        let (mx, my) = (sx / cnt as f64, sy / cnt as f64);
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for (j, y) in w.iter().enumerate() {
+            if y.is_finite() {
+                let dx = j as f64 - mx;
+                sxy += dx * (y - my);
+                sxx += dx * dx;
+            }
+        }
+        *o = sxy / sxx / period_s;
+    }
+    out
+}

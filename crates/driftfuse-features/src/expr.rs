@@ -1,0 +1,551 @@
+//! The feature expression language: parse a string into an AST with positioned errors.
+//!
+//! Grammar (whitespace is free between tokens):
+//! ```text
+//! expr    := term (('+' | '-') term)*
+//! term    := unary (('*' | '/') unary)*
+//! unary   := '-' unary | power
+//! power   := primary ('^' number)?
+//! primary := number | name | '(' expr ')'
+//!          | 'd/dt(' expr ')' '@' duration        rate of change per second over window W
+//!          | 'mean(' expr (',' expr)* ')'           mean of the arguments
+//!          | 'pow(' expr ',' number ')'             same as expr ^ number
+//!          | 'grad(' expr ',' expr ')'              difference a - b (a thermal gradient)
+//!          | 'lag(' expr ',' duration ')'           the value D earlier
+//! name    := [A-Za-z_][A-Za-z0-9_.]*               a signal of the aligned table
+//! duration:= number unit                            e.g. 10s, 10min, 2h (see TimeSpan)
+//! ```
+
+use std::fmt;
+
+use serde::{Deserialize, Deserializer};
+
+use crate::error::closest;
+use crate::{FeatureError, TimeSpan};
+
+/// Function names the parser knows (for suggestions).
+const FUNCTIONS: &[&str] = &["mean", "pow", "grad", "lag"];
+
+/// A node of a parsed feature expression.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Node {
+    /// A number literal.
+    Number(f64),
+    /// A signal of the aligned table, with its 0-based character position in the expression.
+    Signal {
+        /// The signal name.
+        name: String,
+        /// Character offset in the source, for error messages.
+        pos: usize,
+    },
+    /// `-x`.
+    Neg(Box<Node>),
+    /// `a + b`, `a - b`, `a * b`, `a / b`.
+    Binary(BinOp, Box<Node>, Box<Node>),
+    /// `x ^ p` or `pow(x, p)`.
+    Pow(Box<Node>, f64),
+    /// `mean(a, b, ...)`.
+    Mean(Vec<Node>),
+    /// `grad(a, b)` = a - b.
+    Grad(Box<Node>, Box<Node>),
+    /// `lag(x, D)`: the value `D` earlier.
+    Lag {
+        /// The lagged expression.
+        arg: Box<Node>,
+        /// The lag.
+        by: TimeSpan,
+        /// Character offset of the lag, for error messages.
+        pos: usize,
+    },
+    /// `d/dt(x)@W`: least-squares slope of `x` per second over window `W`.
+    Slope {
+        /// The differentiated expression.
+        arg: Box<Node>,
+        /// The window.
+        window: TimeSpan,
+        /// Character offset of the window, for error messages.
+        pos: usize,
+    },
+}
+
+/// A binary arithmetic operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BinOp {
+    /// `+`
+    Add,
+    /// `-`
+    Sub,
+    /// `*`
+    Mul,
+    /// `/`
+    Div,
+}
+
+/// A parsed feature expression. Its name (the feature's column name) is the source string, trimmed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureExpr {
+    source: String,
+    root: Node,
+}
+
+impl FeatureExpr {
+    /// Parse an expression such as `mean(T_a,T_b)^2` or `d/dt(T_housing)@10min`.
+    ///
+    /// # Errors
+    /// [`FeatureError::Expression`] with the column of the problem and, where it helps, the right
+    /// syntax or the closest function name.
+    pub fn parse(source: &str) -> Result<Self, FeatureError> {
+        let trimmed = source.trim();
+        let mut p = Parser {
+            src: trimmed,
+            chars: trimmed.chars().collect(),
+            pos: 0,
+        };
+        if p.chars.is_empty() {
+            return Err(p.error(
+                0,
+                "empty expression",
+                Some("write a signal name, e.g. `T_a`"),
+            ));
+        }
+        let root = p.expr()?;
+        p.skip_ws();
+        if p.pos < p.chars.len() {
+            return Err(p.error(
+                p.pos,
+                &format!(
+                    "unexpected `{}` after a complete expression",
+                    p.chars[p.pos]
+                ),
+                Some("join terms with + - * /"),
+            ));
+        }
+        Ok(Self {
+            source: trimmed.to_string(),
+            root,
+        })
+    }
+
+    /// The feature's name: the expression as written, trimmed.
+    pub fn name(&self) -> &str {
+        &self.source
+    }
+
+    /// The root of the AST.
+    pub fn root(&self) -> &Node {
+        &self.root
+    }
+
+    /// The signal names the expression reads, in first-use order, without repeats.
+    pub fn signals(&self) -> Vec<String> {
+        fn walk(n: &Node, out: &mut Vec<String>) {
+            match n {
+                Node::Number(_) => {}
+                Node::Signal { name, .. } => {
+                    if !out.contains(name) {
+                        out.push(name.clone());
+                    }
+                }
+                Node::Neg(a) | Node::Pow(a, _) => walk(a, out),
+                Node::Lag { arg, .. } | Node::Slope { arg, .. } => walk(arg, out),
+                Node::Binary(_, a, b) | Node::Grad(a, b) => {
+                    walk(a, out);
+                    walk(b, out);
+                }
+                Node::Mean(args) => args.iter().for_each(|a| walk(a, out)),
+            }
+        }
+        let mut out = Vec::new();
+        walk(&self.root, &mut out);
+        out
+    }
+
+    /// An error about this expression at character `pos` (used by derivation for unknown names).
+    pub(crate) fn error_at(
+        &self,
+        pos: usize,
+        message: String,
+        hint: Option<String>,
+    ) -> FeatureError {
+        expression_error(&self.source, pos, message, hint)
+    }
+}
+
+impl fmt::Display for FeatureExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.source)
+    }
+}
+
+impl std::str::FromStr for FeatureExpr {
+    type Err = FeatureError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::parse(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for FeatureExpr {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(deserializer)?;
+        Self::parse(&s).map_err(serde::de::Error::custom)
+    }
+}
+
+impl serde::Serialize for FeatureExpr {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(&self.source)
+    }
+}
+
+fn expression_error(src: &str, pos: usize, message: String, hint: Option<String>) -> FeatureError {
+    FeatureError::Expression {
+        expr: src.to_string(),
+        column: pos + 1,
+        caret: " ".repeat(pos),
+        message,
+        hint,
+    }
+}
+
+struct Parser<'a> {
+    src: &'a str,
+    chars: Vec<char>,
+    pos: usize,
+}
+
+type PResult<T> = Result<T, FeatureError>;
+
+impl Parser<'_> {
+    fn error(&self, pos: usize, message: &str, hint: Option<&str>) -> FeatureError {
+        expression_error(self.src, pos, message.to_string(), hint.map(str::to_string))
+    }
+
+    fn skip_ws(&mut self) {
+        while self.pos < self.chars.len() && self.chars[self.pos].is_whitespace() {
+            self.pos += 1;
+        }
+    }
+
+    fn peek(&mut self) -> Option<char> {
+        self.skip_ws();
+        self.chars.get(self.pos).copied()
+    }
+
+    fn eat(&mut self, c: char) -> bool {
+        if self.peek() == Some(c) {
+            self.pos += 1;
+            true
+        } else {
+            false
+        }
+    }
+
+    fn expect(&mut self, c: char, context: &str) -> PResult<()> {
+        if self.eat(c) {
+            return Ok(());
+        }
+        let found = match self.peek() {
+            Some(f) => format!("found `{f}`"),
+            None => "found the end".to_string(),
+        };
+        Err(self.error(
+            self.pos,
+            &format!("expected `{c}` {context}, {found}"),
+            None,
+        ))
+    }
+
+    fn rest_starts_with(&self, s: &str) -> bool {
+        s.chars()
+            .enumerate()
+            .all(|(i, c)| self.chars.get(self.pos + i) == Some(&c))
+    }
+
+    fn expr(&mut self) -> PResult<Node> {
+        let mut left = self.term()?;
+        loop {
+            let op = match self.peek() {
+                Some('+') => BinOp::Add,
+                Some('-') => BinOp::Sub,
+                _ => return Ok(left),
+            };
+            self.pos += 1;
+            let right = self.term()?;
+            left = Node::Binary(op, Box::new(left), Box::new(right));
+        }
+    }
+
+    fn term(&mut self) -> PResult<Node> {
+        let mut left = self.unary()?;
+        loop {
+            let op = match self.peek() {
+                Some('*') => BinOp::Mul,
+                Some('/') => BinOp::Div,
+                _ => return Ok(left),
+            };
+            self.pos += 1;
+            let right = self.unary()?;
+            left = Node::Binary(op, Box::new(left), Box::new(right));
+        }
+    }
+
+    fn unary(&mut self) -> PResult<Node> {
+        if self.eat('-') {
+            return Ok(Node::Neg(Box::new(self.unary()?)));
+        }
+        let base = self.primary()?;
+        if self.eat('^') {
+            let p = self.number("as the exponent after `^`")?;
+            return Ok(Node::Pow(Box::new(base), p));
+        }
+        Ok(base)
+    }
+
+    fn number(&mut self, context: &str) -> PResult<f64> {
+        self.skip_ws();
+        let start = self.pos;
+        if self.chars.get(self.pos) == Some(&'-') {
+            self.pos += 1;
+        }
+        while self
+            .chars
+            .get(self.pos)
+            .is_some_and(|c| c.is_ascii_digit() || *c == '.')
+        {
+            self.pos += 1;
+        }
+        let text: String = self.chars[start..self.pos].iter().collect();
+        text.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| self.error(start, &format!("expected a number {context}"), None))
+    }
+
+    fn duration(&mut self, context: &str) -> PResult<(TimeSpan, usize)> {
+        self.skip_ws();
+        let start = self.pos;
+        while self
+            .chars
+            .get(self.pos)
+            .is_some_and(|c| c.is_alphanumeric() || *c == '.')
+        {
+            self.pos += 1;
+        }
+        let text: String = self.chars[start..self.pos].iter().collect();
+        if text.is_empty() {
+            return Err(self.error(
+                start,
+                &format!("expected a duration {context}"),
+                Some("write e.g. 10min or 30s"),
+            ));
+        }
+        match TimeSpan::parse(&text) {
+            Ok(t) if t.is_zero() => {
+                Err(self.error(start, "the duration must be longer than 0s", None))
+            }
+            Ok(t) => Ok((t, start)),
+            Err(FeatureError::InvalidDuration { reason, .. }) => Err(self.error(
+                start,
+                &format!("invalid duration `{text}` {context}: {reason}"),
+                None,
+            )),
+            Err(e) => Err(e),
+        }
+    }
+
+    fn primary(&mut self) -> PResult<Node> {
+        let Some(c) = self.peek() else {
+            return Err(self.error(self.pos, "expected an expression, found the end", None));
+        };
+        let start = self.pos;
+        if c.is_ascii_digit() || c == '.' {
+            return self.number("").map(Node::Number);
+        }
+        if c == '(' {
+            self.pos += 1;
+            let inner = self.expr()?;
+            self.expect(')', "to close the `(`")?;
+            return Ok(inner);
+        }
+        if !(c.is_alphabetic() || c == '_') {
+            return Err(self.error(start, &format!("expected an expression, found `{c}`"), None));
+        }
+        let mut end = self.pos;
+        while self
+            .chars
+            .get(end)
+            .is_some_and(|c| c.is_alphanumeric() || *c == '_' || *c == '.')
+        {
+            end += 1;
+        }
+        let name: String = self.chars[start..end].iter().collect();
+        self.pos = end;
+
+        if name == "d" && self.rest_starts_with("/dt") {
+            self.pos += 3;
+            self.expect('(', "after `d/dt`: write d/dt(x)@W")?;
+            let arg = self.expr()?;
+            self.expect(')', "to close `d/dt(`")?;
+            self.expect('@', "after `d/dt(...)`: give the window, e.g. @10min")?;
+            let (window, pos) = self.duration("for the window after `@`")?;
+            return Ok(Node::Slope {
+                arg: Box::new(arg),
+                window,
+                pos,
+            });
+        }
+        if name.len() > 1 && name.starts_with('d') && self.rest_starts_with("/dt") {
+            return Err(self.error(
+                start,
+                "derivatives are written d/dt(x)@W",
+                Some(&format!("write `d/dt({})@W`, e.g. @10min", &name[1..])),
+            ));
+        }
+        if self.peek() != Some('(') {
+            return Ok(Node::Signal { name, pos: start });
+        }
+        self.pos += 1;
+        let node = match name.as_str() {
+            "mean" => {
+                let mut args = vec![self.expr()?];
+                while self.eat(',') {
+                    args.push(self.expr()?);
+                }
+                Node::Mean(args)
+            }
+            "pow" => {
+                let base = self.expr()?;
+                self.expect(',', "between the base and the exponent of pow(x, p)")?;
+                let p = self.number("as the exponent of pow(x, p)")?;
+                Node::Pow(Box::new(base), p)
+            }
+            "grad" => {
+                let a = self.expr()?;
+                self.expect(',', "between the two arguments of grad(a, b)")?;
+                let b = self.expr()?;
+                Node::Grad(Box::new(a), Box::new(b))
+            }
+            "lag" => {
+                let arg = self.expr()?;
+                self.expect(',', "between the arguments of lag(x, D)")?;
+                let (by, pos) = self.duration("as the lag D of lag(x, D)")?;
+                Node::Lag {
+                    arg: Box::new(arg),
+                    by,
+                    pos,
+                }
+            }
+            other => {
+                let hint = closest(other, FUNCTIONS.iter().copied())
+                    .map(|s| format!("did you mean `{s}`?"))
+                    .unwrap_or_else(|| format!("functions: {}, d/dt(x)@W", FUNCTIONS.join(", ")));
+                return Err(expression_error(
+                    self.src,
+                    start,
+                    format!("unknown function `{other}`"),
+                    Some(hint),
+                ));
+            }
+        };
+        self.expect(')', &format!("to close `{name}(`"))?;
+        Ok(node)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn column_of(src: &str) -> (usize, String) {
+        match FeatureExpr::parse(src) {
+            Err(FeatureError::Expression { column, .. }) => {
+                let msg = FeatureExpr::parse(src)
+                    .err()
+                    .map(|e| e.to_string())
+                    .unwrap_or_default();
+                (column, msg)
+            }
+            other => panic!("expected an expression error for {src:?}, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn parses_the_issue_forms() {
+        for s in [
+            "T_a",
+            "mean(T_a, T_b)",
+            "T_a^2",
+            "pow(T_a,2)",
+            "d/dt(T_a)@10min",
+            "d/dt(mean(T_a,T_b))@1h",
+            "grad(T_a,T_b)",
+            "lag(I, 30s)",
+            "T_a*I",
+            "-(T_a - 2.5) / v",
+        ] {
+            let e = FeatureExpr::parse(s);
+            assert!(e.is_ok(), "{s}: {e:?}");
+        }
+        let e = FeatureExpr::parse(" pow(T_a,2) ").ok();
+        assert_eq!(e.as_ref().map(|e| e.name()), Some("pow(T_a,2)"));
+        assert_eq!(
+            e.map(|e| e.root().clone()),
+            Some(Node::Pow(
+                Box::new(Node::Signal {
+                    name: "T_a".into(),
+                    pos: 4
+                }),
+                2.0
+            ))
+        );
+    }
+
+    #[test]
+    fn precedence() {
+        let e = FeatureExpr::parse("a+b*c^2").ok().map(|e| e.root().clone());
+        let sig = |n: &str, pos| {
+            Box::new(Node::Signal {
+                name: n.into(),
+                pos,
+            })
+        };
+        assert_eq!(
+            e,
+            Some(Node::Binary(
+                BinOp::Add,
+                sig("a", 0),
+                Box::new(Node::Binary(
+                    BinOp::Mul,
+                    sig("b", 2),
+                    Box::new(Node::Pow(sig("c", 4), 2.0))
+                ))
+            ))
+        );
+    }
+
+    #[test]
+    fn errors_point_at_the_position() {
+        assert_eq!(column_of("mean(T_a,,T_b)").0, 10);
+        assert_eq!(column_of("d/dt(T_a)").0, 10);
+        assert_eq!(column_of("d/dt(T_a)@10mins").0, 11);
+        assert_eq!(column_of("T_a T_b").0, 5);
+        assert_eq!(column_of("grad(T_a)").0, 9);
+        let (col, msg) = column_of("maen(T_a,T_b)");
+        assert_eq!(col, 1);
+        assert!(msg.contains("did you mean `mean`"), "{msg}");
+        let (col, msg) = column_of("x + dT_a/dt@10min");
+        assert_eq!(col, 5);
+        assert!(msg.contains("d/dt(T_a)@W"), "{msg}");
+        let (_, msg) = column_of("T_a^");
+        assert!(msg.contains("  T_a^\n      ^"), "{msg}");
+    }
+
+    #[test]
+    fn signals_are_listed_once() {
+        let e = FeatureExpr::parse("grad(T_a,T_b)*T_a + d/dt(I)@1min").ok();
+        assert_eq!(
+            e.map(|e| e.signals()),
+            Some(vec!["T_a".to_string(), "T_b".to_string(), "I".to_string()])
+        );
+    }
+}

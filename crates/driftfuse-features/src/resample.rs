@@ -1,0 +1,557 @@
+//! Put every signal on one regular time grid, with the gyro rate formed from summed pulses.
+
+use std::collections::BTreeMap;
+
+use polars::prelude::{
+    col, ClosedWindow, Column, DataFrame, DataType, Duration as PlDuration, DynamicGroupOptions,
+    Expr, IntoLazy, Label, NamedFrom, Series, StartBy,
+};
+use polars::series::IsSorted;
+use serde::{Deserialize, Serialize};
+
+use crate::error::closest;
+use crate::{FeatureError, TimeSpan};
+
+/// Name of the time column in every frame this crate reads or writes (ns since the log epoch).
+pub const TIME_COLUMN: &str = "t_ns";
+/// Name of the value column of an input signal frame.
+pub const VALUE_COLUMN: &str = "value";
+/// Column of the aligned frame holding the gyro rate per bin, deg/h.
+pub const RATE_COLUMN: &str = "rate_dph";
+/// Column of the aligned frame holding the bias (rate minus reference), deg/h: the model target.
+pub const BIAS_COLUMN: &str = "bias_dph";
+
+/// How the gyro's pulse counts become a rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroSpec {
+    /// Name of the signal holding the pulse count per sample interval.
+    pub signal: String,
+    /// Angle per pulse, degrees.
+    pub pulse_equivalent_deg: f64,
+    /// Declared reference rate (e.g. the Earth-rate component for a static test), deg/h.
+    pub reference_rate_dph: f64,
+}
+
+/// How to resample: grid period, gap policy and the gyro. Deserializes from TOML with unknown keys
+/// rejected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResampleSpec {
+    /// Grid period (bin width), e.g. `"10s"` for the fit grid, `"1s"` for the evaluation grid.
+    pub period: TimeSpan,
+    /// Smallest fraction of a bin a signal's samples must cover for the bin to be kept, in (0, 1].
+    pub coverage_min_fraction: f64,
+    /// Longest gap across which a non-gyro signal is linearly interpolated into empty bins; `"0s"`
+    /// interpolates nothing. The gyro is never interpolated.
+    pub max_gap: TimeSpan,
+    /// The gyro signal and its scale.
+    pub gyro: GyroSpec,
+}
+
+/// Per-signal counts of what the gap policy did, over the gyro's span of bins.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct SignalGaps {
+    /// Nominal sample interval, ns: the median interval between consecutive samples.
+    pub sample_interval_ns: i64,
+    /// Bins where this signal had samples covering less than the minimum fraction (for the gyro also
+    /// bins with no samples).
+    pub low_coverage_bins: usize,
+    /// Bins with no samples of this signal inside a gap longer than `max_gap` (or before its first /
+    /// after its last sample).
+    pub gap_bins: usize,
+    /// Kept bins whose value of this signal was linearly interpolated across a short gap.
+    pub interpolated_bins: usize,
+}
+
+/// What the gap policy removed. Each dropped bin is counted once in the totals, under the first rule
+/// that fired in the order: low coverage, then gap. The per-signal counts count every signal that
+/// would have dropped the bin, so they can add up to more than the totals.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct GapReport {
+    /// Bins from the gyro's first to its last bin.
+    pub grid_bins: usize,
+    /// Bins kept (rows of the aligned frame).
+    pub kept_bins: usize,
+    /// Bins dropped because some signal covered too little of the bin.
+    pub dropped_low_coverage: usize,
+    /// Bins dropped because some signal was missing across a gap longer than `max_gap`.
+    pub dropped_gap: usize,
+    /// Per-signal detail, by signal name.
+    pub per_signal: BTreeMap<String, SignalGaps>,
+}
+
+/// Signals on a common grid: one row per kept bin.
+///
+/// Columns: `t_ns` (bin start, a multiple of the period since the log epoch; the bin is
+/// `[t_ns, t_ns + period)`), one `f64` column per non-gyro signal (mean of its samples in the bin, or
+/// interpolated), `rate_dph` and `bias_dph`. Dropped bins leave holes in `t_ns`; derivations work
+/// on the time axis, so a hole is never mistaken for a neighbour.
+#[derive(Debug, Clone)]
+pub struct Aligned {
+    /// The aligned table.
+    pub frame: DataFrame,
+    /// What the gap policy removed.
+    pub gap_report: GapReport,
+    /// The grid period.
+    pub period: TimeSpan,
+    /// Non-gyro signal columns, in input order.
+    pub signals: Vec<String>,
+}
+
+/// Per-bin aggregates of one signal, as group_by_dynamic returns them.
+struct Bins {
+    k: Vec<i64>,
+    sum: Vec<f64>,
+    mean: Vec<f64>,
+    covered_ns: Vec<i64>,
+}
+
+impl ResampleSpec {
+    /// Check the numeric settings.
+    ///
+    /// # Errors
+    /// [`FeatureError::InvalidSpec`] naming the key.
+    pub fn validate(&self) -> Result<(), FeatureError> {
+        let bad = |key, reason: &str| {
+            Err(FeatureError::InvalidSpec {
+                key,
+                reason: reason.to_string(),
+            })
+        };
+        if self.period.is_zero() {
+            return bad("period", "must be longer than 0s, e.g. \"10s\"");
+        }
+        if !(self.coverage_min_fraction > 0.0 && self.coverage_min_fraction <= 1.0) {
+            return bad(
+                "coverage_min_fraction",
+                &format!("must be in (0, 1], got {}", self.coverage_min_fraction),
+            );
+        }
+        if !(self.gyro.pulse_equivalent_deg.is_finite() && self.gyro.pulse_equivalent_deg > 0.0) {
+            return bad(
+                "gyro.pulse_equivalent_deg",
+                &format!(
+                    "must be a positive number, got {}",
+                    self.gyro.pulse_equivalent_deg
+                ),
+            );
+        }
+        if !self.gyro.reference_rate_dph.is_finite() {
+            return bad("gyro.reference_rate_dph", "must be a finite number");
+        }
+        Ok(())
+    }
+}
+
+/// Resample `signals` (name, frame with `t_ns: i64` sorted and `value: f64`) onto the grid of
+/// `spec.period`. Every signal given is required: pass only the ones the features need.
+///
+/// # Errors
+/// A bad spec, a missing gyro signal, a duplicate name, a frame without `t_ns`/`value`, unsorted
+/// times, non-finite values, or a gap policy that leaves no bins.
+pub fn resample(
+    signals: &[(String, DataFrame)],
+    spec: &ResampleSpec,
+) -> Result<Aligned, FeatureError> {
+    spec.validate()?;
+    let names: Vec<&str> = signals.iter().map(|(n, _)| n.as_str()).collect();
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) {
+            return Err(FeatureError::DuplicateSignal {
+                name: n.to_string(),
+            });
+        }
+        if [TIME_COLUMN, RATE_COLUMN, BIAS_COLUMN].contains(n) {
+            return Err(FeatureError::FeatureName {
+                name: n.to_string(),
+                problem: "is reserved for an aligned-table column; rename the signal".into(),
+            });
+        }
+    }
+    let gyro_index = names
+        .iter()
+        .position(|n| *n == spec.gyro.signal)
+        .ok_or_else(|| FeatureError::MissingSignal {
+            name: spec.gyro.signal.clone(),
+            suggestion: closest(&spec.gyro.signal, names.iter().copied()),
+            available: names.iter().map(|s| s.to_string()).collect(),
+        })?;
+    let period_ns = spec.period.as_ns();
+
+    let mut bins = Vec::with_capacity(signals.len());
+    let mut report = GapReport::default();
+    for (name, frame) in signals {
+        let (b, interval_ns) = bin_signal(name, frame, period_ns)?;
+        report.per_signal.insert(
+            name.clone(),
+            SignalGaps {
+                sample_interval_ns: interval_ns,
+                ..SignalGaps::default()
+            },
+        );
+        bins.push(b);
+    }
+
+    // Dense arrays over the union of all signals' bins; rules are judged over the gyro's span.
+    let k_lo = bins
+        .iter()
+        .filter_map(|b| b.k.first())
+        .min()
+        .copied()
+        .unwrap_or(0);
+    let k_hi = bins
+        .iter()
+        .filter_map(|b| b.k.last())
+        .max()
+        .copied()
+        .unwrap_or(0);
+    let len = usize::try_from(k_hi - k_lo + 1).map_err(|_| FeatureError::InvalidSpec {
+        key: "period",
+        reason: "the signals span too many bins for this period".into(),
+    })?;
+    let gyro = &bins[gyro_index];
+    let (g_lo, g_hi) = match (gyro.k.first(), gyro.k.last()) {
+        (Some(a), Some(b)) => ((a - k_lo) as usize, (b - k_lo) as usize),
+        _ => {
+            return Err(FeatureError::EmptySignal {
+                signal: spec.gyro.signal.clone(),
+            })
+        }
+    };
+    report.grid_bins = g_hi - g_lo + 1;
+
+    let min_cov = spec.coverage_min_fraction;
+    let max_gap_bins = spec.max_gap.as_ns() / period_ns;
+    // For each signal: dense value (NaN = none yet) and whether the bin is usable, per rule.
+    let mut dense: Vec<Vec<f64>> = Vec::with_capacity(bins.len());
+    let mut low: Vec<Vec<bool>> = Vec::with_capacity(bins.len());
+    let mut gap: Vec<Vec<bool>> = Vec::with_capacity(bins.len());
+    let mut interp: Vec<Vec<bool>> = Vec::with_capacity(bins.len());
+    for (j, b) in bins.iter().enumerate() {
+        let is_gyro = j == gyro_index;
+        let mut value = vec![f64::NAN; len];
+        let mut present = vec![false; len];
+        let mut low_j = vec![false; len];
+        for (idx, &k) in b.k.iter().enumerate() {
+            let i = (k - k_lo) as usize;
+            present[i] = true;
+            let coverage = b.covered_ns[idx] as f64 / period_ns as f64;
+            if coverage < min_cov {
+                low_j[i] = true;
+            }
+            value[i] = if is_gyro {
+                let secs = b.covered_ns[idx] as f64 * 1e-9;
+                b.sum[idx] * spec.gyro.pulse_equivalent_deg / secs * 3600.0
+            } else {
+                b.mean[idx]
+            };
+        }
+        let mut gap_j = vec![false; len];
+        let mut interp_j = vec![false; len];
+        if is_gyro {
+            for i in 0..len {
+                if !present[i] {
+                    low_j[i] = true;
+                }
+            }
+        } else {
+            fill_gaps(
+                &mut value,
+                &present,
+                max_gap_bins,
+                &mut gap_j,
+                &mut interp_j,
+            );
+        }
+        dense.push(value);
+        low.push(low_j);
+        gap.push(gap_j);
+        interp.push(interp_j);
+    }
+
+    let mut keep = Vec::with_capacity(report.grid_bins);
+    for i in g_lo..=g_hi {
+        let mut any_low = false;
+        let mut any_gap = false;
+        for (j, name) in names.iter().enumerate() {
+            let entry = report.per_signal.get_mut(*name);
+            if low[j][i] {
+                any_low = true;
+                if let Some(e) = entry {
+                    e.low_coverage_bins += 1;
+                }
+            } else if gap[j][i] {
+                any_gap = true;
+                if let Some(e) = entry {
+                    e.gap_bins += 1;
+                }
+            }
+        }
+        if any_low {
+            report.dropped_low_coverage += 1;
+        } else if any_gap {
+            report.dropped_gap += 1;
+        } else {
+            keep.push(i);
+            for (j, name) in names.iter().enumerate() {
+                if interp[j][i] {
+                    if let Some(e) = report.per_signal.get_mut(*name) {
+                        e.interpolated_bins += 1;
+                    }
+                }
+            }
+        }
+    }
+    report.kept_bins = keep.len();
+    if keep.is_empty() {
+        return Err(FeatureError::NoRows {
+            reason: format!(
+                "the gap policy dropped all {} bins ({} for low coverage, {} for gaps longer than {}); \
+                 lower coverage_min_fraction, raise max_gap, or check the signals overlap in time",
+                report.grid_bins, report.dropped_low_coverage, report.dropped_gap, spec.max_gap
+            ),
+        });
+    }
+
+    let height = keep.len();
+    let mut t = Series::new(
+        TIME_COLUMN.into(),
+        keep.iter()
+            .map(|&i| (i as i64 + k_lo) * period_ns)
+            .collect::<Vec<i64>>(),
+    );
+    t.set_sorted_flag(IsSorted::Ascending);
+    let mut columns = vec![Column::from(t)];
+    let mut signal_names = Vec::new();
+    for (j, name) in names.iter().enumerate() {
+        if j == gyro_index {
+            continue;
+        }
+        signal_names.push(name.to_string());
+        let v: Vec<f64> = keep.iter().map(|&i| dense[j][i]).collect();
+        columns.push(Column::new((*name).into(), v));
+    }
+    let rate: Vec<f64> = keep.iter().map(|&i| dense[gyro_index][i]).collect();
+    let bias: Vec<f64> = rate
+        .iter()
+        .map(|r| r - spec.gyro.reference_rate_dph)
+        .collect();
+    columns.push(Column::new(RATE_COLUMN.into(), rate));
+    columns.push(Column::new(BIAS_COLUMN.into(), bias));
+    let frame = DataFrame::new(height, columns)
+        .map_err(FeatureError::polars("assembling the aligned table"))?;
+    Ok(Aligned {
+        frame,
+        gap_report: report,
+        period: spec.period,
+        signals: signal_names,
+    })
+}
+
+/// Fill empty bins by linear interpolation between the neighbouring bins with samples when they are
+/// at most `max_gap_bins` apart; mark the others as gap bins.
+fn fill_gaps(
+    value: &mut [f64],
+    present: &[bool],
+    max_gap_bins: i64,
+    gap: &mut [bool],
+    interp: &mut [bool],
+) {
+    let len = value.len();
+    let mut prev: Option<usize> = None;
+    let mut i = 0;
+    while i < len {
+        if present[i] {
+            prev = Some(i);
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < len && !present[i] {
+            i += 1;
+        }
+        let next = (i < len).then_some(i);
+        match (prev, next) {
+            (Some(p), Some(n)) if (n - p) as i64 <= max_gap_bins => {
+                let (vp, vn) = (value[p], value[n]);
+                let span = (n - p) as f64;
+                for m in start..n {
+                    value[m] = vp + (vn - vp) * ((m - p) as f64 / span);
+                    interp[m] = true;
+                }
+            }
+            _ => gap[start..i].iter_mut().for_each(|g| *g = true),
+        }
+    }
+}
+
+/// Validate one signal frame and aggregate it per bin with polars' `group_by_dynamic`.
+/// Returns the bins and the nominal sample interval.
+fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i64), FeatureError> {
+    let column = |c: &'static str| {
+        frame.column(c).map_err(|_| FeatureError::BadColumn {
+            signal: name.to_string(),
+            column: c,
+            problem: format!(
+                "is missing (columns: {})",
+                frame
+                    .get_column_names()
+                    .iter()
+                    .map(|s| s.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        })
+    };
+    let t_col = column(TIME_COLUMN)?;
+    let v_col = column(VALUE_COLUMN)?;
+    for (c, cname) in [(t_col, TIME_COLUMN), (v_col, VALUE_COLUMN)] {
+        if c.null_count() > 0 {
+            return Err(FeatureError::BadColumn {
+                signal: name.to_string(),
+                column: cname,
+                problem: format!("has {} null values", c.null_count()),
+            });
+        }
+    }
+    let t: Vec<i64> = t_col
+        .i64()
+        .map_err(|_| FeatureError::BadColumn {
+            signal: name.to_string(),
+            column: TIME_COLUMN,
+            problem: format!("must be i64 nanoseconds, found {}", t_col.dtype()),
+        })?
+        .into_no_null_iter()
+        .collect();
+    if !v_col.dtype().is_primitive_numeric() {
+        return Err(FeatureError::BadColumn {
+            signal: name.to_string(),
+            column: VALUE_COLUMN,
+            problem: format!("must be numeric (f64), found {}", v_col.dtype()),
+        });
+    }
+    let v_cast = v_col
+        .cast(&DataType::Float64)
+        .map_err(FeatureError::polars(format!(
+            "casting `{name}`.value to f64"
+        )))?;
+    let v: Vec<f64> = v_cast
+        .f64()
+        .map_err(FeatureError::polars(format!("reading `{name}`.value")))?
+        .into_no_null_iter()
+        .collect();
+    if t.is_empty() {
+        return Err(FeatureError::EmptySignal {
+            signal: name.to_string(),
+        });
+    }
+    if let Some(row) = t.windows(2).position(|w| w[1] < w[0]) {
+        return Err(FeatureError::NotSorted {
+            signal: name.to_string(),
+            row: row + 1,
+            t_ns: t[row + 1],
+        });
+    }
+    if let Some(row) = v.iter().position(|x| !x.is_finite()) {
+        return Err(FeatureError::NonFinite {
+            signal: name.to_string(),
+            row,
+            t_ns: t[row],
+            value: v[row],
+        });
+    }
+
+    let interval_ns = nominal_interval(&t).unwrap_or(period_ns);
+    // Each sample covers the interval since the previous one, except after a gap (more than 1.5x the
+    // nominal interval) or for the first sample, where it covers one nominal interval.
+    let cap = interval_ns + interval_ns / 2;
+    let mut dur = Vec::with_capacity(t.len());
+    dur.push(interval_ns);
+    dur.extend(t.windows(2).map(|w| {
+        let d = w[1] - w[0];
+        if d > cap {
+            interval_ns
+        } else {
+            d
+        }
+    }));
+
+    let mut t_series = Series::new(TIME_COLUMN.into(), t);
+    t_series.set_sorted_flag(IsSorted::Ascending);
+    let height = t_series.len();
+    let df = DataFrame::new(
+        height,
+        vec![
+            Column::from(t_series),
+            Column::new(VALUE_COLUMN.into(), v),
+            Column::new("dur_ns".into(), dur),
+        ],
+    )
+    .map_err(FeatureError::polars(format!(
+        "building the frame of `{name}`"
+    )))?;
+    let options = DynamicGroupOptions {
+        index_column: TIME_COLUMN.into(),
+        every: PlDuration::new(period_ns),
+        period: PlDuration::new(period_ns),
+        offset: PlDuration::new(0),
+        label: Label::Left,
+        include_boundaries: false,
+        closed_window: ClosedWindow::Left,
+        start_by: StartBy::WindowBound,
+    };
+    let out = df
+        .lazy()
+        .group_by_dynamic(col(TIME_COLUMN), [] as [Expr; 0], options)
+        .agg([
+            col(VALUE_COLUMN).sum().alias("sum"),
+            col(VALUE_COLUMN).mean().alias("mean"),
+            col("dur_ns").sum().alias("covered_ns"),
+        ])
+        .collect()
+        .map_err(FeatureError::polars(format!("binning `{name}`")))?;
+    let get_f64 = |c: &str| -> Result<Vec<f64>, FeatureError> {
+        let s = out
+            .column(c)
+            .and_then(|s| s.cast(&DataType::Float64))
+            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
+        let ca = s
+            .f64()
+            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
+        Ok(ca.iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+    };
+    let get_i64 = |c: &str| -> Result<Vec<i64>, FeatureError> {
+        let s = out
+            .column(c)
+            .and_then(|s| s.cast(&DataType::Int64))
+            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
+        let ca = s
+            .i64()
+            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
+        Ok(ca.iter().map(|x| x.unwrap_or(0)).collect())
+    };
+    let labels = get_i64(TIME_COLUMN)?;
+    let bins = Bins {
+        k: labels.iter().map(|l| l.div_euclid(period_ns)).collect(),
+        sum: get_f64("sum")?,
+        mean: get_f64("mean")?,
+        covered_ns: get_i64("covered_ns")?,
+    };
+    Ok((bins, interval_ns))
+}
+
+/// Median of the positive intervals between consecutive timestamps.
+fn nominal_interval(t: &[i64]) -> Option<i64> {
+    let mut d: Vec<i64> = t
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0)
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable(mid);
+    Some(*m)
+}
