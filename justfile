@@ -19,3 +19,7 @@ inspect FILE:
 
 # All benchmarks.
 bench: bench-ingest bench-allan bench-sim bench-models
+
+# Resampling benchmark: 10 million 100 Hz rows of 4 signals -> 1 s means, 10 features; time and peak memory.
+bench-features:
+    cargo run --release -p driftfuse-features --example bench_features
