@@ -1,2 +1,387 @@
-//! driftfuse-models: placeholder, filled in by its issue.
+//! driftfuse-models: from a feature matrix and a bias target to a fitted, serializable model.
+//!
+//! # What this crate does
+//! It fits and applies the model strategies of the pipeline's "models" stage: `poly_ls`
+//! (least squares over named polynomial terms, the paper's Eq. 1–3) and `svr` (epsilon-SVR with
+//! a Gaussian kernel, Eq. 6), with hyperparameter search by blocked time-series
+//! cross-validation. Input is an `ndarray::Array2<f64>` (rows = samples in time order, columns =
+//! features) with its feature names and the target (bias, deg/h); optional row timestamps
+//! (`t_ns`) let the CV guard be a time span.
+//!
+//! # Central types
+//! - [`ModelSpec`] (what the pipeline TOML says: `kind = "poly_ls" | "svr"` plus parameters;
+//!   serde with `deny_unknown_fields`) implements [`Model`]. Fitting returns a [`FittedModel`].
+//! - [`FittedModel`] is an immutable value: [`FittedModel::predict`], [`FittedModel::describe`],
+//!   and it serializes into a versioned [`Artifact`] (JSON). Parameters and fitted models are
+//!   different types (as in linfa): nothing is half fitted and a fitted model has no setters.
+//!
+//! # Key design decisions
+//! - **Fitted models are a closed, serde-tagged enum**, not `Box<dyn>`: the artifact must be
+//!   loadable without a registry, and a tagged enum gives `kind` in the JSON for free.
+//!   A new strategy adds a spec variant and a fitted variant.
+//! - **Bit-identical reload**: artifacts hold every number the prediction uses (standardizer,
+//!   support vectors, coefficients) as f64; serde_json writes the shortest round-tripping
+//!   representation and, with its `float_roundtrip` feature (enabled here), parses it back
+//!   exactly. Prediction is one deterministic code path for fresh and loaded models.
+//! - **Two SVR solvers, one model**: linfa-svm 0.8 and this crate's own SMO (libsvm's method,
+//!   about 20× faster per iteration than linfa-svm here) solve the same dual; the fitted
+//!   model stores support vectors and dual coefficients and predicts with its own kernel code,
+//!   so what is saved does not depend on the solver; the artifact records which solver ran.
+//! - **Standardization** (SVR) is fitted on training rows only (per fold inside the search) and
+//!   travels in the artifact. `poly_ls` keeps physical units, so its coefficients read like the
+//!   paper's.
+//! - **Determinism**: no global RNG; the random search is seeded (splitmix64), the parallel
+//!   search collects results in candidate order, so results do not depend on the thread count.
+//!
+//! # Extension: weighted fusion (next issue)
+//! Fusion is a model whose members are models, so fusions nest:
+//! ```text
+//! ModelSpec::Fusion { members: Vec<ModelSpec>, rule: WeightRuleSpec }
+//! FittedModel::Fusion { members: Vec<FittedModel>, weights: Vec<f64>, rule: WeightRuleSpec }
+//!
+//! /// Pluggable weight rule: member predictions (rows = samples, cols = members) and the
+//! /// target in, one weight per member out.
+//! pub trait WeightRule {
+//!     fn weights(&self, member_predictions: ArrayView2<f64>, target: ArrayView1<f64>)
+//!         -> Result<Vec<f64>, ModelError>;
+//! }
+//! ```
+//! Fitting a fusion fits each member through [`Model::fit_timed`] (on the same rows, or with
+//! out-of-fold predictions from [`search::blocked_folds`] so the weights are not fitted on
+//! in-sample predictions), stacks member predictions, and asks the rule for weights;
+//! `predict` is the weighted sum of member predictions.
 #![deny(missing_docs)]
+
+mod error;
+mod linalg;
+pub mod poly_ls;
+pub mod search;
+mod standardize;
+pub mod svr;
+
+use std::collections::BTreeMap;
+
+use ndarray::{Array1, ArrayView1, ArrayView2};
+use serde::{Deserialize, Serialize};
+
+pub use error::ModelError;
+pub use poly_ls::{PolyLsModel, PolyLsParams};
+pub use search::{CvSpec, SearchSpec};
+pub use standardize::Standardizer;
+pub use svr::{SolverChoice, SolverUsed, SvrModel, SvrParams};
+
+/// Artifact format version written by this build.
+pub const ARTIFACT_FORMAT_VERSION: u32 = 1;
+
+/// A model specification that can be fitted.
+pub trait Model {
+    /// Fits on `x` (rows = samples in time order) with named columns and target `y`;
+    /// `t_ns` are the row timestamps, used by a time guard in cross-validation.
+    fn fit_timed(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+        t_ns: Option<&[i64]>,
+    ) -> Result<FittedModel, ModelError>;
+
+    /// Fits without row timestamps.
+    fn fit(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+    ) -> Result<FittedModel, ModelError> {
+        self.fit_timed(x, feature_names, y, None)
+    }
+}
+
+/// SVR specification: fixed hyperparameters, data-driven defaults for those left out, or a
+/// search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SvrSpec {
+    /// C; omitted: data-driven default.
+    #[serde(default)]
+    pub c: Option<f64>,
+    /// epsilon (target units); omitted: data-driven default.
+    #[serde(default)]
+    pub epsilon: Option<f64>,
+    /// gamma (standardized features); omitted: data-driven default.
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    /// Solver stopping tolerance (default 1e-3).
+    #[serde(default)]
+    pub tol: Option<f64>,
+    /// Solver (default auto).
+    #[serde(default)]
+    pub solver: SolverChoice,
+    /// Own SMO kernel cache, MiB (default 256).
+    #[serde(default)]
+    pub cache_mib: Option<usize>,
+    /// Hyperparameter search; when present, `c`, `gamma`, `epsilon` must be left out.
+    #[serde(default)]
+    pub search: Option<SearchSpec>,
+}
+
+impl Model for SvrSpec {
+    fn fit_timed(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+        t_ns: Option<&[i64]>,
+    ) -> Result<FittedModel, ModelError> {
+        standardize::check_training_input(x, feature_names, y, 3, "SVR needs at least 3 rows")?;
+        let st = Standardizer::fit(x, feature_names)?;
+        let z = st.transform(x);
+        let defaults = search::data_driven_defaults(z.view(), y);
+        let mut base = SvrParams::new(
+            self.c.unwrap_or(defaults.c),
+            self.epsilon.unwrap_or(defaults.epsilon),
+            self.gamma.unwrap_or(defaults.gamma),
+        );
+        if let Some(tol) = self.tol {
+            base.tol = tol;
+        }
+        if let Some(mib) = self.cache_mib {
+            base.cache_mib = mib;
+        }
+        base.solver = self.solver;
+        let Some(spec) = &self.search else {
+            return Ok(FittedModel::Svr(base.fit_standardized(
+                z.view(),
+                y,
+                st,
+                true,
+            )?));
+        };
+        if self.c.is_some() || self.gamma.is_some() || self.epsilon.is_some() {
+            return Err(ModelError::InvalidParam {
+                name: "svr.search".into(),
+                value: "given with fixed c/gamma/epsilon".into(),
+                why: "put the values into search.c / search.gamma / search.epsilon instead".into(),
+            });
+        }
+        let report = search::run_search(&base, spec, x, feature_names, y, t_ns, defaults)?;
+        let chosen = report.table[report.chosen].candidate;
+        let params = SvrParams {
+            c: chosen.c,
+            gamma: chosen.gamma,
+            epsilon: chosen.epsilon,
+            ..base
+        };
+        let mut model = params.fit_standardized(z.view(), y, st, true)?;
+        model.search = Some(report);
+        Ok(FittedModel::Svr(model))
+    }
+}
+
+impl Model for PolyLsParams {
+    fn fit_timed(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+        _t_ns: Option<&[i64]>,
+    ) -> Result<FittedModel, ModelError> {
+        Ok(FittedModel::PolyLs(PolyLsParams::fit(
+            self,
+            x,
+            feature_names,
+            y,
+        )?))
+    }
+}
+
+/// What the pipeline TOML says about a model: `kind` plus that kind's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+// Built once per pipeline stage; boxing would only make construction noisier.
+#[allow(clippy::large_enum_variant)]
+pub enum ModelSpec {
+    /// Least squares over named terms.
+    PolyLs(PolyLsParams),
+    /// Epsilon-SVR, Gaussian kernel.
+    Svr(SvrSpec),
+}
+
+impl Model for ModelSpec {
+    fn fit_timed(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+        t_ns: Option<&[i64]>,
+    ) -> Result<FittedModel, ModelError> {
+        match self {
+            ModelSpec::PolyLs(p) => p.fit_timed(x, feature_names, y, t_ns),
+            ModelSpec::Svr(s) => s.fit_timed(x, feature_names, y, t_ns),
+        }
+    }
+}
+
+/// A fitted model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+// One value per fitted stage; the variants own their large data on the heap already.
+#[allow(clippy::large_enum_variant)]
+pub enum FittedModel {
+    /// Fitted least squares.
+    PolyLs(PolyLsModel),
+    /// Fitted SVR.
+    Svr(SvrModel),
+}
+
+/// A model's self-description: kind, hyperparameters, metrics, solver.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Description {
+    /// `poly_ls` or `svr`.
+    pub kind: String,
+    /// Hyperparameters by name (terms for `poly_ls`; C, gamma, epsilon, tol for `svr`).
+    pub hyperparameters: BTreeMap<String, serde_json::Value>,
+    /// Fit metrics by name (`r2`, `rmse_train`, `condition_number`, `n_support`, ...).
+    pub metrics: BTreeMap<String, f64>,
+    /// Solver that ran (`householder_qr`, `smo`, `linfa`).
+    pub solver: String,
+}
+
+impl FittedModel {
+    /// Feature names the model expects, in column order.
+    pub fn feature_names(&self) -> &[String] {
+        match self {
+            FittedModel::PolyLs(m) => &m.feature_names,
+            FittedModel::Svr(m) => &m.feature_names,
+        }
+    }
+
+    /// Predicts the target for each row of `x` (columns in [`Self::feature_names`] order).
+    pub fn predict(&self, x: ArrayView2<f64>) -> Result<Array1<f64>, ModelError> {
+        match self {
+            FittedModel::PolyLs(m) => m.predict(x),
+            FittedModel::Svr(m) => m.predict(x),
+        }
+    }
+
+    /// Like [`Self::predict`], checking that the given column names match the fitted ones.
+    pub fn predict_named(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+    ) -> Result<Array1<f64>, ModelError> {
+        standardize::check_predict_input(x, self.feature_names(), Some(feature_names))?;
+        self.predict(x)
+    }
+
+    /// Kind, hyperparameters, metrics and solver.
+    pub fn describe(&self) -> Description {
+        use serde_json::json;
+        let mut h = BTreeMap::new();
+        let mut m = BTreeMap::new();
+        match self {
+            FittedModel::PolyLs(p) => {
+                h.insert(
+                    "terms".into(),
+                    json!(p.terms.iter().map(|t| t.term.clone()).collect::<Vec<_>>()),
+                );
+                m.insert("n_rows".into(), p.metrics.n_rows as f64);
+                m.insert("r2".into(), p.metrics.r2);
+                m.insert("rmse_train".into(), p.metrics.rmse_train);
+                m.insert("sigma".into(), p.metrics.sigma);
+                m.insert("condition_number".into(), p.metrics.condition_number);
+                Description {
+                    kind: "poly_ls".into(),
+                    hyperparameters: h,
+                    metrics: m,
+                    solver: "householder_qr".into(),
+                }
+            }
+            FittedModel::Svr(s) => {
+                h.insert("c".into(), json!(s.params.c));
+                h.insert("gamma".into(), json!(s.params.gamma));
+                h.insert("epsilon".into(), json!(s.params.epsilon));
+                h.insert("tol".into(), json!(s.params.tol));
+                h.insert("searched".into(), json!(s.search.is_some()));
+                m.insert("n_rows".into(), s.fit.n_rows as f64);
+                m.insert("n_support".into(), s.fit.n_support as f64);
+                m.insert("rmse_train".into(), s.fit.rmse_train);
+                if let Some(it) = s.fit.iterations {
+                    m.insert("iterations".into(), it as f64);
+                }
+                if let Some(r) = &s.search {
+                    m.insert("cv_rmse".into(), r.table[r.chosen].rmse);
+                }
+                let solver = match s.solver_used {
+                    SolverUsed::Linfa => "linfa",
+                    SolverUsed::Smo => "smo",
+                };
+                Description {
+                    kind: "svr".into(),
+                    hyperparameters: h,
+                    metrics: m,
+                    solver: solver.into(),
+                }
+            }
+        }
+    }
+
+    /// Wraps the model into an artifact of the current format.
+    pub fn to_artifact(&self) -> Artifact {
+        Artifact {
+            format: ARTIFACT_FORMAT.into(),
+            format_version: ARTIFACT_FORMAT_VERSION,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            model: self.clone(),
+        }
+    }
+
+    /// Serializes to the artifact JSON (pretty-printed, deterministic).
+    pub fn to_json(&self) -> Result<String, ModelError> {
+        serde_json::to_string_pretty(&self.to_artifact())
+            .map_err(|e| ModelError::Artifact(e.to_string()))
+    }
+
+    /// Loads a model from artifact JSON, checking the format and version.
+    pub fn from_json(text: &str) -> Result<Self, ModelError> {
+        #[derive(Deserialize)]
+        struct Header {
+            format: String,
+            format_version: u32,
+        }
+        let head: Header = serde_json::from_str(text)
+            .map_err(|e| ModelError::Artifact(format!("not a driftfuse model artifact: {e}")))?;
+        if head.format != ARTIFACT_FORMAT {
+            return Err(ModelError::Artifact(format!(
+                "format is '{}', expected '{ARTIFACT_FORMAT}'",
+                head.format
+            )));
+        }
+        if head.format_version != ARTIFACT_FORMAT_VERSION {
+            return Err(ModelError::ArtifactVersion {
+                found: head.format_version,
+                supported: ARTIFACT_FORMAT_VERSION,
+            });
+        }
+        let a: Artifact = serde_json::from_str(text).map_err(|e| {
+            ModelError::Artifact(format!("line {}, column {}: {e}", e.line(), e.column()))
+        })?;
+        Ok(a.model)
+    }
+}
+
+/// The `format` string of a model artifact.
+pub const ARTIFACT_FORMAT: &str = "driftfuse-model";
+
+/// A versioned model artifact (what `model.json` holds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Artifact {
+    /// Always [`ARTIFACT_FORMAT`].
+    pub format: String,
+    /// [`ARTIFACT_FORMAT_VERSION`] at writing time.
+    pub format_version: u32,
+    /// Version of driftfuse-models that wrote it.
+    pub crate_version: String,
+    /// The model, tagged by `kind`.
+    pub model: FittedModel,
+}

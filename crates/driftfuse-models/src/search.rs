@@ -1,0 +1,551 @@
+//! Hyperparameter search for `svr`: grid or seeded log-uniform random candidates over
+//! (C, gamma, epsilon), scored by blocked time-series cross-validation.
+//!
+//! Folds are contiguous blocks of rows in time order. Training rows for a fold are all rows
+//! outside the validation block *and* outside a guard zone around it (given in rows, or in
+//! nanoseconds when the row timestamps are known), so neighbouring, autocorrelated samples never
+//! sit on both sides. The standardizer is refitted on each fold's training rows. Candidates ×
+//! folds run in parallel with rayon and are collected in order, so the table and the choice are
+//! the same for any thread count.
+
+use std::ops::Range;
+
+use ndarray::{Array2, ArrayView1, ArrayView2, Axis};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::standardize::Standardizer;
+use crate::svr::SvrParams;
+use crate::ModelError;
+
+/// Cross-validation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CvSpec {
+    /// Number of contiguous folds (>= 2).
+    #[serde(default = "default_folds")]
+    pub folds: usize,
+    /// Rows excluded from training on each side of a validation block.
+    #[serde(default)]
+    pub guard_rows: usize,
+    /// Time excluded from training on each side of a validation block, ns (needs row
+    /// timestamps; applied in addition to `guard_rows`).
+    #[serde(default)]
+    pub guard_ns: Option<i64>,
+}
+
+fn default_folds() -> usize {
+    5
+}
+
+impl Default for CvSpec {
+    fn default() -> Self {
+        Self {
+            folds: default_folds(),
+            guard_rows: 0,
+            guard_ns: None,
+        }
+    }
+}
+
+/// One fold: validation rows (a contiguous block) and the training rows left after the guard.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fold {
+    /// Validation rows.
+    pub valid: Range<usize>,
+    /// Training rows, ascending.
+    pub train: Vec<usize>,
+}
+
+/// Builds blocked folds over `n` rows (in time order).
+pub fn blocked_folds(n: usize, cv: &CvSpec, t_ns: Option<&[i64]>) -> Result<Vec<Fold>, ModelError> {
+    if cv.folds < 2 {
+        return Err(ModelError::InvalidParam {
+            name: "cv.folds".into(),
+            value: cv.folds.to_string(),
+            why: "need at least 2 folds".into(),
+        });
+    }
+    if let Some(t) = t_ns {
+        if t.len() != n {
+            return Err(ModelError::ShapeMismatch {
+                what: format!("{} timestamps for {} rows", t.len(), n),
+            });
+        }
+        if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
+            return Err(ModelError::InvalidParam {
+                name: "t_ns".into(),
+                value: format!("t[{}] = {} > t[{}] = {}", i, t[i], i + 1, t[i + 1]),
+                why: "row timestamps must be non-decreasing for blocked CV".into(),
+            });
+        }
+    }
+    if cv.guard_ns.is_some() && t_ns.is_none() {
+        return Err(ModelError::InvalidParam {
+            name: "cv.guard_ns".into(),
+            value: format!("{:?}", cv.guard_ns),
+            why: "a time guard needs the row timestamps; pass t_ns or use guard_rows".into(),
+        });
+    }
+    let need = cv.folds * 3;
+    if n < need {
+        return Err(ModelError::TooFewRows {
+            got: n,
+            need,
+            why: format!("{} folds need at least 3 rows each", cv.folds),
+        });
+    }
+    let mut folds = Vec::with_capacity(cv.folds);
+    for f in 0..cv.folds {
+        let start = f * n / cv.folds;
+        let end = (f + 1) * n / cv.folds;
+        let lo = start.saturating_sub(cv.guard_rows);
+        let hi = (end + cv.guard_rows).min(n);
+        let train: Vec<usize> = (0..n)
+            .filter(|&i| i < lo || i >= hi)
+            .filter(|&i| match (cv.guard_ns, t_ns) {
+                (Some(g), Some(t)) => {
+                    t[i] < t[start].saturating_sub(g) || t[i] > t[end - 1].saturating_add(g)
+                }
+                _ => true,
+            })
+            .collect();
+        if train.len() < 3 {
+            return Err(ModelError::TooFewRows {
+                got: train.len(),
+                need: 3,
+                why: format!(
+                    "fold {f} keeps too few training rows after the guard; shrink the guard"
+                ),
+            });
+        }
+        folds.push(Fold {
+            valid: start..end,
+            train,
+        });
+    }
+    Ok(folds)
+}
+
+/// How candidates are generated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SearchMethod {
+    /// Every combination of the listed values.
+    Grid,
+    /// `candidates` draws, log-uniform in each `[low, high]`, from `seed`.
+    Random,
+}
+
+/// Search settings.
+///
+/// Grid: `c`, `gamma`, `epsilon` are value lists; an omitted list means the data-driven
+/// default × {0.1, 1, 10} (C), × {0.25, 1, 4} (gamma), × {0.5, 1, 2} (epsilon).
+/// Random: they are `[low, high]` ranges; an omitted range is the default ×/÷ 100 (C),
+/// ×/÷ 10 (gamma, epsilon); `candidates` and `seed` are required.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchSpec {
+    /// Candidate generation.
+    pub method: SearchMethod,
+    /// C values (grid) or range (random).
+    #[serde(default)]
+    pub c: Option<Vec<f64>>,
+    /// gamma values (grid) or range (random).
+    #[serde(default)]
+    pub gamma: Option<Vec<f64>>,
+    /// epsilon values (grid) or range (random).
+    #[serde(default)]
+    pub epsilon: Option<Vec<f64>>,
+    /// Number of random candidates.
+    #[serde(default)]
+    pub candidates: Option<usize>,
+    /// Seed of the random draw.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Cross-validation.
+    #[serde(default)]
+    pub cv: CvSpec,
+}
+
+/// Data-driven default hyperparameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SvrDefaults {
+    /// `max(|mean + 3 std|, |mean - 3 std|)` of the target (Cherkassky & Ma 2004).
+    pub c: f64,
+    /// `1 / median |z_i - z_j|^2` over a deterministic subsample of standardized rows.
+    pub gamma: f64,
+    /// `3 sigma_noise sqrt(ln n / n)` with `sigma_noise = 1.4826 MAD(diff y) / sqrt 2`.
+    pub epsilon: f64,
+}
+
+/// Computes [`SvrDefaults`] from standardized features `z` and target `y`.
+pub fn data_driven_defaults(z: ArrayView2<f64>, y: ArrayView1<f64>) -> SvrDefaults {
+    let n = y.len();
+    let mean = y.sum() / n as f64;
+    let std = (y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64).sqrt();
+    let c = (mean + 3.0 * std)
+        .abs()
+        .max((mean - 3.0 * std).abs())
+        .max(f64::MIN_POSITIVE);
+    // gamma: median squared distance over at most 400 evenly spaced rows.
+    let m = n.min(400);
+    let idx: Vec<usize> = (0..m).map(|k| k * n / m).collect();
+    let mut d2 = Vec::with_capacity(m * (m - 1) / 2);
+    for a in 0..m {
+        for b in a + 1..m {
+            let (ra, rb) = (z.row(idx[a]), z.row(idx[b]));
+            d2.push(
+                ra.iter()
+                    .zip(rb.iter())
+                    .map(|(u, v)| (u - v) * (u - v))
+                    .sum::<f64>(),
+            );
+        }
+    }
+    let med = median(&mut d2);
+    let gamma = if med > 0.0 {
+        1.0 / med
+    } else {
+        1.0 / z.ncols().max(1) as f64
+    };
+    let mut diffs: Vec<f64> = y
+        .as_slice()
+        .map(|s| s.to_vec())
+        .unwrap_or_else(|| y.to_vec());
+    let mut fd: Vec<f64> = diffs.windows(2).map(|w| w[1] - w[0]).collect();
+    let med_fd = median(&mut fd.clone());
+    for v in fd.iter_mut() {
+        *v = (*v - med_fd).abs();
+    }
+    let sigma = 1.4826 * median(&mut fd) / 2f64.sqrt();
+    diffs.clear();
+    let nf = n as f64;
+    let mut epsilon = 3.0 * sigma * (nf.ln() / nf).sqrt();
+    if epsilon.is_nan() || epsilon <= 0.0 {
+        epsilon = 1e-3 * std.max(f64::MIN_POSITIVE);
+    }
+    SvrDefaults { c, gamma, epsilon }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let k = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[k]
+    } else {
+        0.5 * (v[k - 1] + v[k])
+    }
+}
+
+/// splitmix64: a tiny, well-mixed, seedable generator (deterministic across platforms).
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn log_uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        (lo.ln() + self.unit() * (hi.ln() - lo.ln())).exp()
+    }
+}
+
+/// One (C, gamma, epsilon) candidate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Candidate {
+    /// C.
+    pub c: f64,
+    /// gamma.
+    pub gamma: f64,
+    /// epsilon.
+    pub epsilon: f64,
+}
+
+/// Generates the candidate list.
+pub fn candidates(spec: &SearchSpec, d: &SvrDefaults) -> Result<Vec<Candidate>, ModelError> {
+    let check = |name: &str, v: &[f64], zero_ok: bool| -> Result<(), ModelError> {
+        if v.is_empty() {
+            return Err(ModelError::InvalidParam {
+                name: format!("search.{name}"),
+                value: "[]".into(),
+                why: "give at least one value".into(),
+            });
+        }
+        for &x in v {
+            if !(x.is_finite() && (x > 0.0 || (zero_ok && x == 0.0))) {
+                return Err(ModelError::InvalidParam {
+                    name: format!("search.{name}"),
+                    value: x.to_string(),
+                    why: if zero_ok {
+                        "must be finite and >= 0"
+                    } else {
+                        "must be finite and > 0"
+                    }
+                    .into(),
+                });
+            }
+        }
+        Ok(())
+    };
+    let out = match spec.method {
+        SearchMethod::Grid => {
+            let cs = spec
+                .c
+                .clone()
+                .unwrap_or_else(|| [0.1, 1.0, 10.0].iter().map(|m| m * d.c).collect());
+            let gs = spec
+                .gamma
+                .clone()
+                .unwrap_or_else(|| [0.25, 1.0, 4.0].iter().map(|m| m * d.gamma).collect());
+            let es = spec
+                .epsilon
+                .clone()
+                .unwrap_or_else(|| [0.5, 1.0, 2.0].iter().map(|m| m * d.epsilon).collect());
+            check("c", &cs, false)?;
+            check("gamma", &gs, false)?;
+            check("epsilon", &es, true)?;
+            let mut v = Vec::new();
+            for &c in &cs {
+                for &gamma in &gs {
+                    for &epsilon in &es {
+                        v.push(Candidate { c, gamma, epsilon });
+                    }
+                }
+            }
+            v
+        }
+        SearchMethod::Random => {
+            let missing = |name: &str| ModelError::InvalidParam {
+                name: format!("search.{name}"),
+                value: "missing".into(),
+                why: "random search needs `candidates` and `seed`".into(),
+            };
+            let n = spec.candidates.ok_or_else(|| missing("candidates"))?;
+            let seed = spec.seed.ok_or_else(|| missing("seed"))?;
+            if n == 0 {
+                return Err(ModelError::InvalidParam {
+                    name: "search.candidates".into(),
+                    value: "0".into(),
+                    why: "need at least one candidate".into(),
+                });
+            }
+            let range = |name: &str,
+                         given: &Option<Vec<f64>>,
+                         def: [f64; 2]|
+             -> Result<[f64; 2], ModelError> {
+                let r = match given {
+                    None => def,
+                    Some(v) if v.len() == 2 => [v[0], v[1]],
+                    Some(v) => {
+                        return Err(ModelError::InvalidParam {
+                            name: format!("search.{name}"),
+                            value: format!("{v:?}"),
+                            why: "random search takes a [low, high] range".into(),
+                        })
+                    }
+                };
+                check(name, &r, false)?;
+                if r[0] > r[1] {
+                    return Err(ModelError::InvalidParam {
+                        name: format!("search.{name}"),
+                        value: format!("[{}, {}]", r[0], r[1]),
+                        why: "range must be [low, high] with low <= high".into(),
+                    });
+                }
+                Ok(r)
+            };
+            let cr = range("c", &spec.c, [d.c / 100.0, d.c * 100.0])?;
+            let gr = range("gamma", &spec.gamma, [d.gamma / 10.0, d.gamma * 10.0])?;
+            let er = range(
+                "epsilon",
+                &spec.epsilon,
+                [d.epsilon / 10.0, d.epsilon * 10.0],
+            )?;
+            let mut rng = SplitMix64(seed);
+            (0..n)
+                .map(|_| Candidate {
+                    c: rng.log_uniform(cr[0], cr[1]),
+                    gamma: rng.log_uniform(gr[0], gr[1]),
+                    epsilon: rng.log_uniform(er[0], er[1]),
+                })
+                .collect()
+        }
+    };
+    Ok(out)
+}
+
+/// One row of the CV table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CvRow {
+    /// The candidate.
+    pub candidate: Candidate,
+    /// Validation RMSE per fold.
+    pub fold_rmse: Vec<f64>,
+    /// Pooled validation RMSE over all folds (the score; lower is better).
+    pub rmse: f64,
+}
+
+/// The search's outcome, stored in the artifact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchReport {
+    /// The search settings.
+    pub spec: SearchSpec,
+    /// Data-driven defaults the candidates were built around.
+    pub defaults: SvrDefaults,
+    /// Folds as `[start, end)` validation row ranges with their training row counts.
+    pub folds: Vec<FoldSummary>,
+    /// Every candidate's scores, in generation order.
+    pub table: Vec<CvRow>,
+    /// Index into `table` of the chosen candidate (lowest RMSE, first on ties).
+    pub chosen: usize,
+}
+
+/// A fold, summarized.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FoldSummary {
+    /// First validation row.
+    pub valid_start: usize,
+    /// One past the last validation row.
+    pub valid_end: usize,
+    /// Training rows used.
+    pub train_rows: usize,
+}
+
+/// A fold's standardized training rows, training targets, standardized validation rows and
+/// the standardizer fitted on its training rows.
+type PreparedFold = (Array2<f64>, Vec<f64>, Array2<f64>, Standardizer);
+
+fn select_rows(x: ArrayView2<f64>, rows: &[usize]) -> Array2<f64> {
+    x.select(Axis(0), rows)
+}
+
+/// Runs the search and returns the report (the caller refits the chosen candidate on all rows).
+pub(crate) fn run_search(
+    base: &SvrParams,
+    spec: &SearchSpec,
+    x: ArrayView2<f64>,
+    feature_names: &[String],
+    y: ArrayView1<f64>,
+    t_ns: Option<&[i64]>,
+    defaults: SvrDefaults,
+) -> Result<SearchReport, ModelError> {
+    let folds = blocked_folds(x.nrows(), &spec.cv, t_ns)?;
+    let cands = candidates(spec, &defaults)?;
+    // Per-fold standardized data, fitted on the fold's training rows only.
+    let prepared: Vec<PreparedFold> = folds
+        .iter()
+        .map(|f| {
+            let xt = select_rows(x, &f.train);
+            let st = Standardizer::fit(xt.view(), feature_names)?;
+            let zt = st.transform(xt.view());
+            let yt: Vec<f64> = f.train.iter().map(|&i| y[i]).collect();
+            let zv = st.transform(x.slice(ndarray::s![f.valid.clone(), ..]));
+            Ok((zt, yt, zv, st))
+        })
+        .collect::<Result<_, ModelError>>()?;
+    let jobs: Vec<(usize, usize)> = (0..cands.len())
+        .flat_map(|c| (0..folds.len()).map(move |f| (c, f)))
+        .collect();
+    let results: Vec<Result<f64, ModelError>> = jobs
+        .par_iter()
+        .map(|&(ci, fi)| {
+            let cand = cands[ci];
+            let params = SvrParams {
+                c: cand.c,
+                gamma: cand.gamma,
+                epsilon: cand.epsilon,
+                ..base.clone()
+            };
+            params.check()?;
+            let (zt, yt, zv, st) = &prepared[fi];
+            let model = params.fit_standardized(
+                zt.view(),
+                ArrayView1::from(yt.as_slice()),
+                st.clone(),
+                false,
+            )?;
+            let pred = model.predict_standardized(zv.view());
+            let valid = folds[fi].valid.clone();
+            Ok(pred
+                .iter()
+                .zip(valid)
+                .map(|(p, i)| (p - y[i]) * (p - y[i]))
+                .sum::<f64>())
+        })
+        .collect();
+    let mut table = Vec::with_capacity(cands.len());
+    let mut it = results.into_iter();
+    for cand in &cands {
+        let mut fold_rmse = Vec::with_capacity(folds.len());
+        let (mut sse, mut cnt) = (0.0, 0usize);
+        for f in &folds {
+            let s = it.next().unwrap_or(Ok(f64::NAN))?;
+            let len = f.valid.len();
+            fold_rmse.push((s / len as f64).sqrt());
+            sse += s;
+            cnt += len;
+        }
+        table.push(CvRow {
+            candidate: *cand,
+            fold_rmse,
+            rmse: (sse / cnt as f64).sqrt(),
+        });
+    }
+    let chosen = table
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.rmse.total_cmp(&b.1.rmse).then(a.0.cmp(&b.0)))
+        .map(|(i, _)| i)
+        .unwrap_or(0);
+    Ok(SearchReport {
+        spec: spec.clone(),
+        defaults,
+        folds: folds
+            .iter()
+            .map(|f| FoldSummary {
+                valid_start: f.valid.start,
+                valid_end: f.valid.end,
+                train_rows: f.train.len(),
+            })
+            .collect(),
+        table,
+        chosen,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splitmix_is_deterministic_and_in_range() {
+        let mut a = SplitMix64(7);
+        let mut b = SplitMix64(7);
+        for _ in 0..100 {
+            let v = a.log_uniform(0.1, 10.0);
+            assert_eq!(v, b.log_uniform(0.1, 10.0));
+            assert!((0.1..=10.0).contains(&v));
+        }
+    }
+
+    #[test]
+    fn median_even_odd() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
+}

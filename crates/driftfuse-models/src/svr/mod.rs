@@ -1,0 +1,296 @@
+//! `svr`: epsilon-SVR with the Gaussian kernel `K = exp(-gamma |x - x'|^2)` (the paper's Eq. 6).
+//!
+//! Features are standardized on the training rows (the [`Standardizer`] travels in the model),
+//! so `gamma` acts on standardized units; the target is used as given, so `epsilon` is in
+//! target units (deg/h). Two solvers behind one strategy ([`SolverChoice`]): linfa-svm, or this
+//! crate's own SMO (libsvm's algorithm). Both solve the same dual; the fitted model stores the
+//! support vectors, dual coefficients and bias, and predicts with its own kernel evaluation, so
+//! a model predicts the same whichever solver produced it, and bit-identically after loading.
+
+pub(crate) mod smo;
+
+use linfa::prelude::*;
+use linfa_svm::Svm;
+use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::standardize::{check_predict_input, check_training_input, Standardizer};
+use crate::ModelError;
+
+/// From this many training rows on, `solver = "auto"` uses the own SMO; below, linfa-svm.
+///
+/// Measured with `just bench-models` (see the crate README/report): the own SMO was faster at
+/// every size tried, so `auto` uses linfa only for tiny problems.
+pub const AUTO_SMO_MIN_ROWS: usize = 200;
+
+/// Which SMO implementation fits the model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverChoice {
+    /// linfa-svm 0.8 (no shrinking: it panics in 0.8.1).
+    Linfa,
+    /// This crate's SMO (WSS2, shrinking, LRU kernel cache).
+    Smo,
+    /// linfa below [`AUTO_SMO_MIN_ROWS`] rows, SMO from there on.
+    #[default]
+    Auto,
+}
+
+/// The solver that actually ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverUsed {
+    /// linfa-svm.
+    Linfa,
+    /// Own SMO.
+    Smo,
+}
+
+/// Fixed SVR hyperparameters and solver settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SvrParams {
+    /// Box constraint C (> 0), in target units per unit of dual weight.
+    pub c: f64,
+    /// Width of the epsilon-insensitive tube, in target units (>= 0).
+    pub epsilon: f64,
+    /// Kernel width gamma (> 0), on standardized features.
+    pub gamma: f64,
+    /// Stopping tolerance on the maximal KKT violation (libsvm's `-e`).
+    #[serde(default = "default_tol")]
+    pub tol: f64,
+    /// Solver choice.
+    #[serde(default)]
+    pub solver: SolverChoice,
+    /// Kernel cache budget of the own SMO, MiB.
+    #[serde(default = "default_cache_mib")]
+    pub cache_mib: usize,
+    /// Shrinking heuristic in the own SMO (linfa always runs without).
+    #[serde(default = "default_true")]
+    pub shrinking: bool,
+}
+
+fn default_tol() -> f64 {
+    1e-3
+}
+fn default_cache_mib() -> usize {
+    256
+}
+fn default_true() -> bool {
+    true
+}
+
+impl SvrParams {
+    /// Parameters with the defaults for tol (1e-3), solver (auto), cache (256 MiB), shrinking.
+    pub fn new(c: f64, epsilon: f64, gamma: f64) -> Self {
+        Self {
+            c,
+            epsilon,
+            gamma,
+            tol: default_tol(),
+            solver: SolverChoice::Auto,
+            cache_mib: default_cache_mib(),
+            shrinking: true,
+        }
+    }
+
+    /// Checks ranges.
+    pub fn check(&self) -> Result<(), ModelError> {
+        let bad = |name: &str, v: f64, why: &str| ModelError::InvalidParam {
+            name: name.into(),
+            value: v.to_string(),
+            why: why.into(),
+        };
+        if !(self.c > 0.0 && self.c.is_finite()) {
+            return Err(bad("c", self.c, "must be finite and > 0"));
+        }
+        if !(self.epsilon >= 0.0 && self.epsilon.is_finite()) {
+            return Err(bad("epsilon", self.epsilon, "must be finite and >= 0"));
+        }
+        if !(self.gamma > 0.0 && self.gamma.is_finite()) {
+            return Err(bad("gamma", self.gamma, "must be finite and > 0"));
+        }
+        if !(self.tol > 0.0 && self.tol.is_finite()) {
+            return Err(bad("tol", self.tol, "must be finite and > 0"));
+        }
+        Ok(())
+    }
+
+    /// Fits on raw (unstandardized) features.
+    pub fn fit(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+    ) -> Result<SvrModel, ModelError> {
+        check_training_input(x, feature_names, y, 3, "SVR needs at least 3 rows")?;
+        self.check()?;
+        let standardizer = Standardizer::fit(x, feature_names)?;
+        let z = standardizer.transform(x);
+        self.fit_standardized(z.view(), y, standardizer, true)
+    }
+
+    /// Fits on already standardized features (used by the search, which standardizes per fold).
+    pub(crate) fn fit_standardized(
+        &self,
+        z: ArrayView2<f64>,
+        y: ArrayView1<f64>,
+        standardizer: Standardizer,
+        parallel_rows: bool,
+    ) -> Result<SvrModel, ModelError> {
+        let n = z.nrows();
+        let used = match self.solver {
+            SolverChoice::Linfa => SolverUsed::Linfa,
+            SolverChoice::Smo => SolverUsed::Smo,
+            SolverChoice::Auto if n < AUTO_SMO_MIN_ROWS => SolverUsed::Linfa,
+            SolverChoice::Auto => SolverUsed::Smo,
+        };
+        let (coef, bias, iterations, converged) = match used {
+            SolverUsed::Linfa => {
+                let ds = Dataset::new(z.to_owned(), y.to_owned());
+                let svm = Svm::<f64, f64>::params()
+                    .c_svr(self.c, Some(self.epsilon))
+                    .gaussian_kernel(1.0 / self.gamma)
+                    .eps(self.tol)
+                    .fit(&ds)
+                    .map_err(|e| ModelError::Linfa(e.to_string()))?;
+                (svm.alpha.clone(), -svm.rho, None, true)
+            }
+            SolverUsed::Smo => {
+                let zc = z.as_standard_layout();
+                let flat = zc.as_slice().unwrap_or(&[]);
+                let settings = smo::SmoSettings {
+                    c: self.c,
+                    epsilon: self.epsilon,
+                    gamma: self.gamma,
+                    tol: self.tol,
+                    cache_bytes: self.cache_mib.saturating_mul(1 << 20),
+                    shrinking: self.shrinking,
+                    parallel_rows,
+                    max_iter: 10_000_000usize.max(100 * 2 * n),
+                };
+                let yv = y.to_vec();
+                let sol = smo::solve(flat, z.ncols(), &yv, &settings);
+                (
+                    sol.coef,
+                    sol.bias,
+                    Some(sol.iterations),
+                    !sol.reached_max_iter,
+                )
+            }
+        };
+        let keep: Vec<usize> = (0..n).filter(|&i| coef[i] != 0.0).collect();
+        let support_vectors: Vec<Vec<f64>> = keep.iter().map(|&i| z.row(i).to_vec()).collect();
+        let dual_coef: Vec<f64> = keep.iter().map(|&i| coef[i]).collect();
+        let mut model = SvrModel {
+            feature_names: standardizer.feature_names.clone(),
+            standardizer,
+            params: self.clone(),
+            solver_used: used,
+            support_vectors,
+            dual_coef,
+            bias,
+            fit: SvrFitInfo {
+                n_rows: n,
+                n_support: keep.len(),
+                iterations,
+                converged,
+                rmse_train: 0.0,
+            },
+            search: None,
+        };
+        let pred = model.predict_standardized(z);
+        let rmse = (pred
+            .iter()
+            .zip(y)
+            .map(|(p, t)| (p - t) * (p - t))
+            .sum::<f64>()
+            / n as f64)
+            .sqrt();
+        model.fit.rmse_train = rmse;
+        Ok(model)
+    }
+}
+
+/// What a fit produced, beside the model itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SvrFitInfo {
+    /// Training rows.
+    pub n_rows: usize,
+    /// Support vectors (non-zero dual coefficients).
+    pub n_support: usize,
+    /// SMO iterations (own solver only; linfa does not expose them).
+    pub iterations: Option<usize>,
+    /// False when the iteration limit stopped the solver.
+    pub converged: bool,
+    /// Root-mean-square training residual.
+    pub rmse_train: f64,
+}
+
+/// A fitted epsilon-SVR: `f(x) = sum_i dual_coef_i K(z(x), sv_i) + bias`, `z` standardized.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SvrModel {
+    /// Feature names, in column order.
+    pub feature_names: Vec<String>,
+    /// Training standardization.
+    pub standardizer: Standardizer,
+    /// Hyperparameters and solver settings it was fitted with.
+    pub params: SvrParams,
+    /// Solver that ran.
+    pub solver_used: SolverUsed,
+    /// Support vectors, standardized, one per row.
+    pub support_vectors: Vec<Vec<f64>>,
+    /// Dual coefficients `a+ - a-`, one per support vector.
+    pub dual_coef: Vec<f64>,
+    /// Bias (`-rho`).
+    pub bias: f64,
+    /// Fit statistics.
+    pub fit: SvrFitInfo,
+    /// Hyperparameter search that chose `params`, if one ran.
+    #[serde(default)]
+    pub search: Option<crate::search::SearchReport>,
+}
+
+impl SvrModel {
+    /// Predicts for raw feature rows.
+    pub fn predict(&self, x: ArrayView2<f64>) -> Result<Array1<f64>, ModelError> {
+        check_predict_input(x, &self.feature_names, None)?;
+        let z = self.standardizer.transform(x);
+        Ok(self.predict_standardized(z.view()))
+    }
+
+    pub(crate) fn predict_standardized(&self, z: ArrayView2<f64>) -> Array1<f64> {
+        let g = self.params.gamma;
+        let rows: Vec<ArrayView1<f64>> = z.axis_iter(Axis(0)).collect();
+        let out: Vec<f64> = rows
+            .par_iter()
+            .with_min_len(64)
+            .map(|r| {
+                let mut s = 0.0;
+                for (sv, a) in self.support_vectors.iter().zip(&self.dual_coef) {
+                    let mut d2 = 0.0;
+                    for (u, v) in r.iter().zip(sv) {
+                        let t = u - v;
+                        d2 += t * t;
+                    }
+                    s += a * (-g * d2).exp();
+                }
+                s + self.bias
+            })
+            .collect();
+        Array1::from(out)
+    }
+}
+
+/// Support vectors as a matrix (rows = vectors), for inspection.
+pub fn support_matrix(model: &SvrModel) -> Array2<f64> {
+    let d = model.feature_names.len();
+    let mut m = Array2::zeros((model.support_vectors.len(), d));
+    for (mut row, sv) in m.axis_iter_mut(Axis(0)).zip(&model.support_vectors) {
+        row.assign(&ArrayView1::from(sv.as_slice()));
+    }
+    m
+}

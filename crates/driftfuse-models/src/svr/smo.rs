@@ -1,0 +1,562 @@
+//! Own SMO solver for epsilon-SVR, after libsvm's algorithm as published in
+//! Fan, Chen & Lin, "Working set selection using second order information for training
+//! support vector machines", JMLR 6 (2005), and Chang & Lin's libsvm guide.
+//!
+//! The dual of epsilon-SVR has 2n variables `a = [a+; a-]` with labels `s = [+1; -1]`:
+//! minimise `1/2 a^T Q a + p^T a` subject to `s^T a = 0`, `0 <= a <= C`, where
+//! `Q_tk = s_t s_k K(r_t, r_k)`, `r_t = t mod n`, `p = [eps - y; eps + y]`.
+//!
+//! - Working set: WSS2 (maximal violating `i`, then `j` maximising the second-order decrease).
+//! - Shrinking every `min(2n, 1000)` iterations; when the violation first drops below
+//!   `10 tol` the gradient is reconstructed and everything is unshrunk once; before declaring
+//!   optimality the full gradient is reconstructed and the check repeated on all variables.
+//! - Kernel rows are indexed by the n real points (a row serves both `a+` and `a-`), stored as
+//!   `f32` (as libsvm does) in an LRU cache with a byte budget.
+//! - Squared norms are precomputed; `K(i, j) = exp(-gamma (|x_i|^2 + |x_j|^2 - 2 x_i.x_j))`.
+//!   Rows are computed in parallel with rayon above a size threshold when allowed.
+//!
+//! Determinism: the iteration is sequential; parallel row computation writes each entry
+//! independently, so results do not depend on the number of threads.
+
+use rayon::prelude::*;
+
+const TAU: f64 = 1e-12;
+
+/// Solver settings.
+#[derive(Debug, Clone)]
+pub(crate) struct SmoSettings {
+    pub c: f64,
+    pub epsilon: f64,
+    pub gamma: f64,
+    pub tol: f64,
+    pub cache_bytes: usize,
+    pub shrinking: bool,
+    pub parallel_rows: bool,
+    pub max_iter: usize,
+}
+
+/// Solver result: `f(x) = sum_i coef_i K(x_i, x) + bias`.
+#[derive(Debug, Clone)]
+pub(crate) struct SmoSolution {
+    pub coef: Vec<f64>,
+    pub bias: f64,
+    pub iterations: usize,
+    pub reached_max_iter: bool,
+}
+
+/// Kernel data: row-major points and their squared norms.
+struct KernelData<'a> {
+    x: &'a [f64],
+    d: usize,
+    n: usize,
+    sq: Vec<f64>,
+    gamma: f64,
+    parallel: bool,
+}
+
+impl KernelData<'_> {
+    fn fill_row(&self, i: usize, out: &mut [f32]) {
+        let xi = &self.x[i * self.d..(i + 1) * self.d];
+        let sqi = self.sq[i];
+        let g = self.gamma;
+        let d = self.d;
+        let kern = |(j, o): (usize, &mut f32)| {
+            let xj = &self.x[j * d..(j + 1) * d];
+            let mut dot = 0.0;
+            for k in 0..d {
+                dot += xi[k] * xj[k];
+            }
+            let d2 = (sqi + self.sq[j] - 2.0 * dot).max(0.0);
+            *o = (-g * d2).exp() as f32;
+        };
+        if self.parallel && self.n >= PARALLEL_ROW_MIN {
+            out.par_iter_mut()
+                .enumerate()
+                .with_min_len(1024)
+                .for_each(kern);
+        } else {
+            out.iter_mut().enumerate().for_each(kern);
+        }
+        out[i] = 1.0;
+    }
+}
+
+/// Rows shorter than this are computed on one thread.
+const PARALLEL_ROW_MIN: usize = 3000;
+
+/// LRU cache of kernel rows (full length n, f32).
+struct KernelCache {
+    n: usize,
+    capacity: usize,
+    rows: Vec<Option<Box<[f32]>>>,
+    prev: Vec<usize>,
+    next: Vec<usize>,
+    head: usize, // most recent; NONE when empty
+    tail: usize, // least recent
+    len: usize,
+    misses: usize,
+}
+
+const NONE: usize = usize::MAX;
+
+impl KernelCache {
+    fn new(n: usize, cache_bytes: usize) -> Self {
+        let capacity = (cache_bytes / (n.max(1) * 4)).clamp(2, n.max(2));
+        Self {
+            n,
+            capacity,
+            rows: (0..n).map(|_| None).collect(),
+            prev: vec![NONE; n],
+            next: vec![NONE; n],
+            head: NONE,
+            tail: NONE,
+            len: 0,
+            misses: 0,
+        }
+    }
+
+    fn unlink(&mut self, i: usize) {
+        let (p, nx) = (self.prev[i], self.next[i]);
+        if p != NONE {
+            self.next[p] = nx;
+        } else {
+            self.head = nx;
+        }
+        if nx != NONE {
+            self.prev[nx] = p;
+        } else {
+            self.tail = p;
+        }
+        self.prev[i] = NONE;
+        self.next[i] = NONE;
+    }
+
+    fn push_front(&mut self, i: usize) {
+        self.prev[i] = NONE;
+        self.next[i] = self.head;
+        if self.head != NONE {
+            self.prev[self.head] = i;
+        }
+        self.head = i;
+        if self.tail == NONE {
+            self.tail = i;
+        }
+    }
+
+    /// Makes row `i` present and most recent.
+    fn touch(&mut self, i: usize, k: &KernelData) {
+        if self.rows[i].is_some() {
+            if self.head != i {
+                self.unlink(i);
+                self.push_front(i);
+            }
+            return;
+        }
+        self.misses += 1;
+        let mut buf = if self.len >= self.capacity {
+            let victim = self.tail;
+            self.unlink(victim);
+            self.len -= 1;
+            self.rows[victim]
+                .take()
+                .unwrap_or_else(|| vec![0f32; self.n].into_boxed_slice())
+        } else {
+            vec![0f32; self.n].into_boxed_slice()
+        };
+        k.fill_row(i, &mut buf);
+        self.rows[i] = Some(buf);
+        self.push_front(i);
+        self.len += 1;
+    }
+
+    fn row(&self, i: usize) -> &[f32] {
+        self.rows[i].as_deref().unwrap_or(&[])
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Bound {
+    Lower,
+    Upper,
+    Free,
+}
+
+/// Solves the epsilon-SVR dual for row-major `x` (n × d) and targets `y`.
+pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolution {
+    let n = y.len();
+    let l = 2 * n;
+    let sq: Vec<f64> = (0..n)
+        .map(|i| x[i * d..(i + 1) * d].iter().map(|v| v * v).sum())
+        .collect();
+    let kd = KernelData {
+        x,
+        d,
+        n,
+        sq,
+        gamma: s.gamma,
+        parallel: s.parallel_rows,
+    };
+    let mut cache = KernelCache::new(n, s.cache_bytes);
+    let c = s.c;
+
+    // Variable t: real index r(t), label sign(t).
+    let real = |t: usize| if t < n { t } else { t - n };
+    let sign: Vec<f64> = (0..l).map(|t| if t < n { 1.0 } else { -1.0 }).collect();
+    let sgn_pos = |t: usize| t < n;
+    let p: Vec<f64> = (0..l)
+        .map(|t| {
+            if t < n {
+                s.epsilon - y[t]
+            } else {
+                s.epsilon + y[t - n]
+            }
+        })
+        .collect();
+
+    let mut alpha = vec![0.0f64; l];
+    let mut status = vec![Bound::Lower; l];
+    let mut grad = p.clone();
+    let mut grad_bar = vec![0.0f64; l];
+    let mut active: Vec<usize> = (0..l).collect();
+    let mut unshrink = false;
+    let update_status = |a: f64| {
+        if a >= c {
+            Bound::Upper
+        } else if a <= 0.0 {
+            Bound::Lower
+        } else {
+            Bound::Free
+        }
+    };
+
+    let mut iter = 0usize;
+    let mut counter = l.min(1000) + 1;
+    let mut reached_max_iter = false;
+
+    // Reconstructs the gradient of inactive variables from grad_bar and free variables.
+    let reconstruct = |active: &[usize],
+                       grad: &mut [f64],
+                       grad_bar: &[f64],
+                       alpha: &[f64],
+                       status: &[Bound],
+                       cache: &mut KernelCache| {
+        if active.len() == l {
+            return;
+        }
+        let mut is_active = vec![false; l];
+        for &t in active {
+            is_active[t] = true;
+        }
+        let inactive: Vec<usize> = (0..l).filter(|&t| !is_active[t]).collect();
+        for &k in &inactive {
+            grad[k] = grad_bar[k] + p[k];
+        }
+        for j in 0..l {
+            if status[j] == Bound::Free {
+                cache.touch(real(j), &kd);
+                let row = cache.row(real(j));
+                let aj = alpha[j] * sign[j];
+                for &k in &inactive {
+                    grad[k] += aj * sign[k] * row[real(k)] as f64;
+                }
+            }
+        }
+    };
+
+    loop {
+        if iter >= s.max_iter {
+            reached_max_iter = true;
+            break;
+        }
+        counter -= 1;
+        if counter == 0 {
+            counter = l.min(1000);
+            if s.shrinking {
+                // do_shrinking
+                let (mut gmax1, mut gmax2) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+                for &t in &active {
+                    let g = grad[t];
+                    if sgn_pos(t) {
+                        if status[t] != Bound::Upper {
+                            gmax1 = gmax1.max(-g);
+                        }
+                        if status[t] != Bound::Lower {
+                            gmax2 = gmax2.max(g);
+                        }
+                    } else {
+                        if status[t] != Bound::Upper {
+                            gmax2 = gmax2.max(-g);
+                        }
+                        if status[t] != Bound::Lower {
+                            gmax1 = gmax1.max(g);
+                        }
+                    }
+                }
+                if !unshrink && gmax1 + gmax2 <= s.tol * 10.0 {
+                    unshrink = true;
+                    reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, &mut cache);
+                    active = (0..l).collect();
+                }
+                active.retain(|&t| {
+                    let g = grad[t];
+                    let pos = sgn_pos(t);
+                    let shrink = match status[t] {
+                        Bound::Upper => {
+                            if pos {
+                                -g > gmax1
+                            } else {
+                                -g > gmax2
+                            }
+                        }
+                        Bound::Lower => {
+                            if pos {
+                                g > gmax2
+                            } else {
+                                g > gmax1
+                            }
+                        }
+                        Bound::Free => false,
+                    };
+                    !shrink
+                });
+            }
+        }
+
+        let mut ws = select_working_set(
+            &active, &grad, &status, &sgn_pos, &real, s.tol, &mut cache, &kd,
+        );
+        if ws.is_none() {
+            if active.len() < l {
+                reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, &mut cache);
+                active = (0..l).collect();
+                ws = select_working_set(
+                    &active, &grad, &status, &sgn_pos, &real, s.tol, &mut cache, &kd,
+                );
+                counter = 1;
+            }
+            if ws.is_none() {
+                break;
+            }
+        }
+        let Some((i, j)) = ws else { break };
+        iter += 1;
+
+        let (ri, rj) = (real(i), real(j));
+        cache.touch(ri, &kd);
+        cache.touch(rj, &kd);
+        let kij = cache.row(ri)[rj] as f64;
+        // Q_ij = s_i s_j K_ij ; QD = K_ii = 1 (Gaussian).
+        let qij = sign[i] * sign[j] * kij;
+        let (old_ai, old_aj) = (alpha[i], alpha[j]);
+        let (mut ai, mut aj) = (old_ai, old_aj);
+        if sign[i] != sign[j] {
+            let mut quad = 2.0 + 2.0 * qij;
+            if quad <= 0.0 {
+                quad = TAU;
+            }
+            let delta = (-grad[i] - grad[j]) / quad;
+            let diff = ai - aj;
+            ai += delta;
+            aj += delta;
+            if diff > 0.0 {
+                if aj < 0.0 {
+                    aj = 0.0;
+                    ai = diff;
+                }
+            } else if ai < 0.0 {
+                ai = 0.0;
+                aj = -diff;
+            }
+            if diff > 0.0 {
+                if ai > c {
+                    ai = c;
+                    aj = c - diff;
+                }
+            } else if aj > c {
+                aj = c;
+                ai = c + diff;
+            }
+        } else {
+            let mut quad = 2.0 - 2.0 * qij;
+            if quad <= 0.0 {
+                quad = TAU;
+            }
+            let delta = (grad[i] - grad[j]) / quad;
+            let sum = ai + aj;
+            ai -= delta;
+            aj += delta;
+            if sum > c {
+                if ai > c {
+                    ai = c;
+                    aj = sum - c;
+                }
+            } else if aj < 0.0 {
+                aj = 0.0;
+                ai = sum;
+            }
+            if sum > c {
+                if aj > c {
+                    aj = c;
+                    ai = sum - c;
+                }
+            } else if ai < 0.0 {
+                ai = 0.0;
+                aj = sum;
+            }
+        }
+        alpha[i] = ai;
+        alpha[j] = aj;
+        let dai = ai - old_ai;
+        let daj = aj - old_aj;
+        {
+            let row_i = cache.row(ri);
+            let row_j = cache.row(rj);
+            // G_k += Q_ki dai + Q_kj daj = s_k (s_i dai K_ik + s_j daj K_jk)
+            let wi = sign[i] * dai;
+            let wj = sign[j] * daj;
+            for &k in &active {
+                let rk = real(k);
+                let v = wi * row_i[rk] as f64 + wj * row_j[rk] as f64;
+                grad[k] += sign[k] * v;
+            }
+        }
+        // grad_bar when a variable enters or leaves the upper bound.
+        for (t, old) in [(i, old_ai), (j, old_aj)] {
+            let was_upper = status[t] == Bound::Upper;
+            status[t] = update_status(alpha[t]);
+            let is_upper = status[t] == Bound::Upper;
+            let _ = old;
+            if was_upper != is_upper {
+                let row = cache.row(real(t));
+                let w = if is_upper { c } else { -c } * sign[t];
+                for k in 0..l {
+                    grad_bar[k] += w * sign[k] * row[real(k)] as f64;
+                }
+            }
+        }
+    }
+
+    if active.len() < l {
+        reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, &mut cache);
+    }
+
+    // rho (libsvm calculate_rho); f(x) = sum coef K - rho.
+    let (mut ub, mut lb, mut sum_free, mut nr_free) =
+        (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
+    for t in 0..l {
+        let yg = sign[t] * grad[t];
+        match status[t] {
+            Bound::Upper => {
+                if sign[t] < 0.0 {
+                    ub = ub.min(yg)
+                } else {
+                    lb = lb.max(yg)
+                }
+            }
+            Bound::Lower => {
+                if sign[t] > 0.0 {
+                    ub = ub.min(yg)
+                } else {
+                    lb = lb.max(yg)
+                }
+            }
+            Bound::Free => {
+                nr_free += 1;
+                sum_free += yg;
+            }
+        }
+    }
+    let rho = if nr_free > 0 {
+        sum_free / nr_free as f64
+    } else {
+        (ub + lb) / 2.0
+    };
+    let coef: Vec<f64> = (0..n).map(|r| alpha[r] - alpha[r + n]).collect();
+    SmoSolution {
+        coef,
+        bias: -rho,
+        iterations: iter,
+        reached_max_iter,
+    }
+}
+
+/// WSS2: returns `(i, j)` or `None` when the maximal violation is below `tol`.
+#[allow(clippy::too_many_arguments)]
+fn select_working_set(
+    active: &[usize],
+    grad: &[f64],
+    status: &[Bound],
+    sgn_pos: &impl Fn(usize) -> bool,
+    real: &impl Fn(usize) -> usize,
+    tol: f64,
+    cache: &mut KernelCache,
+    kd: &KernelData,
+) -> Option<(usize, usize)> {
+    let mut gmax = f64::NEG_INFINITY;
+    let mut gmax_idx = NONE;
+    for &t in active {
+        if sgn_pos(t) {
+            if status[t] != Bound::Upper && -grad[t] >= gmax {
+                gmax = -grad[t];
+                gmax_idx = t;
+            }
+        } else if status[t] != Bound::Lower && grad[t] >= gmax {
+            gmax = grad[t];
+            gmax_idx = t;
+        }
+    }
+    if gmax_idx == NONE {
+        return None;
+    }
+    let i = gmax_idx;
+    let ri = real(i);
+    cache.touch(ri, kd);
+    let row_i = cache.row(ri);
+    let mut gmax2 = f64::NEG_INFINITY;
+    let mut gmin_idx = NONE;
+    let mut obj_diff_min = f64::INFINITY;
+    for &t in active {
+        // K_ii + K_tt - 2 K_it = 2 - 2 K_it for the Gaussian kernel.
+        if sgn_pos(t) {
+            if status[t] != Bound::Lower {
+                let grad_diff = gmax + grad[t];
+                if grad[t] >= gmax2 {
+                    gmax2 = grad[t];
+                }
+                if grad_diff > 0.0 {
+                    let kit = row_i[real(t)] as f64;
+                    let mut quad = 2.0 - 2.0 * kit;
+                    if quad <= 0.0 {
+                        quad = TAU;
+                    }
+                    let obj = -(grad_diff * grad_diff) / quad;
+                    if obj <= obj_diff_min {
+                        gmin_idx = t;
+                        obj_diff_min = obj;
+                    }
+                }
+            }
+        } else if status[t] != Bound::Upper {
+            let grad_diff = gmax - grad[t];
+            if -grad[t] >= gmax2 {
+                gmax2 = -grad[t];
+            }
+            if grad_diff > 0.0 {
+                let kit = row_i[real(t)] as f64;
+                let mut quad = 2.0 - 2.0 * kit;
+                if quad <= 0.0 {
+                    quad = TAU;
+                }
+                let obj = -(grad_diff * grad_diff) / quad;
+                if obj <= obj_diff_min {
+                    gmin_idx = t;
+                    obj_diff_min = obj;
+                }
+            }
+        }
+    }
+    if gmax + gmax2 < tol || gmin_idx == NONE {
+        return None;
+    }
+    Some((i, gmin_idx))
+}
