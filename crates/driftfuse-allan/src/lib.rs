@@ -1,2 +1,70 @@
-//! driftfuse-allan: placeholder, filled in by its issue.
+//! driftfuse-allan: Allan-variance analysis to the IEEE Std 952 method.
+//!
+//! The verdict of every comparison in driftfuse is an Allan analysis, so this crate is small,
+//! pure Rust (no polars) and usable on plain slices.
+//!
+//! # Quick start
+//!
+//! ```
+//! use driftfuse_allan::{analyze, fit_ieee, AllanOptions, DataKind, FitOptions, RateUnit};
+//! // 10 Hz rate samples in deg/h (here: white noise from the crate's generator).
+//! let spec = driftfuse_allan::synth::NoiseSpec { n_deg_rt_h: 0.01, ..Default::default() };
+//! let rate_dph = driftfuse_allan::synth::rate_dph(&spec, 10.0, 100_000, 7);
+//! let curve = analyze(&rate_dph, DataKind::Rate, 10.0, &AllanOptions::default()).unwrap();
+//! let coef = fit_ieee(&curve, RateUnit::DegPerH, &FitOptions::default()).unwrap();
+//! assert!((coef.n_deg_rt_h / 0.01 - 1.0).abs() < 0.1);
+//! for p in &curve.points {
+//!     assert!(p.ci_low <= p.dev && p.dev <= p.ci_high);
+//! }
+//! ```
+//!
+//! # Central types
+//! * [`Phase`]: a gap-free phase series. Rate input becomes `[0, cumsum(y - mean y)]` (mean
+//!   removed before integrating, as allantools, for precision); angle input is taken as is.
+//!   [`Phase::from_rate_vec`] converts in place so a 1e8-sample log needs no second array.
+//! * [`Deviation`] (adev, oadev, mdev, hdev, ohdev, tdev) and [`dev::raw_sums`], the kernels:
+//!   every estimator is O(N) per tau on the phase; overlapping ADEV/HDEV run as **one blocked
+//!   pass serving all taus at once** (the small-lag streams stay in cache), parallel over fixed
+//!   chunks with rayon and summed in chunk order, so results are bit-identical for any thread
+//!   count.
+//! * [`TauSet`] (octave, decade 1-2-4, all, N per decade, explicit) with a [`StopRule`]:
+//!   generated sets stop at m <= (L-1)/4 (tau <= T/4, as Stable32) by default; every point
+//!   needs at least 2 terms.
+//! * [`analyze`] -> [`AllanCurve`] of [`Point`]s (`tau_s, m, n, dev, ci_low, ci_high, edf,
+//!   alpha`). CIs: chi-square bounds on an EDF from Greenhall & Riley (default) or the SP 1065
+//!   Table 5 forms ([`ci`]), with the noise type identified per tau by the lag-1 ACF or fixed.
+//! * Gaps ([`GapPolicy`]): NaN/inf samples are an error naming the index (default), or
+//!   `Split`: each finite run is a segment, sums and term counts are pooled per tau and EDFs
+//!   add. No NaN ever reaches a point.
+//! * [`fit_ieee`] -> [`Coefficients`] Q (urad), N (deg/sqrt h), B (deg/h), K (deg/h^1.5),
+//!   R (deg/h^2) with SI forms and uncertainties: weighted NNLS over a documented tau window
+//!   (tau <= T/10, edf >= 2). [`fit_slope_lines`] is the secondary, MATLAB-style method. The
+//!   IEEE fit is primary. See [`fit`] for the window and weighting rules.
+//! * [`synth`]: seeded generators of the five noise terms, for tests and calibration.
+//!
+//! Units: deviations come out in the input's rate unit (phase unit for TDEV); the fit takes
+//! the unit ([`RateUnit`]) and reports the paper's units.
 #![deny(missing_docs)]
+
+mod analyze;
+pub mod ci;
+pub mod dev;
+mod error;
+pub mod fit;
+mod phase;
+pub mod synth;
+mod taus;
+
+pub use analyze::{
+    analyze, analyze_phase, oadev_angle, oadev_rate, AllanCurve, AllanOptions, CiOptions, DataKind,
+    NoiseModel, Point,
+};
+pub use ci::EdfMethod;
+pub use dev::Deviation;
+pub use error::{AllanError, Result};
+pub use fit::{
+    fit_ieee, fit_ieee_points, fit_slope_lines, Coefficients, FitMethod, FitOptions, RateUnit,
+    SlopeCoefficients,
+};
+pub use phase::{segments, GapPolicy, Phase};
+pub use taus::{select_ms, StopRule, TauSet};

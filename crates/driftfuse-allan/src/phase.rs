@@ -1,0 +1,220 @@
+//! Phase (integrated rate, or angle) series: the common input of every deviation.
+
+use crate::error::{AllanError, Result};
+
+/// A gap-free phase series `x[0..L)` sampled every `tau0_s`.
+///
+/// Physical phase is `scale * x[i]`; for rate input `x` is the running sum of
+/// `rate - mean(rate)` in samples (so `scale = tau0_s`), which saves a multiply pass and keeps
+/// the numbers near unit size. For angle input `scale = 1`. The unit of phase is the rate unit
+/// times seconds (deg/h·s for deg/h rate), so deviations come out in the rate unit.
+#[derive(Debug, Clone)]
+pub struct Phase {
+    x: Vec<f64>,
+    scale: f64,
+    tau0_s: f64,
+    n_samples: usize,
+}
+
+fn check_rate(rate_hz: f64) -> Result<f64> {
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        Ok(1.0 / rate_hz)
+    } else {
+        Err(AllanError::BadRate { rate_hz })
+    }
+}
+
+fn check_finite(v: &[f64]) -> Result<()> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(AllanError::NonFinite {
+            index,
+            value: v[index],
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Mean by pairwise summation of 4096-sample blocks (error grows with log N, not N).
+pub(crate) fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut total = 0.0;
+    for block in v.chunks(4096) {
+        let mut lanes = [0.0f64; 8];
+        let mut it = block.chunks_exact(8);
+        for c in &mut it {
+            for k in 0..8 {
+                lanes[k] += c[k];
+            }
+        }
+        let mut s: f64 = it.remainder().iter().sum();
+        s += lanes.iter().sum::<f64>();
+        total += s;
+    }
+    total / v.len() as f64
+}
+
+impl Phase {
+    /// Phase from rate samples (frequency data), copying: `x = [0, cumsum(y - mean y)]`, as allantools.
+    ///
+    /// Errors on a NaN/infinite sample (split gaps first, see [`crate::segments`]) or fewer than
+    /// 2 samples.
+    pub fn from_rate(rate: &[f64], rate_hz: f64) -> Result<Phase> {
+        let tau0_s = check_rate(rate_hz)?;
+        Self::from_rate_vec_checked(rate.to_vec(), tau0_s)
+    }
+
+    /// Like [`Phase::from_rate`] but converts the buffer in place (one extra element), so a
+    /// 1e8-sample series needs no second 800 MB array.
+    pub fn from_rate_vec(rate: Vec<f64>, rate_hz: f64) -> Result<Phase> {
+        let tau0_s = check_rate(rate_hz)?;
+        Self::from_rate_vec_checked(rate, tau0_s)
+    }
+
+    fn from_rate_vec_checked(mut y: Vec<f64>, tau0_s: f64) -> Result<Phase> {
+        if y.len() < 2 {
+            return Err(AllanError::TooShort { n: y.len(), min: 2 });
+        }
+        check_finite(&y)?;
+        let mu = mean(&y);
+        let n = y.len();
+        // Large buffers are mmapped by the allocator, so this grows in place (mremap), not by copy.
+        y.reserve_exact(1);
+        y.push(0.0);
+        let mut prev = y[0];
+        y[0] = 0.0;
+        let mut acc = 0.0f64;
+        for v in y[1..=n].iter_mut() {
+            let cur = *v;
+            acc += prev - mu;
+            *v = acc;
+            prev = cur;
+        }
+        Ok(Phase {
+            x: y,
+            scale: tau0_s,
+            tau0_s,
+            n_samples: n,
+        })
+    }
+
+    /// Phase from angle samples (cumulative angle, e.g. scaled RLG pulse counts), copying.
+    pub fn from_angle(angle: &[f64], rate_hz: f64) -> Result<Phase> {
+        Self::from_angle_vec(angle.to_vec(), rate_hz)
+    }
+
+    /// Phase from angle samples, taking the buffer as is.
+    pub fn from_angle_vec(angle: Vec<f64>, rate_hz: f64) -> Result<Phase> {
+        let tau0_s = check_rate(rate_hz)?;
+        if angle.len() < 3 {
+            return Err(AllanError::TooShort {
+                n: angle.len(),
+                min: 3,
+            });
+        }
+        check_finite(&angle)?;
+        Ok(Phase {
+            n_samples: angle.len(),
+            x: angle,
+            scale: 1.0,
+            tau0_s,
+        })
+    }
+
+    /// The stored (unscaled) phase values; physical phase is `scale() * x`.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Factor from stored to physical phase.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// Sample interval in seconds.
+    pub fn tau0_s(&self) -> f64 {
+        self.tau0_s
+    }
+
+    /// Number of phase points `L` (rate samples + 1 for rate input).
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Number of input samples behind this phase (rate samples, or angle samples).
+    pub fn n_samples(&self) -> usize {
+        self.n_samples
+    }
+
+    /// True when there are no phase points (never, for a constructed `Phase`).
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+/// How NaN / infinite samples (gaps) are handled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GapPolicy {
+    /// Any non-finite sample is an error naming its index (the default: gaps must be a decision).
+    #[default]
+    Error,
+    /// Split the series at every run of non-finite samples; each segment is analysed on its own
+    /// and, per tau, the sums of squares and term counts of all segments long enough are pooled
+    /// (EDFs add). Segments shorter than 3 samples are dropped.
+    Split,
+}
+
+/// Contiguous runs of finite samples, as `(start, end)` index ranges (end exclusive), each at
+/// least `min_len` long.
+pub fn segments(v: &[f64], min_len: usize) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (i, x) in v.iter().enumerate() {
+        match (x.is_finite(), start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                if i - s >= min_len {
+                    out.push((s, i));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        if v.len() - s >= min_len {
+            out.push((s, v.len()));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_to_phase_matches_cumsum() {
+        let y = [1.0, 3.0, 2.0, 6.0];
+        let p = Phase::from_rate(&y, 2.0).unwrap();
+        // mean 3: increments -2, 0, -1, 3
+        assert_eq!(p.as_slice(), &[0.0, -2.0, -2.0, -3.0, 0.0]);
+        assert_eq!(p.scale(), 0.5);
+    }
+
+    #[test]
+    fn nan_is_reported_with_index() {
+        let err = Phase::from_rate(&[1.0, f64::NAN, 2.0], 1.0).unwrap_err();
+        assert!(matches!(err, AllanError::NonFinite { index: 1, .. }));
+        assert!(Phase::from_rate(&[1.0, 2.0], 0.0).is_err());
+    }
+
+    #[test]
+    fn segments_split_at_gaps() {
+        let v = [1.0, 2.0, f64::NAN, 3.0, f64::NAN, f64::NAN, 4.0, 5.0, 6.0];
+        assert_eq!(segments(&v, 2), vec![(0, 2), (6, 9)]);
+        assert_eq!(segments(&v, 1), vec![(0, 2), (3, 4), (6, 9)]);
+    }
+}
