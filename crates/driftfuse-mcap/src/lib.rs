@@ -1,6 +1,49 @@
 //! MCAP ingest for driftfuse (stage 1): read MCAP logs into per-signal tables.
 //!
-//! Placeholder: the ingest issue fills this crate in.
+//! A *signal* is a numeric field of the messages on one topic ([`SignalSpec`]: topic, field path
+//! such as `angular_velocity.z`, and a [`TimeBase`]). [`read_signals`] reads any number of them
+//! in one pass and returns, per signal, a polars frame `t_ns: i64, value: f64` sorted by time,
+//! with duplicate and out-of-order timestamps counted ([`SignalStats`]), never dropped.
+//! [`inspect`] reports what a file holds, channel by channel, including the numeric field paths
+//! found by decoding a message. [`read_messages`] is the raw level under both: every message
+//! (channel, sequence, log time, publish time, bytes), the level the conformance suite checks.
+//!
+//! # Key decisions
+//! - **Two read paths, one walker.** The file is memory-mapped and walked record by record by this
+//!   crate, so every message and every failure has an exact byte offset and no message is copied.
+//!   The *indexed* path reads the summary (`mcap`'s `SummaryReader`, with a record length limit)
+//!   and decompresses only the chunks that hold wanted channels in the wanted time range; the
+//!   *streamed* path needs no summary. [`ReadMode::Auto`] streams when the summary is missing,
+//!   does not parse (mcap 0.26 fails on summaries that repeat channels but not schemas), has no
+//!   chunk indexes (messages outside chunks would be missed), or does not repeat the channels.
+//!   Memory is one decompressed chunk (log-time order: one group of chunks whose times overlap),
+//!   never the whole decompressed file.
+//! - **Damage is data, not a crash.** A cut or corrupt file yields every complete message before
+//!   the damage plus a [`Damage`] report (offset, chunks and messages lost); a chunk whose content
+//!   is corrupt (bad compression, CRC mismatch with [`ReadOptions::verify_crc`]) is skipped and
+//!   reading goes on. [`ReadOptions::strict`] turns damage into [`IngestError::Damaged`]. Lengths
+//!   are checked against the file and [`ReadOptions::record_length_limit`] before any allocation.
+//! - **Decoders compile a plan.** [`decode::MessageDecoder`] is built once per channel from its
+//!   schema, keyed by `(message_encoding, schema_encoding)` in a [`decode::DecoderRegistry`], and
+//!   compiles the wanted paths into a [`decode::FieldExtractor`] that reads only those numbers.
+//!   Built in: `json` (+ `jsonschema` or none, via serde_json), `protobuf` with a
+//!   FileDescriptorSet (via prost-reflect), and `cdr` + `ros2msg`, written here: no crate decodes
+//!   CDR from a run-time schema (see `decode/cdr.rs` for the rules implemented).
+//! - Integers come out as `f64` values too (pulse counts); times stay exact `i64`.
+
 #![deny(missing_docs)]
 
+pub mod decode;
+mod error;
+mod inspect;
+mod reader;
+mod signals;
 pub mod write;
+
+pub use error::IngestError;
+pub use inspect::{inspect, ChannelReport, InspectOptions, InspectReport};
+pub use reader::{
+    read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode, ReadOptions, ReadPath, ReadReport,
+    SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT,
+};
+pub use signals::{read_signals, read_signals_with, Signal, SignalSet, SignalSpec, SignalStats, TimeBase};

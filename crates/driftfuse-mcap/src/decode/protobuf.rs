@@ -1,0 +1,177 @@
+//! `protobuf` messages with a FileDescriptorSet schema, through `prost-reflect`.
+
+use prost_reflect::{DescriptorPool, DynamicMessage, FieldDescriptor, Kind, MessageDescriptor, Value};
+
+use super::{parse_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg};
+
+pub(crate) fn factory(name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
+    let pool = DescriptorPool::decode(schema)
+        .map_err(|e| DecodeError::Schema(format!("the schema is not a valid FileDescriptorSet ({e})")))?;
+    let desc = pool.get_message_by_name(name).ok_or_else(|| {
+        DecodeError::Schema(format!(
+            "the FileDescriptorSet has no message `{name}` (it has: {})",
+            pool.all_messages().map(|m| m.full_name().to_string()).collect::<Vec<_>>().join(", ")
+        ))
+    })?;
+    Ok(Box::new(ProtoDecoder { desc }))
+}
+
+struct ProtoDecoder {
+    desc: MessageDescriptor,
+}
+
+fn numeric_kind(k: &Kind) -> bool {
+    !matches!(k, Kind::String | Kind::Bytes | Kind::Message(_))
+}
+
+fn list(desc: &MessageDescriptor, prefix: &str, out: &mut Vec<String>, depth: usize) {
+    if depth > 8 {
+        return;
+    }
+    for f in desc.fields() {
+        let path = if prefix.is_empty() {
+            f.name().to_string()
+        } else {
+            format!("{prefix}.{}", f.name())
+        };
+        if f.is_list() || f.is_map() {
+            continue;
+        }
+        match f.kind() {
+            Kind::Message(m) => list(&m, &path, out, depth + 1),
+            k if numeric_kind(&k) => out.push(path),
+            _ => {}
+        }
+    }
+}
+
+/// One step of a compiled path.
+#[derive(Clone)]
+enum Step {
+    Field(FieldDescriptor),
+    Index(usize),
+}
+
+impl ProtoDecoder {
+    fn available(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        list(&self.desc, "", &mut v, 0);
+        v
+    }
+
+    fn resolve(&self, path: &str) -> Result<Vec<Step>, DecodeError> {
+        let not_found = || DecodeError::FieldNotFound {
+            field: path.to_string(),
+            available: self.available(),
+        };
+        let not_numeric = |kind: String| DecodeError::NotNumeric {
+            field: path.to_string(),
+            kind,
+            available: self.available(),
+        };
+        let segs = parse_path(path).map_err(|_| not_found())?;
+        let mut desc = self.desc.clone();
+        let mut steps = Vec::new();
+        let mut i = 0;
+        while i < segs.len() {
+            let Seg::Name(n) = &segs[i] else {
+                return Err(not_found());
+            };
+            let f = desc.get_field_by_name(n).ok_or_else(not_found)?;
+            steps.push(Step::Field(f.clone()));
+            i += 1;
+            if f.is_map() {
+                return Err(not_numeric("a map".into()));
+            }
+            if f.is_list() {
+                match segs.get(i) {
+                    Some(Seg::Index(k)) => {
+                        steps.push(Step::Index(*k));
+                        i += 1;
+                    }
+                    _ => return Err(not_numeric(format!("a repeated field; pick an element, e.g. `{n}[0]`"))),
+                }
+            }
+            match f.kind() {
+                Kind::Message(m) => {
+                    if i == segs.len() {
+                        return Err(not_numeric(format!("a message of type `{}`", m.full_name())));
+                    }
+                    desc = m;
+                }
+                Kind::String => return Err(not_numeric("a string".into())),
+                Kind::Bytes => return Err(not_numeric("bytes".into())),
+                _ => {
+                    if i != segs.len() {
+                        return Err(not_found());
+                    }
+                }
+            }
+        }
+        Ok(steps)
+    }
+}
+
+impl MessageDecoder for ProtoDecoder {
+    fn numeric_fields(&self, sample: Option<&[u8]>) -> Result<Vec<String>, DecodeError> {
+        if let Some(data) = sample {
+            DynamicMessage::decode(self.desc.clone(), data)
+                .map_err(|e| DecodeError::Data(format!("message does not decode as `{}` ({e})", self.desc.full_name())))?;
+        }
+        Ok(self.available())
+    }
+
+    fn compile(&self, paths: &[String]) -> Result<Box<dyn FieldExtractor>, DecodeError> {
+        let steps = paths
+            .iter()
+            .map(|p| self.resolve(p).map(|s| (p.clone(), s)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Box::new(ProtoExtractor {
+            desc: self.desc.clone(),
+            steps,
+        }))
+    }
+}
+
+struct ProtoExtractor {
+    desc: MessageDescriptor,
+    steps: Vec<(String, Vec<Step>)>,
+}
+
+fn to_num(v: &Value) -> Option<Num> {
+    Some(match v {
+        Value::Bool(b) => Num::I64(i64::from(*b)),
+        Value::I32(x) => Num::I64(i64::from(*x)),
+        Value::I64(x) => Num::I64(*x),
+        Value::U32(x) => Num::U64(u64::from(*x)),
+        Value::U64(x) => Num::U64(*x),
+        Value::F32(x) => Num::F64(f64::from(*x)),
+        Value::F64(x) => Num::F64(*x),
+        Value::EnumNumber(x) => Num::I64(i64::from(*x)),
+        _ => return None,
+    })
+}
+
+impl FieldExtractor for ProtoExtractor {
+    fn extract(&mut self, data: &[u8], out: &mut [Num]) -> Result<(), DecodeError> {
+        let msg = DynamicMessage::decode(self.desc.clone(), data)
+            .map_err(|e| DecodeError::Data(format!("message does not decode as `{}` ({e})", self.desc.full_name())))?;
+        for (slot, (path, steps)) in self.steps.iter().enumerate() {
+            let mut cur: Value = Value::Message(msg.clone());
+            for step in steps {
+                cur = match (step, &cur) {
+                    (Step::Field(f), Value::Message(m)) => m.get_field(f).into_owned(),
+                    (Step::Index(i), Value::List(items)) => items.get(*i).cloned().ok_or_else(|| {
+                        DecodeError::Data(format!("`{path}`: the repeated field has {} elements", items.len()))
+                    })?,
+                    _ => return Err(DecodeError::Data(format!("`{path}` does not fit the message"))),
+                };
+            }
+            let num = to_num(&cur).ok_or_else(|| DecodeError::Data(format!("`{path}` is not a number")))?;
+            if let Some(o) = out.get_mut(slot) {
+                *o = num;
+            }
+        }
+        Ok(())
+    }
+}

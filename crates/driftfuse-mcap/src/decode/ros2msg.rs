@@ -1,0 +1,336 @@
+//! Parser for ROS 2 `.msg` schema text as MCAP writers embed it: the root definition, then
+//! dependency sections separated by a line of `=` and headed `MSG: pkg/Type`.
+
+use std::collections::HashMap;
+
+use super::DecodeError;
+
+/// A primitive type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Prim {
+    Bool,
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    I64,
+    U64,
+    F32,
+    F64,
+}
+
+impl Prim {
+    pub(crate) fn size(self) -> usize {
+        match self {
+            Prim::Bool | Prim::I8 | Prim::U8 => 1,
+            Prim::I16 | Prim::U16 => 2,
+            Prim::I32 | Prim::U32 | Prim::F32 => 4,
+            Prim::I64 | Prim::U64 | Prim::F64 => 8,
+        }
+    }
+}
+
+/// A field's element type.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum Ty {
+    Prim(Prim),
+    String,
+    WString,
+    /// Index into [`MsgSet::msgs`].
+    Msg(usize),
+}
+
+/// Array shape of a field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Arr {
+    Scalar,
+    Fixed(usize),
+    /// A sequence (`T[]` or `T[<=N]`): a u32 count precedes the elements.
+    Seq,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct Field {
+    pub(crate) name: String,
+    pub(crate) ty: Ty,
+    pub(crate) arr: Arr,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct MsgDef {
+    pub(crate) name: String,
+    pub(crate) fields: Vec<Field>,
+}
+
+/// All message definitions of one schema; `msgs[0]` is the root.
+#[derive(Debug, Clone)]
+pub(crate) struct MsgSet {
+    pub(crate) msgs: Vec<MsgDef>,
+}
+
+enum RawTy {
+    Prim(Prim),
+    String,
+    WString,
+    Named(String),
+}
+
+struct RawField {
+    name: String,
+    ty: RawTy,
+    arr: Arr,
+}
+
+/// `pkg/msg/Type` and `pkg/Type` both normalise to `pkg/Type`.
+fn normalise(name: &str) -> String {
+    let parts: Vec<&str> = name.split('/').collect();
+    match parts.as_slice() {
+        [pkg, "msg", ty] => format!("{pkg}/{ty}"),
+        _ => name.to_string(),
+    }
+}
+
+fn package_of(name: &str) -> &str {
+    name.split('/').next().unwrap_or("")
+}
+
+fn prim_of(name: &str) -> Option<Prim> {
+    Some(match name {
+        "bool" => Prim::Bool,
+        "int8" => Prim::I8,
+        "uint8" | "byte" | "char" => Prim::U8,
+        "int16" => Prim::I16,
+        "uint16" => Prim::U16,
+        "int32" => Prim::I32,
+        "uint32" => Prim::U32,
+        "int64" => Prim::I64,
+        "uint64" => Prim::U64,
+        "float32" => Prim::F32,
+        "float64" => Prim::F64,
+        _ => return None,
+    })
+}
+
+fn parse_type(token: &str, line_no: usize) -> Result<(RawTy, Arr), DecodeError> {
+    let bad = |what: &str| DecodeError::Schema(format!("line {line_no}: {what} in type `{token}`"));
+    let (base, arr) = match token.find('[') {
+        Some(i) => {
+            let inner = token[i + 1..]
+                .strip_suffix(']')
+                .ok_or_else(|| bad("unclosed `[`"))?
+                .trim();
+            let arr = if inner.is_empty() || inner.starts_with("<=") {
+                Arr::Seq
+            } else {
+                Arr::Fixed(inner.parse().map_err(|_| bad("bad array size"))?)
+            };
+            (&token[..i], arr)
+        }
+        None => (token, Arr::Scalar),
+    };
+    // Bounded strings: `string<=10`.
+    let base = base.split("<=").next().unwrap_or(base);
+    let ty = match base {
+        "string" => RawTy::String,
+        "wstring" => RawTy::WString,
+        b => match prim_of(b) {
+            Some(p) => RawTy::Prim(p),
+            None if b.is_empty() => return Err(bad("empty type")),
+            None => RawTy::Named(b.to_string()),
+        },
+    };
+    Ok((ty, arr))
+}
+
+fn parse_section(text: &[&str], first_line: usize) -> Result<Vec<RawField>, DecodeError> {
+    let mut fields = Vec::new();
+    for (k, line) in text.iter().enumerate() {
+        let line_no = first_line + k;
+        let line = match line.find('#') {
+            Some(i) => &line[..i],
+            None => line,
+        }
+        .trim();
+        if line.is_empty() {
+            continue;
+        }
+        let mut tokens = line.split_whitespace();
+        let (Some(ty), Some(name)) = (tokens.next(), tokens.next()) else {
+            return Err(DecodeError::Schema(format!(
+                "line {line_no}: expected `type name`, found `{line}`"
+            )));
+        };
+        // Constants: `int32 FOO=1` or `int32 FOO = 1`.
+        let next = tokens.next();
+        if name.contains('=') || next.is_some_and(|t| t.starts_with('=')) {
+            continue;
+        }
+        let (ty, arr) = parse_type(ty, line_no)?;
+        fields.push(RawField {
+            name: name.to_string(),
+            ty,
+            arr,
+        });
+    }
+    Ok(fields)
+}
+
+/// Parses schema text for the message named `root_name`.
+pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> {
+    let lines: Vec<&str> = text.lines().collect();
+    // Split into sections at separator lines.
+    let mut sections: Vec<(String, usize, Vec<&str>)> = vec![(root_name.to_string(), 1, Vec::new())];
+    let mut i = 0;
+    while i < lines.len() {
+        let line = lines[i].trim();
+        if line.len() >= 3 && line.chars().all(|c| c == '=') {
+            // The next non-empty line names the section.
+            let mut j = i + 1;
+            while j < lines.len() && lines[j].trim().is_empty() {
+                j += 1;
+            }
+            let header = lines.get(j).map(|l| l.trim()).unwrap_or("");
+            let name = header.strip_prefix("MSG:").map(str::trim).ok_or_else(|| {
+                DecodeError::Schema(format!(
+                    "line {}: expected `MSG: pkg/Type` after a `===` separator, found `{header}`",
+                    j + 1
+                ))
+            })?;
+            sections.push((name.to_string(), j + 2, Vec::new()));
+            i = j + 1;
+            continue;
+        }
+        if let Some(last) = sections.last_mut() {
+            last.2.push(lines[i]);
+        }
+        i += 1;
+    }
+    let mut by_name: HashMap<String, usize> = HashMap::new();
+    let mut raws = Vec::new();
+    for (k, (name, first, body)) in sections.iter().enumerate() {
+        by_name.entry(normalise(name)).or_insert(k);
+        raws.push(parse_section(body, *first)?);
+    }
+    let mut short: HashMap<String, Vec<usize>> = HashMap::new();
+    for (k, (name, _, _)) in sections.iter().enumerate() {
+        let last = name.rsplit('/').next().unwrap_or(name).to_string();
+        short.entry(last).or_default().push(k);
+    }
+    let mut msgs = Vec::new();
+    for (k, raw) in raws.into_iter().enumerate() {
+        let own = &sections[k].0;
+        let mut fields = Vec::new();
+        for f in raw {
+            let ty = match f.ty {
+                RawTy::Prim(p) => Ty::Prim(p),
+                RawTy::String => Ty::String,
+                RawTy::WString => Ty::WString,
+                RawTy::Named(n) => {
+                    let candidates = if n.contains('/') {
+                        vec![normalise(&n)]
+                    } else if n == "Header" {
+                        vec![format!("{}/Header", package_of(own)), "std_msgs/Header".to_string()]
+                    } else {
+                        vec![format!("{}/{n}", package_of(own))]
+                    };
+                    let found = candidates.iter().find_map(|c| by_name.get(c).copied()).or_else(|| {
+                        let last = n.rsplit('/').next().unwrap_or(&n);
+                        match short.get(last).map(Vec::as_slice) {
+                            Some([only]) => Some(*only),
+                            _ => None,
+                        }
+                    });
+                    Ty::Msg(found.ok_or_else(|| {
+                        DecodeError::Schema(format!(
+                            "type `{n}` of field `{}` in `{own}` has no `MSG: {n}` section",
+                            f.name
+                        ))
+                    })?)
+                }
+            };
+            fields.push(Field {
+                name: f.name,
+                ty,
+                arr: f.arr,
+            });
+        }
+        msgs.push(MsgDef {
+            name: own.clone(),
+            fields,
+        });
+    }
+    let set = MsgSet { msgs };
+    set.check_acyclic()?;
+    Ok(set)
+}
+
+impl MsgSet {
+    fn check_acyclic(&self) -> Result<(), DecodeError> {
+        // 0 = unvisited, 1 = on stack, 2 = done.
+        fn visit(set: &MsgSet, k: usize, state: &mut [u8]) -> Result<(), DecodeError> {
+            match state[k] {
+                1 => {
+                    return Err(DecodeError::Schema(format!(
+                        "message `{}` contains itself",
+                        set.msgs[k].name
+                    )))
+                }
+                2 => return Ok(()),
+                _ => {}
+            }
+            state[k] = 1;
+            for f in &set.msgs[k].fields {
+                if let Ty::Msg(m) = f.ty {
+                    visit(set, m, state)?;
+                }
+            }
+            state[k] = 2;
+            Ok(())
+        }
+        let mut state = vec![0u8; self.msgs.len()];
+        visit(self, 0, &mut state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const IMU: &str = "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\nfloat64[9] orientation_covariance # row major\n\
+geometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n\
+float64[9] linear_acceleration_covariance\n\
+================================================================================\nMSG: std_msgs/Header\n\
+builtin_interfaces/Time stamp\nstring frame_id\n\
+================================================================================\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n\
+================================================================================\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n\
+================================================================================\nMSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n";
+
+    #[test]
+    fn parses_imu_with_dependency_sections() {
+        let set = parse("sensor_msgs/msg/Imu", IMU).unwrap();
+        assert_eq!(set.msgs.len(), 5);
+        let root = &set.msgs[0];
+        assert_eq!(root.fields.len(), 7);
+        assert_eq!(root.fields[2].arr, Arr::Fixed(9));
+        let Ty::Msg(h) = root.fields[0].ty else { panic!() };
+        assert_eq!(set.msgs[h].name, "std_msgs/Header");
+        assert_eq!(set.msgs[h].fields[1].ty, Ty::String);
+    }
+
+    #[test]
+    fn skips_constants_and_reads_bounds() {
+        let set = parse("a/B", "int32 FOO=1\nuint8 BAR = 2\nstring<=5 s\nint16[<=3] v\nbyte[4] raw\n").unwrap();
+        let f = &set.msgs[0].fields;
+        assert_eq!(f.len(), 3);
+        assert_eq!(f[1].arr, Arr::Seq);
+        assert_eq!(f[2].ty, Ty::Prim(Prim::U8));
+    }
+
+    #[test]
+    fn missing_dependency_is_an_error() {
+        let err = parse("a/B", "geometry_msgs/Vector3 v\n").unwrap_err();
+        assert!(err.to_string().contains("geometry_msgs/Vector3"), "{err}");
+    }
+}

@@ -1,0 +1,969 @@
+//! Raw message access: the indexed and streamed read paths over a memory-mapped file.
+//!
+//! Both paths walk the file themselves (top-level records are `opcode u8, length u64, body`), so
+//! every message and every failure carries an exact byte offset, messages are handed out as
+//! slices borrowed from the map or from one reusable chunk buffer (no copy, no allocation per
+//! message), and memory stays at one decompressed chunk (or one group of chunks whose log times
+//! overlap, for log-time order). Record parsing (`mcap::parse_record`) and the summary
+//! (`mcap::sans_io::SummaryReader`, driven with a record length limit) come from the `mcap` crate.
+
+use std::collections::BTreeSet;
+use std::fmt;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use mcap::records::{op, ChunkHeader, Record};
+use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use mcap::Summary;
+use serde::Serialize;
+
+use crate::error::IngestError;
+
+const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+/// Default [`ReadOptions::record_length_limit`]: 1 GiB.
+pub const DEFAULT_RECORD_LENGTH_LIMIT: u64 = 1 << 30;
+
+/// Which read path to take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadMode {
+    /// Indexed when the summary has chunk indexes and parses, streamed otherwise.
+    #[default]
+    Auto,
+    /// Only through the summary's chunk indexes; an error if the file has none.
+    Indexed,
+    /// From start to end, no summary needed.
+    Streamed,
+}
+
+/// The path a read actually took.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadPath {
+    /// Through the summary's chunk indexes: only chunks holding wanted channels and times.
+    Indexed,
+    /// Every record from start to end.
+    Streamed,
+}
+
+/// How to read a file. `Default` gives: automatic path, lenient about damage, no CRC checks, whole
+/// time range, 1 GiB record length limit.
+#[derive(Debug, Clone)]
+pub struct ReadOptions {
+    /// Which read path to take.
+    pub mode: ReadMode,
+    /// Turn any damage (truncation, corrupt chunk, bad CRC) into [`IngestError::Damaged`].
+    pub strict: bool,
+    /// Check each chunk's CRC of its uncompressed content (when the writer stored one).
+    pub verify_crc: bool,
+    /// Keep only messages with `log_time >= start_ns`.
+    pub start_ns: Option<i64>,
+    /// Keep only messages with `log_time < end_ns`.
+    pub end_ns: Option<i64>,
+    /// Largest record or decompressed chunk accepted, in bytes: the guard against corrupt lengths.
+    pub record_length_limit: u64,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        ReadOptions {
+            mode: ReadMode::Auto,
+            strict: false,
+            verify_crc: false,
+            start_ns: None,
+            end_ns: None,
+            record_length_limit: DEFAULT_RECORD_LENGTH_LIMIT,
+        }
+    }
+}
+
+/// What a damaged file lost. Reading stops at damage to the record framing; a chunk whose content
+/// is corrupt is skipped and reading goes on.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Damage {
+    /// Byte offset of the first damaged record.
+    pub offset: u64,
+    /// What was wrong there.
+    pub reason: String,
+    /// Complete messages read (all of them were delivered).
+    pub messages_read: u64,
+    /// Chunks that could not be read (cut off or corrupt).
+    pub chunks_lost: u64,
+    /// Messages lost, when the file's statistics say how many there should be.
+    pub messages_lost: Option<u64>,
+    /// Bytes from the point reading stopped to the end of the file (0 when only chunks were skipped).
+    pub bytes_unread: u64,
+}
+
+impl fmt::Display for Damage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} at byte {}; {} messages read, {} chunks lost",
+            self.reason, self.offset, self.messages_read, self.chunks_lost
+        )?;
+        if let Some(lost) = self.messages_lost {
+            write!(f, ", {lost} messages lost")?;
+        }
+        if self.bytes_unread > 0 {
+            write!(f, ", {} bytes unread", self.bytes_unread)?;
+        }
+        Ok(())
+    }
+}
+
+/// A schema record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SchemaInfo {
+    /// Schema id.
+    pub id: u16,
+    /// Schema name, e.g. `sensor_msgs/msg/Imu`.
+    pub name: String,
+    /// Schema encoding, e.g. `ros2msg`.
+    pub encoding: String,
+    /// Schema data (text or a serialized descriptor).
+    pub data: Vec<u8>,
+}
+
+/// A channel record, linked to its schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelInfo {
+    /// Channel id.
+    pub id: u16,
+    /// Topic.
+    pub topic: String,
+    /// Message encoding, e.g. `cdr`.
+    pub message_encoding: String,
+    /// The schema, `None` for schema id 0.
+    pub schema: Option<Arc<SchemaInfo>>,
+}
+
+impl ChannelInfo {
+    /// The schema's name, or empty.
+    pub fn schema_name(&self) -> &str {
+        self.schema.as_ref().map_or("", |s| s.name.as_str())
+    }
+    /// The schema's encoding, or empty for a schemaless channel.
+    pub fn schema_encoding(&self) -> &str {
+        self.schema.as_ref().map_or("", |s| s.encoding.as_str())
+    }
+}
+
+/// One message as stored, borrowed from the map or the current chunk buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawMessage<'a> {
+    /// Channel id.
+    pub channel_id: u16,
+    /// Sequence number.
+    pub sequence: u32,
+    /// Log time, ns.
+    pub log_time: u64,
+    /// Publish time, ns.
+    pub publish_time: u64,
+    /// Serialized message.
+    pub data: &'a [u8],
+    /// Byte offset of the top-level record holding the message (its chunk, when chunked).
+    pub record_offset: u64,
+}
+
+/// What a read saw, besides the messages.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReadReport {
+    /// The path that ran.
+    pub path: ReadPath,
+    /// Why the automatic mode fell back to streaming, if it did.
+    pub fallback_reason: Option<String>,
+    /// Messages delivered (after the time filter).
+    pub messages: u64,
+    /// Chunk records read.
+    pub chunks: u64,
+    /// Compression strings of the chunks read (`""` for none).
+    pub compressions: BTreeSet<String>,
+    /// Damage found, if any (never set under `strict`, which returns an error instead).
+    pub damage: Option<Damage>,
+}
+
+/// Receives channels and messages during a read (internal iteration: messages borrow from the
+/// reader's buffers, so they are lent to the sink rather than returned by an iterator).
+pub trait MessageSink {
+    /// Called once per channel, before any of its messages. Channels come from the summary on the
+    /// indexed path and from Channel records, as met, on the streamed path.
+    fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError>;
+    /// Called for each message; `channel` is `None` when no Channel record defines its id.
+    fn message(
+        &mut self,
+        channel: Option<&Arc<ChannelInfo>>,
+        message: &RawMessage<'_>,
+    ) -> Result<(), IngestError>;
+    /// Whether messages of this channel are wanted at all (lets the indexed path skip chunks).
+    fn wants(&self, _channel: &ChannelInfo) -> bool {
+        true
+    }
+}
+
+/// Message order requested from the indexed path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Order {
+    /// Chunks in file order, records in chunk order (the same order the streamed path gives).
+    File,
+    /// By log time, ties in file order.
+    LogTime,
+}
+
+/// A memory-mapped MCAP file.
+pub(crate) struct McapFile {
+    path: PathBuf,
+    map: Option<memmap2::Mmap>,
+}
+
+impl fmt::Debug for McapFile {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("McapFile")
+            .field("path", &self.path)
+            .field("len", &self.bytes().len())
+            .finish()
+    }
+}
+
+/// Reads every message of `path` through `sink`.
+///
+/// With [`ReadMode::Indexed`] (or `Auto` on an indexed file) messages come in log-time order, ties
+/// in file order; streamed, in file order. This is the raw level the conformance tests check.
+pub fn read_messages(
+    path: &Path,
+    options: &ReadOptions,
+    sink: &mut dyn MessageSink,
+) -> Result<ReadReport, IngestError> {
+    McapFile::open(path)?.read(options, Order::LogTime, sink)
+}
+
+impl McapFile {
+    /// Opens and maps `path`.
+    pub(crate) fn open(path: &Path) -> Result<Self, IngestError> {
+        let io = |source| IngestError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        let map = if len == 0 {
+            None
+        } else {
+            // SAFETY: the map is read-only; a file truncated by another process while mapped
+            // would fault, the usual and documented risk of reading logs by memory map.
+            Some(unsafe { memmap2::Mmap::map(&file) }.map_err(io)?)
+        };
+        Ok(McapFile {
+            path: path.to_path_buf(),
+            map,
+        })
+    }
+
+    fn bytes(&self) -> &[u8] {
+        self.map.as_deref().unwrap_or(&[])
+    }
+
+    fn check_magic(&self) -> Result<(), IngestError> {
+        let buf = self.bytes();
+        if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
+            let found: String = buf
+                .iter()
+                .take(8)
+                .map(|b| format!("{b:02x}"))
+                .collect::<Vec<_>>()
+                .join(" ");
+            return Err(IngestError::BadMagic {
+                path: self.path.clone(),
+                found: if found.is_empty() {
+                    "(empty file)".into()
+                } else {
+                    found
+                },
+            });
+        }
+        Ok(())
+    }
+
+    /// Reads the summary with the record length limit. `Ok(None)`: complete file without summary.
+    pub(crate) fn summary(&self, limit: u64) -> Result<Option<Summary>, String> {
+        let buf = self.bytes();
+        let mut reader = SummaryReader::new_with_options(
+            SummaryReaderOptions::default()
+                .with_file_size(buf.len() as u64)
+                .with_record_length_limit(usize::try_from(limit).unwrap_or(usize::MAX)),
+        );
+        let mut pos: usize = 0;
+        while let Some(event) = reader.next_event() {
+            match event.map_err(|e| e.to_string())? {
+                SummaryReadEvent::ReadRequest(n) => {
+                    let start = pos.min(buf.len());
+                    let end = pos.saturating_add(n).min(buf.len());
+                    let dst = reader.insert(end - start);
+                    dst.copy_from_slice(&buf[start..end]);
+                    reader.notify_read(end - start);
+                    pos = end;
+                }
+                SummaryReadEvent::SeekRequest(to) => {
+                    let target = match to {
+                        std::io::SeekFrom::Start(o) => o as i128,
+                        std::io::SeekFrom::End(o) => buf.len() as i128 + o as i128,
+                        std::io::SeekFrom::Current(o) => pos as i128 + o as i128,
+                    };
+                    if target < 0 || target > buf.len() as i128 {
+                        return Err(format!("summary points outside the file (to byte {target})"));
+                    }
+                    pos = target as usize;
+                    reader.notify_seeked(pos as u64);
+                }
+            }
+        }
+        Ok(reader.finish())
+    }
+
+    /// Reads the file through `sink` with the path `options.mode` asks for.
+    pub(crate) fn read(
+        &self,
+        options: &ReadOptions,
+        order: Order,
+        sink: &mut dyn MessageSink,
+    ) -> Result<ReadReport, IngestError> {
+        self.check_magic()?;
+        let mut fallback_reason = None;
+        let report = if options.mode == ReadMode::Streamed {
+            self.read_streamed(options, sink)?
+        } else {
+            match self.indexable(options.record_length_limit) {
+                Ok(summary) => self.read_indexed(&summary, options, order, sink)?,
+                Err(reason) if options.mode == ReadMode::Indexed => {
+                    return Err(IngestError::IndexUnavailable {
+                        path: self.path.clone(),
+                        reason,
+                    })
+                }
+                Err(reason) => {
+                    fallback_reason = Some(reason);
+                    self.read_streamed(options, sink)?
+                }
+            }
+        };
+        let report = ReadReport {
+            fallback_reason,
+            ..report
+        };
+        if options.strict {
+            if let Some(damage) = report.damage {
+                return Err(IngestError::Damaged {
+                    path: self.path.clone(),
+                    damage,
+                });
+            }
+        }
+        Ok(report)
+    }
+
+    /// A summary fit for indexed reading, or why there is none.
+    fn indexable(&self, limit: u64) -> Result<Summary, String> {
+        match self.summary(limit) {
+            Err(e) => Err(format!("the summary cannot be read ({e})")),
+            Ok(None) => Err("the file has no summary".into()),
+            Ok(Some(s)) if s.chunk_indexes.is_empty() => Err(
+                "the summary has no chunk indexes (messages outside chunks are only found by streaming)"
+                    .into(),
+            ),
+            Ok(Some(s)) => {
+                // Every channel a chunk index names must be known from the summary.
+                for ci in &s.chunk_indexes {
+                    if let Some(id) = ci
+                        .message_index_offsets
+                        .keys()
+                        .find(|id| !s.channels.contains_key(id))
+                    {
+                        return Err(format!(
+                            "the summary does not repeat channel {id}, which chunk at byte {} holds",
+                            ci.chunk_start_offset
+                        ));
+                    }
+                }
+                if s.channels.is_empty() {
+                    return Err("the summary repeats no channels".into());
+                }
+                Ok(s)
+            }
+        }
+    }
+
+    fn read_streamed(
+        &self,
+        options: &ReadOptions,
+        sink: &mut dyn MessageSink,
+    ) -> Result<ReadReport, IngestError> {
+        let buf = self.bytes();
+        let mut st = State::new(self, options, ReadPath::Streamed);
+        let mut pos = MAGIC.len();
+        let mut ended = false;
+        while pos < buf.len() {
+            let Some((opcode, body, end)) = frame(buf, pos) else {
+                st.stop(pos, truncated_reason(buf, pos), is_chunk_at(buf, pos));
+                break;
+            };
+            let offset = pos as u64;
+            if opcode != op::CHUNK {
+                st.check_len("record", offset, body.len() as u64)?;
+            }
+            match opcode {
+                op::CHUNK => {
+                    let mut chunk_buf = std::mem::take(&mut st.chunk_buf);
+                    let result = st.chunk(offset, body, &mut chunk_buf, sink);
+                    st.chunk_buf = chunk_buf;
+                    result?;
+                }
+                op::MESSAGE | op::SCHEMA | op::CHANNEL => {
+                    if let Err(reason) = st.inner_record(opcode, body, offset, sink)? {
+                        st.stop(pos, reason, false);
+                        break;
+                    }
+                }
+                op::DATA_END | op::FOOTER => {
+                    ended = true;
+                    break;
+                }
+                _ => {}
+            }
+            pos = end;
+        }
+        if st.damage.is_none() && !ended {
+            st.stop(buf.len(), "the file ends without a data end record (cut at a record boundary)".into(), false);
+        }
+        if st.damage.is_none() && !buf.ends_with(MAGIC) {
+            st.stop(
+                buf.len(),
+                "the summary or footer is cut off (all messages were read)".into(),
+                false,
+            );
+        }
+        Ok(st.finish())
+    }
+
+    fn read_indexed(
+        &self,
+        summary: &Summary,
+        options: &ReadOptions,
+        order: Order,
+        sink: &mut dyn MessageSink,
+    ) -> Result<ReadReport, IngestError> {
+        let buf = self.bytes();
+        let mut st = State::new(self, options, ReadPath::Indexed);
+        let mut ids: Vec<u16> = summary.channels.keys().copied().collect();
+        ids.sort_unstable();
+        let mut wanted = BTreeSet::new();
+        for id in ids {
+            let ch = &summary.channels[&id];
+            let info = Arc::new(ChannelInfo {
+                id,
+                topic: ch.topic.clone(),
+                message_encoding: ch.message_encoding.clone(),
+                schema: ch.schema.as_ref().map(|s| {
+                    Arc::new(SchemaInfo {
+                        id: s.id,
+                        name: s.name.clone(),
+                        encoding: s.encoding.clone(),
+                        data: s.data.to_vec(),
+                    })
+                }),
+            });
+            if sink.wants(&info) {
+                wanted.insert(id);
+            }
+            sink.channel(&info)?;
+            st.set_channel(info);
+        }
+        let (lo, hi) = st.bounds;
+        let mut chunks: Vec<&mcap::records::ChunkIndex> = summary
+            .chunk_indexes
+            .iter()
+            .filter(|ci| {
+                let has_wanted = ci.message_index_offsets.is_empty()
+                    || ci.message_index_offsets.keys().any(|id| wanted.contains(id));
+                has_wanted && ci.message_end_time >= lo && ci.message_start_time < hi
+            })
+            .collect();
+        match order {
+            Order::File => chunks.sort_by_key(|ci| ci.chunk_start_offset),
+            Order::LogTime => chunks.sort_by_key(|ci| (ci.message_start_time, ci.chunk_start_offset)),
+        }
+        let mut i = 0;
+        while i < chunks.len() {
+            if order == Order::File {
+                let ci = chunks[i];
+                if let Some(body) = st.indexed_chunk_body(buf, ci) {
+                    let mut chunk_buf = std::mem::take(&mut st.chunk_buf);
+                    let result = st.chunk(ci.chunk_start_offset, body, &mut chunk_buf, sink);
+                    st.chunk_buf = chunk_buf;
+                    result?;
+                }
+                i += 1;
+                continue;
+            }
+            // Log-time order: chunks whose log-time ranges overlap are merged as one group.
+            let mut j = i + 1;
+            let mut group_end = chunks[i].message_end_time;
+            while j < chunks.len() && chunks[j].message_start_time <= group_end {
+                group_end = group_end.max(chunks[j].message_end_time);
+                j += 1;
+            }
+            let mut collector = Collector::default();
+            for ci in &chunks[i..j] {
+                if let Some(body) = st.indexed_chunk_body(buf, ci) {
+                    let mut chunk_buf = std::mem::take(&mut st.chunk_buf);
+                    let result = st.chunk(ci.chunk_start_offset, body, &mut chunk_buf, &mut collector);
+                    st.chunk_buf = chunk_buf;
+                    result?;
+                }
+            }
+            collector.deliver(sink)?;
+            i = j;
+        }
+        if let (Some(damage), Some(stats)) = (st.damage.as_mut(), summary.stats.as_ref()) {
+            if options.start_ns.is_none() && options.end_ns.is_none() && wanted.len() == summary.channels.len() {
+                damage.messages_lost = Some(stats.message_count.saturating_sub(st.messages));
+            }
+        }
+        Ok(st.finish())
+    }
+}
+
+/// A message kept for sorting: header fields plus where its bytes are in the arena.
+struct Pending {
+    channel: Option<Arc<ChannelInfo>>,
+    channel_id: u16,
+    sequence: u32,
+    log_time: u64,
+    publish_time: u64,
+    start: usize,
+    end: usize,
+    record_offset: u64,
+}
+
+/// Collects a group of chunks' messages (copied into one arena) to deliver them in log-time order.
+#[derive(Default)]
+struct Collector {
+    channels: Vec<Arc<ChannelInfo>>,
+    pending: Vec<Pending>,
+    arena: Vec<u8>,
+}
+
+impl Collector {
+    fn deliver(mut self, sink: &mut dyn MessageSink) -> Result<(), IngestError> {
+        for ch in &self.channels {
+            sink.channel(ch)?;
+        }
+        // Stable: ties keep file order.
+        self.pending.sort_by_key(|p| p.log_time);
+        for p in &self.pending {
+            let msg = RawMessage {
+                channel_id: p.channel_id,
+                sequence: p.sequence,
+                log_time: p.log_time,
+                publish_time: p.publish_time,
+                data: &self.arena[p.start..p.end],
+                record_offset: p.record_offset,
+            };
+            sink.message(p.channel.as_ref(), &msg)?;
+        }
+        Ok(())
+    }
+}
+
+impl MessageSink for Collector {
+    fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+        self.channels.push(channel.clone());
+        Ok(())
+    }
+    fn message(
+        &mut self,
+        channel: Option<&Arc<ChannelInfo>>,
+        m: &RawMessage<'_>,
+    ) -> Result<(), IngestError> {
+        let start = self.arena.len();
+        self.arena.extend_from_slice(m.data);
+        self.pending.push(Pending {
+            channel: channel.cloned(),
+            channel_id: m.channel_id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            start,
+            end: self.arena.len(),
+            record_offset: m.record_offset,
+        });
+        Ok(())
+    }
+}
+
+/// Reading state shared by both paths.
+struct State<'f> {
+    file: &'f McapFile,
+    path: ReadPath,
+    schemas: Vec<Option<Arc<SchemaInfo>>>,
+    channels: Vec<Option<Arc<ChannelInfo>>>,
+    limit: u64,
+    verify_crc: bool,
+    bounds: (u64, u64),
+    messages: u64,
+    chunks: u64,
+    compressions: BTreeSet<String>,
+    damage: Option<Damage>,
+    chunk_buf: Vec<u8>,
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+}
+
+impl<'f> State<'f> {
+    fn new(file: &'f McapFile, options: &ReadOptions, path: ReadPath) -> Self {
+        let lo = options.start_ns.map_or(0, |t| t.max(0) as u64);
+        let hi = options.end_ns.map_or(u64::MAX, |t| t.max(0) as u64);
+        State {
+            file,
+            path,
+            schemas: Vec::new(),
+            channels: Vec::new(),
+            limit: options.record_length_limit,
+            verify_crc: options.verify_crc,
+            bounds: (lo, hi),
+            messages: 0,
+            chunks: 0,
+            compressions: BTreeSet::new(),
+            damage: None,
+            chunk_buf: Vec::new(),
+            zstd: None,
+        }
+    }
+
+    fn finish(mut self) -> ReadReport {
+        if let Some(d) = self.damage.as_mut() {
+            d.messages_read = self.messages;
+        }
+        ReadReport {
+            path: self.path,
+            fallback_reason: None,
+            messages: self.messages,
+            chunks: self.chunks,
+            compressions: self.compressions,
+            damage: self.damage,
+        }
+    }
+
+    fn check_len(&self, what: &str, offset: u64, length: u64) -> Result<(), IngestError> {
+        if length > self.limit {
+            return Err(IngestError::RecordTooLong {
+                path: self.file.path.clone(),
+                what: what.into(),
+                offset,
+                length,
+                limit: self.limit,
+            });
+        }
+        Ok(())
+    }
+
+    /// Reading stops here: record the damage.
+    fn stop(&mut self, offset: usize, reason: String, chunk_lost: bool) {
+        let total = self.file.bytes().len();
+        let lost = u64::from(chunk_lost);
+        match self.damage.as_mut() {
+            Some(d) => {
+                d.chunks_lost += lost;
+                d.bytes_unread = (total - offset.min(total)) as u64;
+            }
+            None => {
+                self.damage = Some(Damage {
+                    offset: offset as u64,
+                    reason,
+                    messages_read: 0,
+                    chunks_lost: lost,
+                    messages_lost: None,
+                    bytes_unread: (total - offset.min(total)) as u64,
+                })
+            }
+        }
+    }
+
+    /// A chunk was skipped but reading goes on.
+    fn skip_chunk(&mut self, offset: u64, reason: String) {
+        match self.damage.as_mut() {
+            Some(d) => d.chunks_lost += 1,
+            None => {
+                self.damage = Some(Damage {
+                    offset,
+                    reason,
+                    messages_read: 0,
+                    chunks_lost: 1,
+                    messages_lost: None,
+                    bytes_unread: 0,
+                })
+            }
+        }
+    }
+
+    fn set_channel(&mut self, info: Arc<ChannelInfo>) {
+        let id = usize::from(info.id);
+        if self.channels.len() <= id {
+            self.channels.resize(id + 1, None);
+        }
+        self.channels[id] = Some(info);
+    }
+
+    fn channel(&self, id: u16) -> Option<&Arc<ChannelInfo>> {
+        self.channels.get(usize::from(id)).and_then(|c| c.as_ref())
+    }
+
+    /// Handles a Schema, Channel or Message record (top level or inside a chunk). The outer
+    /// `Err` is fatal (from the sink); the inner `Err` is damage with its reason.
+    fn inner_record(
+        &mut self,
+        opcode: u8,
+        body: &[u8],
+        record_offset: u64,
+        sink: &mut dyn MessageSink,
+    ) -> Result<Result<(), String>, IngestError> {
+        match opcode {
+            op::MESSAGE => {
+                let Some(msg) = parse_message(body, record_offset) else {
+                    return Ok(Err("a message record is shorter than its header".into()));
+                };
+                if msg.log_time < self.bounds.0 || msg.log_time >= self.bounds.1 {
+                    return Ok(Ok(()));
+                }
+                self.messages += 1;
+                let ch = self.channels.get(usize::from(msg.channel_id)).and_then(|c| c.as_ref());
+                sink.message(ch, &msg)?;
+            }
+            op::SCHEMA => match mcap::parse_record(opcode, body) {
+                Ok(Record::Schema { header, data }) => {
+                    if header.id != 0 {
+                        let id = usize::from(header.id);
+                        if self.schemas.len() <= id {
+                            self.schemas.resize(id + 1, None);
+                        }
+                        if self.schemas[id].is_none() {
+                            self.schemas[id] = Some(Arc::new(SchemaInfo {
+                                id: header.id,
+                                name: header.name,
+                                encoding: header.encoding,
+                                data: data.into_owned(),
+                            }));
+                        }
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => return Ok(Err(format!("a schema record is corrupt ({e})"))),
+            },
+            op::CHANNEL => match mcap::parse_record(opcode, body) {
+                Ok(Record::Channel(ch)) => {
+                    if self.channel(ch.id).is_none() {
+                        let schema = if ch.schema_id == 0 {
+                            None
+                        } else {
+                            self.schemas
+                                .get(usize::from(ch.schema_id))
+                                .and_then(|s| s.clone())
+                        };
+                        let info = Arc::new(ChannelInfo {
+                            id: ch.id,
+                            topic: ch.topic,
+                            message_encoding: ch.message_encoding,
+                            schema,
+                        });
+                        sink.channel(&info)?;
+                        self.set_channel(info);
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => return Ok(Err(format!("a channel record is corrupt ({e})"))),
+            },
+            _ => {}
+        }
+        Ok(Ok(()))
+    }
+
+    /// Decompresses and walks one chunk record. Corrupt content skips the chunk (damage);
+    /// unknown compression and over-long chunks are fatal.
+    fn chunk(
+        &mut self,
+        offset: u64,
+        body: &[u8],
+        out: &mut Vec<u8>,
+        sink: &mut dyn MessageSink,
+    ) -> Result<(), IngestError> {
+        let (header, data) = match mcap::parse_record(op::CHUNK, body) {
+            Ok(Record::Chunk { header, data }) => (header, data),
+            Ok(_) => return Ok(()),
+            Err(e) => {
+                self.skip_chunk(offset, format!("the chunk header is corrupt ({e})"));
+                return Ok(());
+            }
+        };
+        self.chunks += 1;
+        self.check_len("chunk (uncompressed)", offset, header.uncompressed_size)?;
+        let content: &[u8] = match self.decompress(offset, &header, &data, out)? {
+            Ok(true) => out.as_slice(),
+            Ok(false) => &data,
+            Err(reason) => {
+                self.skip_chunk(offset, reason);
+                return Ok(());
+            }
+        };
+        self.compressions.insert(header.compression.clone());
+        if self.verify_crc && header.uncompressed_crc != 0 {
+            let crc = crc32fast::hash(content);
+            if crc != header.uncompressed_crc {
+                self.skip_chunk(
+                    offset,
+                    format!(
+                        "chunk CRC mismatch (stored {:08x}, computed {crc:08x})",
+                        header.uncompressed_crc
+                    ),
+                );
+                return Ok(());
+            }
+        }
+        // Walk the records in the chunk (no magic inside).
+        let mut pos = 0;
+        while pos < content.len() {
+            let Some((opcode, rec, end)) = frame(content, pos) else {
+                self.skip_chunk(offset, format!("a record inside the chunk is cut at chunk byte {pos}"));
+                return Ok(());
+            };
+            if let Err(reason) = self.inner_record(opcode, rec, offset, sink)? {
+                self.skip_chunk(offset, format!("{reason} inside the chunk"));
+                return Ok(());
+            }
+            pos = end;
+        }
+        Ok(())
+    }
+
+    /// `Ok(true)`: content is in `out`; `Ok(false)`: uncompressed, use `data`; inner `Err`: damage.
+    fn decompress(
+        &mut self,
+        offset: u64,
+        header: &ChunkHeader,
+        data: &[u8],
+        out: &mut Vec<u8>,
+    ) -> Result<Result<bool, String>, IngestError> {
+        let size = header.uncompressed_size as usize;
+        match header.compression.as_str() {
+            "" => {
+                if data.len() as u64 != header.uncompressed_size {
+                    return Ok(Err(format!(
+                        "uncompressed chunk holds {} bytes, its header says {}",
+                        data.len(),
+                        header.uncompressed_size
+                    )));
+                }
+                Ok(Ok(false))
+            }
+            "zstd" => {
+                out.clear();
+                out.reserve(size);
+                let dec = match self.zstd.as_mut() {
+                    Some(d) => d,
+                    None => match zstd::bulk::Decompressor::new() {
+                        Ok(d) => self.zstd.insert(d),
+                        Err(e) => return Ok(Err(format!("zstd init failed ({e})"))),
+                    },
+                };
+                match dec.decompress_to_buffer(data, out) {
+                    Ok(n) if n == size => Ok(Ok(true)),
+                    Ok(n) => Ok(Err(format!(
+                        "zstd chunk decompressed to {n} bytes, its header says {size}"
+                    ))),
+                    Err(e) => Ok(Err(format!("zstd chunk does not decompress ({e})"))),
+                }
+            }
+            "lz4" => {
+                out.clear();
+                out.resize(size, 0);
+                let mut dec = match lz4::Decoder::new(data) {
+                    Ok(d) => d,
+                    Err(e) => return Ok(Err(format!("lz4 chunk does not decompress ({e})"))),
+                };
+                if let Err(e) = dec.read_exact(out) {
+                    return Ok(Err(format!("lz4 chunk does not decompress to {size} bytes ({e})")));
+                }
+                let mut extra = [0u8; 1];
+                match dec.read(&mut extra) {
+                    Ok(0) => Ok(Ok(true)),
+                    Ok(_) => Ok(Err(format!("lz4 chunk decompresses to more than {size} bytes"))),
+                    Err(e) => Ok(Err(format!("lz4 chunk does not decompress ({e})"))),
+                }
+            }
+            other => Err(IngestError::UnknownCompression {
+                path: self.file.path.clone(),
+                offset,
+                compression: other.into(),
+            }),
+        }
+    }
+
+    /// The chunk record body a chunk index points at, or `None` (damage recorded).
+    fn indexed_chunk_body<'b>(&mut self, buf: &'b [u8], ci: &mcap::records::ChunkIndex) -> Option<&'b [u8]> {
+        let pos = ci.chunk_start_offset as usize;
+        match frame(buf, pos) {
+            Some((op::CHUNK, body, _)) => Some(body),
+            _ => {
+                self.skip_chunk(
+                    ci.chunk_start_offset,
+                    "the chunk index points at no complete chunk record".into(),
+                );
+                None
+            }
+        }
+    }
+}
+
+/// The record at `pos`: opcode, body and end offset, or `None` when it does not fit in `buf`.
+fn frame(buf: &[u8], pos: usize) -> Option<(u8, &[u8], usize)> {
+    let head = buf.get(pos..pos.checked_add(9)?)?;
+    let opcode = head[0];
+    let mut len = [0u8; 8];
+    len.copy_from_slice(&head[1..9]);
+    let len = usize::try_from(u64::from_le_bytes(len)).ok()?;
+    let end = (pos + 9).checked_add(len)?;
+    let body = buf.get(pos + 9..end)?;
+    Some((opcode, body, end))
+}
+
+fn is_chunk_at(buf: &[u8], pos: usize) -> bool {
+    buf.get(pos) == Some(&op::CHUNK)
+}
+
+fn truncated_reason(buf: &[u8], pos: usize) -> String {
+    let name = match buf.get(pos) {
+        Some(&op::CHUNK) => "a chunk record",
+        Some(&op::MESSAGE) => "a message record",
+        Some(_) => "a record",
+        None => "the file",
+    };
+    format!("{name} is cut off or has a corrupt length (the file is truncated or damaged)")
+}
+
+/// Parses a Message record body by hand (fixed 22-byte header): no allocation.
+fn parse_message(body: &[u8], record_offset: u64) -> Option<RawMessage<'_>> {
+    if body.len() < 22 {
+        return None;
+    }
+    let u64_at = |i: usize| {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&body[i..i + 8]);
+        u64::from_le_bytes(b)
+    };
+    Some(RawMessage {
+        channel_id: u16::from_le_bytes([body[0], body[1]]),
+        sequence: u32::from_le_bytes([body[2], body[3], body[4], body[5]]),
+        log_time: u64_at(6),
+        publish_time: u64_at(14),
+        data: &body[22..],
+        record_offset,
+    })
+}
