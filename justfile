@@ -23,3 +23,7 @@ bench: bench-ingest bench-allan bench-sim bench-models
 # Resampling benchmark: 10 million 100 Hz rows of 4 signals -> 1 s means, 10 features; time and peak memory.
 bench-features:
     cargo run --release -p driftfuse-features --example bench_features
+
+# SVR fit time, own SMO vs linfa-svm, n = 1000/3000/6000, d = 5 (linfa skipped above 3000: 141 s at 6000).
+bench-models:
+    cargo run --release -p driftfuse-models --example bench_models -- --linfa-max 3000 --search 1000

@@ -4,6 +4,7 @@
 //! `cargo run --release -p driftfuse-models --example bench_models [-- --linfa-max N] [--csv-dir DIR]`
 //!
 //! `--linfa-max` (default 3000) skips linfa above that n (it took 141 s at n = 6000 here).
+//! `--search N` also times the default 27-candidate grid search with 5 blocked folds at n = N.
 //! `--csv-dir DIR` writes each data set as `DIR/svr_n<N>_{train,test}.csv` (x0..x4,y) so that
 //! `examples/bench_libsvm.py DIR` can time scikit-learn's libsvm on identical data.
 
@@ -114,6 +115,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 m.fit.n_support, m.fit.rmse_train
             );
         }
+    }
+    if let Some(n) = opt("--search").map(|v| v.parse::<usize>()).transpose()? {
+        use driftfuse_models::search::SearchMethod;
+        use driftfuse_models::{CvSpec, Model, SearchSpec, SvrSpec};
+        let (x, y) = data(n, n as u64);
+        let spec = SvrSpec {
+            solver: SolverChoice::Smo,
+            search: Some(SearchSpec {
+                method: SearchMethod::Grid,
+                c: None,
+                gamma: None,
+                epsilon: None,
+                candidates: None,
+                seed: None,
+                cv: CvSpec {
+                    folds: 5,
+                    guard_rows: 10,
+                    guard_ns: None,
+                },
+            }),
+            ..Default::default()
+        };
+        let t0 = Instant::now();
+        let m = spec.fit(x.view(), &names, y.view())?;
+        let d = m.describe();
+        println!(
+            "grid search n = {n}: 27 candidates x 5 folds + refit in {:.2} s; chosen C = {:.4}, gamma = {:.4}, epsilon = {:.4}, cv_rmse = {:.5}, test rmse = {:.5}",
+            t0.elapsed().as_secs_f64(),
+            d.hyperparameters["c"].as_f64().unwrap_or(f64::NAN),
+            d.hyperparameters["gamma"].as_f64().unwrap_or(f64::NAN),
+            d.hyperparameters["epsilon"].as_f64().unwrap_or(f64::NAN),
+            d.metrics["cv_rmse"],
+            rmse(&m.predict(xt.view())?, &yt)
+        );
     }
     Ok(())
 }

@@ -20,9 +20,12 @@ use crate::ModelError;
 
 /// From this many training rows on, `solver = "auto"` uses the own SMO; below, linfa-svm.
 ///
-/// Measured with `just bench-models` (see the crate README/report): the own SMO was faster at
-/// every size tried, so `auto` uses linfa only for tiny problems.
-pub const AUTO_SMO_MIN_ROWS: usize = 200;
+/// Measured (`bench_models --sizes 50,100,200,400 --linfa-max 400`, 2 cores, d = 5, C = 10,
+/// epsilon = 0.01, gamma = 0.2, tol = 1e-3): the own SMO was faster at every size (n = 100:
+/// 1 ms vs 12 ms; n = 400: 42 ms vs 195 ms), both under 1 ms at n = 50 with identical RMSE.
+/// So `auto` keeps linfa, the maintained reference, only for tiny fits where the choice costs
+/// nothing.
+pub const AUTO_SMO_MIN_ROWS: usize = 64;
 
 /// Which SMO implementation fits the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

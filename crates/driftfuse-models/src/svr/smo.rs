@@ -181,6 +181,27 @@ enum Bound {
     Free,
 }
 
+/// Active (unshrunk) variables, split by label: `pos` holds real indices r of active `a+_r`
+/// (variable r), `neg` those of active `a-_r` (variable n + r). Both ascending. The split
+/// removes the label branch and the index arithmetic from the hot loops.
+struct Active {
+    pos: Vec<u32>,
+    neg: Vec<u32>,
+}
+
+impl Active {
+    fn full(n: usize) -> Self {
+        let all: Vec<u32> = (0..n as u32).collect();
+        Self {
+            pos: all.clone(),
+            neg: all,
+        }
+    }
+    fn len(&self) -> usize {
+        self.pos.len() + self.neg.len()
+    }
+}
+
 /// Solves the epsilon-SVR dual for row-major `x` (n × d) and targets `y`.
 pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolution {
     let n = y.len();
@@ -199,10 +220,9 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     let mut cache = KernelCache::new(n, s.cache_bytes);
     let c = s.c;
 
-    // Variable t: real index r(t), label sign(t).
+    // Variable t < n is a+_t (label +1), t >= n is a-_{t-n} (label -1).
     let real = |t: usize| if t < n { t } else { t - n };
-    let sign: Vec<f64> = (0..l).map(|t| if t < n { 1.0 } else { -1.0 }).collect();
-    let sgn_pos = |t: usize| t < n;
+    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
     let p: Vec<f64> = (0..l)
         .map(|t| {
             if t < n {
@@ -217,7 +237,7 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     let mut status = vec![Bound::Lower; l];
     let mut grad = p.clone();
     let mut grad_bar = vec![0.0f64; l];
-    let mut active: Vec<usize> = (0..l).collect();
+    let mut active = Active::full(n);
     let mut unshrink = false;
     let update_status = |a: f64| {
         if a >= c {
@@ -234,7 +254,7 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     let mut reached_max_iter = false;
 
     // Reconstructs the gradient of inactive variables from grad_bar and free variables.
-    let reconstruct = |active: &[usize],
+    let reconstruct = |active: &Active,
                        grad: &mut [f64],
                        grad_bar: &[f64],
                        alpha: &[f64],
@@ -244,8 +264,11 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
             return;
         }
         let mut is_active = vec![false; l];
-        for &t in active {
-            is_active[t] = true;
+        for &r in &active.pos {
+            is_active[r as usize] = true;
+        }
+        for &r in &active.neg {
+            is_active[n + r as usize] = true;
         }
         let inactive: Vec<usize> = (0..l).filter(|&t| !is_active[t]).collect();
         for &k in &inactive {
@@ -255,9 +278,9 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
             if status[j] == Bound::Free {
                 cache.touch(real(j), &kd);
                 let row = cache.row(real(j));
-                let aj = alpha[j] * sign[j];
+                let aj = alpha[j] * sign(j);
                 for &k in &inactive {
-                    grad[k] += aj * sign[k] * row[real(k)] as f64;
+                    grad[k] += aj * sign(k) * row[real(k)] as f64;
                 }
             }
         }
@@ -272,66 +295,56 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
         if counter == 0 {
             counter = l.min(1000);
             if s.shrinking {
-                // do_shrinking
+                // do_shrinking: gmax1 = max violation "up", gmax2 = "down".
                 let (mut gmax1, mut gmax2) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-                for &t in &active {
-                    let g = grad[t];
-                    if sgn_pos(t) {
-                        if status[t] != Bound::Upper {
-                            gmax1 = gmax1.max(-g);
-                        }
-                        if status[t] != Bound::Lower {
-                            gmax2 = gmax2.max(g);
-                        }
-                    } else {
-                        if status[t] != Bound::Upper {
-                            gmax2 = gmax2.max(-g);
-                        }
-                        if status[t] != Bound::Lower {
-                            gmax1 = gmax1.max(g);
-                        }
+                for &r in &active.pos {
+                    let t = r as usize;
+                    if status[t] != Bound::Upper {
+                        gmax1 = gmax1.max(-grad[t]);
+                    }
+                    if status[t] != Bound::Lower {
+                        gmax2 = gmax2.max(grad[t]);
+                    }
+                }
+                for &r in &active.neg {
+                    let t = n + r as usize;
+                    if status[t] != Bound::Upper {
+                        gmax2 = gmax2.max(-grad[t]);
+                    }
+                    if status[t] != Bound::Lower {
+                        gmax1 = gmax1.max(grad[t]);
                     }
                 }
                 if !unshrink && gmax1 + gmax2 <= s.tol * 10.0 {
                     unshrink = true;
                     reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, &mut cache);
-                    active = (0..l).collect();
+                    active = Active::full(n);
                 }
-                active.retain(|&t| {
-                    let g = grad[t];
-                    let pos = sgn_pos(t);
-                    let shrink = match status[t] {
-                        Bound::Upper => {
-                            if pos {
-                                -g > gmax1
-                            } else {
-                                -g > gmax2
-                            }
-                        }
-                        Bound::Lower => {
-                            if pos {
-                                g > gmax2
-                            } else {
-                                g > gmax1
-                            }
-                        }
-                        Bound::Free => false,
-                    };
-                    !shrink
+                active.pos.retain(|&r| {
+                    let t = r as usize;
+                    match status[t] {
+                        Bound::Upper => -grad[t] <= gmax1,
+                        Bound::Lower => grad[t] <= gmax2,
+                        Bound::Free => true,
+                    }
+                });
+                active.neg.retain(|&r| {
+                    let t = n + r as usize;
+                    match status[t] {
+                        Bound::Upper => -grad[t] <= gmax2,
+                        Bound::Lower => grad[t] <= gmax1,
+                        Bound::Free => true,
+                    }
                 });
             }
         }
 
-        let mut ws = select_working_set(
-            &active, &grad, &status, &sgn_pos, &real, s.tol, &mut cache, &kd,
-        );
+        let mut ws = select_working_set(n, &active, &grad, &status, s.tol, &mut cache, &kd);
         if ws.is_none() {
             if active.len() < l {
                 reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, &mut cache);
-                active = (0..l).collect();
-                ws = select_working_set(
-                    &active, &grad, &status, &sgn_pos, &real, s.tol, &mut cache, &kd,
-                );
+                active = Active::full(n);
+                ws = select_working_set(n, &active, &grad, &status, s.tol, &mut cache, &kd);
                 counter = 1;
             }
             if ws.is_none() {
@@ -346,10 +359,10 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
         cache.touch(rj, &kd);
         let kij = cache.row(ri)[rj] as f64;
         // Q_ij = s_i s_j K_ij ; QD = K_ii = 1 (Gaussian).
-        let qij = sign[i] * sign[j] * kij;
+        let qij = sign(i) * sign(j) * kij;
         let (old_ai, old_aj) = (alpha[i], alpha[j]);
         let (mut ai, mut aj) = (old_ai, old_aj);
-        if sign[i] != sign[j] {
+        if sign(i) != sign(j) {
             let mut quad = 2.0 + 2.0 * qij;
             if quad <= 0.0 {
                 quad = TAU;
@@ -412,25 +425,41 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
             let row_i = cache.row(ri);
             let row_j = cache.row(rj);
             // G_k += Q_ki dai + Q_kj daj = s_k (s_i dai K_ik + s_j daj K_jk)
-            let wi = sign[i] * dai;
-            let wj = sign[j] * daj;
-            for &k in &active {
-                let rk = real(k);
-                let v = wi * row_i[rk] as f64 + wj * row_j[rk] as f64;
-                grad[k] += sign[k] * v;
+            let wi = sign(i) * dai;
+            let wj = sign(j) * daj;
+            let (gpos, gneg) = grad.split_at_mut(n);
+            if active.pos.len() == n && active.neg.len() == n {
+                for (((gp, gn), &ki), &kj) in
+                    gpos.iter_mut().zip(gneg.iter_mut()).zip(row_i).zip(row_j)
+                {
+                    let v = wi * ki as f64 + wj * kj as f64;
+                    *gp += v;
+                    *gn -= v;
+                }
+            } else {
+                for &r in &active.pos {
+                    let r = r as usize;
+                    gpos[r] += wi * row_i[r] as f64 + wj * row_j[r] as f64;
+                }
+                for &r in &active.neg {
+                    let r = r as usize;
+                    gneg[r] -= wi * row_i[r] as f64 + wj * row_j[r] as f64;
+                }
             }
         }
         // grad_bar when a variable enters or leaves the upper bound.
-        for (t, old) in [(i, old_ai), (j, old_aj)] {
+        for t in [i, j] {
             let was_upper = status[t] == Bound::Upper;
             status[t] = update_status(alpha[t]);
             let is_upper = status[t] == Bound::Upper;
-            let _ = old;
             if was_upper != is_upper {
                 let row = cache.row(real(t));
-                let w = if is_upper { c } else { -c } * sign[t];
-                for k in 0..l {
-                    grad_bar[k] += w * sign[k] * row[real(k)] as f64;
+                let w = if is_upper { c } else { -c } * sign(t);
+                let (bpos, bneg) = grad_bar.split_at_mut(n);
+                for ((bp, bn), &k) in bpos.iter_mut().zip(bneg.iter_mut()).zip(row) {
+                    let v = w * k as f64;
+                    *bp += v;
+                    *bn -= v;
                 }
             }
         }
@@ -444,17 +473,17 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     let (mut ub, mut lb, mut sum_free, mut nr_free) =
         (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
     for t in 0..l {
-        let yg = sign[t] * grad[t];
+        let yg = sign(t) * grad[t];
         match status[t] {
             Bound::Upper => {
-                if sign[t] < 0.0 {
+                if t >= n {
                     ub = ub.min(yg)
                 } else {
                     lb = lb.max(yg)
                 }
             }
             Bound::Lower => {
-                if sign[t] > 0.0 {
+                if t < n {
                     ub = ub.min(yg)
                 } else {
                     lb = lb.max(yg)
@@ -480,27 +509,30 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     }
 }
 
-/// WSS2: returns `(i, j)` or `None` when the maximal violation is below `tol`.
-#[allow(clippy::too_many_arguments)]
+/// WSS2: returns `(i, j)` (variable indices) or `None` when the maximal violation is below
+/// `tol`.
 fn select_working_set(
-    active: &[usize],
+    n: usize,
+    active: &Active,
     grad: &[f64],
     status: &[Bound],
-    sgn_pos: &impl Fn(usize) -> bool,
-    real: &impl Fn(usize) -> usize,
     tol: f64,
     cache: &mut KernelCache,
     kd: &KernelData,
 ) -> Option<(usize, usize)> {
+    // i: maximal violating variable "up": label +1 below C (-G), label -1 above 0 (G).
     let mut gmax = f64::NEG_INFINITY;
     let mut gmax_idx = NONE;
-    for &t in active {
-        if sgn_pos(t) {
-            if status[t] != Bound::Upper && -grad[t] >= gmax {
-                gmax = -grad[t];
-                gmax_idx = t;
-            }
-        } else if status[t] != Bound::Lower && grad[t] >= gmax {
+    for &r in &active.pos {
+        let t = r as usize;
+        if status[t] != Bound::Upper && -grad[t] >= gmax {
+            gmax = -grad[t];
+            gmax_idx = t;
+        }
+    }
+    for &r in &active.neg {
+        let t = n + r as usize;
+        if status[t] != Bound::Lower && grad[t] >= gmax {
             gmax = grad[t];
             gmax_idx = t;
         }
@@ -509,41 +541,44 @@ fn select_working_set(
         return None;
     }
     let i = gmax_idx;
-    let ri = real(i);
+    let ri = if i < n { i } else { i - n };
     cache.touch(ri, kd);
     let row_i = cache.row(ri);
     let mut gmax2 = f64::NEG_INFINITY;
     let mut gmin_idx = NONE;
     let mut obj_diff_min = f64::INFINITY;
-    for &t in active {
-        // K_ii + K_tt - 2 K_it = 2 - 2 K_it for the Gaussian kernel.
-        if sgn_pos(t) {
-            if status[t] != Bound::Lower {
-                let grad_diff = gmax + grad[t];
-                if grad[t] >= gmax2 {
-                    gmax2 = grad[t];
-                }
-                if grad_diff > 0.0 {
-                    let kit = row_i[real(t)] as f64;
-                    let mut quad = 2.0 - 2.0 * kit;
-                    if quad <= 0.0 {
-                        quad = TAU;
-                    }
-                    let obj = -(grad_diff * grad_diff) / quad;
-                    if obj <= obj_diff_min {
-                        gmin_idx = t;
-                        obj_diff_min = obj;
-                    }
-                }
-            }
-        } else if status[t] != Bound::Upper {
-            let grad_diff = gmax - grad[t];
-            if -grad[t] >= gmax2 {
-                gmax2 = -grad[t];
+    // j: second-order choice; K_ii + K_tt - 2 K_it = 2 - 2 K_it for the Gaussian kernel.
+    for &r in &active.pos {
+        let t = r as usize;
+        if status[t] != Bound::Lower {
+            let g = grad[t];
+            let grad_diff = gmax + g;
+            if g >= gmax2 {
+                gmax2 = g;
             }
             if grad_diff > 0.0 {
-                let kit = row_i[real(t)] as f64;
-                let mut quad = 2.0 - 2.0 * kit;
+                let mut quad = 2.0 - 2.0 * row_i[t] as f64;
+                if quad <= 0.0 {
+                    quad = TAU;
+                }
+                let obj = -(grad_diff * grad_diff) / quad;
+                if obj <= obj_diff_min {
+                    gmin_idx = t;
+                    obj_diff_min = obj;
+                }
+            }
+        }
+    }
+    for &r in &active.neg {
+        let t = n + r as usize;
+        if status[t] != Bound::Upper {
+            let g = grad[t];
+            let grad_diff = gmax - g;
+            if -g >= gmax2 {
+                gmax2 = -g;
+            }
+            if grad_diff > 0.0 {
+                let mut quad = 2.0 - 2.0 * row_i[r as usize] as f64;
                 if quad <= 0.0 {
                     quad = TAU;
                 }
