@@ -215,6 +215,8 @@ pub(crate) enum Order {
 pub(crate) struct McapFile {
     path: PathBuf,
     map: Option<memmap2::Mmap>,
+    /// Bytes held in memory instead of a map (tests).
+    owned: Vec<u8>,
 }
 
 impl fmt::Debug for McapFile {
@@ -257,11 +259,21 @@ impl McapFile {
         Ok(McapFile {
             path: path.to_path_buf(),
             map,
+            owned: Vec::new(),
         })
     }
 
+    #[cfg(test)]
+    pub(crate) fn from_bytes(name: &str, bytes: Vec<u8>) -> Self {
+        McapFile {
+            path: PathBuf::from(name),
+            map: None,
+            owned: bytes,
+        }
+    }
+
     fn bytes(&self) -> &[u8] {
-        self.map.as_deref().unwrap_or(&[])
+        self.map.as_deref().unwrap_or(&self.owned)
     }
 
     fn check_magic(&self) -> Result<(), IngestError> {
@@ -404,7 +416,14 @@ impl McapFile {
         let mut ended = false;
         while pos < buf.len() {
             let Some((opcode, body, end)) = frame(buf, pos) else {
-                st.stop(pos, truncated_reason(buf, pos), is_chunk_at(buf, pos));
+                let reason = truncated_reason(buf, pos);
+                if is_chunk_at(buf, pos) {
+                    let rest = buf.get(pos + 9..).unwrap_or(&[]);
+                    let recovered = st.partial_chunk(pos as u64, rest, sink)?;
+                    st.stop(pos, format!("{reason}; {recovered} messages recovered from the cut chunk"), true);
+                } else {
+                    st.stop(pos, reason, false);
+                }
                 break;
             };
             let offset = pos as u64;
@@ -843,6 +862,44 @@ impl<'f> State<'f> {
         Ok(())
     }
 
+    /// Recovers the complete messages of a chunk cut off by the end of the file (or by a corrupt
+    /// length): decompresses what is there and walks the complete records. Returns how many.
+    fn partial_chunk(&mut self, offset: u64, rest: &[u8], sink: &mut dyn MessageSink) -> Result<u64, IngestError> {
+        let Some((compression, uncompressed_size, data)) = partial_chunk_header(rest) else {
+            return Ok(0);
+        };
+        self.chunks += 1;
+        self.compressions.insert(compression.to_string());
+        let cap = uncompressed_size.min(self.limit) as usize;
+        let mut out = Vec::new();
+        let content: &[u8] = match compression {
+            "" => &data[..data.len().min(cap)],
+            "zstd" => {
+                if let Ok(dec) = zstd::stream::read::Decoder::new(data) {
+                    // An error is expected at the cut; the bytes before it are kept.
+                    let _ = dec.take(cap as u64).read_to_end(&mut out);
+                }
+                &out
+            }
+            "lz4" => {
+                if let Ok(dec) = lz4::Decoder::new(data) {
+                    let _ = dec.take(cap as u64).read_to_end(&mut out);
+                }
+                &out
+            }
+            _ => &[],
+        };
+        let before = self.messages;
+        let mut pos = 0;
+        while let Some((opcode, rec, end)) = frame(content, pos) {
+            if self.inner_record(opcode, rec, offset, sink)?.is_err() {
+                break;
+            }
+            pos = end;
+        }
+        Ok(self.messages - before)
+    }
+
     /// `Ok(true)`: content is in `out`; `Ok(false)`: uncompressed, use `data`; inner `Err`: damage.
     fn decompress(
         &mut self,
@@ -948,6 +1005,26 @@ fn truncated_reason(buf: &[u8], pos: usize) -> String {
     format!("{name} is cut off or has a corrupt length (the file is truncated or damaged)")
 }
 
+/// The compression, uncompressed size and available compressed bytes of a possibly cut chunk body.
+fn partial_chunk_header(rest: &[u8]) -> Option<(&str, u64, &[u8])> {
+    let u64_at = |i: usize| -> Option<u64> {
+        let b = rest.get(i..i + 8)?;
+        let mut a = [0u8; 8];
+        a.copy_from_slice(b);
+        Some(u64::from_le_bytes(a))
+    };
+    // message_start_time, message_end_time, uncompressed_size, uncompressed_crc (u32).
+    let uncompressed_size = u64_at(16)?;
+    let len_bytes = rest.get(28..32)?;
+    let clen = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
+    let name_end = 32usize.checked_add(clen)?;
+    let compression = std::str::from_utf8(rest.get(32..name_end)?).ok()?;
+    let compressed_size = u64_at(name_end)?;
+    let data = rest.get(name_end + 8..)?;
+    let n = usize::try_from(compressed_size).unwrap_or(usize::MAX).min(data.len());
+    Some((compression, uncompressed_size, &data[..n]))
+}
+
 /// Parses a Message record body by hand (fixed 22-byte header): no allocation.
 fn parse_message(body: &[u8], record_offset: u64) -> Option<RawMessage<'_>> {
     if body.len() < 22 {
@@ -966,4 +1043,131 @@ fn parse_message(body: &[u8], record_offset: u64) -> Option<RawMessage<'_>> {
         data: &body[22..],
         record_offset,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    struct Msg(u16, u32, u64, u64, Vec<u8>);
+
+    #[derive(Default)]
+    struct Collect(Vec<Msg>);
+
+    impl MessageSink for Collect {
+        fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+            Ok(())
+        }
+        fn message(&mut self, _: Option<&Arc<ChannelInfo>>, m: &RawMessage<'_>) -> Result<(), IngestError> {
+            self.0.push(Msg(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data.to_vec()));
+            Ok(())
+        }
+    }
+
+    const N: u32 = 120;
+
+    /// A small multi-chunk file: two JSON channels, 120 messages, chunks of ~400 bytes.
+    fn small_file(compression: Option<mcap::Compression>) -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(Some(400))
+            .compression_threads(0)
+            .create(&mut out)
+            .unwrap();
+        let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
+        let a = w.add_channel(schema, "/a", "json", &Default::default()).unwrap();
+        let b = w.add_channel(schema, "/b", "json", &Default::default()).unwrap();
+        for i in 0..N {
+            let header = mcap::records::MessageHeader {
+                channel_id: if i % 3 == 0 { b } else { a },
+                sequence: i,
+                log_time: 1000 + u64::from(i) * 10,
+                publish_time: 999 + u64::from(i) * 10,
+            };
+            let data = format!("{{\"v\":{},\"k\":{}}}", f64::from(i) * 0.5, i % 7);
+            w.write_to_known_channel(&header, data.as_bytes()).unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        out.into_inner()
+    }
+
+    fn read(bytes: Vec<u8>, mode: ReadMode, strict: bool) -> Result<(Vec<Msg>, ReadReport), IngestError> {
+        let file = McapFile::from_bytes("test.mcap", bytes);
+        let mut sink = Collect::default();
+        let options = ReadOptions {
+            mode,
+            strict,
+            verify_crc: true,
+            ..ReadOptions::default()
+        };
+        let r = file.read(&options, Order::File, &mut sink)?;
+        Ok((sink.0, r))
+    }
+
+    #[test]
+    fn cut_at_every_offset_gives_a_prefix_or_an_error() {
+        for compression in [Some(mcap::Compression::Zstd), Some(mcap::Compression::Lz4), None] {
+            let bytes = small_file(compression);
+            let (all, report) = read(bytes.clone(), ReadMode::Auto, true).unwrap();
+            assert_eq!(all.len(), N as usize);
+            assert!(report.chunks > 5, "multi-chunk: {}", report.chunks);
+            assert_eq!(report.path, ReadPath::Indexed);
+            let mut best = 0;
+            for cut in 0..bytes.len() {
+                let part = bytes[..cut].to_vec();
+                match read(part.clone(), ReadMode::Auto, false) {
+                    Ok((got, r)) => {
+                        assert_eq!(got[..], all[..got.len()], "cut at {cut}: not a prefix");
+                        assert!(r.damage.is_some(), "cut at {cut}: damage not reported");
+                        best = best.max(got.len());
+                    }
+                    Err(IngestError::BadMagic { .. }) => assert!(cut < 8, "cut at {cut}"),
+                    Err(e) => panic!("cut at {cut}: {e}"),
+                }
+                assert!(read(part, ReadMode::Streamed, true).is_err(), "strict accepts a cut at {cut}");
+            }
+            assert_eq!(best, N as usize, "a cut in the summary keeps every message");
+        }
+    }
+
+    #[test]
+    fn flipped_bytes_give_a_subsequence_or_an_error() {
+        let bytes = small_file(Some(mcap::Compression::Zstd));
+        let (all, _) = read(bytes.clone(), ReadMode::Streamed, true).unwrap();
+        for i in 0..bytes.len() {
+            let modes: &[ReadMode] = if i % 4 == 0 { &[ReadMode::Auto, ReadMode::Streamed] } else { &[ReadMode::Auto] };
+            for &mode in modes {
+                let mut bad = bytes.clone();
+                bad[i] ^= 0x5a;
+                if let Ok((got, _)) = read(bad, mode, false) {
+                    // Every message delivered is one of the originals, in order.
+                    let mut it = all.iter();
+                    for m in &got {
+                        assert!(it.any(|o| o == m), "flip at {i} ({mode:?}): message {m:?} is not original");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn real_multi_chunk_file_cut_at_many_offsets() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/mcap/crate-testdata/compressed.mcap");
+        let bytes = std::fs::read(path).unwrap();
+        let (all, _) = read(bytes.clone(), ReadMode::Streamed, true).unwrap();
+        assert_eq!(all.len(), 826);
+        let mut last = 0;
+        for k in 0..400 {
+            let cut = 8 + k * (bytes.len() - 8) / 400 + k % 13;
+            let (got, r) = read(bytes[..cut].to_vec(), ReadMode::Auto, false).unwrap();
+            assert_eq!(got[..], all[..got.len()], "cut at {cut}");
+            assert!(r.damage.is_some());
+            assert!(got.len() >= last, "cut at {cut}: fewer messages than a shorter cut");
+            last = got.len();
+        }
+        assert!(last > 800);
+    }
 }
