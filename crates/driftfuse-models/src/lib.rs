@@ -8,6 +8,25 @@
 //! features) with its feature names and the target (bias, deg/h); optional row timestamps
 //! (`t_ns`) let the CV guard be a time span.
 //!
+//! The paper's models are term lists: Eq. 1 `B = a0 + a1 T + a2 T^2 + a3 dT/dt + a4 ΔT` is
+//! `poly_ls` with terms `["1", "T", "T^2", "dT/dt@W", "grad(a,b)"]`, Eq. 2 is
+//! `["1", "I", "dI/dt@W"]`, Eq. 3 `["1", "v", "dv/dt@W"]` (names as the features crate makes
+//! them).
+//!
+//! ```
+//! use driftfuse_models::{FittedModel, Model, ModelSpec};
+//!
+//! let spec: ModelSpec = serde_json::from_str(r#"{"kind": "poly_ls", "terms": ["1", "T", "T^2"]}"#)?;
+//! let x = ndarray::Array2::from_shape_fn((50, 1), |(i, _)| 20.0 + i as f64);
+//! let y = x.column(0).mapv(|t| 0.1 + 0.01 * t + 1e-4 * t * t);
+//! let names = vec!["T".to_string()];
+//! let fitted = spec.fit(x.view(), &names, y.view())?;
+//! let back = FittedModel::from_json(&fitted.to_json()?)?;
+//! assert_eq!(back.predict(x.view())?, fitted.predict(x.view())?);
+//! assert_eq!(back.describe().kind, "poly_ls");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! # Central types
 //! - [`ModelSpec`] (what the pipeline TOML says: `kind = "poly_ls" | "svr"` plus parameters;
 //!   serde with `deny_unknown_fields`) implements [`Model`]. Fitting returns a [`FittedModel`].
@@ -293,7 +312,7 @@ impl FittedModel {
                     kind: "poly_ls".into(),
                     hyperparameters: h,
                     metrics: m,
-                    solver: "householder_qr".into(),
+                    solver: p.solver.clone(),
                 }
             }
             FittedModel::Svr(s) => {
@@ -365,7 +384,62 @@ impl FittedModel {
         let a: Artifact = serde_json::from_str(text).map_err(|e| {
             ModelError::Artifact(format!("line {}, column {}: {e}", e.line(), e.column()))
         })?;
+        a.model.validate()?;
         Ok(a.model)
+    }
+
+    /// Checks internal consistency (as after loading a possibly hand-edited artifact), so that
+    /// prediction cannot index out of bounds.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |what: String| Err(ModelError::Artifact(format!("inconsistent model: {what}")));
+        match self {
+            FittedModel::PolyLs(m) => {
+                for t in &m.terms {
+                    for f in &t.factors {
+                        if !m.feature_names.contains(&f.feature) {
+                            return bad(format!(
+                                "term '{}' uses feature '{}' not in feature_names",
+                                t.term, f.feature
+                            ));
+                        }
+                    }
+                }
+            }
+            FittedModel::Svr(m) => {
+                let d = m.feature_names.len();
+                let st = &m.standardizer;
+                if st.feature_names != m.feature_names || st.mean.len() != d || st.std.len() != d {
+                    return bad(format!("standardizer does not cover the {d} features"));
+                }
+                if st.std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                    return bad("standardizer std must be finite and > 0".into());
+                }
+                if m.dual_coef.len() != m.support_vectors.len() {
+                    return bad(format!(
+                        "{} dual coefficients for {} support vectors",
+                        m.dual_coef.len(),
+                        m.support_vectors.len()
+                    ));
+                }
+                if let Some(k) = m.support_vectors.iter().position(|v| v.len() != d) {
+                    return bad(format!(
+                        "support vector {k} has {} values, expected {d}",
+                        m.support_vectors[k].len()
+                    ));
+                }
+                m.params.check()?;
+                if let Some(r) = &m.search {
+                    if r.chosen >= r.table.len() {
+                        return bad(format!(
+                            "search.chosen = {} but the table has {} rows",
+                            r.chosen,
+                            r.table.len()
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -160,12 +160,9 @@ fn jacobi_singular_values(rows: Vec<Vec<f64>>) -> Vec<f64> {
                 let t = if zeta == 0.0 { 1.0 } else { t };
                 let cs = 1.0 / (1.0 + t * t).sqrt();
                 let sn = cs * t;
-                let (ci, cj) = if i < j {
-                    let (a, b) = c.split_at_mut(j);
-                    (&mut a[i], &mut b[0])
-                } else {
-                    unreachable!()
-                };
+                // i < j, so column i lies in the first half.
+                let (a, b) = c.split_at_mut(j);
+                let (ci, cj) = (&mut a[i], &mut b[0]);
                 for (x, y) in ci.iter_mut().zip(cj.iter_mut()) {
                     let (xi, yj) = (*x, *y);
                     *x = cs * xi - sn * yj;

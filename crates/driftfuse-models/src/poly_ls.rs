@@ -79,6 +79,8 @@ pub struct PolyLsModel {
     pub terms: Vec<FittedTerm>,
     /// Fit statistics.
     pub metrics: PolyLsMetrics,
+    /// Solver that ran (`householder_qr`).
+    pub solver: String,
 }
 
 /// Parses one term against the available feature names.
@@ -266,6 +268,7 @@ impl PolyLsParams {
                 sigma,
                 condition_number,
             },
+            solver: "householder_qr".into(),
         })
     }
 }

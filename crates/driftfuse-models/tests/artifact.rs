@@ -105,6 +105,32 @@ fn bad_artifacts_are_rejected_with_reasons() {
 }
 
 #[test]
+fn inconsistent_artifacts_are_rejected_not_panicking() {
+    let (x, y, n) = nonlinear(80, 2, 0.05, 23);
+    let m = SvrSpec {
+        c: Some(1.0),
+        epsilon: Some(0.05),
+        gamma: Some(0.5),
+        ..Default::default()
+    }
+    .fit(x.view(), &n, y.view())
+    .unwrap();
+    let json = m.to_json().unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["model"]["standardizer"]["mean"] = serde_json::json!([0.0]);
+    let e = FittedModel::from_json(&v.to_string()).unwrap_err();
+    assert!(e.to_string().contains("standardizer"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["model"]["support_vectors"][0] = serde_json::json!([1.0, 2.0, 3.0]);
+    let e = FittedModel::from_json(&v.to_string()).unwrap_err();
+    assert!(e.to_string().contains("support vector 0"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["model"]["surprise"] = serde_json::json!(1);
+    let e = FittedModel::from_json(&v.to_string()).unwrap_err();
+    assert!(e.to_string().contains("unknown field"), "{e}");
+}
+
+#[test]
 fn extreme_floats_round_trip_exactly() {
     // serde_json with float_roundtrip: shortest representation back to the same bits.
     let vals = [

@@ -54,8 +54,8 @@ fn smo_and_linfa_agree() {
             .zip(&pl)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        // Both stop at a KKT violation of 1e-6; the f32 kernel cache of the own SMO adds ~1e-7.
-        assert!(max < 1e-3, "C={c}: max prediction difference {max}");
+        // Both stop at a KKT violation of 1e-6 (measured: max difference 8e-6 at C = 10, 6e-7 at C = 1).
+        assert!(max < 1e-4, "C={c}: max prediction difference {max}");
         assert!((smo.fit.rmse_train - lin.fit.rmse_train).abs() < 1e-4);
     }
 }
