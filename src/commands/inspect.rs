@@ -1,10 +1,111 @@
-//! `driftfuse inspect` (placeholder until its issue lands).
+//! `driftfuse inspect FILE [--json] [--strict] [--verify]`: what an MCAP file holds, field-aware.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use driftfuse_mcap::{inspect, InspectOptions, InspectReport};
 
 /// Flags of `driftfuse inspect`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The MCAP file.
+    pub file: PathBuf,
+    /// Print the stable JSON contract instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Fail on a damaged (truncated, corrupt) file instead of reporting what was lost.
+    #[arg(long)]
+    pub strict: bool,
+    /// Check chunk CRCs.
+    #[arg(long)]
+    pub verify: bool,
+}
 
 /// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`driftfuse inspect` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let options = InspectOptions {
+        strict: args.strict,
+        verify_crc: args.verify,
+        ..InspectOptions::default()
+    };
+    let report = inspect(&args.file, &options)
+        .with_context(|| format!("cannot inspect {}", args.file.display()))?;
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).context("serialising the report")?;
+        println!("{text}");
+    } else {
+        print!("{}", render(&report));
+    }
+    Ok(())
+}
+
+fn seconds(ns: u64) -> String {
+    format!("{:.3}", ns as f64 * 1e-9)
+}
+
+/// The text form, like `mcap info` plus the numeric field paths.
+fn render(r: &InspectReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "file:        {}", r.file);
+    let _ = writeln!(
+        s,
+        "compression: {}   chunks: {}   summary: {}",
+        r.compression,
+        r.chunks,
+        if r.has_summary { "yes" } else { "no" }
+    );
+    if let Some(note) = &r.summary_note {
+        let _ = writeln!(s, "             (summary unreadable: {note})");
+    }
+    let _ = writeln!(s, "messages:    {}", r.messages);
+    match &r.damage {
+        None => {
+            let _ = writeln!(s, "damage:      none");
+        }
+        Some(d) => {
+            let _ = writeln!(s, "damage:      {d}");
+        }
+    }
+    let _ = writeln!(s, "channels:    {}", r.channels.len());
+    for c in &r.channels {
+        let enc = if c.schema_encoding.is_empty() {
+            c.message_encoding.clone()
+        } else {
+            format!("{}/{}", c.message_encoding, c.schema_encoding)
+        };
+        let span = match (c.start_ns, c.end_ns) {
+            (Some(a), Some(b)) => format!("{} .. {} s", seconds(a), seconds(b)),
+            _ => "no messages".into(),
+        };
+        let rate = c
+            .rate_hz
+            .map_or_else(|| "-".into(), |h| format!("{h:.3} Hz"));
+        let _ = writeln!(
+            s,
+            "  {}  [{}]  {}  {} msgs  {}  {}",
+            c.topic,
+            if c.schema_name.is_empty() {
+                "no schema"
+            } else {
+                &c.schema_name
+            },
+            enc,
+            c.message_count,
+            span,
+            rate
+        );
+        if c.fields.is_empty() {
+            let _ = writeln!(
+                s,
+                "      fields: (none{})",
+                c.fields_note
+                    .as_ref()
+                    .map_or(String::new(), |n| format!(": {n}"))
+            );
+        } else {
+            let _ = writeln!(s, "      fields: {}", c.fields.join(", "));
+        }
+    }
+    s
 }

@@ -1,6 +1,6 @@
 //! The error type of this crate.
 
-use std::path::PathBuf;
+use std::path::Path;
 
 use crate::reader::Damage;
 
@@ -14,7 +14,7 @@ pub enum IngestError {
     #[error("{path}: cannot read the file: {source}")]
     Io {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The underlying I/O error.
         #[source]
         source: std::io::Error,
@@ -26,7 +26,7 @@ pub enum IngestError {
     )]
     BadMagic {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The first bytes found, hex-encoded.
         found: String,
     },
@@ -37,7 +37,7 @@ pub enum IngestError {
     )]
     RecordTooLong {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// What the length belongs to (e.g. `chunk (uncompressed)`).
         what: String,
         /// Byte offset of the record.
@@ -54,33 +54,37 @@ pub enum IngestError {
     )]
     UnknownCompression {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// Byte offset of the chunk record.
         offset: u64,
         /// The compression string of the chunk.
         compression: String,
     },
     /// The file is damaged (truncated, corrupt chunk, CRC mismatch) and strict reading was asked for.
-    #[error("{path}: damaged file (strict mode): {damage}; drop `--strict` to read the intact part")]
+    #[error(
+        "{path}: damaged file (strict mode): {damage}; drop `--strict` to read the intact part"
+    )]
     Damaged {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// What was damaged and what was lost.
-        damage: Damage,
+        damage: Box<Damage>,
     },
     /// Indexed reading was forced but the file has no usable index.
     #[error("{path}: indexed reading is not possible: {reason}; use the streamed or automatic read mode")]
     IndexUnavailable {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// Why the summary cannot serve an indexed read.
         reason: String,
     },
     /// A requested topic is not in the file.
-    #[error("{path}: topic `{topic}` not found (signal `{signal}`); topics in the file: {available}")]
+    #[error(
+        "{path}: topic `{topic}` not found (signal `{signal}`); topics in the file: {available}"
+    )]
     TopicNotFound {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The signal that asked for it.
         signal: String,
         /// The missing topic.
@@ -94,7 +98,7 @@ pub enum IngestError {
     )]
     FieldNotFound {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The topic.
         topic: String,
         /// The schema name.
@@ -108,7 +112,7 @@ pub enum IngestError {
     #[error("{path}: field `{field}` on topic {topic} is {kind}, not a number; pick a numeric field: {available}")]
     NotNumeric {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The topic.
         topic: String,
         /// The field path.
@@ -125,7 +129,7 @@ pub enum IngestError {
     )]
     UnknownEncoding {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The topic.
         topic: String,
         /// The channel's message encoding.
@@ -139,7 +143,7 @@ pub enum IngestError {
     #[error("{path}: schema `{schema}` of topic {topic} cannot be parsed: {reason}; check the writer's schema")]
     BadSchema {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The topic.
         topic: String,
         /// The schema name.
@@ -154,7 +158,7 @@ pub enum IngestError {
     )]
     Decode {
         /// The file.
-        path: PathBuf,
+        path: Box<Path>,
         /// The topic.
         topic: String,
         /// The schema name.

@@ -8,7 +8,9 @@ use serde::Serialize;
 
 use crate::decode::DecoderRegistry;
 use crate::error::IngestError;
-use crate::reader::{ChannelInfo, Damage, McapFile, MessageSink, Order, RawMessage, ReadMode, ReadOptions};
+use crate::reader::{
+    ChannelInfo, Damage, McapFile, MessageSink, Order, RawMessage, ReadMode, ReadOptions,
+};
 
 /// Options of [`inspect`].
 #[derive(Debug, Clone, Default)]
@@ -101,7 +103,11 @@ impl MessageSink for InspectSink {
         self.acc(channel.id).info = Some(channel.clone());
         Ok(())
     }
-    fn message(&mut self, _channel: Option<&Arc<ChannelInfo>>, m: &RawMessage<'_>) -> Result<(), IngestError> {
+    fn message(
+        &mut self,
+        _channel: Option<&Arc<ChannelInfo>>,
+        m: &RawMessage<'_>,
+    ) -> Result<(), IngestError> {
         let acc = self.acc(m.channel_id);
         acc.count += 1;
         acc.start = Some(acc.start.map_or(m.log_time, |s| s.min(m.log_time)));
@@ -147,17 +153,26 @@ pub fn inspect(path: &Path, options: &InspectOptions) -> Result<InspectReport, I
                 Some(format!(
                     "no decoder for {}/{}",
                     info.message_encoding,
-                    if info.schema_encoding().is_empty() { "(no schema)" } else { info.schema_encoding() }
+                    if info.schema_encoding().is_empty() {
+                        "(no schema)"
+                    } else {
+                        info.schema_encoding()
+                    }
                 )),
             ),
             Some(Err(e)) => (Vec::new(), Some(format!("schema does not parse: {e}"))),
             Some(Ok(dec)) => match dec.numeric_fields(acc.sample.as_deref()) {
                 Ok(f) => (f, None),
-                Err(e) => (Vec::new(), Some(format!("first message does not decode: {e}"))),
+                Err(e) => (
+                    Vec::new(),
+                    Some(format!("first message does not decode: {e}")),
+                ),
             },
         };
         let rate_hz = match (acc.start, acc.end) {
-            (Some(s), Some(e)) if e > s && acc.count > 1 => Some((acc.count - 1) as f64 / ((e - s) as f64 * 1e-9)),
+            (Some(s), Some(e)) if e > s && acc.count > 1 => {
+                Some((acc.count - 1) as f64 / ((e - s) as f64 * 1e-9))
+            }
             _ => None,
         };
         channels.push(ChannelReport {

@@ -43,7 +43,9 @@ pub mod write;
 pub use error::IngestError;
 pub use inspect::{inspect, ChannelReport, InspectOptions, InspectReport};
 pub use reader::{
-    read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode, ReadOptions, ReadPath, ReadReport,
-    SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT,
+    read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode, ReadOptions, ReadPath,
+    ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT,
 };
-pub use signals::{read_signals, read_signals_with, Signal, SignalSet, SignalSpec, SignalStats, TimeBase};
+pub use signals::{
+    read_signals, read_signals_with, Signal, SignalSet, SignalSpec, SignalStats, TimeBase,
+};

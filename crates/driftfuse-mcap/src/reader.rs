@@ -244,7 +244,7 @@ impl McapFile {
     /// Opens and maps `path`.
     pub(crate) fn open(path: &Path) -> Result<Self, IngestError> {
         let io = |source| IngestError::Io {
-            path: path.to_path_buf(),
+            path: path.into(),
             source,
         };
         let file = std::fs::File::open(path).map_err(io)?;
@@ -257,7 +257,7 @@ impl McapFile {
             Some(unsafe { memmap2::Mmap::map(&file) }.map_err(io)?)
         };
         Ok(McapFile {
-            path: path.to_path_buf(),
+            path: path.into(),
             map,
             owned: Vec::new(),
         })
@@ -286,7 +286,7 @@ impl McapFile {
                 .collect::<Vec<_>>()
                 .join(" ");
             return Err(IngestError::BadMagic {
-                path: self.path.clone(),
+                path: self.path.as_path().into(),
                 found: if found.is_empty() {
                     "(empty file)".into()
                 } else {
@@ -323,7 +323,9 @@ impl McapFile {
                         std::io::SeekFrom::Current(o) => pos as i128 + o as i128,
                     };
                     if target < 0 || target > buf.len() as i128 {
-                        return Err(format!("summary points outside the file (to byte {target})"));
+                        return Err(format!(
+                            "summary points outside the file (to byte {target})"
+                        ));
                     }
                     pos = target as usize;
                     reader.notify_seeked(pos as u64);
@@ -349,7 +351,7 @@ impl McapFile {
                 Ok(summary) => self.read_indexed(&summary, options, order, sink)?,
                 Err(reason) if options.mode == ReadMode::Indexed => {
                     return Err(IngestError::IndexUnavailable {
-                        path: self.path.clone(),
+                        path: self.path.as_path().into(),
                         reason,
                     })
                 }
@@ -366,8 +368,8 @@ impl McapFile {
         if options.strict {
             if let Some(damage) = report.damage {
                 return Err(IngestError::Damaged {
-                    path: self.path.clone(),
-                    damage,
+                    path: self.path.as_path().into(),
+                    damage: Box::new(damage),
                 });
             }
         }
@@ -420,7 +422,11 @@ impl McapFile {
                 if is_chunk_at(buf, pos) {
                     let rest = buf.get(pos + 9..).unwrap_or(&[]);
                     let recovered = st.partial_chunk(pos as u64, rest, sink)?;
-                    st.stop(pos, format!("{reason}; {recovered} messages recovered from the cut chunk"), true);
+                    st.stop(
+                        pos,
+                        format!("{reason}; {recovered} messages recovered from the cut chunk"),
+                        true,
+                    );
                 } else {
                     st.stop(pos, reason, false);
                 }
@@ -452,7 +458,11 @@ impl McapFile {
             pos = end;
         }
         if st.damage.is_none() && !ended {
-            st.stop(buf.len(), "the file ends without a data end record (cut at a record boundary)".into(), false);
+            st.stop(
+                buf.len(),
+                "the file ends without a data end record (cut at a record boundary)".into(),
+                false,
+            );
         }
         if st.damage.is_none() && !buf.ends_with(MAGIC) {
             st.stop(
@@ -503,13 +513,18 @@ impl McapFile {
             .iter()
             .filter(|ci| {
                 let has_wanted = ci.message_index_offsets.is_empty()
-                    || ci.message_index_offsets.keys().any(|id| wanted.contains(id));
+                    || ci
+                        .message_index_offsets
+                        .keys()
+                        .any(|id| wanted.contains(id));
                 has_wanted && ci.message_end_time >= lo && ci.message_start_time < hi
             })
             .collect();
         match order {
             Order::File => chunks.sort_by_key(|ci| ci.chunk_start_offset),
-            Order::LogTime => chunks.sort_by_key(|ci| (ci.message_start_time, ci.chunk_start_offset)),
+            Order::LogTime => {
+                chunks.sort_by_key(|ci| (ci.message_start_time, ci.chunk_start_offset))
+            }
         }
         let mut i = 0;
         while i < chunks.len() {
@@ -535,7 +550,8 @@ impl McapFile {
             for ci in &chunks[i..j] {
                 if let Some(body) = st.indexed_chunk_body(buf, ci) {
                     let mut chunk_buf = std::mem::take(&mut st.chunk_buf);
-                    let result = st.chunk(ci.chunk_start_offset, body, &mut chunk_buf, &mut collector);
+                    let result =
+                        st.chunk(ci.chunk_start_offset, body, &mut chunk_buf, &mut collector);
                     st.chunk_buf = chunk_buf;
                     result?;
                 }
@@ -544,7 +560,10 @@ impl McapFile {
             i = j;
         }
         if let (Some(damage), Some(stats)) = (st.damage.as_mut(), summary.stats.as_ref()) {
-            if options.start_ns.is_none() && options.end_ns.is_none() && wanted.len() == summary.channels.len() {
+            if options.start_ns.is_none()
+                && options.end_ns.is_none()
+                && wanted.len() == summary.channels.len()
+            {
                 damage.messages_lost = Some(stats.message_count.saturating_sub(st.messages));
             }
         }
@@ -675,7 +694,7 @@ impl<'f> State<'f> {
     fn check_len(&self, what: &str, offset: u64, length: u64) -> Result<(), IngestError> {
         if length > self.limit {
             return Err(IngestError::RecordTooLong {
-                path: self.file.path.clone(),
+                path: self.file.path.as_path().into(),
                 what: what.into(),
                 offset,
                 length,
@@ -754,7 +773,10 @@ impl<'f> State<'f> {
                     return Ok(Ok(()));
                 }
                 self.messages += 1;
-                let ch = self.channels.get(usize::from(msg.channel_id)).and_then(|c| c.as_ref());
+                let ch = self
+                    .channels
+                    .get(usize::from(msg.channel_id))
+                    .and_then(|c| c.as_ref());
                 sink.message(ch, &msg)?;
             }
             op::SCHEMA => match mcap::parse_record(opcode, body) {
@@ -850,7 +872,10 @@ impl<'f> State<'f> {
         let mut pos = 0;
         while pos < content.len() {
             let Some((opcode, rec, end)) = frame(content, pos) else {
-                self.skip_chunk(offset, format!("a record inside the chunk is cut at chunk byte {pos}"));
+                self.skip_chunk(
+                    offset,
+                    format!("a record inside the chunk is cut at chunk byte {pos}"),
+                );
                 return Ok(());
             };
             if let Err(reason) = self.inner_record(opcode, rec, offset, sink)? {
@@ -864,7 +889,12 @@ impl<'f> State<'f> {
 
     /// Recovers the complete messages of a chunk cut off by the end of the file (or by a corrupt
     /// length): decompresses what is there and walks the complete records. Returns how many.
-    fn partial_chunk(&mut self, offset: u64, rest: &[u8], sink: &mut dyn MessageSink) -> Result<u64, IngestError> {
+    fn partial_chunk(
+        &mut self,
+        offset: u64,
+        rest: &[u8],
+        sink: &mut dyn MessageSink,
+    ) -> Result<u64, IngestError> {
         let Some((compression, uncompressed_size, data)) = partial_chunk_header(rest) else {
             return Ok(0);
         };
@@ -946,17 +976,21 @@ impl<'f> State<'f> {
                     Err(e) => return Ok(Err(format!("lz4 chunk does not decompress ({e})"))),
                 };
                 if let Err(e) = dec.read_exact(out) {
-                    return Ok(Err(format!("lz4 chunk does not decompress to {size} bytes ({e})")));
+                    return Ok(Err(format!(
+                        "lz4 chunk does not decompress to {size} bytes ({e})"
+                    )));
                 }
                 let mut extra = [0u8; 1];
                 match dec.read(&mut extra) {
                     Ok(0) => Ok(Ok(true)),
-                    Ok(_) => Ok(Err(format!("lz4 chunk decompresses to more than {size} bytes"))),
+                    Ok(_) => Ok(Err(format!(
+                        "lz4 chunk decompresses to more than {size} bytes"
+                    ))),
                     Err(e) => Ok(Err(format!("lz4 chunk does not decompress ({e})"))),
                 }
             }
             other => Err(IngestError::UnknownCompression {
-                path: self.file.path.clone(),
+                path: self.file.path.as_path().into(),
                 offset,
                 compression: other.into(),
             }),
@@ -964,7 +998,11 @@ impl<'f> State<'f> {
     }
 
     /// The chunk record body a chunk index points at, or `None` (damage recorded).
-    fn indexed_chunk_body<'b>(&mut self, buf: &'b [u8], ci: &mcap::records::ChunkIndex) -> Option<&'b [u8]> {
+    fn indexed_chunk_body<'b>(
+        &mut self,
+        buf: &'b [u8],
+        ci: &mcap::records::ChunkIndex,
+    ) -> Option<&'b [u8]> {
         let pos = ci.chunk_start_offset as usize;
         match frame(buf, pos) {
             Some((op::CHUNK, body, _)) => Some(body),
@@ -1016,12 +1054,15 @@ fn partial_chunk_header(rest: &[u8]) -> Option<(&str, u64, &[u8])> {
     // message_start_time, message_end_time, uncompressed_size, uncompressed_crc (u32).
     let uncompressed_size = u64_at(16)?;
     let len_bytes = rest.get(28..32)?;
-    let clen = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
+    let clen =
+        u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
     let name_end = 32usize.checked_add(clen)?;
     let compression = std::str::from_utf8(rest.get(32..name_end)?).ok()?;
     let compressed_size = u64_at(name_end)?;
     let data = rest.get(name_end + 8..)?;
-    let n = usize::try_from(compressed_size).unwrap_or(usize::MAX).min(data.len());
+    let n = usize::try_from(compressed_size)
+        .unwrap_or(usize::MAX)
+        .min(data.len());
     Some((compression, uncompressed_size, &data[..n]))
 }
 
@@ -1059,8 +1100,18 @@ mod tests {
         fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
             Ok(())
         }
-        fn message(&mut self, _: Option<&Arc<ChannelInfo>>, m: &RawMessage<'_>) -> Result<(), IngestError> {
-            self.0.push(Msg(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data.to_vec()));
+        fn message(
+            &mut self,
+            _: Option<&Arc<ChannelInfo>>,
+            m: &RawMessage<'_>,
+        ) -> Result<(), IngestError> {
+            self.0.push(Msg(
+                m.channel_id,
+                m.sequence,
+                m.log_time,
+                m.publish_time,
+                m.data.to_vec(),
+            ));
             Ok(())
         }
     }
@@ -1077,8 +1128,12 @@ mod tests {
             .create(&mut out)
             .unwrap();
         let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
-        let a = w.add_channel(schema, "/a", "json", &Default::default()).unwrap();
-        let b = w.add_channel(schema, "/b", "json", &Default::default()).unwrap();
+        let a = w
+            .add_channel(schema, "/a", "json", &Default::default())
+            .unwrap();
+        let b = w
+            .add_channel(schema, "/b", "json", &Default::default())
+            .unwrap();
         for i in 0..N {
             let header = mcap::records::MessageHeader {
                 channel_id: if i % 3 == 0 { b } else { a },
@@ -1094,7 +1149,11 @@ mod tests {
         out.into_inner()
     }
 
-    fn read(bytes: Vec<u8>, mode: ReadMode, strict: bool) -> Result<(Vec<Msg>, ReadReport), IngestError> {
+    fn read(
+        bytes: Vec<u8>,
+        mode: ReadMode,
+        strict: bool,
+    ) -> Result<(Vec<Msg>, ReadReport), IngestError> {
         let file = McapFile::from_bytes("test.mcap", bytes);
         let mut sink = Collect::default();
         let options = ReadOptions {
@@ -1109,7 +1168,11 @@ mod tests {
 
     #[test]
     fn cut_at_every_offset_gives_a_prefix_or_an_error() {
-        for compression in [Some(mcap::Compression::Zstd), Some(mcap::Compression::Lz4), None] {
+        for compression in [
+            Some(mcap::Compression::Zstd),
+            Some(mcap::Compression::Lz4),
+            None,
+        ] {
             let bytes = small_file(compression);
             let (all, report) = read(bytes.clone(), ReadMode::Auto, true).unwrap();
             assert_eq!(all.len(), N as usize);
@@ -1127,7 +1190,10 @@ mod tests {
                     Err(IngestError::BadMagic { .. }) => assert!(cut < 8, "cut at {cut}"),
                     Err(e) => panic!("cut at {cut}: {e}"),
                 }
-                assert!(read(part, ReadMode::Streamed, true).is_err(), "strict accepts a cut at {cut}");
+                assert!(
+                    read(part, ReadMode::Streamed, true).is_err(),
+                    "strict accepts a cut at {cut}"
+                );
             }
             assert_eq!(best, N as usize, "a cut in the summary keeps every message");
         }
@@ -1138,7 +1204,11 @@ mod tests {
         let bytes = small_file(Some(mcap::Compression::Zstd));
         let (all, _) = read(bytes.clone(), ReadMode::Streamed, true).unwrap();
         for i in 0..bytes.len() {
-            let modes: &[ReadMode] = if i % 4 == 0 { &[ReadMode::Auto, ReadMode::Streamed] } else { &[ReadMode::Auto] };
+            let modes: &[ReadMode] = if i % 4 == 0 {
+                &[ReadMode::Auto, ReadMode::Streamed]
+            } else {
+                &[ReadMode::Auto]
+            };
             for &mode in modes {
                 let mut bad = bytes.clone();
                 bad[i] ^= 0x5a;
@@ -1146,7 +1216,10 @@ mod tests {
                     // Every message delivered is one of the originals, in order.
                     let mut it = all.iter();
                     for m in &got {
-                        assert!(it.any(|o| o == m), "flip at {i} ({mode:?}): message {m:?} is not original");
+                        assert!(
+                            it.any(|o| o == m),
+                            "flip at {i} ({mode:?}): message {m:?} is not original"
+                        );
                     }
                 }
             }
@@ -1155,7 +1228,10 @@ mod tests {
 
     #[test]
     fn real_multi_chunk_file_cut_at_many_offsets() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/mcap/crate-testdata/compressed.mcap");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../tests/data/mcap/crate-testdata/compressed.mcap"
+        );
         let bytes = std::fs::read(path).unwrap();
         let (all, _) = read(bytes.clone(), ReadMode::Streamed, true).unwrap();
         assert_eq!(all.len(), 826);
@@ -1165,7 +1241,10 @@ mod tests {
             let (got, r) = read(bytes[..cut].to_vec(), ReadMode::Auto, false).unwrap();
             assert_eq!(got[..], all[..got.len()], "cut at {cut}");
             assert!(r.damage.is_some());
-            assert!(got.len() >= last, "cut at {cut}: fewer messages than a shorter cut");
+            assert!(
+                got.len() >= last,
+                "cut at {cut}: fewer messages than a shorter cut"
+            );
             last = got.len();
         }
         assert!(last > 800);

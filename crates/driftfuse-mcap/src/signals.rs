@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::decode::{DecodeError, DecoderRegistry, FieldExtractor, Num};
 use crate::error::IngestError;
-use crate::reader::{ChannelInfo, Damage, McapFile, MessageSink, Order, RawMessage, ReadOptions, ReadPath};
+use crate::reader::{
+    ChannelInfo, Damage, McapFile, MessageSink, Order, RawMessage, ReadOptions, ReadPath,
+};
 
 /// Which timestamp a signal's `t_ns` column takes.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -95,7 +97,11 @@ impl SignalSet {
 }
 
 /// Reads `signals` from `path` in one pass, with the built-in decoders.
-pub fn read_signals(path: &Path, signals: &[SignalSpec], options: &ReadOptions) -> Result<SignalSet, IngestError> {
+pub fn read_signals(
+    path: &Path,
+    signals: &[SignalSpec],
+    options: &ReadOptions,
+) -> Result<SignalSet, IngestError> {
     read_signals_with(path, signals, options, &DecoderRegistry::builtin())
 }
 
@@ -129,10 +135,15 @@ pub fn read_signals_with(
     for s in signals {
         if !sink.seen_topics.contains(&s.topic) {
             return Err(IngestError::TopicNotFound {
-                path: path.to_path_buf(),
+                path: path.into(),
                 signal: s.name.clone(),
                 topic: s.topic.clone(),
-                available: sink.seen_topics.iter().cloned().collect::<Vec<_>>().join(", "),
+                available: sink
+                    .seen_topics
+                    .iter()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", "),
             });
         }
     }
@@ -170,7 +181,11 @@ impl Columns {
     }
 
     fn into_frame(self, name: &str) -> Result<(DataFrame, SignalStats), IngestError> {
-        let Columns { mut t, mut v, out_of_order } = self;
+        let Columns {
+            mut t,
+            mut v,
+            out_of_order,
+        } = self;
         if out_of_order > 0 {
             let mut idx: Vec<usize> = (0..t.len()).collect();
             idx.sort_by_key(|&i| t[i]); // stable: equal stamps keep read order
@@ -235,7 +250,7 @@ fn join(v: &[String]) -> String {
 
 impl SignalSink<'_> {
     fn decode_error(&self, ch: &ChannelInfo, err: DecodeError) -> IngestError {
-        let path = self.path.to_path_buf();
+        let path: Box<Path> = self.path.into();
         let topic = ch.topic.clone();
         match err {
             DecodeError::FieldNotFound { field, available } => IngestError::FieldNotFound {
@@ -245,7 +260,11 @@ impl SignalSink<'_> {
                 field,
                 available: join(&available),
             },
-            DecodeError::NotNumeric { field, kind, available } => IngestError::NotNumeric {
+            DecodeError::NotNumeric {
+                field,
+                kind,
+                available,
+            } => IngestError::NotNumeric {
                 path,
                 topic,
                 field,
@@ -265,7 +284,7 @@ impl SignalSink<'_> {
         let decoder = match self.registry.decoder_for(ch) {
             None => {
                 return Err(IngestError::UnknownEncoding {
-                    path: self.path.to_path_buf(),
+                    path: self.path.into(),
                     topic: ch.topic.clone(),
                     message_encoding: ch.message_encoding.clone(),
                     schema_encoding: ch.schema_encoding().into(),
@@ -284,9 +303,16 @@ impl SignalSink<'_> {
             }
         };
         let mut targets = Vec::new();
-        for (i, s) in self.signals.iter().enumerate().filter(|(_, s)| s.topic == ch.topic) {
+        for (i, s) in self
+            .signals
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.topic == ch.topic)
+        {
             // Check the value field alone first, for a precise error.
-            decoder.compile(std::slice::from_ref(&s.field)).map_err(|e| self.decode_error(ch, e))?;
+            decoder
+                .compile(std::slice::from_ref(&s.field))
+                .map_err(|e| self.decode_error(ch, e))?;
             let value = slot_of(&s.field, &mut paths);
             let time = match &s.time_base {
                 TimeBase::LogTime => TimeSlot::Log,
@@ -300,12 +326,16 @@ impl SignalSink<'_> {
                     let fit = candidates.iter().find(|c| decoder.compile(c).is_ok());
                     match fit.map(Vec::as_slice) {
                         Some([ns]) => TimeSlot::Ns(slot_of(ns, &mut paths)),
-                        Some([sec, nsec]) => TimeSlot::SecNsec(slot_of(sec, &mut paths), slot_of(nsec, &mut paths)),
+                        Some([sec, nsec]) => {
+                            TimeSlot::SecNsec(slot_of(sec, &mut paths), slot_of(nsec, &mut paths))
+                        }
                         _ => {
-                            let err = decoder.compile(&candidates[1]).err().unwrap_or(DecodeError::FieldNotFound {
-                                field: f.clone(),
-                                available: Vec::new(),
-                            });
+                            let err = decoder.compile(&candidates[1]).err().unwrap_or(
+                                DecodeError::FieldNotFound {
+                                    field: f.clone(),
+                                    available: Vec::new(),
+                                },
+                            );
                             let err = match err {
                                 DecodeError::FieldNotFound { available, .. } => DecodeError::FieldNotFound {
                                     field: format!("{f} (time base: an integer ns field or a struct with sec and nanosec/nsec)"),
@@ -320,7 +350,9 @@ impl SignalSink<'_> {
             };
             targets.push((i, value, time));
         }
-        let extractor = decoder.compile(&paths).map_err(|e| self.decode_error(ch, e))?;
+        let extractor = decoder
+            .compile(&paths)
+            .map_err(|e| self.decode_error(ch, e))?;
         Ok(ChannelPlan {
             extractor,
             slots: vec![Num::F64(f64::NAN); paths.len()],
@@ -345,13 +377,17 @@ impl MessageSink for SignalSink<'_> {
         self.topics.contains(channel.topic.as_str())
     }
 
-    fn message(&mut self, _channel: Option<&Arc<ChannelInfo>>, m: &RawMessage<'_>) -> Result<(), IngestError> {
+    fn message(
+        &mut self,
+        _channel: Option<&Arc<ChannelInfo>>,
+        m: &RawMessage<'_>,
+    ) -> Result<(), IngestError> {
         let Some(plan) = self.plans.get_mut(&m.channel_id) else {
             return Ok(());
         };
         if let Err(e) = plan.extractor.extract(m.data, &mut plan.slots) {
             return Err(IngestError::Decode {
-                path: self.path.to_path_buf(),
+                path: self.path.into(),
                 topic: plan.topic.clone(),
                 schema: plan.schema.clone(),
                 sequence: m.sequence,

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use driftfuse_mcap::{
-    read_messages, ChannelInfo, IngestError, MessageSink, RawMessage, ReadMode, ReadOptions, ReadPath,
+    read_messages, ChannelInfo, IngestError, MessageSink, RawMessage, ReadMode, ReadOptions,
+    ReadPath,
 };
 use serde_json::Value;
 
@@ -27,7 +28,11 @@ impl MessageSink for Collect {
     fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
         Ok(())
     }
-    fn message(&mut self, _: Option<&Arc<ChannelInfo>>, m: &RawMessage<'_>) -> Result<(), IngestError> {
+    fn message(
+        &mut self,
+        _: Option<&Arc<ChannelInfo>>,
+        m: &RawMessage<'_>,
+    ) -> Result<(), IngestError> {
         self.0.push(Msg {
             channel_id: m.channel_id,
             sequence: m.sequence,
@@ -40,7 +45,9 @@ impl MessageSink for Collect {
 }
 
 fn num(v: &Value) -> u64 {
-    v.as_str().and_then(|s| s.parse().ok()).expect("decimal string")
+    v.as_str()
+        .and_then(|s| s.parse().ok())
+        .expect("decimal string")
 }
 
 fn expected(json: &Path) -> (Vec<Msg>, Vec<String>) {
@@ -64,7 +71,14 @@ fn expected(json: &Path) -> (Vec<Msg>, Vec<String>) {
                 "sequence" => m.sequence = num(val) as u32,
                 "log_time" => m.log_time = num(val),
                 "publish_time" => m.publish_time = num(val),
-                "data" => m.data = val.as_array().unwrap().iter().map(|b| num(b) as u8).collect(),
+                "data" => {
+                    m.data = val
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|b| num(b) as u8)
+                        .collect()
+                }
                 _ => {}
             }
         }
@@ -72,7 +86,11 @@ fn expected(json: &Path) -> (Vec<Msg>, Vec<String>) {
     }
     let features = v["meta"]["variant"]["features"]
         .as_array()
-        .map(|a| a.iter().filter_map(|f| f.as_str().map(String::from)).collect())
+        .map(|a| {
+            a.iter()
+                .filter_map(|f| f.as_str().map(String::from))
+                .collect()
+        })
         .unwrap_or_default();
     (out, features)
 }
@@ -114,7 +132,8 @@ fn every_conformance_file_reads_exactly() {
         by_time.sort_by_key(|m| m.log_time); // stable: ties keep file order
         let name = path.display();
 
-        let (got, p) = read(path, ReadMode::Streamed).unwrap_or_else(|e| panic!("{name}: streamed: {e}"));
+        let (got, p) =
+            read(path, ReadMode::Streamed).unwrap_or_else(|e| panic!("{name}: streamed: {e}"));
         assert_eq!(p, ReadPath::Streamed);
         assert_eq!(got, want, "{name}: streamed");
 
@@ -142,8 +161,14 @@ fn every_conformance_file_reads_exactly() {
         }
         indexed_required += usize::from(required);
     }
-    assert_eq!(indexed_required, 32, "upstream's indexed runner takes 32 variants");
+    assert_eq!(
+        indexed_required, 32,
+        "upstream's indexed runner takes 32 variants"
+    );
     assert!(indexed_ok >= indexed_required, "{indexed_ok} indexed reads");
     assert_eq!(auto_indexed, indexed_ok);
-    eprintln!("indexed reads: {indexed_ok} of {} files ({indexed_required} required)", files.len());
+    eprintln!(
+        "indexed reads: {indexed_ok} of {} files ({indexed_required} required)",
+        files.len()
+    );
 }

@@ -5,15 +5,19 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use driftfuse_mcap::{
-    inspect, read_messages, read_signals, ChannelInfo, IngestError, InspectOptions, MessageSink, RawMessage, ReadMode,
-    ReadOptions, ReadPath, SignalSet, SignalSpec, TimeBase,
+    inspect, read_messages, read_signals, ChannelInfo, IngestError, InspectOptions, MessageSink,
+    RawMessage, ReadMode, ReadOptions, ReadPath, SignalSet, SignalSpec, TimeBase,
 };
 
 const T0: i64 = 1_700_000_000_000_000_000;
 const DT: i64 = 10_000_000;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/mcap/")).join(name)
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/data/mcap/"
+    ))
+    .join(name)
 }
 
 fn gyro(i: usize) -> f64 {
@@ -34,8 +38,22 @@ fn dither(i: usize) -> f64 {
 
 fn columns(set: &SignalSet, name: &str) -> (Vec<i64>, Vec<f64>) {
     let s = set.get(name).unwrap_or_else(|| panic!("signal {name}"));
-    let t = s.frame.column("t_ns").unwrap().i64().unwrap().into_no_null_iter().collect();
-    let v = s.frame.column("value").unwrap().f64().unwrap().into_no_null_iter().collect();
+    let t = s
+        .frame
+        .column("t_ns")
+        .unwrap()
+        .i64()
+        .unwrap()
+        .into_no_null_iter()
+        .collect();
+    let v = s
+        .frame
+        .column("value")
+        .unwrap()
+        .f64()
+        .unwrap()
+        .into_no_null_iter()
+        .collect();
     (t, v)
 }
 
@@ -44,10 +62,18 @@ fn check(set: &SignalSet, name: &str, n: usize, f: fn(usize) -> f64) {
     assert_eq!(t.len(), n, "{name}: rows");
     for i in 0..n {
         assert_eq!(t[i], T0 + i as i64 * DT, "{name}: t[{i}]");
-        assert!((v[i] - f(i)).abs() < 1e-12, "{name}: v[{i}] = {} want {}", v[i], f(i));
+        assert!(
+            (v[i] - f(i)).abs() < 1e-12,
+            "{name}: v[{i}] = {} want {}",
+            v[i],
+            f(i)
+        );
     }
     let stats = &set.get(name).unwrap().stats;
-    assert_eq!((stats.rows, stats.duplicate_timestamps, stats.out_of_order), (n as u64, 0, 0));
+    assert_eq!(
+        (stats.rows, stats.duplicate_timestamps, stats.out_of_order),
+        (n as u64, 0, 0)
+    );
 }
 
 fn opts(mode: ReadMode) -> ReadOptions {
@@ -79,8 +105,20 @@ fn ros2_cdr_imu_temperature_float64() {
         SignalSpec::new("stamp_sec", "/rlg/imu", "header.stamp.sec"),
     ];
     for mode in [ReadMode::Indexed, ReadMode::Streamed, ReadMode::Auto] {
-        let set = read_signals(&fixture("rlg-fixtures/rlg_ros2_cdr.mcap"), &specs, &opts(mode)).unwrap();
-        assert_eq!(set.path, if mode == ReadMode::Streamed { ReadPath::Streamed } else { ReadPath::Indexed });
+        let set = read_signals(
+            &fixture("rlg-fixtures/rlg_ros2_cdr.mcap"),
+            &specs,
+            &opts(mode),
+        )
+        .unwrap();
+        assert_eq!(
+            set.path,
+            if mode == ReadMode::Streamed {
+                ReadPath::Streamed
+            } else {
+                ReadPath::Indexed
+            }
+        );
         assert!(set.damage.is_none());
         check(&set, "gyro", 1000, gyro);
         check(&set, "ocov", 1000, |_| -1.0);
@@ -115,10 +153,18 @@ fn json_variants_all_read_the_same() {
         ("rlg_json_unchunked.mcap", ReadPath::Streamed),
         ("rlg_json_no_summary.mcap", ReadPath::Streamed),
     ] {
-        let set = read_signals(&fixture(&format!("rlg-fixtures/{file}")), &specs, &opts(ReadMode::Auto))
-            .unwrap_or_else(|e| panic!("{file}: {e}"));
+        let set = read_signals(
+            &fixture(&format!("rlg-fixtures/{file}")),
+            &specs,
+            &opts(ReadMode::Auto),
+        )
+        .unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(set.path, path, "{file}");
-        assert_eq!(set.fallback_reason.is_some(), path == ReadPath::Streamed, "{file}");
+        assert_eq!(
+            set.fallback_reason.is_some(),
+            path == ReadPath::Streamed,
+            "{file}"
+        );
         assert!(set.damage.is_none(), "{file}");
         check(&set, "gyro", 1000, gyro);
         check(&set, "t_block", 1000, temp_block);
@@ -130,7 +176,12 @@ fn json_variants_all_read_the_same() {
     let mut specs = specs;
     specs[0].time_base = TimeBase::Field("t_ns".into());
     for mode in [ReadMode::Indexed, ReadMode::Streamed] {
-        let set = read_signals(&fixture("rlg-fixtures/rlg_protobuf.mcap"), &specs, &opts(mode)).unwrap();
+        let set = read_signals(
+            &fixture("rlg-fixtures/rlg_protobuf.mcap"),
+            &specs,
+            &opts(mode),
+        )
+        .unwrap();
         check(&set, "gyro", 1000, gyro);
         check(&set, "t_block", 1000, temp_block);
         check(&set, "t_case", 1000, temp_case);
@@ -174,7 +225,11 @@ impl MessageSink for Count {
     fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
         Ok(())
     }
-    fn message(&mut self, ch: Option<&Arc<ChannelInfo>>, m: &RawMessage<'_>) -> Result<(), IngestError> {
+    fn message(
+        &mut self,
+        ch: Option<&Arc<ChannelInfo>>,
+        m: &RawMessage<'_>,
+    ) -> Result<(), IngestError> {
         self.n += 1;
         self.unknown_channel += u64::from(ch.is_none());
         self.bytes += m.data.len() as u64;
@@ -188,7 +243,12 @@ fn crate_testdata() {
         let mut counts = Vec::new();
         for mode in [ReadMode::Indexed, ReadMode::Streamed] {
             let mut c = Count::default();
-            let r = read_messages(&fixture(&format!("crate-testdata/{file}")), &opts(mode), &mut c).unwrap();
+            let r = read_messages(
+                &fixture(&format!("crate-testdata/{file}")),
+                &opts(mode),
+                &mut c,
+            )
+            .unwrap();
             assert!(r.damage.is_none());
             assert_eq!(r.chunks, 413);
             counts.push((c.n, c.bytes));
@@ -198,11 +258,21 @@ fn crate_testdata() {
     }
     // Messages referencing a channel that no record defines are still delivered, raw.
     let mut c = Count::default();
-    read_messages(&fixture("crate-testdata/zstd_chunk_with_padding.mcap"), &opts(ReadMode::Auto), &mut c).unwrap();
+    read_messages(
+        &fixture("crate-testdata/zstd_chunk_with_padding.mcap"),
+        &opts(ReadMode::Auto),
+        &mut c,
+    )
+    .unwrap();
     assert_eq!((c.n, c.unknown_channel), (12, 12));
     // A chunk left open by a crash: damage, no panic.
     let mut c = Count::default();
-    let r = read_messages(&fixture("crate-testdata/chunk_not_closed.mcap"), &ReadOptions::default(), &mut c).unwrap();
+    let r = read_messages(
+        &fixture("crate-testdata/chunk_not_closed.mcap"),
+        &ReadOptions::default(),
+        &mut c,
+    )
+    .unwrap();
     assert_eq!(r.damage.map(|d| d.chunks_lost), Some(1));
     // ros1 is not decoded: a clear error when a signal asks for it.
     let err = read_signals(
@@ -218,29 +288,54 @@ fn crate_testdata() {
 #[test]
 fn selection_errors_name_topic_field_and_alternatives() {
     let path = fixture("rlg-fixtures/rlg_ros2_cdr.mcap");
-    let read = |topic: &str, field: &str| read_signals(&path, &[SignalSpec::new("s", topic, field)], &ReadOptions::default());
-    let err = read("/rlg/imu", "angular_velocity.q").unwrap_err().to_string();
-    assert!(err.contains("field `angular_velocity.q` not found on topic /rlg/imu"), "{err}");
+    let read = |topic: &str, field: &str| {
+        read_signals(
+            &path,
+            &[SignalSpec::new("s", topic, field)],
+            &ReadOptions::default(),
+        )
+    };
+    let err = read("/rlg/imu", "angular_velocity.q")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("field `angular_velocity.q` not found on topic /rlg/imu"),
+        "{err}"
+    );
     assert!(err.contains("angular_velocity.z"), "{err}");
     let err = read("/rlg/gyro", "data").unwrap_err().to_string();
-    assert!(err.contains("topic `/rlg/gyro` not found") && err.contains("/rlg/imu"), "{err}");
+    assert!(
+        err.contains("topic `/rlg/gyro` not found") && err.contains("/rlg/imu"),
+        "{err}"
+    );
     let err = read("/rlg/imu", "header.frame_id").unwrap_err().to_string();
     assert!(err.contains("is a string, not a number"), "{err}");
-    let err = read("/rlg/imu", "angular_velocity").unwrap_err().to_string();
+    let err = read("/rlg/imu", "angular_velocity")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("geometry_msgs/Vector3"), "{err}");
-    let err = read("/rlg/imu", "orientation_covariance").unwrap_err().to_string();
+    let err = read("/rlg/imu", "orientation_covariance")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("orientation_covariance[0]"), "{err}");
     let err = read_signals(
         &path,
-        &[SignalSpec::new("a", "/rlg/imu", "angular_velocity.z"), SignalSpec::new("a", "/rlg/imu", "angular_velocity.x")],
+        &[
+            SignalSpec::new("a", "/rlg/imu", "angular_velocity.z"),
+            SignalSpec::new("a", "/rlg/imu", "angular_velocity.x"),
+        ],
         &ReadOptions::default(),
     )
     .unwrap_err();
     assert!(matches!(err, IngestError::InvalidSpec(_)));
     let json = fixture("rlg-fixtures/rlg_json.mcap");
-    let err = read_signals(&json, &[SignalSpec::new("s", "/rlg/sample", "gyro")], &ReadOptions::default())
-        .unwrap_err()
-        .to_string();
+    let err = read_signals(
+        &json,
+        &[SignalSpec::new("s", "/rlg/sample", "gyro")],
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("gyro_rate_rad_s"), "{err}");
     // Record length guard.
     let tight = ReadOptions {
@@ -248,7 +343,12 @@ fn selection_errors_name_topic_field_and_alternatives() {
         mode: ReadMode::Streamed,
         ..ReadOptions::default()
     };
-    let err = read_signals(&json, &[SignalSpec::new("s", "/rlg/sample", "dither_hz")], &tight).unwrap_err();
+    let err = read_signals(
+        &json,
+        &[SignalSpec::new("s", "/rlg/sample", "dither_hz")],
+        &tight,
+    )
+    .unwrap_err();
     assert!(matches!(err, IngestError::RecordTooLong { .. }), "{err}");
     // Not an MCAP file.
     let err = read_signals(&fixture("README.md"), &[], &ReadOptions::default()).unwrap_err();
@@ -264,7 +364,12 @@ fn time_window_prunes_and_filters() {
             end_ns: Some(T0 + 200 * DT),
             ..opts(mode)
         };
-        let set = read_signals(&path, &[SignalSpec::new("g", "/rlg/sample", "gyro_rate_rad_s")], &o).unwrap();
+        let set = read_signals(
+            &path,
+            &[SignalSpec::new("g", "/rlg/sample", "gyro_rate_rad_s")],
+            &o,
+        )
+        .unwrap();
         let (t, v) = columns(&set, "g");
         assert_eq!(t.len(), 100);
         assert_eq!(t[0], T0 + 100 * DT);
@@ -274,8 +379,15 @@ fn time_window_prunes_and_filters() {
 
 #[test]
 fn inspect_reports_channels_and_fields() {
-    let r = inspect(&fixture("rlg-fixtures/rlg_ros2_cdr.mcap"), &InspectOptions::default()).unwrap();
-    assert_eq!((r.messages, r.chunks, r.has_summary, r.compression.as_str()), (5000, 1, true, "zstd"));
+    let r = inspect(
+        &fixture("rlg-fixtures/rlg_ros2_cdr.mcap"),
+        &InspectOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        (r.messages, r.chunks, r.has_summary, r.compression.as_str()),
+        (5000, 1, true, "zstd")
+    );
     assert_eq!(r.channels.len(), 5);
     let imu = r.channels.iter().find(|c| c.topic == "/rlg/imu").unwrap();
     assert_eq!(imu.schema_name, "sensor_msgs/msg/Imu");
@@ -285,8 +397,24 @@ fn inspect_reports_channels_and_fields() {
     assert!(imu.fields.iter().any(|f| f == "angular_velocity.z"));
     let v = serde_json::to_value(&r).unwrap();
     let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
-    assert_eq!(keys, ["channels", "chunks", "compression", "damage", "file", "has_summary", "messages"]);
-    let ch: Vec<&str> = v["channels"][0].as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(
+        keys,
+        [
+            "channels",
+            "chunks",
+            "compression",
+            "damage",
+            "file",
+            "has_summary",
+            "messages"
+        ]
+    );
+    let ch: Vec<&str> = v["channels"][0]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
     assert_eq!(
         ch,
         [
@@ -301,7 +429,11 @@ fn inspect_reports_channels_and_fields() {
             "topic"
         ]
     );
-    let cut = inspect(&fixture("rlg-fixtures/rlg_json_truncated.mcap"), &InspectOptions::default()).unwrap();
+    let cut = inspect(
+        &fixture("rlg-fixtures/rlg_json_truncated.mcap"),
+        &InspectOptions::default(),
+    )
+    .unwrap();
     assert_eq!(cut.messages, 570);
     assert!(cut.damage.is_some());
 }

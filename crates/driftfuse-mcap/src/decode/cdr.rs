@@ -77,7 +77,13 @@ impl CdrDecoder {
         v
     }
 
-    fn insert(&self, node: &mut Node, segs: &[Seg], slot: usize, full: &str) -> Result<(), DecodeError> {
+    fn insert(
+        &self,
+        node: &mut Node,
+        segs: &[Seg],
+        slot: usize,
+        full: &str,
+    ) -> Result<(), DecodeError> {
         let not_found = || DecodeError::FieldNotFound {
             field: full.to_string(),
             available: self.available(),
@@ -91,7 +97,11 @@ impl CdrDecoder {
             return Err(not_found());
         };
         let msg = &self.set.msgs[node.msg];
-        let fi = msg.fields.iter().position(|f| &f.name == name).ok_or_else(not_found)?;
+        let fi = msg
+            .fields
+            .iter()
+            .position(|f| &f.name == name)
+            .ok_or_else(not_found)?;
         let field = &msg.fields[fi];
         if node.wants.len() <= fi {
             node.wants.resize(fi + 1, None);
@@ -128,7 +138,10 @@ impl CdrDecoder {
             Ty::String | Ty::WString => return Err(not_numeric("a string".into())),
             Ty::Msg(m) => {
                 if rest.is_empty() {
-                    return Err(not_numeric(format!("a message of type `{}`", self.set.msgs[*m].name)));
+                    return Err(not_numeric(format!(
+                        "a message of type `{}`",
+                        self.set.msgs[*m].name
+                    )));
                 }
                 let existing = match index {
                     None => want.whole.take(),
@@ -236,14 +249,18 @@ impl<'a> Cursor<'a> {
     }
 
     fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], DecodeError> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.buf.len()).ok_or_else(|| {
-            DecodeError::Data(format!(
-                "{what} needs bytes {}..{} but the message body has {} bytes",
-                self.pos,
-                self.pos.saturating_add(n),
-                self.buf.len()
-            ))
-        })?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.buf.len())
+            .ok_or_else(|| {
+                DecodeError::Data(format!(
+                    "{what} needs bytes {}..{} but the message body has {} bytes",
+                    self.pos,
+                    self.pos.saturating_add(n),
+                    self.buf.len()
+                ))
+            })?;
         let s = &self.buf[self.pos..end];
         self.pos = end;
         Ok(s)
@@ -253,7 +270,11 @@ impl<'a> Cursor<'a> {
         self.align(4);
         let b = self.take(4, what)?;
         let a = [b[0], b[1], b[2], b[3]];
-        Ok(if self.le { u32::from_le_bytes(a) } else { u32::from_be_bytes(a) })
+        Ok(if self.le {
+            u32::from_le_bytes(a)
+        } else {
+            u32::from_be_bytes(a)
+        })
     }
 
     fn prim(&mut self, p: Prim) -> Result<Num, DecodeError> {
@@ -292,7 +313,9 @@ impl<'a> Cursor<'a> {
             return Ok(());
         }
         self.align(p.size());
-        let bytes = n.checked_mul(p.size()).ok_or_else(|| DecodeError::Data("array length overflows".into()))?;
+        let bytes = n
+            .checked_mul(p.size())
+            .ok_or_else(|| DecodeError::Data("array length overflows".into()))?;
         self.take(bytes, "an array")?;
         Ok(())
     }
@@ -308,7 +331,9 @@ fn skip_elem(set: &MsgSet, ty: &Ty, cur: &mut Cursor<'_>) -> Result<(), DecodeEr
         }
         Ty::WString => {
             let n = cur.u32("a wstring length")? as usize;
-            let bytes = n.checked_mul(4).ok_or_else(|| DecodeError::Data("wstring length overflows".into()))?;
+            let bytes = n
+                .checked_mul(4)
+                .ok_or_else(|| DecodeError::Data("wstring length overflows".into()))?;
             cur.take(bytes, "a wstring")?;
             Ok(())
         }
@@ -371,13 +396,21 @@ fn act(
             Ok(())
         }
         (Action::Struct(node), Ty::Msg(_)) => walk(set, node, cur, out, need_end),
-        _ => Err(DecodeError::Data("internal: plan does not fit schema".into())),
+        _ => Err(DecodeError::Data(
+            "internal: plan does not fit schema".into(),
+        )),
     }
 }
 
 /// Reads the wanted fields of one message; `need_end` says whether the position after the
 /// message matters (it does not for the root, so the walk stops after the last wanted field).
-fn walk(set: &MsgSet, node: &Node, cur: &mut Cursor<'_>, out: &mut [Num], need_end: bool) -> Result<(), DecodeError> {
+fn walk(
+    set: &MsgSet,
+    node: &Node,
+    cur: &mut Cursor<'_>,
+    out: &mut [Num],
+    need_end: bool,
+) -> Result<(), DecodeError> {
     let fields = &set.msgs[node.msg].fields;
     let last = node.wants.len().saturating_sub(1);
     for (fi, want) in node.wants.iter().enumerate() {
@@ -459,8 +492,15 @@ mod tests {
     #[test]
     fn alignment_after_string_and_sequence() {
         // int8 a; string s; uint32[] q; float64 d; int16[2] pair
-        let dec = factory("t/T", b"int8 a\nstring s\nuint32[] q\nfloat64 d\nint16[2] pair\n").unwrap();
-        let paths: Vec<String> = ["d", "pair[1]", "a", "q[1]"].iter().map(|s| s.to_string()).collect();
+        let dec = factory(
+            "t/T",
+            b"int8 a\nstring s\nuint32[] q\nfloat64 d\nint16[2] pair\n",
+        )
+        .unwrap();
+        let paths: Vec<String> = ["d", "pair[1]", "a", "q[1]"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         let mut ex = dec.compile(&paths).unwrap();
         let mut m = vec![0u8, 1, 0, 0];
         m.push(0xfe_u8); // a = -2 at 0
@@ -476,7 +516,10 @@ mod tests {
         m.extend_from_slice(&(-6i16).to_le_bytes());
         let mut out = [Num::F64(0.0); 4];
         ex.extract(&m, &mut out).unwrap();
-        assert_eq!(out, [Num::F64(3.5), Num::I64(-6), Num::I64(-2), Num::U64(9)]);
+        assert_eq!(
+            out,
+            [Num::F64(3.5), Num::I64(-6), Num::I64(-2), Num::U64(9)]
+        );
         // Truncated: a clear error, no panic.
         let err = ex.extract(&m[..26], &mut out).unwrap_err();
         assert!(err.to_string().contains("needs bytes"), "{err}");
@@ -490,7 +533,9 @@ mod tests {
             _ => panic!("expected NotNumeric"),
         }
         match dec.compile(&["w".to_string()]) {
-            Err(DecodeError::FieldNotFound { available, .. }) => assert_eq!(available, vec!["v[0]", "v[1]", "v[2]"]),
+            Err(DecodeError::FieldNotFound { available, .. }) => {
+                assert_eq!(available, vec!["v[0]", "v[1]", "v[2]"])
+            }
             _ => panic!("expected FieldNotFound"),
         }
         assert!(dec.compile(&["v[3]".to_string()]).is_err());

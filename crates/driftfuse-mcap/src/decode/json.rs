@@ -9,14 +9,14 @@ use serde_json::Value;
 use super::{parse_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg};
 
 pub(crate) fn factory(_name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
-    let schema = if schema.is_empty() {
-        None
-    } else {
-        Some(
-            serde_json::from_slice::<Value>(schema)
-                .map_err(|e| DecodeError::Schema(format!("the JSON schema is not valid JSON ({e})")))?,
-        )
-    };
+    let schema =
+        if schema.is_empty() {
+            None
+        } else {
+            Some(serde_json::from_slice::<Value>(schema).map_err(|e| {
+                DecodeError::Schema(format!("the JSON schema is not valid JSON ({e})"))
+            })?)
+        };
     Ok(Box::new(JsonDecoder { schema }))
 }
 
@@ -226,13 +226,19 @@ mod tests {
         let msg = br#"{"a":{"b":[1,2.5]},"n":-3,"ok":true,"s":"x"}"#;
         let fields = dec.numeric_fields(Some(msg)).unwrap();
         assert_eq!(fields, vec!["a.b[0]", "a.b[1]", "n", "ok"]);
-        let paths: Vec<String> = ["a.b[1]", "n", "ok"].iter().map(|s| s.to_string()).collect();
+        let paths: Vec<String> = ["a.b[1]", "n", "ok"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         let mut ex = dec.compile(&paths).unwrap();
         let mut out = [Num::F64(0.0); 3];
         ex.extract(msg, &mut out).unwrap();
         assert_eq!(out, [Num::F64(2.5), Num::I64(-3), Num::I64(1)]);
         let mut ex = dec.compile(&["s".to_string()]).unwrap();
-        assert!(matches!(ex.extract(msg, &mut out), Err(DecodeError::NotNumeric { .. })));
+        assert!(matches!(
+            ex.extract(msg, &mut out),
+            Err(DecodeError::NotNumeric { .. })
+        ));
     }
 
     #[test]
@@ -240,7 +246,13 @@ mod tests {
         let schema = br#"{"type":"object","properties":{"t":{"type":"object","properties":{"sec":{"type":"integer"}}},"v":{"type":"number"}}}"#;
         let dec = factory("x", schema).unwrap();
         assert_eq!(dec.numeric_fields(None).unwrap(), vec!["t.sec", "v"]);
-        assert!(matches!(dec.compile(&["w".to_string()]), Err(DecodeError::FieldNotFound { .. })));
-        assert!(matches!(dec.compile(&["t".to_string()]), Err(DecodeError::NotNumeric { .. })));
+        assert!(matches!(
+            dec.compile(&["w".to_string()]),
+            Err(DecodeError::FieldNotFound { .. })
+        ));
+        assert!(matches!(
+            dec.compile(&["t".to_string()]),
+            Err(DecodeError::NotNumeric { .. })
+        ));
     }
 }

@@ -91,7 +91,8 @@ pub trait FieldExtractor: Send {
 }
 
 /// Builds a decoder from a schema name and schema bytes.
-pub type DecoderFactory = fn(schema_name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError>;
+pub type DecoderFactory =
+    fn(schema_name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError>;
 
 /// The decoders known to a read, keyed by `(message_encoding, schema_encoding)`.
 #[derive(Clone)]
@@ -126,23 +127,42 @@ impl DecoderRegistry {
     }
 
     /// Adds or replaces the decoder for an encoding pair (`schema_encoding` empty: no schema).
-    pub fn register(&mut self, message_encoding: &str, schema_encoding: &str, factory: DecoderFactory) {
-        self.factories
-            .insert((message_encoding.to_string(), schema_encoding.to_string()), factory);
+    pub fn register(
+        &mut self,
+        message_encoding: &str,
+        schema_encoding: &str,
+        factory: DecoderFactory,
+    ) {
+        self.factories.insert(
+            (message_encoding.to_string(), schema_encoding.to_string()),
+            factory,
+        );
     }
 
     /// Supported pairs, for error messages.
     pub fn supported(&self) -> String {
         self.factories
             .keys()
-            .map(|(m, s)| if s.is_empty() { format!("{m} (no schema)") } else { format!("{m}+{s}") })
+            .map(|(m, s)| {
+                if s.is_empty() {
+                    format!("{m} (no schema)")
+                } else {
+                    format!("{m}+{s}")
+                }
+            })
             .collect::<Vec<_>>()
             .join(", ")
     }
 
     /// The decoder for a channel: `None` when no factory fits, `Some(Err)` when the schema is bad.
-    pub fn decoder_for(&self, channel: &ChannelInfo) -> Option<Result<Box<dyn MessageDecoder>, DecodeError>> {
-        let key = (channel.message_encoding.clone(), channel.schema_encoding().to_string());
+    pub fn decoder_for(
+        &self,
+        channel: &ChannelInfo,
+    ) -> Option<Result<Box<dyn MessageDecoder>, DecodeError>> {
+        let key = (
+            channel.message_encoding.clone(),
+            channel.schema_encoding().to_string(),
+        );
         let factory = self.factories.get(&key)?;
         let (name, data): (&str, &[u8]) = match &channel.schema {
             Some(s) => (&s.name, &s.data),

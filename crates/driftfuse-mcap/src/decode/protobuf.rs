@@ -1,16 +1,22 @@
 //! `protobuf` messages with a FileDescriptorSet schema, through `prost-reflect`.
 
-use prost_reflect::{DescriptorPool, DynamicMessage, FieldDescriptor, Kind, MessageDescriptor, Value};
+use prost_reflect::{
+    DescriptorPool, DynamicMessage, FieldDescriptor, Kind, MessageDescriptor, Value,
+};
 
 use super::{parse_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg};
 
 pub(crate) fn factory(name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
-    let pool = DescriptorPool::decode(schema)
-        .map_err(|e| DecodeError::Schema(format!("the schema is not a valid FileDescriptorSet ({e})")))?;
+    let pool = DescriptorPool::decode(schema).map_err(|e| {
+        DecodeError::Schema(format!("the schema is not a valid FileDescriptorSet ({e})"))
+    })?;
     let desc = pool.get_message_by_name(name).ok_or_else(|| {
         DecodeError::Schema(format!(
             "the FileDescriptorSet has no message `{name}` (it has: {})",
-            pool.all_messages().map(|m| m.full_name().to_string()).collect::<Vec<_>>().join(", ")
+            pool.all_messages()
+                .map(|m| m.full_name().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ))
     })?;
     Ok(Box::new(ProtoDecoder { desc }))
@@ -89,13 +95,20 @@ impl ProtoDecoder {
                         steps.push(Step::Index(*k));
                         i += 1;
                     }
-                    _ => return Err(not_numeric(format!("a repeated field; pick an element, e.g. `{n}[0]`"))),
+                    _ => {
+                        return Err(not_numeric(format!(
+                            "a repeated field; pick an element, e.g. `{n}[0]`"
+                        )))
+                    }
                 }
             }
             match f.kind() {
                 Kind::Message(m) => {
                     if i == segs.len() {
-                        return Err(not_numeric(format!("a message of type `{}`", m.full_name())));
+                        return Err(not_numeric(format!(
+                            "a message of type `{}`",
+                            m.full_name()
+                        )));
                     }
                     desc = m;
                 }
@@ -115,8 +128,12 @@ impl ProtoDecoder {
 impl MessageDecoder for ProtoDecoder {
     fn numeric_fields(&self, sample: Option<&[u8]>) -> Result<Vec<String>, DecodeError> {
         if let Some(data) = sample {
-            DynamicMessage::decode(self.desc.clone(), data)
-                .map_err(|e| DecodeError::Data(format!("message does not decode as `{}` ({e})", self.desc.full_name())))?;
+            DynamicMessage::decode(self.desc.clone(), data).map_err(|e| {
+                DecodeError::Data(format!(
+                    "message does not decode as `{}` ({e})",
+                    self.desc.full_name()
+                ))
+            })?;
         }
         Ok(self.available())
     }
@@ -154,20 +171,34 @@ fn to_num(v: &Value) -> Option<Num> {
 
 impl FieldExtractor for ProtoExtractor {
     fn extract(&mut self, data: &[u8], out: &mut [Num]) -> Result<(), DecodeError> {
-        let msg = DynamicMessage::decode(self.desc.clone(), data)
-            .map_err(|e| DecodeError::Data(format!("message does not decode as `{}` ({e})", self.desc.full_name())))?;
+        let msg = DynamicMessage::decode(self.desc.clone(), data).map_err(|e| {
+            DecodeError::Data(format!(
+                "message does not decode as `{}` ({e})",
+                self.desc.full_name()
+            ))
+        })?;
         for (slot, (path, steps)) in self.steps.iter().enumerate() {
             let mut cur: Value = Value::Message(msg.clone());
             for step in steps {
                 cur = match (step, &cur) {
                     (Step::Field(f), Value::Message(m)) => m.get_field(f).into_owned(),
-                    (Step::Index(i), Value::List(items)) => items.get(*i).cloned().ok_or_else(|| {
-                        DecodeError::Data(format!("`{path}`: the repeated field has {} elements", items.len()))
-                    })?,
-                    _ => return Err(DecodeError::Data(format!("`{path}` does not fit the message"))),
+                    (Step::Index(i), Value::List(items)) => {
+                        items.get(*i).cloned().ok_or_else(|| {
+                            DecodeError::Data(format!(
+                                "`{path}`: the repeated field has {} elements",
+                                items.len()
+                            ))
+                        })?
+                    }
+                    _ => {
+                        return Err(DecodeError::Data(format!(
+                            "`{path}` does not fit the message"
+                        )))
+                    }
                 };
             }
-            let num = to_num(&cur).ok_or_else(|| DecodeError::Data(format!("`{path}` is not a number")))?;
+            let num = to_num(&cur)
+                .ok_or_else(|| DecodeError::Data(format!("`{path}` is not a number")))?;
             if let Some(o) = out.get_mut(slot) {
                 *o = num;
             }

@@ -181,7 +181,8 @@ fn parse_section(text: &[&str], first_line: usize) -> Result<Vec<RawField>, Deco
 pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> {
     let lines: Vec<&str> = text.lines().collect();
     // Split into sections at separator lines.
-    let mut sections: Vec<(String, usize, Vec<&str>)> = vec![(root_name.to_string(), 1, Vec::new())];
+    let mut sections: Vec<(String, usize, Vec<&str>)> =
+        vec![(root_name.to_string(), 1, Vec::new())];
     let mut i = 0;
     while i < lines.len() {
         let line = lines[i].trim();
@@ -231,17 +232,23 @@ pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> 
                     let candidates = if n.contains('/') {
                         vec![normalise(&n)]
                     } else if n == "Header" {
-                        vec![format!("{}/Header", package_of(own)), "std_msgs/Header".to_string()]
+                        vec![
+                            format!("{}/Header", package_of(own)),
+                            "std_msgs/Header".to_string(),
+                        ]
                     } else {
                         vec![format!("{}/{n}", package_of(own))]
                     };
-                    let found = candidates.iter().find_map(|c| by_name.get(c).copied()).or_else(|| {
-                        let last = n.rsplit('/').next().unwrap_or(&n);
-                        match short.get(last).map(Vec::as_slice) {
-                            Some([only]) => Some(*only),
-                            _ => None,
-                        }
-                    });
+                    let found = candidates
+                        .iter()
+                        .find_map(|c| by_name.get(c).copied())
+                        .or_else(|| {
+                            let last = n.rsplit('/').next().unwrap_or(&n);
+                            match short.get(last).map(Vec::as_slice) {
+                                Some([only]) => Some(*only),
+                                _ => None,
+                            }
+                        });
                     Ty::Msg(found.ok_or_else(|| {
                         DecodeError::Schema(format!(
                             "type `{n}` of field `{}` in `{own}` has no `MSG: {n}` section",
@@ -314,14 +321,20 @@ builtin_interfaces/Time stamp\nstring frame_id\n\
         let root = &set.msgs[0];
         assert_eq!(root.fields.len(), 7);
         assert_eq!(root.fields[2].arr, Arr::Fixed(9));
-        let Ty::Msg(h) = root.fields[0].ty else { panic!() };
+        let Ty::Msg(h) = root.fields[0].ty else {
+            panic!()
+        };
         assert_eq!(set.msgs[h].name, "std_msgs/Header");
         assert_eq!(set.msgs[h].fields[1].ty, Ty::String);
     }
 
     #[test]
     fn skips_constants_and_reads_bounds() {
-        let set = parse("a/B", "int32 FOO=1\nuint8 BAR = 2\nstring<=5 s\nint16[<=3] v\nbyte[4] raw\n").unwrap();
+        let set = parse(
+            "a/B",
+            "int32 FOO=1\nuint8 BAR = 2\nstring<=5 s\nint16[<=3] v\nbyte[4] raw\n",
+        )
+        .unwrap();
         let f = &set.msgs[0].fields;
         assert_eq!(f.len(), 3);
         assert_eq!(f[1].arr, Arr::Seq);
