@@ -1,5 +1,8 @@
 //! Evaluate feature expressions over an aligned table into a feature table.
 
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+
 use ndarray::{Array1, Array2};
 use polars::prelude::{Column, DataFrame, NamedFrom, Series};
 use polars::series::IsSorted;
@@ -25,7 +28,7 @@ pub enum SlopeWindow {
 
 /// Settings for [`derive`]. Deserializes from TOML with unknown keys rejected; missing keys take the
 /// defaults.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DeriveOptions {
     /// Window placement for every `d/dt(...)@W`.
@@ -33,6 +36,46 @@ pub struct DeriveOptions {
     /// Smallest fraction of a slope window's bins that must be present (not dropped by the gap
     /// policy) for the slope to be defined, in (0, 1]. At least two bins are always required.
     pub min_window_fraction: f64,
+    /// Named sub-expressions that features may use like signals, e.g. `T = "mean(T_a,T_b)"` so that
+    /// `T^2` and `d/dt(T)@10min` read the mean thermometer. A name may not be a signal's name;
+    /// definitions may use each other, but not in a cycle.
+    pub define: BTreeMap<String, FeatureExpr>,
+}
+
+impl DeriveOptions {
+    /// The signals `features` read, through `define`d names, in first-use order without repeats:
+    /// the signals to pass to [`crate::resample`].
+    pub fn signals_of(&self, features: &[FeatureExpr]) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut stack: Vec<&str> = Vec::new();
+        for f in features {
+            self.collect_signals(f, &mut stack, &mut out);
+        }
+        out
+    }
+
+    fn collect_signals<'a>(
+        &'a self,
+        f: &'a FeatureExpr,
+        stack: &mut Vec<&'a str>,
+        out: &mut Vec<String>,
+    ) {
+        for name in f.signals() {
+            match self.define.get_key_value(&name) {
+                Some((key, def)) if !stack.contains(&key.as_str()) => {
+                    stack.push(key);
+                    self.collect_signals(def, stack, out);
+                    stack.pop();
+                }
+                Some(_) => {}
+                None => {
+                    if !out.contains(&name) {
+                        out.push(name);
+                    }
+                }
+            }
+        }
+    }
 }
 
 impl Default for DeriveOptions {
@@ -40,6 +83,7 @@ impl Default for DeriveOptions {
         Self {
             slope: SlopeWindow::Causal,
             min_window_fraction: 0.75,
+            define: BTreeMap::new(),
         }
     }
 }
@@ -175,7 +219,25 @@ pub fn derive(
         .and_then(|c| c.i64().map(|ca| ca.into_no_null_iter().collect()))
         .map_err(FeatureError::polars("reading t_ns of the aligned table"))?;
     let period_ns = aligned.period.as_ns();
+    if period_ns <= 0 {
+        return Err(FeatureError::InvalidSpec {
+            key: "period",
+            reason: "the aligned table's period must be longer than 0s".into(),
+        });
+    }
     let t0 = t.first().copied().unwrap_or(0);
+    if let Some(row) =
+        (0..t.len()).find(|&i| (t[i] - t0) % period_ns != 0 || (i > 0 && t[i] <= t[i - 1]))
+    {
+        return Err(FeatureError::BadColumn {
+            signal: "(aligned table)".into(),
+            column: TIME_COLUMN,
+            problem: format!(
+                "row {row} (t_ns = {}) is not on the {} grid after the row before; build the table with resample()",
+                t[row], aligned.period
+            ),
+        });
+    }
     let index: Vec<usize> = t.iter().map(|&x| ((x - t0) / period_ns) as usize).collect();
     let len = index.last().map_or(0, |k| k + 1);
     let ctx = Ctx {
@@ -184,7 +246,18 @@ pub fn derive(
         len,
         period: aligned.period,
         options,
+        active: RefCell::new(Vec::new()),
     };
+    for name in options.define.keys() {
+        if aligned.signals.iter().any(|s| s == name)
+            || [TIME_COLUMN, RATE_COLUMN, BIAS_COLUMN].contains(&name.as_str())
+        {
+            return Err(FeatureError::FeatureName {
+                name: name.clone(),
+                problem: "is defined in `define` but is also a column of the aligned table; pick another name".into(),
+            });
+        }
+    }
 
     let mut values = Vec::with_capacity(features.len());
     for f in features {
@@ -267,6 +340,8 @@ struct Ctx<'a> {
     len: usize,
     period: TimeSpan,
     options: &'a DeriveOptions,
+    /// Definitions being expanded, to catch cycles.
+    active: RefCell<Vec<String>>,
 }
 
 impl Ctx<'_> {
@@ -323,8 +398,30 @@ impl Ctx<'_> {
                         None,
                     ));
                 }
+                if let Some(def) = self.options.define.get(name) {
+                    if self.active.borrow().contains(name) {
+                        let chain = self.active.borrow().join(" -> ");
+                        return Err(f.error_at(
+                            *pos,
+                            format!(
+                                "definition `{name}` refers back to itself ({chain} -> {name})"
+                            ),
+                            Some("break the cycle in `define`".into()),
+                        ));
+                    }
+                    self.active.borrow_mut().push(name.clone());
+                    let out = self.eval(def, def.root());
+                    self.active.borrow_mut().pop();
+                    return out;
+                }
                 if !self.aligned.signals.iter().any(|s| s == name) {
-                    let hint = closest(name, self.aligned.signals.iter().map(String::as_str))
+                    let known = self
+                        .aligned
+                        .signals
+                        .iter()
+                        .chain(self.options.define.keys())
+                        .map(String::as_str);
+                    let hint = closest(name, known)
                         .map(|s| format!("did you mean `{s}`?"))
                         .unwrap_or_else(|| format!("signals: {}", self.aligned.signals.join(", ")));
                     return Err(f.error_at(*pos, format!("unknown signal `{name}`"), Some(hint)));

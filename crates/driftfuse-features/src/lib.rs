@@ -20,8 +20,9 @@
 //!    and suggest names. Grammar in [`expr`]: signals by name, `+ - * /`, `x^2` / `pow(x,2)`,
 //!    `mean(a,b,..)`, `grad(a,b)` = a − b, `lag(x, D)`, and `d/dt(x)@W`, the least-squares slope per
 //!    second over a window `W` that is causal by default (only the row and earlier bins, so a fitted
-//!    model can run in real time) or centred ([`DeriveOptions`]). Each feature column is named by its
-//!    expression string. Windows and lags are counted in time on the full grid, with the gap policy's
+//!    model can run in real time) or centred ([`DeriveOptions`]). Names can be defined once and
+//!    reused (`define.T = "mean(T_a,T_b)"`, then `T^2`, `d/dt(T)@10min`): the issue's "T, any
+//!    thermometer or their mean". Each feature column is named by its expression string. Windows and lags are counted in time on the full grid, with the gap policy's
 //!    holes undefined; a row where any feature is undefined (warm-up, lag, too sparse a window) is
 //!    dropped and counted in [`DeriveReport`], never filled.
 //! 4. [`FeatureTable::to_matrix`] → `ndarray::Array2<f64>` in a chosen feature order, with `t_ns`, and

@@ -21,6 +21,10 @@ pub const RATE_COLUMN: &str = "rate_dph";
 /// Column of the aligned frame holding the bias (rate minus reference), deg/h: the model target.
 pub const BIAS_COLUMN: &str = "bias_dph";
 
+/// Most bins a grid may have (from the first to the last bin of any signal), a guard against
+/// timestamps from different epochs allocating without bound.
+const MAX_BINS: usize = 50_000_000;
+
 /// How the gyro's pulse counts become a rate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -206,10 +210,20 @@ pub fn resample(
         .max()
         .copied()
         .unwrap_or(0);
-    let len = usize::try_from(k_hi - k_lo + 1).map_err(|_| FeatureError::InvalidSpec {
-        key: "period",
-        reason: "the signals span too many bins for this period".into(),
-    })?;
+    let len = usize::try_from(k_hi - k_lo + 1)
+        .ok()
+        .filter(|n| *n <= MAX_BINS)
+        .ok_or_else(|| FeatureError::InvalidSpec {
+            key: "period",
+            reason: format!(
+                "the signals span {} bins of {} (from t_ns = {} to {}), more than {MAX_BINS}; \
+                 use a longer period or check the signals' timestamps share one epoch",
+                k_hi - k_lo + 1,
+                spec.period,
+                k_lo * period_ns,
+                k_hi * period_ns
+            ),
+        })?;
     let gyro = &bins[gyro_index];
     let (g_lo, g_hi) = match (gyro.k.first(), gyro.k.last()) {
         (Some(a), Some(b)) => ((a - k_lo) as usize, (b - k_lo) as usize),

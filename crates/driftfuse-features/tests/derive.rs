@@ -232,6 +232,16 @@ fn errors_name_the_feature_and_position() {
     assert!(m.contains("no row"), "{m}");
     let m = msg(&["T_a / 0"]);
     assert!(m.contains("`T_a / 0` undefined on 10"), "{m}");
+    let mut off_grid = aligned(&[0, 2, 3], &[("T_a", &t_a)]);
+    off_grid.period = TimeSpan::parse("2s").expect("2s");
+    let m = derive(&off_grid, &exprs(&["T_a"]), &DeriveOptions::default())
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        m.contains("row 2") && m.contains("not on the 2s grid"),
+        "{m}"
+    );
 }
 
 #[test]
@@ -302,4 +312,52 @@ fn derivation_is_deterministic() {
     let bits = |x: &ndarray::Array2<f64>| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&x1), bits(&x2));
     assert!(one.frame.equals(&two.frame));
+}
+
+#[test]
+fn defined_names_compose_like_signals() {
+    let ks: Vec<i64> = (0..8).collect();
+    let a = aligned(&ks, &[("T_a", &t_a), ("T_b", &t_b)]);
+    let options: DeriveOptions = toml::from_str(
+        r#"
+        [define]
+        T = "mean(T_a,T_b)"
+        T2 = "T^2"
+    "#,
+    )
+    .expect("options");
+    let list = exprs(&["T", "T2", "d/dt(T)@3s"]);
+    assert_eq!(
+        options.signals_of(&list),
+        vec!["T_a".to_string(), "T_b".to_string()]
+    );
+    let table = derive(&a, &list, &options).expect("derive");
+    let t = |k: i64| (t_a(k) + t_b(k)) / 2.0;
+    let row = 3; // k = 5
+    assert_eq!(column(&table, "T")[row], t(5));
+    assert_eq!(column(&table, "T2")[row], t(5).powi(2));
+    // LS slope over k = 3, 4, 5 is (t(5) - t(3)) / 2 for three equally spaced points.
+    let want = (t(5) - t(3)) / 2.0;
+    assert!((column(&table, "d/dt(T)@3s")[row] - want).abs() < 1e-12);
+
+    let mut cyclic = DeriveOptions::default();
+    for (k, v) in [("X", "T_a + Y"), ("Y", "2*X")] {
+        cyclic
+            .define
+            .insert(k.into(), FeatureExpr::parse(v).expect("def"));
+    }
+    let m = derive(&a, &exprs(&["X"]), &cyclic)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(m.contains("X -> Y -> X"), "{m}");
+    let mut shadow = DeriveOptions::default();
+    shadow
+        .define
+        .insert("T_a".into(), FeatureExpr::parse("T_b").expect("def"));
+    let m = derive(&a, &exprs(&["T_a"]), &shadow)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(m.contains("also a column"), "{m}");
 }
