@@ -1,2 +1,176 @@
-//! driftfuse-sim: placeholder, filled in by its issue.
+//! driftfuse-sim: a mechanically dithered ring-laser gyro (MDRLG) in a thermal chamber, simulated
+//! and written as the MCAP log a real rig would record. It is driftfuse's embedded default
+//! dataset: no public log of such a test exists.
+//!
+//! # What it models
+//! * **Chamber**: a set-point profile of holds and ramps ([`spec::ChamberSpec`]); the air follows
+//!   it through a lag plus a Gauss–Markov control error.
+//! * **Heat flow**: first-order nodes air → case → cavity block (node A on the discharge side, B
+//!   on the far side, coupled) → optical path and dither wheel; the discharge heats the block and
+//!   the optical path from power-on. The optical-path temperature drives the bias and is not
+//!   observed (only on `/truth/...`).
+//! * **Thermometers**: three (cavity A, cavity B, housing), each with its own lag, offset, noise
+//!   and resolution: they lag the drift driver (the paper's §3 point 1).
+//! * **Photodiode**: a nonlinear function of the optical-path temperature and of the PZT
+//!   displacement under path-length control, with mode hops; no lag, so it tracks the drift
+//!   driver (point 2).
+//! * **Dither frequency**: falls with wheel temperature; its drive jitter scales with f/Q and Q
+//!   falls as the wheel warms, so the scatter grows when hot (point 3).
+//! * **Drift**: offset, T, T², dT/dt, gradient, hysteresis, PZT, mode-hop and dither-jitter terms
+//!   ([`spec::DriftSpec`] documents each form and its physics).
+//! * **Gyro**: input = reference (Earth) rate + drift + five-term noise ([`spec::NoiseSpec`]),
+//!   integrated to an angle and read by a pulse counter at a pulse equivalent, so quantization is
+//!   real and the count never strays a whole pulse from the true angle.
+//! * **Units**: `unit.seed` perturbs the physical coefficients: another gyro of the same type.
+//!
+//! # Topics (JSON + jsonschema by default, `cdr` + ros2msg on request)
+//! | topic | JSON fields | ROS 2 type (cdr) | default rate |
+//! | --- | --- | --- | --- |
+//! | `/rlg/gyro` | `pulses` (i64, counts in the interval), `interval_ns` (u64) | `driftfuse_msgs/msg/GyroPulses` | 100 Hz |
+//! | `/rlg/temperature/cavity_a`, `/rlg/temperature/cavity_b`, `/rlg/temperature/housing` | `temperature` (°C), `variance` (°C²) | `sensor_msgs/msg/Temperature` | 1 Hz |
+//! | `/rlg/photodiode` | `data` (V) | `std_msgs/msg/Float64` | 10 Hz |
+//! | `/rlg/dither` | `data` (Hz) | `std_msgs/msg/Float64` | 1 Hz |
+//! | `/truth/drift_dph` | `data` (°/h) | `std_msgs/msg/Float64` | 10 Hz |
+//! | `/truth/optical_path_celsius` | `temperature` (°C), `variance` (0) | `sensor_msgs/msg/Temperature` | 10 Hz |
+//!
+//! A gyro message stamped `t` covers `(t − interval_ns, t]`; its rate in °/h is
+//! `pulses · pulse_equivalent_arcsec / (interval_ns · 1e-9)` (1 °/h = 1 arcsec/s). The metadata
+//! record `driftfuse.sim` carries the full spec (TOML), the seeds, `pulse_equivalent_arcsec`,
+//! `pulse_equivalent_deg` and `reference_rate_dph` (the Earth-rate component the pipeline
+//! subtracts: `15.041067 · (cos φ cos e cos a + sin φ sin e)` °/h for latitude φ, axis azimuth a
+//! and elevation e).
+//!
+//! # Design decisions
+//! * The model core ([`run_model`]) is pure and emits samples to a [`SampleSink`]; MCAP writing
+//!   is one sink ([`simulate`]) and [`MemoryRecorder`] another, so tests check physics without I/O.
+//! * Own PRNG (xoshiro256++, Box–Muller) and `libm` transcendentals: the same spec and seed give
+//!   the same bytes on every platform. Independent streams for gyro noise, counter reads, physics
+//!   and sensor noise, so changing one sensor's rate leaves the gyro noise unchanged.
+//! * JSON bodies are written by hand (itoa / ryu) into a reused buffer: a 24 h run has 8.6 M gyro
+//!   messages.
 #![deny(missing_docs)]
+
+mod error;
+mod model;
+mod output;
+mod rng;
+pub mod spec;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub use error::SimError;
+pub use model::{
+    reference_rate_dph, run_model, GyroSample, MemoryRecorder, RunSummary, SampleSink,
+    Thermometer, TruthSample, EARTH_RATE_DPH,
+};
+pub use output::{schemas, topics, Encoding};
+pub use spec::{DatasetSpec, DEFAULT_SPEC_TOML};
+
+/// Options of one simulation run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SimOptions {
+    /// Duration override, s (else the spec's `duration`, else the chamber profile's length).
+    pub duration_s: Option<f64>,
+    /// Message encoding.
+    pub encoding: Encoding,
+}
+
+/// What [`simulate`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSummary {
+    /// The model run.
+    pub run: RunSummary,
+    /// Messages in the file.
+    pub messages: u64,
+}
+
+/// The embedded default spec's TOML text (`pipelines/datasets/paper-default.toml`).
+pub fn default_spec_toml() -> &'static str {
+    DEFAULT_SPEC_TOML
+}
+
+/// The expected quantization coefficient Q of the pulse readout, rad: `q / √6` (see
+/// [`spec::NoiseSpec`]).
+pub fn quantization_q_rad(spec: &DatasetSpec) -> f64 {
+    spec.noise.pulse_equivalent_arcsec / 3600.0 * core::f64::consts::PI / 180.0 / libm::sqrt(6.0)
+}
+
+/// The metadata record's entries for a run.
+pub fn metadata_entries(
+    spec: &DatasetSpec,
+    seed: u64,
+    options: &SimOptions,
+    duration_s: f64,
+) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        m.insert(k.to_string(), v);
+    };
+    put("simulator", format!("driftfuse-sim {}", env!("CARGO_PKG_VERSION")));
+    put("dataset", spec.name.clone());
+    put("spec_toml", spec.to_toml_string());
+    put("seed", seed.to_string());
+    put("unit_seed", spec.unit.seed.to_string());
+    put("encoding", options.encoding.as_str().to_string());
+    put("duration_s", fmt_f64(duration_s));
+    put("reference_rate_dph", fmt_f64(reference_rate_dph(&spec.site)));
+    put("reference_rate_formula", "15.041067 * (cos(lat) cos(elev) cos(azim) + sin(lat) sin(elev)) deg/h".into());
+    put("latitude_deg", fmt_f64(spec.site.latitude_deg));
+    put("axis_azimuth_deg", fmt_f64(spec.site.axis_azimuth_deg));
+    put("axis_elevation_deg", fmt_f64(spec.site.axis_elevation_deg));
+    put(
+        "pulse_equivalent_arcsec",
+        fmt_f64(spec.noise.pulse_equivalent_arcsec),
+    );
+    put(
+        "pulse_equivalent_deg",
+        fmt_f64(spec.noise.pulse_equivalent_arcsec / 3600.0),
+    );
+    put("gyro_topic", topics::GYRO.into());
+    put("gyro_rate_hz", fmt_f64(spec.rates.gyro_hz));
+    put(
+        "gyro_rate_formula",
+        "rate_dph = pulses * pulse_equivalent_arcsec / (interval_ns * 1e-9)".into(),
+    );
+    put("truth_drift_topic", topics::TRUTH_DRIFT.into());
+    put("expected_q_urad", fmt_f64(quantization_q_rad(spec) * 1e6));
+    m
+}
+
+fn fmt_f64(v: f64) -> String {
+    let mut b = ryu::Buffer::new();
+    b.format(v).to_string()
+}
+
+/// Simulates `spec` with noise seed `seed` and writes the MCAP to `out` (atomically: a temp file
+/// renamed on success). `progress` gets the completed fraction in [0, 1].
+pub fn simulate(
+    spec: &DatasetSpec,
+    seed: u64,
+    options: &SimOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(f64),
+) -> Result<SimSummary, SimError> {
+    spec.validate()?;
+    let mut sink = output::McapSink::create(out, options.encoding)?;
+    let run = run_model(spec, seed, options.duration_s, &mut sink, progress)?;
+    sink.write_metadata(&metadata_entries(spec, seed, options, run.duration_s))?;
+    let messages = sink.finish()?;
+    Ok(SimSummary { run, messages })
+}
+
+/// Simulates into memory (no file).
+pub fn simulate_in_memory(
+    spec: &DatasetSpec,
+    seed: u64,
+    duration_s: Option<f64>,
+    keep_gyro: bool,
+) -> Result<(MemoryRecorder, RunSummary), SimError> {
+    let mut rec = MemoryRecorder {
+        keep_gyro,
+        ..MemoryRecorder::default()
+    };
+    let run = run_model(spec, seed, duration_s, &mut rec, &mut |_| {})?;
+    Ok((rec, run))
+}

@@ -1,0 +1,50 @@
+//! The simulator's error type.
+
+use std::path::PathBuf;
+
+/// What can go wrong reading a spec or writing a simulated log.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The spec text is not valid TOML or has an unknown key / wrong type.
+    #[error("dataset spec, line {line}, column {column}: {message}")]
+    Spec {
+        /// 1-based line (0 if unknown).
+        line: usize,
+        /// 1-based column (0 if unknown).
+        column: usize,
+        /// The parser's message (names the key).
+        message: String,
+    },
+    /// Same as [`SimError::Spec`], for a spec read from a file.
+    #[error("{}:{line}:{column}: {message}", path.display())]
+    SpecFile {
+        /// Spec file.
+        path: PathBuf,
+        /// 1-based line (0 if unknown).
+        line: usize,
+        /// 1-based column (0 if unknown).
+        column: usize,
+        /// The parser's message (names the key).
+        message: String,
+    },
+    /// The spec file could not be read.
+    #[error("cannot read dataset spec {}: {source}", path.display())]
+    ReadSpec {
+        /// Spec file.
+        path: PathBuf,
+        /// Underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A value is out of range.
+    #[error("dataset spec key `{key}`: {message}")]
+    Invalid {
+        /// Dotted key, e.g. `noise.pulse_equivalent_arcsec`.
+        key: String,
+        /// What is wrong and what is expected.
+        message: String,
+    },
+    /// Writing the MCAP failed.
+    #[error(transparent)]
+    Write(#[from] driftfuse_mcap::write::WriteError),
+}

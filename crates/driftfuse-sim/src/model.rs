@@ -1,0 +1,797 @@
+//! The rig model: chamber profile, heat-flow network, PZT/photodiode, dither wheel, drift, noise
+//! and the pulse counter, stepped in time and emitting samples to a [`SampleSink`].
+
+use crate::error::SimError;
+use crate::rng::{keyed_normal, Rng};
+use crate::spec::{parse_duration_s, segment_kind, DatasetSpec, Segment};
+
+/// Earth's rotation rate, °/h (7.2921150e-5 rad/s).
+pub const EARTH_RATE_DPH: f64 = 15.041_067_178_669_1;
+
+/// Reference rate seen by the sensitive axis, °/h:
+/// `Ω_E (cos φ cos e cos a + sin φ sin e)` (φ latitude, a azimuth from north, e elevation).
+pub fn reference_rate_dph(site: &crate::spec::SiteSpec) -> f64 {
+    let d = core::f64::consts::PI / 180.0;
+    let (phi, a, e) = (
+        site.latitude_deg * d,
+        site.axis_azimuth_deg * d,
+        site.axis_elevation_deg * d,
+    );
+    EARTH_RATE_DPH * (libm::cos(phi) * libm::cos(e) * libm::cos(a) + libm::sin(phi) * libm::sin(e))
+}
+
+/// Which thermometer a reading comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Thermometer {
+    /// Cavity block, discharge side (`/rlg/temperature/cavity_a`).
+    CavityA,
+    /// Cavity block, far side (`/rlg/temperature/cavity_b`).
+    CavityB,
+    /// Housing inner wall (`/rlg/temperature/housing`).
+    Housing,
+}
+
+impl Thermometer {
+    /// All three, in topic order.
+    pub const ALL: [Thermometer; 3] = [Self::CavityA, Self::CavityB, Self::Housing];
+    /// Short name (`cavity_a`, ...), also the CDR `frame_id`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CavityA => "cavity_a",
+            Self::CavityB => "cavity_b",
+            Self::Housing => "housing",
+        }
+    }
+}
+
+/// One gyro read: the pulses counted over the interval ending at `t_ns`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GyroSample {
+    /// End of the interval, ns since power-on.
+    pub t_ns: u64,
+    /// Interval length, ns.
+    pub interval_ns: u64,
+    /// Pulses counted in the interval (signed).
+    pub pulses: i64,
+    /// Counter value at `t_ns` (sum of all pulses so far, plus the power-on read).
+    pub counter: i64,
+    /// True integrated angle at `t_ns`, in pulses (not logged; for tests).
+    pub true_angle_pulses: f64,
+    /// True drift over this interval, °/h (logged at the truth rate on `/truth/drift_dph`).
+    pub drift_dph: f64,
+}
+
+/// Ground truth at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    /// Time, ns since power-on.
+    pub t_ns: u64,
+    /// True bias drift (every deterministic and sensor-explainable term), °/h.
+    pub drift_dph: f64,
+    /// Optical-path temperature (the drift driver), °C.
+    pub optical_path_celsius: f64,
+    /// Chamber set point, °C.
+    pub setpoint_celsius: f64,
+    /// Chamber air, °C.
+    pub air_celsius: f64,
+    /// Case node, °C.
+    pub case_celsius: f64,
+    /// Block node A, °C.
+    pub block_a_celsius: f64,
+    /// Block node B, °C.
+    pub block_b_celsius: f64,
+    /// Dither wheel, °C.
+    pub wheel_celsius: f64,
+    /// PZT displacement, modes.
+    pub pzt_modes: f64,
+    /// Longitudinal mode index relative to power-on.
+    pub mode_index: i64,
+    /// Dither drive jitter δf, Hz.
+    pub dither_jitter_hz: f64,
+}
+
+/// Receives the simulated samples in time order.
+pub trait SampleSink {
+    /// A gyro pulse count.
+    fn gyro(&mut self, sample: &GyroSample) -> Result<(), SimError>;
+    /// A thermometer reading, °C, with its read variance (°C²).
+    fn thermometer(
+        &mut self,
+        which: Thermometer,
+        t_ns: u64,
+        celsius: f64,
+        variance: f64,
+    ) -> Result<(), SimError>;
+    /// A photodiode reading, V.
+    fn photodiode(&mut self, t_ns: u64, volts: f64) -> Result<(), SimError>;
+    /// A dither-frequency reading, Hz.
+    fn dither(&mut self, t_ns: u64, hz: f64) -> Result<(), SimError>;
+    /// A ground-truth sample.
+    fn truth(&mut self, sample: &TruthSample) -> Result<(), SimError>;
+}
+
+/// Everything a run produced, kept in memory (for tests and calibration).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MemoryRecorder {
+    /// Gyro samples; skipped unless `keep_gyro`.
+    pub gyro: Vec<GyroSample>,
+    /// Pulses per gyro interval (always kept).
+    pub pulses: Vec<i64>,
+    /// True drift per gyro interval, °/h (always kept).
+    pub drift_dph: Vec<f64>,
+    /// Thermometer readings `(t_ns, °C)`, in [`Thermometer::ALL`] order.
+    pub thermometers: [Vec<(u64, f64)>; 3],
+    /// Photodiode `(t_ns, V)`.
+    pub photodiode: Vec<(u64, f64)>,
+    /// Dither `(t_ns, Hz)`.
+    pub dither: Vec<(u64, f64)>,
+    /// Truth samples.
+    pub truth: Vec<TruthSample>,
+    /// Keep full [`GyroSample`]s (memory heavy at 100 Hz).
+    pub keep_gyro: bool,
+}
+
+impl MemoryRecorder {
+    /// Raw gyro rate per interval, °/h: `pulses · q / Δt` (1 °/h = 1 arcsec/s).
+    pub fn rate_dph(&self, spec: &DatasetSpec) -> Vec<f64> {
+        let k = spec.noise.pulse_equivalent_arcsec * spec.rates.gyro_hz_exact();
+        self.pulses.iter().map(|&p| p as f64 * k).collect()
+    }
+
+    /// Oracle residual per interval, °/h: raw rate − reference rate − true drift (the stochastic
+    /// noise and quantization that no compensator can remove).
+    pub fn oracle_residual_dph(&self, spec: &DatasetSpec) -> Vec<f64> {
+        let reference = reference_rate_dph(&spec.site);
+        let k = spec.noise.pulse_equivalent_arcsec * spec.rates.gyro_hz_exact();
+        self.pulses
+            .iter()
+            .zip(&self.drift_dph)
+            .map(|(&p, &d)| p as f64 * k - reference - d)
+            .collect()
+    }
+}
+
+impl SampleSink for MemoryRecorder {
+    fn gyro(&mut self, sample: &GyroSample) -> Result<(), SimError> {
+        self.pulses.push(sample.pulses);
+        self.drift_dph.push(sample.drift_dph);
+        if self.keep_gyro {
+            self.gyro.push(*sample);
+        }
+        Ok(())
+    }
+    fn thermometer(
+        &mut self,
+        which: Thermometer,
+        t_ns: u64,
+        celsius: f64,
+        _variance: f64,
+    ) -> Result<(), SimError> {
+        let i = match which {
+            Thermometer::CavityA => 0,
+            Thermometer::CavityB => 1,
+            Thermometer::Housing => 2,
+        };
+        self.thermometers[i].push((t_ns, celsius));
+        Ok(())
+    }
+    fn photodiode(&mut self, t_ns: u64, volts: f64) -> Result<(), SimError> {
+        self.photodiode.push((t_ns, volts));
+        Ok(())
+    }
+    fn dither(&mut self, t_ns: u64, hz: f64) -> Result<(), SimError> {
+        self.dither.push((t_ns, hz));
+        Ok(())
+    }
+    fn truth(&mut self, sample: &TruthSample) -> Result<(), SimError> {
+        self.truth.push(*sample);
+        Ok(())
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Gyro samples produced.
+    pub gyro_samples: u64,
+    /// All samples produced (every topic).
+    pub total_samples: u64,
+    /// Reference (Earth) rate on the axis, °/h.
+    pub reference_rate_dph: f64,
+    /// Mode hops that occurred.
+    pub mode_hops: u64,
+}
+
+/// Chamber set point as a function of time.
+#[derive(Debug, Clone)]
+pub(crate) struct Profile {
+    /// (start s, end s, start °C, end °C)
+    pieces: Vec<(f64, f64, f64, f64)>,
+    start_celsius: f64,
+}
+
+impl Profile {
+    pub(crate) fn new(spec: &DatasetSpec) -> Result<Self, SimError> {
+        let mut t = 0.0;
+        let mut temp = spec.chamber.start_celsius;
+        let mut pieces = Vec::new();
+        for (i, seg) in spec.chamber.segments.iter().enumerate() {
+            match segment_kind(seg, i)? {
+                Segment::Hold { duration_s } => {
+                    pieces.push((t, t + duration_s, temp, temp));
+                    t += duration_s;
+                }
+                Segment::Ramp {
+                    to_celsius,
+                    rate_celsius_per_s,
+                } => {
+                    let d = (to_celsius - temp).abs() / rate_celsius_per_s;
+                    pieces.push((t, t + d, temp, to_celsius));
+                    t += d;
+                    temp = to_celsius;
+                }
+            }
+        }
+        Ok(Self {
+            pieces,
+            start_celsius: spec.chamber.start_celsius,
+        })
+    }
+
+    pub(crate) fn duration_s(&self) -> f64 {
+        self.pieces.last().map_or(0.0, |p| p.1)
+    }
+
+    pub(crate) fn at(&self, t: f64) -> f64 {
+        for &(a, b, ta, tb) in &self.pieces {
+            if t < b {
+                if b <= a {
+                    return tb;
+                }
+                let f = ((t - a) / (b - a)).clamp(0.0, 1.0);
+                return ta + (tb - ta) * f;
+            }
+        }
+        self.pieces.last().map_or(self.start_celsius, |p| p.3)
+    }
+}
+
+/// Resolves the run duration: the override, else the spec's `duration`, else the profile's
+/// length, else one hour.
+pub(crate) fn run_duration_s(
+    spec: &DatasetSpec,
+    profile: &Profile,
+    override_s: Option<f64>,
+) -> Result<f64, SimError> {
+    if let Some(d) = override_s {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(SimError::Invalid {
+                key: "duration".into(),
+                message: format!("must be positive, got {d} s"),
+            });
+        }
+        return Ok(d);
+    }
+    if !spec.duration.is_empty() {
+        return parse_duration_s(&spec.duration).map_err(|message| SimError::Invalid {
+            key: "duration".into(),
+            message,
+        });
+    }
+    let p = profile.duration_s();
+    Ok(if p > 0.0 { p } else { 3600.0 })
+}
+
+/// Physical coefficients after the unit perturbation.
+#[derive(Debug, Clone)]
+struct Coeffs {
+    spec: DatasetSpec,
+}
+
+impl Coeffs {
+    fn new(spec: &DatasetSpec) -> Self {
+        let mut s = spec.clone();
+        let spread = spec.unit.spread;
+        if spread > 0.0 {
+            let mut rng = Rng::new(spec.unit.seed, 0xC0EF);
+            // The offset can take either sign from unit to unit.
+            let g = rng.normal().clamp(-3.0, 3.0);
+            s.drift.offset_dph += spread * g * s.drift.offset_dph.abs().max(0.01);
+            let mut rel = |v: &mut f64, k: f64| {
+                let g = rng.normal().clamp(-3.0, 3.0);
+                *v *= (1.0 + k * spread * g).max(0.05);
+            };
+            let d = &mut s.drift;
+            rel(&mut d.linear_dph_per_celsius, 1.0);
+            rel(&mut d.quadratic_dph_per_celsius2, 1.0);
+            rel(&mut d.rate_dph_per_celsius_per_min, 1.0);
+            rel(&mut d.gradient_dph_per_celsius, 1.0);
+            rel(&mut d.hysteresis_dph, 1.0);
+            rel(&mut d.pzt_dph_per_mode2, 1.0);
+            rel(&mut d.dither_dph_per_hz, 1.0);
+            let p = &mut s.photodiode;
+            rel(&mut p.linear_per_celsius, 1.0);
+            rel(&mut p.quadratic_per_celsius2, 1.0);
+            rel(&mut p.pzt_loss_per_mode2, 1.0);
+            let di = &mut s.dither;
+            rel(&mut di.tempco_ppm_per_celsius, 1.0);
+            rel(&mut di.q_factor_ref, 1.0);
+            rel(&mut di.nominal_hz, 0.02);
+            let th = &mut s.thermal;
+            rel(&mut th.case_tau_s, 0.5);
+            rel(&mut th.block_a_tau_s, 0.5);
+            rel(&mut th.block_b_tau_s, 0.5);
+            rel(&mut th.optical_path_tau_s, 0.5);
+            rel(&mut th.wheel_tau_s, 0.5);
+            rel(&mut th.self_heating_block_a_celsius, 0.5);
+            rel(&mut th.self_heating_block_b_celsius, 0.5);
+            rel(&mut s.pzt.modes_per_celsius, 0.5);
+        }
+        Self { spec: s }
+    }
+}
+
+/// Exact first-order step of `x` towards `target` over a step whose decay factor is `decay`.
+#[inline]
+fn relax(x: &mut f64, target: f64, decay: f64) {
+    *x = target + (*x - target) * decay;
+}
+
+fn decay(dt: f64, tau: f64) -> f64 {
+    libm::exp(-dt / tau)
+}
+
+/// The thermal / optical / mechanical state, stepped at the physics rate.
+struct Physics {
+    c: Coeffs,
+    profile: Profile,
+    dt: f64,
+    t: f64,
+    unit_seed: u64,
+    // decay factors
+    k_air: f64,
+    k_ctrl: f64,
+    k_case: f64,
+    k_op: f64,
+    k_wheel: f64,
+    k_jit: f64,
+    k_sensor: [f64; 3],
+    // state
+    ctrl_err: f64,
+    air: f64,
+    case: f64,
+    block_a: f64,
+    block_b: f64,
+    op: f64,
+    op_rate_per_s: f64,
+    wheel: f64,
+    sensor: [f64; 3],
+    t_lock: f64,
+    mode: i64,
+    pzt: f64,
+    hyst_z: f64,
+    jitter: f64,
+    drift_dph: f64,
+    hops: u64,
+}
+
+impl Physics {
+    fn new(c: Coeffs, profile: Profile, dt: f64, rng: &mut Rng) -> Self {
+        let s = &c.spec;
+        let t0 = s.chamber.start_celsius;
+        let th = &s.thermometers;
+        let mut p = Self {
+            k_air: decay(dt, s.chamber.air_tau_s),
+            k_ctrl: decay(dt, s.chamber.control_noise_tau_s),
+            k_case: decay(dt, s.thermal.case_tau_s),
+            k_op: decay(dt, s.thermal.optical_path_tau_s),
+            k_wheel: decay(dt, s.thermal.wheel_tau_s),
+            k_jit: decay(dt, s.dither.jitter_tau_s),
+            k_sensor: [
+                decay(dt, th.cavity_a.tau_s),
+                decay(dt, th.cavity_b.tau_s),
+                decay(dt, th.housing.tau_s),
+            ],
+            ctrl_err: s.chamber.control_noise_celsius * rng.normal(),
+            air: t0,
+            case: t0,
+            block_a: t0,
+            block_b: t0,
+            op: t0,
+            op_rate_per_s: 0.0,
+            wheel: t0,
+            sensor: [t0; 3],
+            t_lock: t0,
+            mode: 0,
+            pzt: 0.0,
+            hyst_z: t0,
+            jitter: 0.0,
+            drift_dph: 0.0,
+            hops: 0,
+            unit_seed: s.unit.seed,
+            c,
+            profile,
+            dt,
+            t: 0.0,
+        };
+        p.jitter = p.jitter_sigma_hz() * rng.normal();
+        p.update_drift();
+        p
+    }
+
+    fn q_factor(&self) -> f64 {
+        let d = &self.c.spec.dither;
+        let dt = self.wheel - self.c.spec.drift.reference_celsius;
+        d.q_factor_ref * libm::exp(-d.q_softening_per_celsius * dt)
+    }
+
+    fn dither_true_hz(&self) -> f64 {
+        let d = &self.c.spec.dither;
+        let dt = self.wheel - self.c.spec.drift.reference_celsius;
+        d.nominal_hz * (1.0 + 1e-6 * (d.tempco_ppm_per_celsius * dt + d.quadratic_ppm_per_celsius2 * dt * dt))
+    }
+
+    fn jitter_sigma_hz(&self) -> f64 {
+        self.c.spec.dither.jitter_linewidth_fraction * self.dither_true_hz() / self.q_factor()
+    }
+
+    fn mode_bias_dph(&self) -> f64 {
+        if self.mode == 0 {
+            0.0
+        } else {
+            self.c.spec.drift.mode_hop_step_dph * keyed_normal(self.unit_seed, self.mode as u64)
+        }
+    }
+
+    fn mode_gain(&self) -> f64 {
+        if self.mode == 0 {
+            0.0
+        } else {
+            self.c.spec.photodiode.mode_gain_sigma
+                * keyed_normal(self.unit_seed ^ 0xA5A5_5A5A, self.mode as u64)
+        }
+    }
+
+    fn step(&mut self, rng: &mut Rng) {
+        let s = &self.c.spec;
+        let th = &s.thermal;
+        self.t += self.dt;
+        let setpoint = self.profile.at(self.t);
+        // Chamber air: set point through a lag, plus control error.
+        let kc = self.k_ctrl;
+        self.ctrl_err = kc * self.ctrl_err
+            + s.chamber.control_noise_celsius * libm::sqrt(1.0 - kc * kc) * rng.normal();
+        relax(&mut self.air, setpoint + self.ctrl_err, self.k_air);
+        relax(&mut self.case, self.air, self.k_case);
+        // Block nodes: each follows the case (plus its discharge heating) and the other node.
+        let (ta, tb, tab) = (th.block_a_tau_s, th.block_b_tau_s, th.block_coupling_tau_s);
+        let eff_a = 1.0 / (1.0 / ta + 1.0 / tab);
+        let drv_a = eff_a * ((self.case + th.self_heating_block_a_celsius) / ta + self.block_b / tab);
+        let eff_b = 1.0 / (1.0 / tb + 1.0 / tab);
+        let drv_b = eff_b * ((self.case + th.self_heating_block_b_celsius) / tb + self.block_a / tab);
+        relax(&mut self.block_a, drv_a, decay(self.dt, eff_a));
+        relax(&mut self.block_b, drv_b, decay(self.dt, eff_b));
+        let mean = 0.5 * (self.block_a + self.block_b);
+        let op_target = mean + th.self_heating_optical_path_celsius;
+        self.op_rate_per_s = (op_target - self.op) / th.optical_path_tau_s;
+        relax(&mut self.op, op_target, self.k_op);
+        relax(&mut self.wheel, mean, self.k_wheel);
+        // Sensor lags.
+        let nodes = [self.block_a, self.block_b, self.case];
+        for i in 0..3 {
+            relax(&mut self.sensor[i], nodes[i], self.k_sensor[i]);
+        }
+        // Path-length control and mode hops.
+        let half = s.pzt.half_range_modes;
+        let mut p = (self.op - self.t_lock) * s.pzt.modes_per_celsius - self.mode as f64;
+        while p > half {
+            self.mode += 1;
+            self.hops += 1;
+            p -= 1.0;
+        }
+        while p < -half {
+            self.mode -= 1;
+            self.hops += 1;
+            p += 1.0;
+        }
+        self.pzt = p;
+        // Hysteresis play operator.
+        let w = s.drift.hysteresis_width_celsius;
+        self.hyst_z = self.hyst_z.clamp(self.op - w, self.op + w);
+        // Dither drive jitter, its size set by the wheel's Q.
+        let kj = self.k_jit;
+        let sig = self.jitter_sigma_hz();
+        self.jitter = kj * self.jitter + sig * libm::sqrt(1.0 - kj * kj) * rng.normal();
+        self.update_drift();
+    }
+
+    fn update_drift(&mut self) {
+        let d = &self.c.spec.drift;
+        let dt = self.op - d.reference_celsius;
+        let hyst = d.hysteresis_dph * (self.op - self.hyst_z) / d.hysteresis_width_celsius;
+        self.drift_dph = d.offset_dph
+            + d.linear_dph_per_celsius * dt
+            + d.quadratic_dph_per_celsius2 * dt * dt
+            + d.rate_dph_per_celsius_per_min * self.op_rate_per_s * 60.0
+            + d.gradient_dph_per_celsius * (self.block_a - self.block_b)
+            + hyst
+            + d.pzt_dph_per_mode2 * self.pzt * self.pzt
+            + self.mode_bias_dph()
+            + d.dither_dph_per_hz * self.jitter;
+    }
+
+    fn photodiode_volts(&self, rng: &mut Rng) -> f64 {
+        let p = &self.c.spec.photodiode;
+        let dt = self.op - self.c.spec.drift.reference_celsius;
+        p.reference_volts
+            * (1.0 + p.linear_per_celsius * dt + p.quadratic_per_celsius2 * dt * dt)
+            * (1.0 - p.pzt_loss_per_mode2 * self.pzt * self.pzt)
+            * (1.0 + self.mode_gain())
+            + p.noise_volts * rng.normal()
+    }
+
+    fn dither_read_hz(&self) -> f64 {
+        quantize(self.dither_true_hz() + self.jitter, self.c.spec.dither.resolution_hz)
+    }
+
+    fn thermometer(&self, i: usize, rng: &mut Rng) -> (f64, f64) {
+        let th = &self.c.spec.thermometers;
+        let t = [&th.cavity_a, &th.cavity_b, &th.housing][i];
+        let v = self.sensor[i] + t.offset_celsius + t.noise_celsius * rng.normal();
+        let var = t.noise_celsius * t.noise_celsius + t.resolution_celsius * t.resolution_celsius / 12.0;
+        (quantize(v, t.resolution_celsius), var)
+    }
+
+    fn truth(&self, t_ns: u64) -> TruthSample {
+        TruthSample {
+            t_ns,
+            drift_dph: self.drift_dph,
+            optical_path_celsius: self.op,
+            setpoint_celsius: self.profile.at(self.t),
+            air_celsius: self.air,
+            case_celsius: self.case,
+            block_a_celsius: self.block_a,
+            block_b_celsius: self.block_b,
+            wheel_celsius: self.wheel,
+            pzt_modes: self.pzt,
+            mode_index: self.mode,
+            dither_jitter_hz: self.jitter,
+        }
+    }
+}
+
+/// Rounds to a resolution step; exact decimal steps (0.001) round through an integer divisor so
+/// the result prints short.
+pub(crate) fn quantize(x: f64, res: f64) -> f64 {
+    if res <= 0.0 {
+        return x;
+    }
+    let inv = 1.0 / res;
+    let inv_r = libm::round(inv);
+    if inv_r >= 1.0 && (inv - inv_r).abs() < 1e-9 * inv_r {
+        libm::round(x * inv_r) / inv_r
+    } else {
+        libm::round(x / res) * res
+    }
+}
+
+/// The five-term stochastic rate noise.
+struct Noise {
+    white_sigma_dph: f64,
+    /// (decay per slow step, innovation σ, state)
+    flicker: Vec<(f64, f64, f64)>,
+    flicker_sum: f64,
+    rrw_sigma_dph: f64,
+    rrw_dph: f64,
+    ramp_dph_per_s: f64,
+    slow_every: u64,
+    countdown: u64,
+}
+
+impl Noise {
+    fn new(spec: &crate::spec::NoiseSpec, gyro_dt: f64, rng: &mut Rng) -> Self {
+        let slow_every = ((spec.flicker_min_tau_s / 10.0) / gyro_dt).floor().max(1.0) as u64;
+        let h = slow_every as f64 * gyro_dt;
+        let per_decade = spec.flicker_per_decade;
+        let decades = libm::log10(spec.flicker_max_tau_s / spec.flicker_min_tau_s);
+        let n = (decades * per_decade).floor() as usize + 1;
+        let ratio = libm::pow(10.0, 1.0 / per_decade);
+        let var = spec.bias_instability_dph * spec.bias_instability_dph * libm::log(ratio)
+            / core::f64::consts::PI;
+        let sigma = libm::sqrt(var);
+        let mut flicker = Vec::with_capacity(n);
+        let mut sum = 0.0;
+        for k in 0..n {
+            let tau = spec.flicker_min_tau_s * libm::pow(ratio, k as f64);
+            let a = decay(h, tau);
+            let x = sigma * rng.normal();
+            sum += x;
+            flicker.push((a, sigma * libm::sqrt(1.0 - a * a), x));
+        }
+        Self {
+            white_sigma_dph: 60.0 * spec.angle_random_walk_deg_per_sqrt_h / libm::sqrt(gyro_dt),
+            flicker,
+            flicker_sum: sum,
+            rrw_sigma_dph: spec.rate_random_walk_deg_per_h_sqrt_h / 60.0 * libm::sqrt(h),
+            rrw_dph: 0.0,
+            ramp_dph_per_s: spec.rate_ramp_dph_per_h / 3600.0,
+            slow_every,
+            countdown: 0,
+        }
+    }
+
+    /// Mean noise rate over the next gyro interval ending at `t_s`, °/h.
+    #[inline]
+    fn next(&mut self, rng: &mut Rng, t_s: f64) -> f64 {
+        if self.countdown == 0 {
+            self.countdown = self.slow_every;
+            let mut sum = 0.0;
+            for (a, s, x) in &mut self.flicker {
+                *x = *a * *x + *s * rng.normal();
+                sum += *x;
+            }
+            self.flicker_sum = sum;
+            self.rrw_dph += self.rrw_sigma_dph * rng.normal();
+        }
+        self.countdown -= 1;
+        self.white_sigma_dph * rng.normal() + self.flicker_sum + self.rrw_dph + self.ramp_dph_per_s * t_s
+    }
+}
+
+pub(crate) fn period_ns(hz: f64) -> u64 {
+    (libm::round(1e9 / hz) as u64).max(1)
+}
+
+/// Runs the model for `duration_override_s` (or the spec's length) with noise seed `seed`,
+/// handing every sample to `sink` in time order; `progress` gets the completed fraction.
+pub fn run_model(
+    spec: &DatasetSpec,
+    seed: u64,
+    duration_override_s: Option<f64>,
+    sink: &mut dyn SampleSink,
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunSummary, SimError> {
+    spec.validate()?;
+    let profile = Profile::new(spec)?;
+    let duration_s = run_duration_s(spec, &profile, duration_override_s)?;
+    let coeffs = Coeffs::new(spec);
+    let r = &spec.rates;
+    let gyro_dt_ns = period_ns(r.gyro_hz);
+    let gyro_dt = gyro_dt_ns as f64 * 1e-9;
+    let phys_dt_ns = period_ns(r.physics_hz);
+    let n_gyro = (duration_s / gyro_dt).floor() as u64;
+    let end_ns = n_gyro * gyro_dt_ns;
+
+    let mut rng_noise = Rng::new(seed, 1);
+    let mut rng_read = Rng::new(seed, 2);
+    let mut rng_phys = Rng::new(seed, 3);
+    let mut rng_sens = Rng::new(seed, 4);
+
+    let mut phys = Physics::new(coeffs, profile, phys_dt_ns as f64 * 1e-9, &mut rng_phys);
+    let mut noise = Noise::new(&spec.noise, gyro_dt, &mut rng_noise);
+    let reference = reference_rate_dph(&spec.site);
+    let pulses_per_dph = gyro_dt / spec.noise.pulse_equivalent_arcsec;
+
+    // Sensor schedules: (period, next time).
+    let therm_p = period_ns(r.thermometer_hz);
+    let pd_p = period_ns(r.photodiode_hz);
+    let di_p = period_ns(r.dither_hz);
+    let tr_p = period_ns(r.truth_hz);
+    let (mut therm_next, mut pd_next, mut di_next, mut tr_next) = (0u64, 0u64, 0u64, 0u64);
+    let mut phys_next = phys_dt_ns;
+    let mut total: u64 = 0;
+
+    let mut angle = 0.0f64;
+    let mut counter = libm::floor(angle + rng_read.uniform()) as i64;
+    let progress_every = (n_gyro / 200).max(1);
+    progress(0.0);
+
+    let mut k: u64 = 0;
+    loop {
+        let t_ns = k * gyro_dt_ns;
+        if k > 0 {
+            while phys_next <= t_ns {
+                phys.step(&mut rng_phys);
+                phys_next += phys_dt_ns;
+            }
+            let t_s = t_ns as f64 * 1e-9;
+            let rate = reference + phys.drift_dph + noise.next(&mut rng_noise, t_s);
+            angle += rate * pulses_per_dph;
+            let c = libm::floor(angle + rng_read.uniform()) as i64;
+            let sample = GyroSample {
+                t_ns,
+                interval_ns: gyro_dt_ns,
+                pulses: c - counter,
+                counter: c,
+                true_angle_pulses: angle,
+                drift_dph: phys.drift_dph,
+            };
+            counter = c;
+            sink.gyro(&sample)?;
+            total += 1;
+        }
+        while therm_next <= t_ns {
+            for (i, which) in Thermometer::ALL.iter().enumerate() {
+                let (v, var) = phys.thermometer(i, &mut rng_sens);
+                sink.thermometer(*which, therm_next, v, var)?;
+                total += 1;
+            }
+            therm_next += therm_p;
+        }
+        while pd_next <= t_ns {
+            let v = phys.photodiode_volts(&mut rng_sens);
+            sink.photodiode(pd_next, v)?;
+            total += 1;
+            pd_next += pd_p;
+        }
+        while di_next <= t_ns {
+            sink.dither(di_next, phys.dither_read_hz())?;
+            total += 1;
+            di_next += di_p;
+        }
+        while tr_next <= t_ns {
+            sink.truth(&phys.truth(tr_next))?;
+            total += 1;
+            tr_next += tr_p;
+        }
+        if k % progress_every == 0 && k > 0 {
+            progress(k as f64 / n_gyro as f64);
+        }
+        if t_ns >= end_ns {
+            break;
+        }
+        k += 1;
+    }
+    progress(1.0);
+    Ok(RunSummary {
+        duration_s: end_ns as f64 * 1e-9,
+        gyro_samples: n_gyro,
+        total_samples: total,
+        reference_rate_dph: reference,
+        mode_hops: phys.hops,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn earth_rate_vertical_axis() {
+        let site = crate::spec::SiteSpec {
+            latitude_deg: 30.0,
+            axis_azimuth_deg: 0.0,
+            axis_elevation_deg: 90.0,
+        };
+        assert!((reference_rate_dph(&site) - EARTH_RATE_DPH * 0.5).abs() < 1e-9);
+        let north = crate::spec::SiteSpec {
+            latitude_deg: 60.0,
+            axis_azimuth_deg: 0.0,
+            axis_elevation_deg: 0.0,
+        };
+        assert!((reference_rate_dph(&north) - EARTH_RATE_DPH * 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn quantize_prints_short() {
+        assert_eq!(quantize(400.0123456, 0.001).to_string(), "400.012");
+        assert_eq!(quantize(21.40, 0.0625), 21.375);
+        assert_eq!(quantize(1.234, 0.0), 1.234);
+    }
+
+    #[test]
+    fn profile_segments() {
+        let spec = DatasetSpec::from_toml_str(
+            "[chamber]\nstart_celsius = 20\n[[chamber.segment]]\nhold = \"10min\"\n\
+             [[chamber.segment]]\nramp_to_celsius = -40\nrate_celsius_per_min = 2\n",
+        )
+        .unwrap();
+        let p = Profile::new(&spec).unwrap();
+        assert_eq!(p.duration_s(), 600.0 + 1800.0);
+        assert_eq!(p.at(300.0), 20.0);
+        assert!((p.at(600.0 + 900.0) - -10.0).abs() < 1e-9);
+        assert_eq!(p.at(1e6), -40.0);
+    }
+}
