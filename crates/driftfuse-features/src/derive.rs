@@ -26,7 +26,7 @@ pub enum SlopeWindow {
     Centred,
 }
 
-/// Settings for [`derive`]. Deserializes from TOML with unknown keys rejected; missing keys take the
+/// Settings for [`derive()`]. Deserializes from TOML with unknown keys rejected; missing keys take the
 /// defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -44,7 +44,7 @@ pub struct DeriveOptions {
 
 impl DeriveOptions {
     /// The signals `features` read, through `define`d names, in first-use order without repeats:
-    /// the signals to pass to [`crate::resample`].
+    /// the signals to pass to [`crate::resample()`].
     pub fn signals_of(&self, features: &[FeatureExpr]) -> Vec<String> {
         let mut out = Vec::new();
         let mut stack: Vec<&str> = Vec::new();
@@ -106,7 +106,7 @@ pub struct DeriveReport {
 pub struct FeatureTable {
     /// The table.
     pub frame: DataFrame,
-    /// Feature column names, in the order given to [`derive`].
+    /// Feature column names, in the order given to [`derive()`].
     pub features: Vec<String>,
     /// Rows dropped and why.
     pub report: DeriveReport,

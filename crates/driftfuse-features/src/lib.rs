@@ -3,7 +3,7 @@
 //! The middle stage of the pipeline. It takes per-signal polars frames (`t_ns: i64` ns since the log
 //! epoch, `value: f64`, sorted by time, as `driftfuse-mcap` reads them) and produces:
 //!
-//! 1. [`resample`] → [`Aligned`]: every signal on one regular grid of a chosen period
+//! 1. [`resample()`] → [`Aligned`]: every signal on one regular grid of a chosen period
 //!    ([`TimeSpan::parse`]`("10s")` for the fit grid, `"1s"` for the evaluation grid). Each bin is
 //!    `[t_ns, t_ns + period)`, aggregated by polars' `group_by_dynamic`. A signal's value is the mean of
 //!    its samples in the bin. The gyro signal carries integer pulse counts per sample interval, so its
@@ -15,7 +15,7 @@
 //!    `coverage_min_fraction` of it is dropped (the gyro with no samples counts as uncovered); an empty
 //!    bin of another signal is linearly interpolated from its neighbouring bins when they are at most
 //!    `max_gap` apart, else dropped. The gyro is never interpolated.
-//! 3. [`FeatureExpr::parse`] → [`derive`] → [`FeatureTable`]: named derivations written as strings
+//! 3. [`FeatureExpr::parse`] → [`derive()`] → [`FeatureTable`]: named derivations written as strings
 //!    (so the pipeline TOML can list them), parsed into an AST with errors that point at the column
 //!    and suggest names. Grammar in [`expr`]: signals by name, `+ - * /`, `x^2` / `pow(x,2)`,
 //!    `mean(a,b,..)`, `grad(a,b)` = a − b, `lag(x, D)`, and `d/dt(x)@W`, the least-squares slope per
@@ -29,7 +29,7 @@
 //!    [`FeatureTable::target_dph`], for `driftfuse-models`.
 //!
 //! Both grids use the same derivations: resample the same signals at the evaluation period and call
-//! [`derive`] with the same expressions (windows and lags must be whole multiples of both periods).
+//! [`derive()`] with the same expressions (windows and lags must be whole multiples of both periods).
 //!
 //! Not here: standardization. Its statistics must be fitted on training rows only and travel with the
 //! model, so `driftfuse-models` fits them and stores them in the model artifact.

@@ -104,6 +104,27 @@ fn gyro_rate_is_pulse_sum_over_true_covered_duration() {
 }
 
 #[test]
+fn jittered_intervals_weigh_by_duration_not_by_sample() {
+    // Intervals alternate 80 ms and 120 ms, one pulse per sample: the true rate is 2 pulses per
+    // 200 ms = 10 pulses/s. A mean of per-sample rates would give 10.42, pulses over the nominal
+    // interval 8.33 or 12.5.
+    let t: Vec<i64> = (0..40)
+        .map(|i| (i / 2) * 200 * MS + (i % 2) * 80 * MS)
+        .collect();
+    let signals = vec![(
+        "gyro_pulses".to_string(),
+        frame(t.clone(), vec![1.0; t.len()]),
+    )];
+    let aligned = resample(&signals, &spec("1s", 0.9, "0s")).expect("resample");
+    let rate = col(&aligned.frame, "rate_dph");
+    // Bin 0's first sample has no predecessor; bins 1-3 are covered by their own intervals.
+    assert_eq!(rate.len(), 4);
+    for r in &rate[1..] {
+        assert!((r - 10.0 * PE * 3600.0).abs() < 1e-9, "rate {r}");
+    }
+}
+
+#[test]
 fn partial_bins_are_dropped_and_counted() {
     // The gyro starts half-way through bin 0 and stops after the first 300 ms of bin 3.
     let t = times_10hz(500, 3300, &[]);
