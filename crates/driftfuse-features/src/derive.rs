@@ -484,6 +484,9 @@ impl Ctx<'_> {
 
 /// Least-squares slope per second of `a` over a window of `n` bins ending at (causal) or centred on
 /// each position. NaN where the window leaves the grid or holds too few finite values.
+///
+/// O(len): the window's sums slide one bin at a time and are recomputed from scratch every `width`
+/// bins, so rounding cannot build up over a long series. The position sums are exact integers.
 fn slope(a: &[f64], n: usize, options: &DeriveOptions, period_s: f64) -> Vec<f64> {
     let len = a.len();
     let (before, after) = match options.slope {
@@ -493,32 +496,137 @@ fn slope(a: &[f64], n: usize, options: &DeriveOptions, period_s: f64) -> Vec<f64
     let width = before + after + 1;
     let need = ((options.min_window_fraction * width as f64).ceil() as usize).max(2);
     let mut out = vec![f64::NAN; len];
-    for (k, o) in out.iter_mut().enumerate() {
-        if k < before || k + after >= len {
-            continue;
+    if len < width {
+        return out;
+    }
+    // Offset the values by one of them so the sums stay small.
+    let y0 = a.iter().copied().find(|y| y.is_finite()).unwrap_or(0.0);
+    let mut sums = WindowSums::default();
+    for start in 0..=len - width {
+        if start % width == 0 {
+            sums = WindowSums::over(&a[start..start + width], y0);
+        } else {
+            sums.slide(a[start - 1], a[start + width - 1], width, y0);
         }
-        let w = &a[k - before..=k + after];
-        let (mut cnt, mut sx, mut sy) = (0usize, 0.0, 0.0);
-        for (j, y) in w.iter().enumerate() {
-            if y.is_finite() {
-                cnt += 1;
-                sx += j as f64;
-                sy += y;
-            }
+        if sums.count >= need as i64 {
+            out[start + before] = sums.slope() / period_s;
         }
-        if cnt < need {
-            continue;
-        }
-        let (mx, my) = (sx / cnt as f64, sy / cnt as f64);
-        let (mut sxy, mut sxx) = (0.0, 0.0);
-        for (j, y) in w.iter().enumerate() {
-            if y.is_finite() {
-                let dx = j as f64 - mx;
-                sxy += dx * (y - my);
-                sxx += dx * dx;
-            }
-        }
-        *o = sxy / sxx / period_s;
     }
     out
+}
+
+/// Sums over the finite values of a window, positions `x` counted from the window's first bin.
+#[derive(Default)]
+struct WindowSums {
+    count: i64,
+    sx: i64,
+    sxx: i128,
+    sy: f64,
+    sxy: f64,
+}
+
+impl WindowSums {
+    fn over(w: &[f64], y0: f64) -> Self {
+        let mut s = Self::default();
+        for (x, y) in w.iter().enumerate() {
+            s.add(x as i64, *y, y0);
+        }
+        s
+    }
+
+    fn add(&mut self, x: i64, y: f64, y0: f64) {
+        if y.is_finite() {
+            let y = y - y0;
+            self.count += 1;
+            self.sx += x;
+            self.sxx += i128::from(x) * i128::from(x);
+            self.sy += y;
+            self.sxy += x as f64 * y;
+        }
+    }
+
+    /// Drop the value at position 0, move every position down by one, add `incoming` at the end.
+    fn slide(&mut self, outgoing: f64, incoming: f64, width: usize, y0: f64) {
+        if outgoing.is_finite() {
+            self.count -= 1;
+            self.sy -= outgoing - y0;
+        }
+        // Σ(x-1)² = Σx² - 2Σx + n, Σ(x-1)y = Σxy - Σy, Σ(x-1) = Σx - n.
+        self.sxx -= 2 * i128::from(self.sx) - i128::from(self.count);
+        self.sxy -= self.sy;
+        self.sx -= self.count;
+        self.add(width as i64 - 1, incoming, y0);
+    }
+
+    /// Slope per bin: (nΣxy − ΣxΣy) / (nΣx² − (Σx)²), the denominator exact.
+    fn slope(&self) -> f64 {
+        let n = self.count as f64;
+        let den = i128::from(self.count) * self.sxx - i128::from(self.sx) * i128::from(self.sx);
+        (n * self.sxy - self.sx as f64 * self.sy) / den as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Direct two-pass least squares over each window: the reference for the sliding sums.
+    fn direct(a: &[f64], before: usize, after: usize, need: usize) -> Vec<f64> {
+        (0..a.len())
+            .map(|k| {
+                if k < before || k + after >= a.len() {
+                    return f64::NAN;
+                }
+                let pts: Vec<(f64, f64)> = (k - before..=k + after)
+                    .filter(|&i| a[i].is_finite())
+                    .map(|i| (i as f64, a[i]))
+                    .collect();
+                if pts.len() < need {
+                    return f64::NAN;
+                }
+                let n = pts.len() as f64;
+                let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+                let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+                let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+                let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+                sxy / sxx
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sliding_slope_matches_direct_least_squares() {
+        let a: Vec<f64> = (0..20_000)
+            .map(|i| {
+                if i % 23 == 5 || (900..960).contains(&i) {
+                    f64::NAN
+                } else {
+                    let x = i as f64;
+                    40.0 + 15.0 * (x / 3000.0).sin() + 0.01 * (x * 1.7).sin()
+                }
+            })
+            .collect();
+        for (slope_window, n) in [(SlopeWindow::Causal, 37), (SlopeWindow::Centred, 600)] {
+            let options = DeriveOptions {
+                slope: slope_window,
+                ..DeriveOptions::default()
+            };
+            let got = slope(&a, n, &options, 1.0);
+            let (before, after) = match slope_window {
+                SlopeWindow::Causal => (n - 1, 0),
+                SlopeWindow::Centred => (n / 2, n / 2),
+            };
+            let need = ((0.75 * (before + after + 1) as f64).ceil() as usize).max(2);
+            let want = direct(&a, before, after, need);
+            let mut defined = 0;
+            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.is_finite(), w.is_finite(), "definedness at {k}");
+                if w.is_finite() {
+                    defined += 1;
+                    assert!((g - w).abs() <= 1e-9 * w.abs().max(1e-3), "{k}: {g} vs {w}");
+                }
+            }
+            assert!(defined > 15_000);
+        }
+    }
 }
