@@ -27,3 +27,7 @@ bench-features:
 # SVR fit time, own SMO vs linfa-svm, n = 1000/3000/6000, d = 5 (linfa skipped above 3000: 141 s at 6000).
 bench-models:
     cargo run --release -p driftfuse-models --example bench_models -- --linfa-max 3000 --search 1000
+
+# Ingest throughput: raw mcap::MessageStream vs read_signals into DataFrames, 10 million zstd messages; peak memory.
+bench-ingest:
+    cargo run --release -p driftfuse-mcap --example bench_ingest

@@ -200,6 +200,9 @@ pub trait MessageSink {
     fn wants(&self, _channel: &ChannelInfo) -> bool {
         true
     }
+    /// How many messages the channel should have, from the statistics (indexed path, whole time
+    /// range only), bounded by what the chunks can hold. Lets a sink reserve its columns once.
+    fn expect_messages(&mut self, _channel_id: u16, _count: u64) {}
 }
 
 /// Message order requested from the indexed path.
@@ -274,6 +277,31 @@ impl McapFile {
 
     fn bytes(&self) -> &[u8] {
         self.map.as_deref().unwrap_or(&self.owned)
+    }
+
+    /// Drops the mapped pages of `[*released, upto)` from this process's resident set once 64 MiB
+    /// have been read past, so a long read keeps the map's footprint small (the pages stay in the
+    /// page cache and fault back in from the file if touched again).
+    fn release(&self, upto: usize, released: &mut usize) {
+        const STEP: usize = 64 << 20;
+        const PAGE: usize = 4096;
+        let Some(map) = self.map.as_ref() else {
+            return;
+        };
+        let upto = upto.min(map.len()) / PAGE * PAGE;
+        if upto >= *released + STEP {
+            // SAFETY: the map is a read-only file mapping; MADV_DONTNEED on it only drops
+            // resident pages, which fault back in with the same file content. Errors (e.g. a
+            // larger page size) only mean the pages stay resident.
+            let _ = unsafe {
+                map.unchecked_advise_range(
+                    memmap2::UncheckedAdvice::DontNeed,
+                    *released,
+                    upto - *released,
+                )
+            };
+            *released = upto;
+        }
     }
 
     fn check_magic(&self) -> Result<(), IngestError> {
@@ -416,7 +444,9 @@ impl McapFile {
         let mut st = State::new(self, options, ReadPath::Streamed);
         let mut pos = MAGIC.len();
         let mut ended = false;
+        let mut released = 0;
         while pos < buf.len() {
+            self.release(pos, &mut released);
             let Some((opcode, body, end)) = frame(buf, pos) else {
                 let reason = truncated_reason(buf, pos);
                 if is_chunk_at(buf, pos) {
@@ -507,6 +537,19 @@ impl McapFile {
             sink.channel(&info)?;
             st.set_channel(info);
         }
+        if let (Some(stats), None, None) = (&summary.stats, options.start_ns, options.end_ns) {
+            // A message record takes at least 31 bytes: bound corrupt counts by the chunk sizes.
+            let room: u64 = summary
+                .chunk_indexes
+                .iter()
+                .map(|ci| ci.uncompressed_size.min(options.record_length_limit) / 31)
+                .sum();
+            for (&id, &count) in &stats.channel_message_counts {
+                if wanted.contains(&id) {
+                    sink.expect_messages(id, count.min(room));
+                }
+            }
+        }
         let (lo, hi) = st.bounds;
         let mut chunks: Vec<&mcap::records::ChunkIndex> = summary
             .chunk_indexes
@@ -527,9 +570,11 @@ impl McapFile {
             }
         }
         let mut i = 0;
+        let mut released = 0;
         while i < chunks.len() {
             if order == Order::File {
                 let ci = chunks[i];
+                self.release(ci.chunk_start_offset as usize, &mut released);
                 if let Some(body) = st.indexed_chunk_body(buf, ci) {
                     let mut chunk_buf = std::mem::take(&mut st.chunk_buf);
                     let result = st.chunk(ci.chunk_start_offset, body, &mut chunk_buf, sink);

@@ -373,6 +373,17 @@ impl MessageSink for SignalSink<'_> {
         Ok(())
     }
 
+    fn expect_messages(&mut self, channel_id: u16, count: u64) {
+        if let Some(plan) = self.plans.get(&channel_id) {
+            let n = usize::try_from(count).unwrap_or(0);
+            for (sig, _, _) in &plan.targets {
+                let c = &mut self.columns[*sig];
+                c.t.reserve_exact(n.saturating_sub(c.t.len()));
+                c.v.reserve_exact(n.saturating_sub(c.v.len()));
+            }
+        }
+    }
+
     fn wants(&self, channel: &ChannelInfo) -> bool {
         self.topics.contains(channel.topic.as_str())
     }

@@ -78,17 +78,6 @@ fn list_value(v: &Value, prefix: &str, out: &mut Vec<String>, depth: usize) {
     }
 }
 
-fn kind_of(v: &Value) -> &'static str {
-    match v {
-        Value::String(_) => "a string",
-        Value::Object(_) => "an object",
-        Value::Array(_) => "an array",
-        Value::Null => "null",
-        Value::Bool(_) => "a bool",
-        Value::Number(_) => "a number",
-    }
-}
-
 impl JsonDecoder {
     fn schema_fields(&self) -> Vec<String> {
         let mut out = Vec::new();
@@ -155,61 +144,243 @@ impl MessageDecoder for JsonDecoder {
             self.check(p, &segs)?;
             parsed.push((p.clone(), segs));
         }
-        Ok(Box::new(JsonExtractor { paths: parsed }))
+        Ok(Box::new(JsonExtractor::new(parsed)))
     }
 }
 
+/// The compiled plan: a tree of the wanted keys and indices.
+#[derive(Debug, Default)]
+struct Node {
+    keys: Vec<(String, Node)>,
+    indices: Vec<(usize, Node)>,
+    slot: Option<usize>,
+}
+
+impl Node {
+    fn insert(&mut self, segs: &[Seg], slot: usize) {
+        let Some((first, rest)) = segs.split_first() else {
+            self.slot = Some(slot);
+            return;
+        };
+        let child = match first {
+            Seg::Name(n) => {
+                let i = match self.keys.iter().position(|(k, _)| k == n) {
+                    Some(i) => i,
+                    None => {
+                        self.keys.push((n.clone(), Node::default()));
+                        self.keys.len() - 1
+                    }
+                };
+                &mut self.keys[i].1
+            }
+            Seg::Index(i) => {
+                let j = match self.indices.iter().position(|(k, _)| k == i) {
+                    Some(j) => j,
+                    None => {
+                        self.indices.push((*i, Node::default()));
+                        self.indices.len() - 1
+                    }
+                };
+                &mut self.indices[j].1
+            }
+        };
+        child.insert(rest, slot);
+    }
+}
+
+/// Reads only the wanted paths while parsing: no `Value` tree, no allocation for skipped parts.
 struct JsonExtractor {
     paths: Vec<(String, Vec<Seg>)>,
+    root: Node,
+    found: Vec<Option<Num>>,
 }
 
-fn lookup<'v>(mut v: &'v Value, segs: &[Seg]) -> Option<&'v Value> {
-    for seg in segs {
-        v = match seg {
-            Seg::Name(n) => v.get(n.as_str())?,
-            Seg::Index(i) => v.get(*i)?,
-        };
+impl JsonExtractor {
+    fn new(paths: Vec<(String, Vec<Seg>)>) -> Self {
+        let mut root = Node::default();
+        for (slot, (_, segs)) in paths.iter().enumerate() {
+            root.insert(segs, slot);
+        }
+        let n = paths.len();
+        JsonExtractor {
+            paths,
+            root,
+            found: vec![None; n],
+        }
     }
-    Some(v)
+}
+
+mod fast {
+    use std::fmt;
+
+    use serde::de::{
+        DeserializeSeed, Deserializer, Error, IgnoredAny, MapAccess, SeqAccess, Visitor,
+    };
+
+    use super::{Node, Num};
+
+    /// Set when a wanted path holds something that is not a number: (slot, what it is).
+    pub(super) struct NotNumber(pub(super) usize, pub(super) &'static str);
+
+    pub(super) struct Walk<'n, 'o> {
+        pub(super) node: &'n Node,
+        pub(super) out: &'o mut [Option<Num>],
+        pub(super) bad: &'o mut Option<NotNumber>,
+    }
+
+    struct Key<'n>(&'n [(String, Node)]);
+
+    impl<'de> DeserializeSeed<'de> for Key<'_> {
+        type Value = Option<usize>;
+        fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+            d.deserialize_str(self)
+        }
+    }
+
+    impl Visitor<'_> for Key<'_> {
+        type Value = Option<usize>;
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("a key")
+        }
+        fn visit_str<E: Error>(self, v: &str) -> Result<Self::Value, E> {
+            Ok(self.0.iter().position(|(k, _)| k == v))
+        }
+    }
+
+    impl<'de> DeserializeSeed<'de> for Walk<'_, '_> {
+        type Value = ();
+        fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            d.deserialize_any(self)
+        }
+    }
+
+    impl Walk<'_, '_> {
+        fn put(self, v: Num) {
+            if let Some(slot) = self.node.slot {
+                self.out[slot] = Some(v);
+            }
+        }
+        fn not_number(self, kind: &'static str) {
+            if let Some(slot) = self.node.slot {
+                *self.bad = Some(NotNumber(slot, kind));
+            }
+        }
+    }
+
+    impl<'de> Visitor<'de> for Walk<'_, '_> {
+        type Value = ();
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("a JSON value")
+        }
+        fn visit_bool<E: Error>(self, v: bool) -> Result<(), E> {
+            self.put(Num::I64(i64::from(v)));
+            Ok(())
+        }
+        fn visit_i64<E: Error>(self, v: i64) -> Result<(), E> {
+            self.put(Num::I64(v));
+            Ok(())
+        }
+        fn visit_u64<E: Error>(self, v: u64) -> Result<(), E> {
+            self.put(match i64::try_from(v) {
+                Ok(i) => Num::I64(i),
+                Err(_) => Num::U64(v),
+            });
+            Ok(())
+        }
+        fn visit_f64<E: Error>(self, v: f64) -> Result<(), E> {
+            self.put(Num::F64(v));
+            Ok(())
+        }
+        fn visit_unit<E: Error>(self) -> Result<(), E> {
+            self.put(Num::F64(f64::NAN));
+            Ok(())
+        }
+        fn visit_str<E: Error>(self, _: &str) -> Result<(), E> {
+            self.not_number("a string");
+            Ok(())
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            if let Some(s) = self.node.slot {
+                *self.bad = Some(NotNumber(s, "an object"));
+            }
+            while let Some(k) = map.next_key_seed(Key(&self.node.keys))? {
+                match k {
+                    Some(i) => map.next_value_seed(Walk {
+                        node: &self.node.keys[i].1,
+                        out: &mut *self.out,
+                        bad: &mut *self.bad,
+                    })?,
+                    None => {
+                        map.next_value::<IgnoredAny>()?;
+                    }
+                }
+            }
+            Ok(())
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+            if let Some(s) = self.node.slot {
+                *self.bad = Some(NotNumber(s, "an array"));
+            }
+            let mut i = 0;
+            loop {
+                let more = match self.node.indices.iter().find(|(k, _)| *k == i) {
+                    Some((_, node)) => seq
+                        .next_element_seed(Walk {
+                            node,
+                            out: &mut *self.out,
+                            bad: &mut *self.bad,
+                        })?
+                        .is_some(),
+                    None => seq.next_element::<IgnoredAny>()?.is_some(),
+                };
+                if !more {
+                    return Ok(());
+                }
+                i += 1;
+            }
+        }
+    }
+}
+
+fn available_in(data: &[u8]) -> Vec<String> {
+    let mut available = Vec::new();
+    if let Ok(v) = serde_json::from_slice::<Value>(data) {
+        list_value(&v, "", &mut available, 0);
+    }
+    available
 }
 
 impl FieldExtractor for JsonExtractor {
     fn extract(&mut self, data: &[u8], out: &mut [Num]) -> Result<(), DecodeError> {
-        let v: Value = serde_json::from_slice(data)
-            .map_err(|e| DecodeError::Data(format!("message is not valid JSON ({e})")))?;
-        for (slot, (path, segs)) in self.paths.iter().enumerate() {
-            let Some(field) = lookup(&v, segs) else {
-                let mut available = Vec::new();
-                list_value(&v, "", &mut available, 0);
+        self.found.iter_mut().for_each(|f| *f = None);
+        let mut bad = None;
+        let mut de = serde_json::Deserializer::from_slice(data);
+        serde::de::DeserializeSeed::deserialize(
+            fast::Walk {
+                node: &self.root,
+                out: &mut self.found,
+                bad: &mut bad,
+            },
+            &mut de,
+        )
+        .and_then(|()| de.end())
+        .map_err(|e| DecodeError::Data(format!("message is not valid JSON ({e})")))?;
+        if let Some(fast::NotNumber(slot, kind)) = bad {
+            return Err(DecodeError::NotNumeric {
+                field: self.paths[slot].0.clone(),
+                kind: kind.into(),
+                available: available_in(data),
+            });
+        }
+        for (slot, f) in self.found.iter().enumerate() {
+            let Some(v) = f else {
                 return Err(DecodeError::FieldNotFound {
-                    field: path.clone(),
-                    available,
+                    field: self.paths[slot].0.clone(),
+                    available: available_in(data),
                 });
             };
-            let num = match field {
-                Value::Number(n) => {
-                    if let Some(i) = n.as_i64() {
-                        Num::I64(i)
-                    } else if let Some(u) = n.as_u64() {
-                        Num::U64(u)
-                    } else {
-                        Num::F64(n.as_f64().unwrap_or(f64::NAN))
-                    }
-                }
-                Value::Bool(b) => Num::I64(i64::from(*b)),
-                Value::Null => Num::F64(f64::NAN),
-                other => {
-                    let mut available = Vec::new();
-                    list_value(&v, "", &mut available, 0);
-                    return Err(DecodeError::NotNumeric {
-                        field: path.clone(),
-                        kind: kind_of(other).into(),
-                        available,
-                    });
-                }
-            };
             if let Some(o) = out.get_mut(slot) {
-                *o = num;
+                *o = *v;
             }
         }
         Ok(())
