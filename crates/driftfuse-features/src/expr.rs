@@ -13,6 +13,7 @@
 //!          | 'grad(' expr ',' expr ')'              difference a - b (a thermal gradient)
 //!          | 'lag(' expr ',' duration ')'           the value D earlier
 //! name    := [A-Za-z_][A-Za-z0-9_.]*               a signal of the aligned table
+//! number  := digits ['.' digits] [('e'|'E') ['+'|'-'] digits]
 //! duration:= number unit                            e.g. 10s, 10min, 2h (see TimeSpan)
 //! ```
 
@@ -307,12 +308,27 @@ impl Parser<'_> {
         if self.chars.get(self.pos) == Some(&'-') {
             self.pos += 1;
         }
-        while self
-            .chars
-            .get(self.pos)
-            .is_some_and(|c| c.is_ascii_digit() || *c == '.')
-        {
-            self.pos += 1;
+        let digits = |p: &mut Self| {
+            while p
+                .chars
+                .get(p.pos)
+                .is_some_and(|c| c.is_ascii_digit() || *c == '.')
+            {
+                p.pos += 1;
+            }
+        };
+        digits(self);
+        // An exponent: e or E, an optional sign, then digits.
+        if matches!(self.chars.get(self.pos), Some('e' | 'E')) {
+            let sign = usize::from(matches!(self.chars.get(self.pos + 1), Some('+' | '-')));
+            if self
+                .chars
+                .get(self.pos + 1 + sign)
+                .is_some_and(|c| c.is_ascii_digit())
+            {
+                self.pos += 1 + sign;
+                digits(self);
+            }
         }
         let text: String = self.chars[start..self.pos].iter().collect();
         text.parse::<f64>()
@@ -482,6 +498,7 @@ mod tests {
             "lag(I, 30s)",
             "T_a*I",
             "-(T_a - 2.5) / v",
+            "1.5e-3*T_a + 2E2",
         ] {
             let e = FeatureExpr::parse(s);
             assert!(e.is_ok(), "{s}: {e:?}");
@@ -538,6 +555,14 @@ mod tests {
         assert!(msg.contains("d/dt(T_a)@W"), "{msg}");
         let (_, msg) = column_of("T_a^");
         assert!(msg.contains("  T_a^\n      ^"), "{msg}");
+    }
+
+    #[test]
+    fn numbers_take_exponents() {
+        let e = FeatureExpr::parse("2.5e-3").ok().map(|e| e.root().clone());
+        assert_eq!(e, Some(Node::Number(2.5e-3)));
+        let e = FeatureExpr::parse("x^1e1").ok().map(|e| e.root().clone());
+        assert!(matches!(e, Some(Node::Pow(_, p)) if p == 10.0));
     }
 
     #[test]

@@ -224,6 +224,8 @@ fn errors_name_the_feature_and_position() {
         m.contains("window 1500ms") && m.contains("period 1s"),
         "{m}"
     );
+    let m = msg(&["lag(T_a, 1500ms)"]);
+    assert!(m.contains("lag 1500ms is not a whole multiple"), "{m}");
     let m = msg(&["d/dt(T_a)@1s"]);
     assert!(m.contains(">= 2"), "{m}");
     let m = msg(&["T_a", " T_a "]);
