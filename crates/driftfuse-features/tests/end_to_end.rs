@@ -30,8 +30,9 @@ fn solve3(mut m: [[f64; 3]; 3], mut v: [f64; 3]) -> [f64; 3] {
         v.swap(c, p);
         for r in c + 1..3 {
             let f = m[r][c] / m[c][c];
-            for k in c..3 {
-                m[r][k] -= f * m[c][k];
+            let pivot = m[c];
+            for (dst, src) in m[r].iter_mut().zip(pivot).skip(c) {
+                *dst -= f * src;
             }
             v[r] -= f * v[c];
         }
