@@ -303,3 +303,28 @@ fn resampling_is_deterministic() {
     assert!(a.frame.equals(&b.frame));
     assert_eq!(a.gap_report, b.gap_report);
 }
+
+#[test]
+fn fit_and_evaluation_grids_agree() {
+    // Full coverage: each 10 s bin is the mean of its ten 1 s bins, for signals and for the rate.
+    let t = times_10hz(0, 60_000, &[]);
+    let pulses: Vec<f64> = (0..t.len()).map(|i| ((i * 7) % 5) as f64).collect();
+    let temp: Vec<f64> = (0..t.len()).map(|i| (i as f64 * 0.01).cos()).collect();
+    let signals = vec![
+        ("gyro_pulses".to_string(), frame(t.clone(), pulses)),
+        ("T_a".to_string(), frame(t, temp)),
+    ];
+    let fine = resample(&signals, &spec("1s", 0.9, "0s")).expect("1 s");
+    let coarse = resample(&signals, &spec("10s", 0.9, "0s")).expect("10 s");
+    assert_eq!(
+        (fine.gap_report.kept_bins, coarse.gap_report.kept_bins),
+        (60, 6)
+    );
+    for name in ["T_a", "rate_dph", "bias_dph"] {
+        let (f, c) = (col(&fine.frame, name), col(&coarse.frame, name));
+        for (i, cv) in c.iter().enumerate() {
+            let mean = f[i * 10..(i + 1) * 10].iter().sum::<f64>() / 10.0;
+            assert!((mean - cv).abs() < 1e-9, "{name} bin {i}: {mean} vs {cv}");
+        }
+    }
+}
