@@ -67,6 +67,27 @@
 //! assert_eq!(t_ns[0], 9_000_000_000);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! In a pipeline file the spec types read like this (the pipeline crate owns the surrounding keys):
+//!
+//! ```
+//! # use driftfuse_features::{DeriveOptions, FeatureExpr, ResampleSpec};
+//! #[derive(serde::Deserialize)]
+//! struct Section { resample: ResampleSpec, derive: DeriveOptions, features: Vec<FeatureExpr> }
+//! let section: Section = toml::from_str(r#"
+//!     features = ["T", "T^2", "d/dt(T)@10min", "grad(T_a,T_b)", "I", "d/dt(I)@10min", "lag(T, 5min)"]
+//!     [resample]
+//!     period = "10s"
+//!     coverage_min_fraction = 0.9
+//!     max_gap = "1min"
+//!     gyro = { signal = "gyro_pulses", pulse_equivalent_deg = 1e-4, reference_rate_dph = 9.7 }
+//!     [derive]
+//!     slope = "causal"
+//!     define = { T = "mean(T_a,T_b)" }
+//! "#)?;
+//! assert_eq!(section.derive.signals_of(&section.features), ["T_a", "T_b", "I"]);
+//! # Ok::<(), toml::de::Error>(())
+//! ```
 #![deny(missing_docs)]
 
 mod derive;
