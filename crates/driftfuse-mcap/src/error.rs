@@ -80,7 +80,7 @@ pub enum IngestError {
     },
     /// A requested topic is not in the file.
     #[error(
-        "{path}: topic `{topic}` not found (signal `{signal}`); topics in the file: {available}"
+        "{path}: topic `{topic}` not found (signal `{signal}`); topics in the file: {available}{damage_note}"
     )]
     TopicNotFound {
         /// The file.
@@ -91,6 +91,8 @@ pub enum IngestError {
         topic: String,
         /// Topics present, comma-separated.
         available: String,
+        /// Empty, or the damage that may have hidden the topic.
+        damage_note: String,
     },
     /// A requested field is not in the channel's messages.
     #[error(

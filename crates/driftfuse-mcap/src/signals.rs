@@ -138,12 +138,10 @@ pub fn read_signals_with(
                 path: path.into(),
                 signal: s.name.clone(),
                 topic: s.topic.clone(),
-                available: sink
-                    .seen_topics
-                    .iter()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                available: join(&sink.seen_topics.iter().cloned().collect::<Vec<_>>()),
+                damage_note: report.damage.as_ref().map_or(String::new(), |d| {
+                    format!("; the file is damaged ({d}), the topic may be in the lost part")
+                }),
             });
         }
     }
