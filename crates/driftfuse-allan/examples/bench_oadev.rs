@@ -1,1 +1,78 @@
-fn main() {}
+//! Benchmark: OADEV at octave taus on 1e7 and 1e8 white rate samples (release build).
+//! Prints wall time of the phase conversion, of the all-tau OADEV pass, of the full analysis
+//! (with CIs), and peak resident memory (VmHWM) against the input size.
+//!
+//! `cargo run --release -p driftfuse-allan --example bench_oadev [-- N ...]`
+
+use driftfuse_allan::synth::Rng;
+use driftfuse_allan::{analyze_phase, dev, AllanOptions, Deviation, Phase, StopRule, TauSet};
+use std::time::Instant;
+
+fn vm_hwm_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn main() {
+    let sizes: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse::<f64>().ok().map(|v| v as usize))
+        .collect();
+    let sizes = if sizes.is_empty() {
+        vec![10_000_000, 100_000_000]
+    } else {
+        sizes
+    };
+    println!("threads: {}", rayon::current_num_threads());
+    for n in sizes {
+        // Only one series alive at a time, so VmHWM is this size's peak once it exceeds the last.
+        let mut rng = Rng::new(n as u64);
+        let y: Vec<f64> = (0..n).map(|_| 10.0 + 0.3 * rng.normal()).collect();
+        let input_bytes = (n * 8) as f64;
+        let hwm0 = vm_hwm_bytes().unwrap_or(0) as f64;
+
+        let t0 = Instant::now();
+        let phase = Phase::from_rate_vec(y, 100.0).expect("finite samples");
+        let t_phase = t0.elapsed().as_secs_f64();
+
+        let ms: Vec<usize> = (0..)
+            .map(|k| 1usize << k)
+            .take_while(|&m| m <= (phase.len() - 1) / 4)
+            .collect();
+        let t1 = Instant::now();
+        let sums = dev::raw_sums(phase.as_slice(), Deviation::Oadev, &ms);
+        let t_sums = t1.elapsed().as_secs_f64();
+        std::hint::black_box(&sums);
+
+        let t2 = Instant::now();
+        let opts = AllanOptions {
+            taus: TauSet::Octave,
+            stop: StopRule::QuarterLength,
+            ..Default::default()
+        };
+        let curve = analyze_phase(&phase, &opts).expect("analysis");
+        let t_full = t2.elapsed().as_secs_f64();
+        let hwm = vm_hwm_bytes().unwrap_or(0) as f64;
+        println!(
+            "n={n:e}: {} taus; phase (in place) {:.3} s; OADEV all taus {:.3} s; phase+OADEV {:.3} s; \
+             full analysis with CIs {:.3} s; {:.1} Msamples/s; VmHWM {:.0} MiB = {:.3} x input ({:.0} MiB) [before: {:.0} MiB]",
+            curve.points.len(),
+            t_phase,
+            t_sums,
+            t_phase + t_sums,
+            t_full,
+            n as f64 / (t_phase + t_sums) / 1e6,
+            hwm / 1048576.0,
+            hwm / input_bytes,
+            input_bytes / 1048576.0,
+            hwm0 / 1048576.0,
+        );
+        let p = &curve.points[0];
+        println!(
+            "  tau={} s oadev={:.6e} ci=[{:.6e}, {:.6e}]",
+            p.tau_s, p.dev, p.ci_low, p.ci_high
+        );
+    }
+}

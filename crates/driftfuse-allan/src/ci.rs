@@ -360,12 +360,21 @@ pub struct NoiseId {
     pub rho: f64,
 }
 
+/// Most decimated points the noise identification reads (the first ones): the lag-1 ACF is
+/// well determined long before this, and it bounds time and memory on 1e8-sample logs.
+pub const NOISE_ID_MAX_POINTS: usize = 1 << 17;
+
 /// Identifies the power-law noise at averaging factor `m` from phase data `x` (decimated by
-/// `m`, quadratic trend removed), differencing at most `dmax` times (2 for Allan, 3 for
-/// Hadamard). `None` when fewer than 30 decimated points remain.
+/// `m`, at most [`NOISE_ID_MAX_POINTS`] points, quadratic trend removed), differencing at most
+/// `dmax` times (2 for Allan, 3 for Hadamard). `None` when fewer than 30 decimated points remain.
 pub fn noise_id_acf(x: &[f64], m: usize, dmax: u32) -> Option<NoiseId> {
     let m = m.max(1);
-    let dec: Vec<f64> = x.iter().step_by(m).copied().collect();
+    let dec: Vec<f64> = x
+        .iter()
+        .step_by(m)
+        .take(NOISE_ID_MAX_POINTS)
+        .copied()
+        .collect();
     if dec.len() < 30 {
         return None;
     }

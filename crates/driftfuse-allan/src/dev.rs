@@ -135,52 +135,42 @@ pub struct RawSum {
     pub n: usize,
 }
 
-/// Phase points per parallel work item. Fixed (not per thread count) so results are
-/// bit-identical on any machine.
+/// Phase points per parallel work item of the linear sweep. Fixed (not per thread count) so
+/// results are bit-identical on any machine.
 const CHUNK: usize = 1 << 16;
 /// Inner block: the stretch of `i` every `m` visits before moving on, so the small-lag
 /// streams stay in L1/L2.
-const BLOCK: usize = 2048;
+const BLOCK: usize = 512;
+/// Averaging factors from here up are served by the strip pass (their streams are too far
+/// apart for the cache in a linear sweep).
+const LARGE_M: usize = 1 << 17;
+/// Cache budget of one strip (rows x width x 8 bytes).
+const STRIP_BYTES: usize = 1 << 20;
 
+/// Squared-difference kernel on `[s, e)` for lag `m`; `ORDER` 2 (Allan) or 3 (Hadamard).
+/// Written with `mul_add` so every build (scalar, SSE2, AVX2+FMA) rounds identically.
 #[inline(always)]
-fn block2(x: &[f64], m: usize, s: usize, e: usize, lanes: &mut [f64; 8]) {
+fn block<const ORDER: usize>(x: &[f64], m: usize, s: usize, e: usize, lanes: &mut [f64; 8]) {
     let a = &x[s..e];
     let b = &x[s + m..e + m];
     let c = &x[s + 2 * m..e + 2 * m];
-    let mut ia = a.chunks_exact(8);
-    let mut ib = b.chunks_exact(8);
-    let mut ic = c.chunks_exact(8);
-    for ((ca, cb), cc) in (&mut ia).zip(&mut ib).zip(&mut ic) {
-        for k in 0..8 {
-            let d = cc[k] - 2.0 * cb[k] + ca[k];
-            lanes[k] += d * d;
-        }
-    }
-    for ((va, vb), vc) in ia
-        .remainder()
-        .iter()
-        .zip(ib.remainder())
-        .zip(ic.remainder())
-    {
-        let d = vc - 2.0 * vb + va;
-        lanes[0] += d * d;
-    }
-}
-
-#[inline(always)]
-fn block3(x: &[f64], m: usize, s: usize, e: usize, lanes: &mut [f64; 8]) {
-    let a = &x[s..e];
-    let b = &x[s + m..e + m];
-    let c = &x[s + 2 * m..e + 2 * m];
-    let dd = &x[s + 3 * m..e + 3 * m];
+    let dd = if ORDER == 3 {
+        &x[s + 3 * m..e + 3 * m]
+    } else {
+        c
+    };
     let mut ia = a.chunks_exact(8);
     let mut ib = b.chunks_exact(8);
     let mut ic = c.chunks_exact(8);
     let mut id = dd.chunks_exact(8);
     for (((ca, cb), cc), cd) in (&mut ia).zip(&mut ib).zip(&mut ic).zip(&mut id) {
         for k in 0..8 {
-            let d = cd[k] - 3.0 * cc[k] + 3.0 * cb[k] - ca[k];
-            lanes[k] += d * d;
+            let d = if ORDER == 2 {
+                (-2.0f64).mul_add(cb[k], cc[k]) + ca[k]
+            } else {
+                3.0f64.mul_add(cb[k], (-3.0f64).mul_add(cc[k], cd[k])) - ca[k]
+            };
+            lanes[k] = d.mul_add(d, lanes[k]);
         }
     }
     for (((va, vb), vc), vd) in ia
@@ -190,53 +180,170 @@ fn block3(x: &[f64], m: usize, s: usize, e: usize, lanes: &mut [f64; 8]) {
         .zip(ic.remainder())
         .zip(id.remainder())
     {
-        let d = vd - 3.0 * vc + 3.0 * vb - va;
-        lanes[0] += d * d;
+        let d = if ORDER == 2 {
+            (-2.0f64).mul_add(*vb, *vc) + va
+        } else {
+            3.0f64.mul_add(*vb, (-3.0f64).mul_add(*vc, *vd)) - va
+        };
+        lanes[0] = d.mul_add(d, lanes[0]);
     }
 }
 
-/// One chunk `[c0, c1)` of the overlapping pass, all `ms` at once.
-fn overlapping_chunk(x: &[f64], ms: &[usize], order: usize, c0: usize, c1: usize) -> Vec<f64> {
+fn reduce(l: &[f64; 8]) -> f64 {
+    ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]))
+}
+
+/// One chunk `[c0, c1)` of the linear sweep, all `ms` at once.
+#[inline(always)]
+fn sweep_chunk_impl<const ORDER: usize>(x: &[f64], ms: &[usize], c0: usize, c1: usize) -> Vec<f64> {
     let len = x.len();
     let mut lanes = vec![[0.0f64; 8]; ms.len()];
     let mut b0 = c0;
     while b0 < c1 {
         let b1 = (b0 + BLOCK).min(c1);
         for (k, &m) in ms.iter().enumerate() {
-            let n = len.saturating_sub(order * m);
-            let e = b1.min(n);
-            if b0 >= e {
-                continue;
-            }
-            if order == 2 {
-                block2(x, m, b0, e, &mut lanes[k]);
-            } else {
-                block3(x, m, b0, e, &mut lanes[k]);
+            let e = b1.min(len.saturating_sub(ORDER * m));
+            if b0 < e {
+                block::<ORDER>(x, m, b0, e, &mut lanes[k]);
             }
         }
         b0 = b1;
     }
-    lanes
-        .iter()
-        .map(|l| ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7])))
-        .collect()
+    lanes.iter().map(reduce).collect()
 }
 
-/// Overlapping sums for many `m` in one cache-friendly pass over `x`, parallel over chunks.
-fn overlapping_sums(x: &[f64], ms: &[usize], order: usize) -> Vec<f64> {
+/// One strip of the strip pass: columns `[r0, r1)` of `x` viewed as rows of `width_b`, for
+/// averaging factors that are multiples of `width_b`. The strip is gathered once into a
+/// contiguous buffer that fits in L2, and every large m is computed from it: one pass over
+/// memory serves all of them.
+#[inline(always)]
+fn strip_impl<const ORDER: usize>(
+    x: &[f64],
+    ms: &[usize],
+    width_b: usize,
+    r0: usize,
+    r1: usize,
+) -> Vec<f64> {
     let len = x.len();
-    let n_chunks = len.div_ceil(CHUNK).max(1);
-    let parts: Vec<Vec<f64>> = (0..n_chunks)
-        .into_par_iter()
-        .map(|c| overlapping_chunk(x, ms, order, c * CHUNK, ((c + 1) * CHUNK).min(len)))
-        .collect();
-    let mut out = vec![0.0; ms.len()];
-    for p in &parts {
-        for (o, v) in out.iter_mut().zip(p) {
-            *o += v;
+    let w = r1 - r0;
+    let rows = len.saturating_sub(r0).div_ceil(width_b);
+    let mut buf = vec![0.0f64; rows * w];
+    for q in 0..rows {
+        let s = q * width_b + r0;
+        let e = (s + w).min(len);
+        buf[q * w..q * w + (e - s)].copy_from_slice(&x[s..e]);
+    }
+    let mut out = Vec::with_capacity(ms.len());
+    for &m in ms {
+        let sh = m / width_b;
+        let mut lanes = [0.0f64; 8];
+        let n = len.saturating_sub(ORDER * m);
+        let mut q = 0;
+        while q * width_b + r0 < n {
+            let cnt = (n - (q * width_b + r0)).min(w);
+            // In the buffer, lag m is `sh` rows: offset sh * w.
+            let base = q * w;
+            block_lag::<ORDER>(&buf, sh * w, base, base + cnt, &mut lanes);
+            q += 1;
         }
+        out.push(reduce(&lanes));
     }
     out
+}
+
+#[inline(always)]
+fn block_lag<const ORDER: usize>(x: &[f64], lag: usize, s: usize, e: usize, lanes: &mut [f64; 8]) {
+    block::<ORDER>(x, lag, s, e, lanes)
+}
+
+macro_rules! multiversion {
+    ($name:ident, $avx:ident, $avx512:ident, $imp:ident, ($($arg:ident: $ty:ty),*)) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn $avx<const ORDER: usize>($($arg: $ty),*) -> Vec<f64> {
+            $imp::<ORDER>($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,avx2,fma")]
+        unsafe fn $avx512<const ORDER: usize>($($arg: $ty),*) -> Vec<f64> {
+            $imp::<ORDER>($($arg),*)
+        }
+
+        fn $name<const ORDER: usize>($($arg: $ty),*) -> Vec<f64> {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU supports the features the function was compiled for.
+                    return unsafe { $avx512::<ORDER>($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: as above.
+                    return unsafe { $avx::<ORDER>($($arg),*) };
+                }
+            }
+            $imp::<ORDER>($($arg),*)
+        }
+    };
+}
+
+multiversion!(sweep_chunk, sweep_chunk_avx2, sweep_chunk_avx512, sweep_chunk_impl, (x: &[f64], ms: &[usize], c0: usize, c1: usize));
+multiversion!(strip, strip_avx2, strip_avx512, strip_impl, (x: &[f64], ms: &[usize], width_b: usize, r0: usize, r1: usize));
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
+}
+
+/// Overlapping sums for many `m` at once: a blocked linear sweep (parallel over fixed chunks)
+/// for small m and a strip pass (parallel over fixed strips) for large m; partial sums are
+/// added in a fixed order.
+fn overlapping_sums<const ORDER: usize>(x: &[f64], ms: &[usize]) -> Vec<f64> {
+    let len = x.len();
+    let mut small: Vec<usize> = ms.iter().copied().filter(|&m| m < LARGE_M).collect();
+    let mut large: Vec<usize> = ms.iter().copied().filter(|&m| m >= LARGE_M).collect();
+    let mut strip_plan = None;
+    if !large.is_empty() {
+        let b = large.iter().copied().fold(0, gcd);
+        let rows = len.div_ceil(b);
+        let width = (STRIP_BYTES / (rows * 8)) / 8 * 8;
+        if b >= LARGE_M && width >= 32 {
+            strip_plan = Some((b, width.min(b)));
+        } else {
+            small.append(&mut large);
+        }
+    }
+    let mut sums = std::collections::HashMap::new();
+    if !small.is_empty() {
+        let n_chunks = len.div_ceil(CHUNK).max(1);
+        let parts: Vec<Vec<f64>> = (0..n_chunks)
+            .into_par_iter()
+            .map(|c| sweep_chunk::<ORDER>(x, &small, c * CHUNK, ((c + 1) * CHUNK).min(len)))
+            .collect();
+        for (k, &m) in small.iter().enumerate() {
+            sums.insert(m, parts.iter().map(|p| p[k]).sum::<f64>());
+        }
+    }
+    if let Some((b, width)) = strip_plan {
+        let n_strips = b.div_ceil(width);
+        let parts: Vec<Vec<f64>> = (0..n_strips)
+            .into_par_iter()
+            .map(|t| strip::<ORDER>(x, &large, b, t * width, ((t + 1) * width).min(b)))
+            .collect();
+        for (k, &m) in large.iter().enumerate() {
+            sums.insert(m, parts.iter().map(|p| p[k]).sum::<f64>());
+        }
+    }
+    ms.iter()
+        .map(|m| sums.get(m).copied().unwrap_or(0.0))
+        .collect()
 }
 
 fn strided_sum(x: &[f64], m: usize, order: usize, n: usize) -> f64 {
@@ -276,14 +383,17 @@ pub fn raw_sums(x: &[f64], dev: Deviation, ms: &[usize]) -> Vec<RawSum> {
     let ns: Vec<usize> = ms.iter().map(|&m| dev.n_terms(len, m)).collect();
     match dev {
         Deviation::Oadev | Deviation::Ohdev => {
-            let order = dev.difference_order() as usize;
             let live: Vec<usize> = ms
                 .iter()
                 .zip(&ns)
                 .filter(|(_, &n)| n > 0)
                 .map(|(&m, _)| m)
                 .collect();
-            let sums = overlapping_sums(x, &live, order);
+            let sums = if dev.difference_order() == 2 {
+                overlapping_sums::<2>(x, &live)
+            } else {
+                overlapping_sums::<3>(x, &live)
+            };
             let mut it = sums.into_iter();
             ns.iter()
                 .map(|&n| RawSum {
@@ -348,13 +458,27 @@ mod tests {
     #[test]
     fn kernels_match_naive_sums() {
         // A deterministic wiggly series long enough to cross CHUNK and BLOCK boundaries.
-        let x: Vec<f64> = (0..(CHUNK + 3 * BLOCK + 17))
+        let x: Vec<f64> = (0..(3 * LARGE_M + 5 * CHUNK + 3 * BLOCK + 17))
             .map(|i| ((i as f64) * 0.37).sin() * 3.0 + ((i * i) % 97) as f64 * 0.01)
             .collect();
-        let ms = [1usize, 2, 3, 7, 64, 1000, 30000];
+        let ms = [
+            1usize,
+            2,
+            3,
+            7,
+            64,
+            1000,
+            30000,
+            LARGE_M,
+            2 * LARGE_M,
+            3 * LARGE_M / 2,
+        ];
         for dev in Deviation::ALL {
             let got = raw_sums(&x, dev, &ms);
             for (g, &m) in got.iter().zip(&ms) {
+                if dev.modified() && m > 1000 {
+                    continue; // the naive modified sum is O(N m)
+                }
                 let want = naive(&x, dev, m);
                 assert_eq!(g.n, want.n, "{dev:?} m={m}");
                 let rel = (g.sum - want.sum).abs() / want.sum.abs().max(1e-300);

@@ -1,6 +1,7 @@
 //! Phase (integrated rate, or angle) series: the common input of every deviation.
 
 use crate::error::{AllanError, Result};
+use rayon::prelude::*;
 
 /// A gap-free phase series `x[0..L)` sampled every `tau0_s`.
 ///
@@ -34,25 +35,99 @@ fn check_finite(v: &[f64]) -> Result<()> {
     }
 }
 
-/// Mean by pairwise summation of 4096-sample blocks (error grows with log N, not N).
+/// Samples per block of the mean and of the integration. Fixed, so results do not depend on
+/// the thread count.
+const CONV_CHUNK: usize = 1 << 18;
+/// Blocks integrated side by side in one loop (independent add chains hide the add latency).
+const INTERLEAVE: usize = 4;
+
+/// Sum in 8 lanes (vectorizes; error grows with N/8, not N).
+fn lane_sum(v: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let mut it = v.chunks_exact(8);
+    for c in &mut it {
+        for k in 0..8 {
+            lanes[k] += c[k];
+        }
+    }
+    let r: f64 = it.remainder().iter().sum();
+    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
+        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
+        + r
+}
+
+/// Block sums (parallel, fixed blocks).
+fn block_sums(v: &[f64]) -> Vec<f64> {
+    v.par_chunks(CONV_CHUNK).map(lane_sum).collect()
+}
+
+/// Mean, summed in fixed blocks and then in block order.
 pub(crate) fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         return 0.0;
     }
-    let mut total = 0.0;
-    for block in v.chunks(4096) {
-        let mut lanes = [0.0f64; 8];
-        let mut it = block.chunks_exact(8);
-        for c in &mut it {
-            for k in 0..8 {
-                lanes[k] += c[k];
-            }
-        }
-        let mut s: f64 = it.remainder().iter().sum();
-        s += lanes.iter().sum::<f64>();
-        total += s;
+    block_sums(v).iter().sum::<f64>() / v.len() as f64
+}
+
+/// Integrates one block in place; `w[k]` holds `y[start + 1 + k]` and receives
+/// `x[start + 1 + k]`; `first = y[start]`, `off = x[start]`.
+#[inline(always)]
+fn integrate_block(w: &mut [f64], first: f64, off: f64, mu: f64) {
+    let mut prev = first;
+    let mut a = off;
+    for v in w.iter_mut() {
+        let cur = *v;
+        a += prev - mu;
+        *v = a;
+        prev = cur;
     }
-    total / v.len() as f64
+}
+
+/// In place: `y[0..n)` (with one spare slot at `y[n]`) becomes `[0, cumsum(y - mu)]`.
+/// Blocks are integrated in parallel from their starting offsets (block sums added in order),
+/// and each block writes one place to the right, so no block writes what another reads.
+fn integrate_in_place(y: &mut [f64], mu: f64, sums: &[f64]) {
+    let n = y.len() - 1;
+    let mut offsets = Vec::with_capacity(sums.len());
+    let mut acc = 0.0;
+    for (b, s) in sums.iter().enumerate() {
+        offsets.push(acc);
+        let len = CONV_CHUNK.min(n - b * CONV_CHUNK);
+        acc += s - len as f64 * mu;
+    }
+    let firsts: Vec<f64> = (0..n).step_by(CONV_CHUNK).map(|s| y[s]).collect();
+    y[1..]
+        .par_chunks_mut(CONV_CHUNK * INTERLEAVE)
+        .enumerate()
+        .for_each(|(g, w)| {
+            let b0 = g * INTERLEAVE;
+            let mut parts: Vec<&mut [f64]> = w.chunks_mut(CONV_CHUNK).collect();
+            if parts.len() == INTERLEAVE && parts.iter().all(|p| p.len() == CONV_CHUNK) {
+                let mut prev = [0.0f64; INTERLEAVE];
+                let mut a = [0.0f64; INTERLEAVE];
+                prev.copy_from_slice(&firsts[b0..b0 + INTERLEAVE]);
+                a.copy_from_slice(&offsets[b0..b0 + INTERLEAVE]);
+                let [p0, p1, p2, p3] = parts.as_mut_slice() else {
+                    return;
+                };
+                for k in 0..CONV_CHUNK {
+                    let cur = [p0[k], p1[k], p2[k], p3[k]];
+                    for l in 0..INTERLEAVE {
+                        a[l] += prev[l] - mu;
+                    }
+                    p0[k] = a[0];
+                    p1[k] = a[1];
+                    p2[k] = a[2];
+                    p3[k] = a[3];
+                    prev = cur;
+                }
+            } else {
+                for (l, p) in parts.iter_mut().enumerate() {
+                    integrate_block(p, firsts[b0 + l], offsets[b0 + l], mu);
+                }
+            }
+        });
+    y[0] = 0.0;
 }
 
 impl Phase {
@@ -77,20 +152,13 @@ impl Phase {
             return Err(AllanError::TooShort { n: y.len(), min: 2 });
         }
         check_finite(&y)?;
-        let mu = mean(&y);
         let n = y.len();
+        let sums = block_sums(&y);
+        let mu = sums.iter().sum::<f64>() / n as f64;
         // Large buffers are mmapped by the allocator, so this grows in place (mremap), not by copy.
         y.reserve_exact(1);
         y.push(0.0);
-        let mut prev = y[0];
-        y[0] = 0.0;
-        let mut acc = 0.0f64;
-        for v in y[1..=n].iter_mut() {
-            let cur = *v;
-            acc += prev - mu;
-            *v = acc;
-            prev = cur;
-        }
+        integrate_in_place(&mut y, mu, &sums);
         Ok(Phase {
             x: y,
             scale: tau0_s,
@@ -202,6 +270,23 @@ mod tests {
         // mean 3: increments -2, 0, -1, 3
         assert_eq!(p.as_slice(), &[0.0, -2.0, -2.0, -3.0, 0.0]);
         assert_eq!(p.scale(), 0.5);
+    }
+
+    #[test]
+    fn parallel_integration_matches_sequential() {
+        let n = 9 * CONV_CHUNK + 123;
+        let y: Vec<f64> = (0..n).map(|i| ((i as f64) * 0.1).sin() + 5.0).collect();
+        let p = Phase::from_rate(&y, 1.0).unwrap();
+        let mu = mean(&y);
+        let mut acc = 0.0;
+        let mut worst = 0.0f64;
+        for (i, v) in y.iter().enumerate() {
+            acc += v - mu;
+            worst = worst.max((p.as_slice()[i + 1] - acc).abs());
+        }
+        assert_eq!(p.len(), n + 1);
+        assert_eq!(p.as_slice()[0], 0.0);
+        assert!(worst < 1e-8, "{worst}");
     }
 
     #[test]
