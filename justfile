@@ -31,3 +31,7 @@ bench-models:
 # Ingest throughput: raw mcap::MessageStream vs read_signals into DataFrames, 10 million zstd messages; peak memory.
 bench-ingest:
     cargo run --release -p driftfuse-mcap --example bench_ingest
+
+# Allan benchmark: OADEV at octave taus on 1e7 and 1e8 rate samples (time, VmHWM).
+bench-allan:
+    cargo run --release -p driftfuse-allan --example bench_oadev
