@@ -8,6 +8,23 @@
 //! found by decoding a message. [`read_messages`] is the raw level under both: every message
 //! (channel, sequence, log time, publish time, bytes), the level the conformance suite checks.
 //!
+//! ```
+//! use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec, TimeBase};
+//! # fn main() -> Result<(), driftfuse_mcap::IngestError> {
+//! # let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/mcap/rlg-fixtures/rlg_ros2_cdr.mcap"));
+//! let gyro = SignalSpec {
+//!     time_base: TimeBase::Field("header.stamp".into()),
+//!     ..SignalSpec::new("gyro", "/rlg/imu", "angular_velocity.z")
+//! };
+//! let temp = SignalSpec::new("t_block", "/rlg/temperature/block", "temperature");
+//! let set = read_signals(path, &[gyro, temp], &ReadOptions::default())?;
+//! let gyro = set.get("gyro").expect("requested");
+//! assert_eq!(gyro.frame.height(), 1000);
+//! assert_eq!(gyro.stats.out_of_order, 0);
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! # Key decisions
 //! - **Two read paths, one walker.** The file is memory-mapped and walked record by record by this
 //!   crate, so every message and every failure has an exact byte offset and no message is copied.

@@ -996,6 +996,14 @@ impl<'f> State<'f> {
                 Ok(Ok(false))
             }
             "zstd" => {
+                // Check the frame's own size field before reserving anything.
+                if let Ok(Some(declared)) = zstd::zstd_safe::get_frame_content_size(data) {
+                    if declared != header.uncompressed_size {
+                        return Ok(Err(format!(
+                            "zstd frame holds {declared} bytes, the chunk header says {size}"
+                        )));
+                    }
+                }
                 out.clear();
                 out.reserve(size);
                 let dec = match self.zstd.as_mut() {
@@ -1015,21 +1023,16 @@ impl<'f> State<'f> {
             }
             "lz4" => {
                 out.clear();
-                out.resize(size, 0);
-                let mut dec = match lz4::Decoder::new(data) {
+                let dec = match lz4::Decoder::new(data) {
                     Ok(d) => d,
                     Err(e) => return Ok(Err(format!("lz4 chunk does not decompress ({e})"))),
                 };
-                if let Err(e) = dec.read_exact(out) {
-                    return Ok(Err(format!(
-                        "lz4 chunk does not decompress to {size} bytes ({e})"
-                    )));
-                }
-                let mut extra = [0u8; 1];
-                match dec.read(&mut extra) {
-                    Ok(0) => Ok(Ok(true)),
-                    Ok(_) => Ok(Err(format!(
-                        "lz4 chunk decompresses to more than {size} bytes"
+                // Grow with the output rather than trusting the header's size up front.
+                let mut limited = dec.take(header.uncompressed_size.saturating_add(1));
+                match limited.read_to_end(out) {
+                    Ok(n) if n == size => Ok(Ok(true)),
+                    Ok(n) => Ok(Err(format!(
+                        "lz4 chunk decompresses to {n} bytes, its header says {size}"
                     ))),
                     Err(e) => Ok(Err(format!("lz4 chunk does not decompress ({e})"))),
                 }

@@ -169,6 +169,26 @@ fn to_num(v: &Value) -> Option<Num> {
     })
 }
 
+/// Follows `steps` from `v` by reference (no copies of sub-messages).
+fn follow(v: &Value, steps: &[Step], path: &str) -> Result<Num, DecodeError> {
+    match (steps.split_first(), v) {
+        (None, v) => {
+            to_num(v).ok_or_else(|| DecodeError::Data(format!("`{path}` is not a number")))
+        }
+        (Some((Step::Field(f), rest)), Value::Message(m)) => follow(&m.get_field(f), rest, path),
+        (Some((Step::Index(i), rest)), Value::List(items)) => match items.get(*i) {
+            Some(item) => follow(item, rest, path),
+            None => Err(DecodeError::Data(format!(
+                "`{path}`: the repeated field has {} elements",
+                items.len()
+            ))),
+        },
+        _ => Err(DecodeError::Data(format!(
+            "`{path}` does not fit the message"
+        ))),
+    }
+}
+
 impl FieldExtractor for ProtoExtractor {
     fn extract(&mut self, data: &[u8], out: &mut [Num]) -> Result<(), DecodeError> {
         let msg = DynamicMessage::decode(self.desc.clone(), data).map_err(|e| {
@@ -178,27 +198,14 @@ impl FieldExtractor for ProtoExtractor {
             ))
         })?;
         for (slot, (path, steps)) in self.steps.iter().enumerate() {
-            let mut cur: Value = Value::Message(msg.clone());
-            for step in steps {
-                cur = match (step, &cur) {
-                    (Step::Field(f), Value::Message(m)) => m.get_field(f).into_owned(),
-                    (Step::Index(i), Value::List(items)) => {
-                        items.get(*i).cloned().ok_or_else(|| {
-                            DecodeError::Data(format!(
-                                "`{path}`: the repeated field has {} elements",
-                                items.len()
-                            ))
-                        })?
-                    }
-                    _ => {
-                        return Err(DecodeError::Data(format!(
-                            "`{path}` does not fit the message"
-                        )))
-                    }
-                };
-            }
-            let num = to_num(&cur)
-                .ok_or_else(|| DecodeError::Data(format!("`{path}` is not a number")))?;
+            let num = match steps.split_first() {
+                Some((Step::Field(f), rest)) => follow(&msg.get_field(f), rest, path)?,
+                _ => {
+                    return Err(DecodeError::Data(format!(
+                        "`{path}` does not fit the message"
+                    )))
+                }
+            };
             if let Some(o) = out.get_mut(slot) {
                 *o = num;
             }
