@@ -1,2 +1,43 @@
-//! driftfuse-report: placeholder, filled in by its issue.
+//! driftfuse-report: turns analysis results into files people read.
+//!
+//! For now it draws the Allan plot ([`allan_svg`]): log-log deviation against tau with the
+//! confidence bars of every point, the fitted IEEE model and each fitted term's asymptote
+//! (Q: slope -1, N: -1/2, B: flat, K: +1/2, R: +1). Several curves can share one plot (raw
+//! and compensated rate, say), so later report stages reuse it.
+//!
+//! Key decisions:
+//! * SVG only, through plotters' SVG backend without its font stack: no system fonts, no
+//!   bitmap codecs, builds on a bare machine. Text is emitted as SVG `<text>`; the viewer
+//!   renders it.
+//! * Every file is written through [`write_atomic`] (temp file in the target directory, then
+//!   rename), so a crash never leaves a half-written report.
+//! * Plot functions return the SVG as a `String`; writing is separate, so tests and other
+//!   stages (report.md embedding, CSV next to it) compose freely.
 #![deny(missing_docs)]
+
+mod allan_plot;
+mod output;
+
+pub use allan_plot::{allan_svg, AllanPlotOptions, AllanSeries};
+pub use output::write_atomic;
+
+/// What went wrong while producing a report file.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The plot could not be drawn.
+    #[error("plot `{what}`: {reason}")]
+    Plot {
+        /// Which plot.
+        what: String,
+        /// The drawing error.
+        reason: String,
+    },
+    /// A file could not be written.
+    #[error("cannot write {path}: {source}; check that the directory exists and is writable")]
+    Write {
+        /// Target path.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
