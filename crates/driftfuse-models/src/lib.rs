@@ -117,6 +117,10 @@ pub trait Model {
 
 /// SVR specification: fixed hyperparameters, data-driven defaults for those left out, or a
 /// search.
+///
+/// The defaults ([`search::SvrDefaults`]) are scale heuristics computed on all rows given
+/// (features standardized on them); inside the search every fold refits its own standardizer
+/// on its training rows, and the chosen candidate is refitted on all rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SvrSpec {
