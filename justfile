@@ -32,6 +32,14 @@ bench-models:
 bench-ingest:
     cargo run --release -p driftfuse-mcap --example bench_ingest
 
+# Simulate a dataset spec into an MCAP file (e.g. `just sim pipelines/datasets/paper-default.toml runs/paper-default.mcap`).
+sim SPEC OUT *ARGS:
+    cargo run --release -- sim {{SPEC}} --out {{OUT}} {{ARGS}}
+
+# Simulator benchmark: simulate and write a 24 h, 100 Hz run; prints messages/s and total time.
+bench-sim:
+    cargo run --release -p driftfuse-sim --example bench_sim -- 24
+
 # Allan benchmark: OADEV at octave taus on 1e7 and 1e8 rate samples (time, VmHWM).
 bench-allan:
     cargo run --release -p driftfuse-allan --example bench_oadev

@@ -61,8 +61,8 @@ use std::path::Path;
 
 pub use error::SimError;
 pub use model::{
-    reference_rate_dph, run_model, GyroSample, MemoryRecorder, RunSummary, SampleSink,
-    Thermometer, TruthSample, EARTH_RATE_DPH,
+    reference_rate_dph, run_model, GyroSample, MemoryRecorder, RunSummary, SampleSink, Thermometer,
+    TruthSample, EARTH_RATE_DPH,
 };
 pub use output::{schemas, topics, Encoding};
 pub use spec::{DatasetSpec, DEFAULT_SPEC_TOML};
@@ -107,15 +107,24 @@ pub fn metadata_entries(
     let mut put = |k: &str, v: String| {
         m.insert(k.to_string(), v);
     };
-    put("simulator", format!("driftfuse-sim {}", env!("CARGO_PKG_VERSION")));
+    put(
+        "simulator",
+        format!("driftfuse-sim {}", env!("CARGO_PKG_VERSION")),
+    );
     put("dataset", spec.name.clone());
     put("spec_toml", spec.to_toml_string());
     put("seed", seed.to_string());
     put("unit_seed", spec.unit.seed.to_string());
     put("encoding", options.encoding.as_str().to_string());
     put("duration_s", fmt_f64(duration_s));
-    put("reference_rate_dph", fmt_f64(reference_rate_dph(&spec.site)));
-    put("reference_rate_formula", "15.041067 * (cos(lat) cos(elev) cos(azim) + sin(lat) sin(elev)) deg/h".into());
+    put(
+        "reference_rate_dph",
+        fmt_f64(reference_rate_dph(&spec.site)),
+    );
+    put(
+        "reference_rate_formula",
+        "15.041067 * (cos(lat) cos(elev) cos(azim) + sin(lat) sin(elev)) deg/h".into(),
+    );
     put("latitude_deg", fmt_f64(spec.site.latitude_deg));
     put("axis_azimuth_deg", fmt_f64(spec.site.axis_azimuth_deg));
     put("axis_elevation_deg", fmt_f64(spec.site.axis_elevation_deg));

@@ -430,7 +430,9 @@ impl Physics {
     fn dither_true_hz(&self) -> f64 {
         let d = &self.c.spec.dither;
         let dt = self.wheel - self.c.spec.drift.reference_celsius;
-        d.nominal_hz * (1.0 + 1e-6 * (d.tempco_ppm_per_celsius * dt + d.quadratic_ppm_per_celsius2 * dt * dt))
+        d.nominal_hz
+            * (1.0
+                + 1e-6 * (d.tempco_ppm_per_celsius * dt + d.quadratic_ppm_per_celsius2 * dt * dt))
     }
 
     fn jitter_sigma_hz(&self) -> f64 {
@@ -468,9 +470,11 @@ impl Physics {
         // Block nodes: each follows the case (plus its discharge heating) and the other node.
         let (ta, tb, tab) = (th.block_a_tau_s, th.block_b_tau_s, th.block_coupling_tau_s);
         let eff_a = 1.0 / (1.0 / ta + 1.0 / tab);
-        let drv_a = eff_a * ((self.case + th.self_heating_block_a_celsius) / ta + self.block_b / tab);
+        let drv_a =
+            eff_a * ((self.case + th.self_heating_block_a_celsius) / ta + self.block_b / tab);
         let eff_b = 1.0 / (1.0 / tb + 1.0 / tab);
-        let drv_b = eff_b * ((self.case + th.self_heating_block_b_celsius) / tb + self.block_a / tab);
+        let drv_b =
+            eff_b * ((self.case + th.self_heating_block_b_celsius) / tb + self.block_a / tab);
         relax(&mut self.block_a, drv_a, decay(self.dt, eff_a));
         relax(&mut self.block_b, drv_b, decay(self.dt, eff_b));
         let mean = 0.5 * (self.block_a + self.block_b);
@@ -480,8 +484,8 @@ impl Physics {
         relax(&mut self.wheel, mean, self.k_wheel);
         // Sensor lags.
         let nodes = [self.block_a, self.block_b, self.case];
-        for i in 0..3 {
-            relax(&mut self.sensor[i], nodes[i], self.k_sensor[i]);
+        for ((sensor, node), k) in self.sensor.iter_mut().zip(nodes).zip(self.k_sensor) {
+            relax(sensor, node, k);
         }
         // Path-length control and mode hops.
         let half = s.pzt.half_range_modes;
@@ -533,14 +537,18 @@ impl Physics {
     }
 
     fn dither_read_hz(&self) -> f64 {
-        quantize(self.dither_true_hz() + self.jitter, self.c.spec.dither.resolution_hz)
+        quantize(
+            self.dither_true_hz() + self.jitter,
+            self.c.spec.dither.resolution_hz,
+        )
     }
 
     fn thermometer(&self, i: usize, rng: &mut Rng) -> (f64, f64) {
         let th = &self.c.spec.thermometers;
         let t = [&th.cavity_a, &th.cavity_b, &th.housing][i];
         let v = self.sensor[i] + t.offset_celsius + t.noise_celsius * rng.normal();
-        let var = t.noise_celsius * t.noise_celsius + t.resolution_celsius * t.resolution_celsius / 12.0;
+        let var =
+            t.noise_celsius * t.noise_celsius + t.resolution_celsius * t.resolution_celsius / 12.0;
         (quantize(v, t.resolution_celsius), var)
     }
 
@@ -577,23 +585,29 @@ pub(crate) fn quantize(x: f64, res: f64) -> f64 {
     }
 }
 
+/// One flicker component: a Gauss–Markov process updated every `every` gyro steps.
+struct Component {
+    decay: f64,
+    innovation: f64,
+    x: f64,
+    every: u64,
+    countdown: u64,
+}
+
 /// The five-term stochastic rate noise.
 struct Noise {
     white_sigma_dph: f64,
-    /// (decay per slow step, innovation σ, state)
-    flicker: Vec<(f64, f64, f64)>,
+    flicker: Vec<Component>,
     flicker_sum: f64,
     rrw_sigma_dph: f64,
     rrw_dph: f64,
+    rrw_every: u64,
+    rrw_countdown: u64,
     ramp_dph_per_s: f64,
-    slow_every: u64,
-    countdown: u64,
 }
 
 impl Noise {
     fn new(spec: &crate::spec::NoiseSpec, gyro_dt: f64, rng: &mut Rng) -> Self {
-        let slow_every = ((spec.flicker_min_tau_s / 10.0) / gyro_dt).floor().max(1.0) as u64;
-        let h = slow_every as f64 * gyro_dt;
         let per_decade = spec.flicker_per_decade;
         let decades = libm::log10(spec.flicker_max_tau_s / spec.flicker_min_tau_s);
         let n = (decades * per_decade).floor() as usize + 1;
@@ -605,38 +619,57 @@ impl Noise {
         let mut sum = 0.0;
         for k in 0..n {
             let tau = spec.flicker_min_tau_s * libm::pow(ratio, k as f64);
-            let a = decay(h, tau);
+            // Held for at most a tenth of its correlation time between updates.
+            let every = ((tau / 10.0) / gyro_dt).floor().max(1.0) as u64;
+            let a = decay(every as f64 * gyro_dt, tau);
             let x = sigma * rng.normal();
             sum += x;
-            flicker.push((a, sigma * libm::sqrt(1.0 - a * a), x));
+            flicker.push(Component {
+                decay: a,
+                innovation: sigma * libm::sqrt(1.0 - a * a),
+                x,
+                every,
+                countdown: every,
+            });
         }
+        let rrw_every = (1.0 / gyro_dt).floor().max(1.0) as u64;
         Self {
             white_sigma_dph: 60.0 * spec.angle_random_walk_deg_per_sqrt_h / libm::sqrt(gyro_dt),
             flicker,
             flicker_sum: sum,
-            rrw_sigma_dph: spec.rate_random_walk_deg_per_h_sqrt_h / 60.0 * libm::sqrt(h),
+            rrw_sigma_dph: spec.rate_random_walk_deg_per_h_sqrt_h / 60.0
+                * libm::sqrt(rrw_every as f64 * gyro_dt),
             rrw_dph: 0.0,
+            rrw_every,
+            rrw_countdown: rrw_every,
             ramp_dph_per_s: spec.rate_ramp_dph_per_h / 3600.0,
-            slow_every,
-            countdown: 0,
         }
     }
 
-    /// Mean noise rate over the next gyro interval ending at `t_s`, °/h.
+    /// Mean noise rate over the gyro interval ending at `t_s`, °/h.
     #[inline]
     fn next(&mut self, rng: &mut Rng, t_s: f64) -> f64 {
-        if self.countdown == 0 {
-            self.countdown = self.slow_every;
-            let mut sum = 0.0;
-            for (a, s, x) in &mut self.flicker {
-                *x = *a * *x + *s * rng.normal();
-                sum += *x;
+        let mut changed = false;
+        for c in &mut self.flicker {
+            c.countdown -= 1;
+            if c.countdown == 0 {
+                c.countdown = c.every;
+                c.x = c.decay * c.x + c.innovation * rng.normal();
+                changed = true;
             }
-            self.flicker_sum = sum;
+        }
+        if changed {
+            self.flicker_sum = self.flicker.iter().map(|c| c.x).sum();
+        }
+        self.rrw_countdown -= 1;
+        if self.rrw_countdown == 0 {
+            self.rrw_countdown = self.rrw_every;
             self.rrw_dph += self.rrw_sigma_dph * rng.normal();
         }
-        self.countdown -= 1;
-        self.white_sigma_dph * rng.normal() + self.flicker_sum + self.rrw_dph + self.ramp_dph_per_s * t_s
+        self.white_sigma_dph * rng.normal()
+            + self.flicker_sum
+            + self.rrw_dph
+            + self.ramp_dph_per_s * t_s
     }
 }
 

@@ -251,7 +251,8 @@ impl SampleSink for McapSink {
                 let mut b = itoa::Buffer::new();
                 self.json.extend_from_slice(b.format(s.pulses).as_bytes());
                 self.json.extend_from_slice(b",\"interval_ns\":");
-                self.json.extend_from_slice(b.format(s.interval_ns).as_bytes());
+                self.json
+                    .extend_from_slice(b.format(s.interval_ns).as_bytes());
                 self.json.push(b'}');
                 self.put(self.gyro, s.t_ns, true)
             }

@@ -8,8 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SimError;
 
 /// The paper-like default spec, shipped as `pipelines/datasets/paper-default.toml`.
-pub const DEFAULT_SPEC_TOML: &str =
-    include_str!("../../../pipelines/datasets/paper-default.toml");
+pub const DEFAULT_SPEC_TOML: &str = include_str!("../../../pipelines/datasets/paper-default.toml");
 
 /// A whole simulated test campaign run: chamber profile, rig physics, sensors and noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -443,14 +442,14 @@ impl Default for DriftSpec {
         Self {
             reference_celsius: 20.0,
             offset_dph: 0.02,
-            linear_dph_per_celsius: 0.0015,
-            quadratic_dph_per_celsius2: 2.0e-5,
-            rate_dph_per_celsius_per_min: 0.01,
-            gradient_dph_per_celsius: 0.005,
-            hysteresis_dph: 0.004,
+            linear_dph_per_celsius: 0.004,
+            quadratic_dph_per_celsius2: 5.0e-5,
+            rate_dph_per_celsius_per_min: 0.03,
+            gradient_dph_per_celsius: 0.01,
+            hysteresis_dph: 0.008,
             hysteresis_width_celsius: 2.0,
-            pzt_dph_per_mode2: 0.006,
-            mode_hop_step_dph: 0.004,
+            pzt_dph_per_mode2: 0.015,
+            mode_hop_step_dph: 0.008,
             dither_dph_per_hz: 0.2,
         }
     }
@@ -513,7 +512,7 @@ impl Default for NoiseSpec {
             angle_random_walk_deg_per_sqrt_h: 5.0e-3,
             bias_instability_dph: 4.0e-3,
             flicker_min_tau_s: 1.0,
-            flicker_max_tau_s: 30_000.0,
+            flicker_max_tau_s: 1.0e6,
             flicker_per_decade: 3.0,
             rate_random_walk_deg_per_h_sqrt_h: 1.0e-3,
             rate_ramp_dph_per_h: 5.0e-4,
@@ -563,12 +562,9 @@ impl DatasetSpec {
 
     /// The embedded paper-like default spec.
     pub fn paper_default() -> Self {
-        match Self::from_toml_str(DEFAULT_SPEC_TOML) {
-            Ok(s) => s,
-            // The embedded file is checked by a unit test; this arm is unreachable in a build
-            // that passed its tests.
-            Err(_) => Self::default(),
-        }
+        // The embedded file is checked by a unit test, so the fallback is unreachable in a
+        // build that passed its tests.
+        Self::from_toml_str(DEFAULT_SPEC_TOML).unwrap_or_default()
     }
 
     /// Serializes the spec (all defaults filled in) back to TOML.
@@ -586,25 +582,49 @@ impl DatasetSpec {
             ("rates.truth_hz", self.rates.truth_hz),
             ("rates.physics_hz", self.rates.physics_hz),
             ("chamber.air_tau_s", self.chamber.air_tau_s),
-            ("chamber.control_noise_tau_s", self.chamber.control_noise_tau_s),
+            (
+                "chamber.control_noise_tau_s",
+                self.chamber.control_noise_tau_s,
+            ),
             ("thermal.case_tau_s", self.thermal.case_tau_s),
             ("thermal.block_a_tau_s", self.thermal.block_a_tau_s),
             ("thermal.block_b_tau_s", self.thermal.block_b_tau_s),
-            ("thermal.block_coupling_tau_s", self.thermal.block_coupling_tau_s),
-            ("thermal.optical_path_tau_s", self.thermal.optical_path_tau_s),
+            (
+                "thermal.block_coupling_tau_s",
+                self.thermal.block_coupling_tau_s,
+            ),
+            (
+                "thermal.optical_path_tau_s",
+                self.thermal.optical_path_tau_s,
+            ),
             ("thermal.wheel_tau_s", self.thermal.wheel_tau_s),
-            ("thermometers.cavity_a.tau_s", self.thermometers.cavity_a.tau_s),
-            ("thermometers.cavity_b.tau_s", self.thermometers.cavity_b.tau_s),
-            ("thermometers.housing.tau_s", self.thermometers.housing.tau_s),
+            (
+                "thermometers.cavity_a.tau_s",
+                self.thermometers.cavity_a.tau_s,
+            ),
+            (
+                "thermometers.cavity_b.tau_s",
+                self.thermometers.cavity_b.tau_s,
+            ),
+            (
+                "thermometers.housing.tau_s",
+                self.thermometers.housing.tau_s,
+            ),
             ("pzt.half_range_modes", self.pzt.half_range_modes),
             ("dither.nominal_hz", self.dither.nominal_hz),
             ("dither.q_factor_ref", self.dither.q_factor_ref),
             ("dither.jitter_tau_s", self.dither.jitter_tau_s),
-            ("drift.hysteresis_width_celsius", self.drift.hysteresis_width_celsius),
+            (
+                "drift.hysteresis_width_celsius",
+                self.drift.hysteresis_width_celsius,
+            ),
             ("noise.flicker_min_tau_s", self.noise.flicker_min_tau_s),
             ("noise.flicker_max_tau_s", self.noise.flicker_max_tau_s),
             ("noise.flicker_per_decade", self.noise.flicker_per_decade),
-            ("noise.pulse_equivalent_arcsec", self.noise.pulse_equivalent_arcsec),
+            (
+                "noise.pulse_equivalent_arcsec",
+                self.noise.pulse_equivalent_arcsec,
+            ),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -616,21 +636,57 @@ impl DatasetSpec {
         }
         let non_negative = [
             ("unit.spread", self.unit.spread),
-            ("noise.angle_random_walk_deg_per_sqrt_h", self.noise.angle_random_walk_deg_per_sqrt_h),
-            ("noise.bias_instability_dph", self.noise.bias_instability_dph),
-            ("noise.rate_random_walk_deg_per_h_sqrt_h", self.noise.rate_random_walk_deg_per_h_sqrt_h),
-            ("chamber.control_noise_celsius", self.chamber.control_noise_celsius),
+            (
+                "noise.angle_random_walk_deg_per_sqrt_h",
+                self.noise.angle_random_walk_deg_per_sqrt_h,
+            ),
+            (
+                "noise.bias_instability_dph",
+                self.noise.bias_instability_dph,
+            ),
+            (
+                "noise.rate_random_walk_deg_per_h_sqrt_h",
+                self.noise.rate_random_walk_deg_per_h_sqrt_h,
+            ),
+            (
+                "chamber.control_noise_celsius",
+                self.chamber.control_noise_celsius,
+            ),
             ("photodiode.noise_volts", self.photodiode.noise_volts),
-            ("photodiode.mode_gain_sigma", self.photodiode.mode_gain_sigma),
+            (
+                "photodiode.mode_gain_sigma",
+                self.photodiode.mode_gain_sigma,
+            ),
             ("dither.resolution_hz", self.dither.resolution_hz),
-            ("dither.jitter_linewidth_fraction", self.dither.jitter_linewidth_fraction),
+            (
+                "dither.jitter_linewidth_fraction",
+                self.dither.jitter_linewidth_fraction,
+            ),
             ("drift.mode_hop_step_dph", self.drift.mode_hop_step_dph),
-            ("thermometers.cavity_a.noise_celsius", self.thermometers.cavity_a.noise_celsius),
-            ("thermometers.cavity_b.noise_celsius", self.thermometers.cavity_b.noise_celsius),
-            ("thermometers.housing.noise_celsius", self.thermometers.housing.noise_celsius),
-            ("thermometers.cavity_a.resolution_celsius", self.thermometers.cavity_a.resolution_celsius),
-            ("thermometers.cavity_b.resolution_celsius", self.thermometers.cavity_b.resolution_celsius),
-            ("thermometers.housing.resolution_celsius", self.thermometers.housing.resolution_celsius),
+            (
+                "thermometers.cavity_a.noise_celsius",
+                self.thermometers.cavity_a.noise_celsius,
+            ),
+            (
+                "thermometers.cavity_b.noise_celsius",
+                self.thermometers.cavity_b.noise_celsius,
+            ),
+            (
+                "thermometers.housing.noise_celsius",
+                self.thermometers.housing.noise_celsius,
+            ),
+            (
+                "thermometers.cavity_a.resolution_celsius",
+                self.thermometers.cavity_a.resolution_celsius,
+            ),
+            (
+                "thermometers.cavity_b.resolution_celsius",
+                self.thermometers.cavity_b.resolution_celsius,
+            ),
+            (
+                "thermometers.housing.resolution_celsius",
+                self.thermometers.housing.resolution_celsius,
+            ),
         ];
         for (key, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -668,8 +724,13 @@ impl DatasetSpec {
 /// A validated segment.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Segment {
-    Hold { duration_s: f64 },
-    Ramp { to_celsius: f64, rate_celsius_per_s: f64 },
+    Hold {
+        duration_s: f64,
+    },
+    Ramp {
+        to_celsius: f64,
+        rate_celsius_per_s: f64,
+    },
 }
 
 pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimError> {
@@ -683,7 +744,7 @@ pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimEr
             Ok(Segment::Hold { duration_s })
         }
         (None, Some(to), Some(rate)) => {
-            if !(rate.is_finite() && rate > 0.0) || !to.is_finite() {
+            if !(rate.is_finite() && rate > 0.0 && to.is_finite()) {
                 return Err(SimError::Invalid {
                     key: format!("{key}.rate_celsius_per_min"),
                     message: format!("must be a positive number, got {rate}"),
@@ -696,9 +757,10 @@ pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimEr
         }
         _ => Err(SimError::Invalid {
             key,
-            message: "a segment is either `hold = \"<duration>\"` or `ramp_to_celsius = <°C>` with \
+            message:
+                "a segment is either `hold = \"<duration>\"` or `ramp_to_celsius = <°C>` with \
                       `rate_celsius_per_min = <°C/min>`"
-                .into(),
+                    .into(),
         }),
     }
 }
@@ -736,7 +798,10 @@ pub fn parse_duration_s(text: &str) -> Result<f64, String> {
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
-    let column = before.rfind('\n').map_or(before.len(), |p| before.len() - p - 1) + 1;
+    let column = before
+        .rfind('\n')
+        .map_or(before.len(), |p| before.len() - p - 1)
+        + 1;
     (line, column)
 }
 
@@ -768,8 +833,8 @@ mod tests {
 
     #[test]
     fn bad_segment_names_key() {
-        let err = DatasetSpec::from_toml_str("[[chamber.segment]]\nramp_to_celsius = 5\n")
-            .unwrap_err();
+        let err =
+            DatasetSpec::from_toml_str("[[chamber.segment]]\nramp_to_celsius = 5\n").unwrap_err();
         assert!(err.to_string().contains("chamber.segment[0]"), "{err}");
     }
 

@@ -1,0 +1,142 @@
+//! The written MCAP: byte-identical for the same spec and seed, every topic present with its
+//! schema, JSON bodies matching the schemas' fields, CDR bodies decodable, metadata complete.
+
+use std::collections::BTreeMap;
+
+use driftfuse_sim::{simulate, topics, DatasetSpec, Encoding, SimOptions};
+
+fn write(spec: &DatasetSpec, seed: u64, enc: Encoding, secs: f64) -> Vec<u8> {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run.mcap");
+    let opts = SimOptions {
+        duration_s: Some(secs),
+        encoding: enc,
+    };
+    let mut last = 0.0;
+    let summary = simulate(spec, seed, &opts, &out, &mut |f| {
+        assert!(f >= last && f <= 1.0);
+        last = f;
+    })
+    .unwrap();
+    assert_eq!(last, 1.0);
+    let bytes = std::fs::read(&out).unwrap();
+    let n = mcap::MessageStream::new(&bytes).unwrap().count() as u64;
+    assert_eq!(n, summary.messages);
+    // Only the finished file is left in the folder.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    bytes
+}
+
+#[test]
+fn same_spec_and_seed_same_bytes() {
+    let spec = DatasetSpec::paper_default();
+    let a = write(&spec, 7, Encoding::Json, 600.0);
+    let b = write(&spec, 7, Encoding::Json, 600.0);
+    assert!(a == b, "two runs differ");
+    let c = write(&spec, 8, Encoding::Json, 600.0);
+    assert!(a != c, "another seed should give another file");
+}
+
+#[test]
+fn json_topics_fields_and_metadata() {
+    let spec = DatasetSpec::paper_default();
+    let bytes = write(&spec, 1, Encoding::Json, 120.0);
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut pulses_sum = 0i64;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.clone();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        assert_eq!(m.channel.message_encoding, "json");
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        // Every field in the body is a declared property, and every required one is there.
+        let props = s["properties"].as_object().unwrap();
+        for k in v.as_object().unwrap().keys() {
+            assert!(props.contains_key(k), "{topic}: field {k} not in schema");
+        }
+        for r in s["required"].as_array().unwrap() {
+            assert!(v.get(r.as_str().unwrap()).is_some(), "{topic}: missing {r}");
+        }
+        if topic == topics::GYRO {
+            pulses_sum += v["pulses"].as_i64().unwrap();
+            assert_eq!(v["interval_ns"].as_u64(), Some(10_000_000));
+        }
+        *counts.entry(topic).or_default() += 1;
+    }
+    assert_eq!(counts[topics::GYRO], 12_000);
+    assert_eq!(counts[topics::TEMPERATURE_CAVITY_A], 121);
+    assert_eq!(counts[topics::TEMPERATURE_HOUSING], 121);
+    assert_eq!(counts[topics::PHOTODIODE], 1201);
+    assert_eq!(counts[topics::DITHER], 121);
+    assert_eq!(counts[topics::TRUTH_DRIFT], 1201);
+    assert_eq!(counts[topics::TRUTH_OPTICAL_PATH], 1201);
+    // 120 s at ~7.1 deg/h over 0.09 arcsec pulses: about 9.5k pulses.
+    let expected = 7.1077 * 120.0 / 0.09;
+    assert!(
+        (pulses_sum as f64 / expected - 1.0).abs() < 0.05,
+        "{pulses_sum} pulses"
+    );
+
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert_eq!(summary.metadata_indexes.len(), 1);
+    let idx = &summary.metadata_indexes[0];
+    assert_eq!(idx.name, "driftfuse.sim");
+    let md = mcap::read::metadata(&bytes, idx).unwrap();
+    for key in [
+        "spec_toml",
+        "seed",
+        "unit_seed",
+        "reference_rate_dph",
+        "pulse_equivalent_arcsec",
+        "gyro_topic",
+    ] {
+        assert!(md.metadata.contains_key(key), "metadata lacks {key}");
+    }
+    let back = DatasetSpec::from_toml_str(&md.metadata["spec_toml"]).unwrap();
+    assert_eq!(back, spec);
+    assert_eq!(md.metadata["seed"], "1");
+}
+
+#[test]
+fn cdr_encoding_decodes() {
+    let spec = DatasetSpec::paper_default();
+    let bytes = write(&spec, 1, Encoding::Cdr, 30.0);
+    let mut seen = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "cdr");
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "ros2msg");
+        assert_eq!(&m.data[..4], &[0, 1, 0, 0]);
+        let f64_at = |o: usize| f64::from_le_bytes(m.data[o..o + 8].try_into().unwrap());
+        match schema.name.as_str() {
+            "sensor_msgs/msg/Temperature" => {
+                let sec = i32::from_le_bytes(m.data[4..8].try_into().unwrap());
+                assert_eq!(sec as u64, m.log_time / 1_000_000_000);
+                let len = u32::from_le_bytes(m.data[12..16].try_into().unwrap()) as usize;
+                let end = 16 + len;
+                let body = 4 + (end - 4).div_ceil(8) * 8;
+                let t = f64_at(body);
+                assert!((15.0..40.0).contains(&t), "temperature {t}");
+                seen += 1;
+            }
+            "std_msgs/msg/Float64" => {
+                assert_eq!(m.data.len(), 12);
+                assert!(f64_at(4).is_finite());
+            }
+            "driftfuse_msgs/msg/GyroPulses" => {
+                assert_eq!(m.data.len(), 4 + 16);
+                let interval = u64::from_le_bytes(m.data[12..20].try_into().unwrap());
+                assert_eq!(interval, 10_000_000);
+            }
+            other => panic!("unexpected schema {other}"),
+        }
+    }
+    assert!(seen > 0);
+}
