@@ -558,8 +558,8 @@ impl McapFile {
                 let has_wanted = ci.message_index_offsets.is_empty()
                     || ci
                         .message_index_offsets
-                        .keys()
-                        .any(|id| wanted.contains(id));
+                        .iter()
+                        .any(|(id, &at)| wanted.contains(id) && index_has_entries(buf, at));
                 has_wanted && ci.message_end_time >= lo && ci.message_start_time < hi
             })
             .collect();
@@ -1062,6 +1062,19 @@ impl<'f> State<'f> {
                 None
             }
         }
+    }
+}
+
+/// Whether the MessageIndex record at `offset` lists any message (writers such as Go's emit an
+/// empty index for every known channel). Unreadable: assume it does.
+fn index_has_entries(buf: &[u8], offset: u64) -> bool {
+    let Ok(pos) = usize::try_from(offset) else {
+        return true;
+    };
+    match frame(buf, pos) {
+        // Body: channel_id u16, then the byte length (u32) of the (timestamp, offset) pairs.
+        Some((op::MESSAGE_INDEX, body, _)) if body.len() >= 6 => body[2..6] != [0, 0, 0, 0],
+        _ => true,
     }
 }
 

@@ -256,6 +256,39 @@ fn crate_testdata() {
         assert_eq!(counts[0], counts[1], "{file}");
         assert_eq!(counts[0].0, 826, "{file}");
     }
+    // Indexed reading decompresses only the chunks that hold a wanted channel.
+    struct Only(Count);
+    impl MessageSink for Only {
+        fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+            Ok(())
+        }
+        fn message(
+            &mut self,
+            ch: Option<&Arc<ChannelInfo>>,
+            m: &RawMessage<'_>,
+        ) -> Result<(), IngestError> {
+            if ch.is_some_and(|c| c.topic == "/diagnostics") {
+                self.0.message(ch, m)?;
+            }
+            Ok(())
+        }
+        fn wants(&self, channel: &ChannelInfo) -> bool {
+            channel.topic == "/diagnostics"
+        }
+    }
+    let mut only = Only(Count::default());
+    let r = read_messages(
+        &fixture("crate-testdata/compressed.mcap"),
+        &opts(ReadMode::Indexed),
+        &mut only,
+    )
+    .unwrap();
+    assert_eq!(only.0.n, 52);
+    assert!(
+        r.chunks <= 52,
+        "{} chunks decompressed for 52 messages",
+        r.chunks
+    );
     // Messages referencing a channel that no record defines are still delivered, raw.
     let mut c = Count::default();
     read_messages(
