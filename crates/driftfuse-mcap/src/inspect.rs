@@ -60,7 +60,7 @@ pub struct InspectReport {
     pub compression: String,
     /// Chunk records read.
     pub chunks: u64,
-    /// Whether the file has a readable summary section.
+    /// Whether the file has a summary section (see the text output for one that does not parse).
     pub has_summary: bool,
     /// Messages read.
     pub messages: u64,
@@ -198,10 +198,11 @@ pub fn inspect(path: &Path, options: &InspectOptions) -> Result<InspectReport, I
             .collect::<Vec<_>>()
             .join("+")
     };
+    // A summary section exists when the footer points at one; it may still fail to parse.
     let (has_summary, summary_note) = match summary {
         Ok(Some(_)) => (true, None),
         Ok(None) => (false, None),
-        Err(e) => (false, Some(e)),
+        Err(e) => (file.summary_start().is_some_and(|s| s != 0), Some(e)),
     };
     Ok(InspectReport {
         file: path.display().to_string(),

@@ -325,6 +325,13 @@ impl McapFile {
         Ok(())
     }
 
+    /// The footer's `summary_start`, when the footer is intact.
+    pub(crate) fn summary_start(&self) -> Option<u64> {
+        mcap::read::footer(self.bytes())
+            .ok()
+            .map(|f| f.summary_start)
+    }
+
     /// Reads the summary with the record length limit. `Ok(None)`: complete file without summary.
     pub(crate) fn summary(&self, limit: u64) -> Result<Option<Summary>, String> {
         let buf = self.bytes();
@@ -463,7 +470,9 @@ impl McapFile {
                 break;
             };
             let offset = pos as u64;
-            if opcode != op::CHUNK {
+            // Records that get parsed or handed on are bounded; others (attachments, metadata)
+            // are skipped in place in the map, whatever their size.
+            if matches!(opcode, op::MESSAGE | op::SCHEMA | op::CHANNEL) {
                 st.check_len("record", offset, body.len() as u64)?;
             }
             match opcode {
