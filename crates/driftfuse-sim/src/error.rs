@@ -44,6 +44,15 @@ pub enum SimError {
         /// What is wrong and what is expected.
         message: String,
     },
+    /// The dataset cache folder could not be created.
+    #[error("cannot create dataset cache folder {}: {source}", path.display())]
+    CacheDir {
+        /// The folder.
+        path: PathBuf,
+        /// Underlying error.
+        #[source]
+        source: std::io::Error,
+    },
     /// Writing the MCAP failed.
     #[error(transparent)]
     Write(#[from] driftfuse_mcap::write::WriteError),

@@ -40,6 +40,18 @@
 //! subtracts: `15.041067 · (cos φ cos e cos a + sin φ sin e)` °/h for latitude φ, axis azimuth a
 //! and elevation e).
 //!
+//! # Example
+//! ```
+//! use driftfuse_sim::{simulate_in_memory, DatasetSpec};
+//! let spec = DatasetSpec::paper_default();
+//! let (rec, run) = simulate_in_memory(&spec, 1, Some(60.0), false).unwrap();
+//! assert_eq!(run.gyro_samples, 6000);
+//! // Raw rate minus reference and true drift leaves only the stochastic noise.
+//! let resid = rec.oracle_residual_dph(&spec);
+//! let mean = resid.iter().sum::<f64>() / resid.len() as f64;
+//! assert!(mean.abs() < 0.5, "mean residual {mean} deg/h");
+//! ```
+//!
 //! # Design decisions
 //! * The model core ([`run_model`]) is pure and emits samples to a [`SampleSink`]; MCAP writing
 //!   is one sink ([`simulate`]) and [`MemoryRecorder`] another, so tests check physics without I/O.
@@ -167,6 +179,57 @@ pub fn simulate(
     sink.write_metadata(&metadata_entries(spec, seed, options, run.duration_s))?;
     let messages = sink.finish()?;
     Ok(SimSummary { run, messages })
+}
+
+/// The file name a cached dataset gets in a cache folder: `<name>-<hash>.mcap`, the hash
+/// (FNV-1a 64) covering the simulator version, the full spec, the seed, duration and encoding, so a
+/// changed spec never reuses a stale file.
+pub fn cached_file_name(spec: &DatasetSpec, seed: u64, options: &SimOptions) -> String {
+    let key = format!(
+        "{}\n{}\n{seed}\n{:?}\n{}",
+        env!("CARGO_PKG_VERSION"),
+        spec.to_toml_string(),
+        options.duration_s,
+        options.encoding.as_str()
+    );
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in key.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    let safe: String = spec
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    format!("{safe}-{h:016x}.mcap")
+}
+
+/// Returns the dataset's file in `cache_dir`, simulating it first when it is missing (the
+/// pipeline uses this to make the default dataset on a fresh machine). Creates `cache_dir`.
+pub fn ensure_cached(
+    cache_dir: &Path,
+    spec: &DatasetSpec,
+    seed: u64,
+    options: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<std::path::PathBuf, SimError> {
+    let path = cache_dir.join(cached_file_name(spec, seed, options));
+    if path.is_file() {
+        return Ok(path);
+    }
+    std::fs::create_dir_all(cache_dir).map_err(|source| SimError::CacheDir {
+        path: cache_dir.to_path_buf(),
+        source,
+    })?;
+    simulate(spec, seed, options, &path, progress)?;
+    Ok(path)
 }
 
 /// Simulates into memory (no file).

@@ -140,3 +140,29 @@ fn cdr_encoding_decodes() {
     }
     assert!(seen > 0);
 }
+
+#[test]
+fn ensure_cached_makes_the_file_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let spec = DatasetSpec::paper_default();
+    let opts = SimOptions {
+        duration_s: Some(5.0),
+        encoding: Encoding::Json,
+    };
+    let mut calls = 0;
+    let a = driftfuse_sim::ensure_cached(&cache, &spec, 1, &opts, &mut |_| calls += 1).unwrap();
+    assert!(a.is_file());
+    assert!(a
+        .file_name()
+        .unwrap()
+        .to_str()
+        .unwrap()
+        .starts_with("paper-default-"));
+    let made = calls;
+    let b = driftfuse_sim::ensure_cached(&cache, &spec, 1, &opts, &mut |_| calls += 1).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(calls, made, "second call must reuse the file");
+    let c = driftfuse_sim::ensure_cached(&cache, &spec, 2, &opts, &mut |_| {}).unwrap();
+    assert_ne!(a, c);
+}
