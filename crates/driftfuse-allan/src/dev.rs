@@ -189,6 +189,69 @@ fn block<const ORDER: usize>(x: &[f64], m: usize, s: usize, e: usize, lanes: &mu
     }
 }
 
+/// Four octave lags at once (m, 2m, 4m, 8m): six streams instead of twelve. Each term and
+/// lane is computed exactly as [`block`] does, so the sums are bit-identical to four calls.
+#[inline(always)]
+fn chain4(x: &[f64], m: usize, s: usize, e: usize, lanes: &mut [[f64; 8]]) {
+    let n = e - s;
+    let a = &x[s..e];
+    let x1 = &x[s + m..s + m + n];
+    let x2 = &x[s + 2 * m..s + 2 * m + n];
+    let x4 = &x[s + 4 * m..s + 4 * m + n];
+    let x8 = &x[s + 8 * m..s + 8 * m + n];
+    let x16 = &x[s + 16 * m..s + 16 * m + n];
+    let [l0, l1, l2, l3] = lanes else {
+        return;
+    };
+    let mut ia = a.chunks_exact(8);
+    let mut i1 = x1.chunks_exact(8);
+    let mut i2 = x2.chunks_exact(8);
+    let mut i4 = x4.chunks_exact(8);
+    let mut i8 = x8.chunks_exact(8);
+    let mut i16 = x16.chunks_exact(8);
+    for (((((ca, c1), c2), c4), c8), c16) in (&mut ia)
+        .zip(&mut i1)
+        .zip(&mut i2)
+        .zip(&mut i4)
+        .zip(&mut i8)
+        .zip(&mut i16)
+    {
+        for k in 0..8 {
+            let d0 = (-2.0f64).mul_add(c1[k], c2[k]) + ca[k];
+            let d1 = (-2.0f64).mul_add(c2[k], c4[k]) + ca[k];
+            let d2 = (-2.0f64).mul_add(c4[k], c8[k]) + ca[k];
+            let d3 = (-2.0f64).mul_add(c8[k], c16[k]) + ca[k];
+            l0[k] = d0.mul_add(d0, l0[k]);
+            l1[k] = d1.mul_add(d1, l1[k]);
+            l2[k] = d2.mul_add(d2, l2[k]);
+            l3[k] = d3.mul_add(d3, l3[k]);
+        }
+    }
+    let r = n - n % 8;
+    for (j, lane) in [l0, l1, l2, l3].into_iter().enumerate() {
+        let mj = m << j;
+        for i in s + r..e {
+            let d = (-2.0f64).mul_add(x[i + mj], x[i + 2 * mj]) + x[i];
+            lane[0] = d.mul_add(d, lane[0]);
+        }
+    }
+}
+
+/// Runs of four consecutive octave lags (`ms[k+1] == 2 ms[k]`), as start indices.
+fn octave_groups(ms: &[usize]) -> Vec<bool> {
+    let mut starts = vec![false; ms.len()];
+    let mut k = 0;
+    while k + 3 < ms.len() {
+        if (0..3).all(|j| ms[k + j + 1] == 2 * ms[k + j]) {
+            starts[k] = true;
+            k += 4;
+        } else {
+            k += 1;
+        }
+    }
+    starts
+}
+
 fn reduce(l: &[f64; 8]) -> f64 {
     ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]))
 }
@@ -198,14 +261,28 @@ fn reduce(l: &[f64; 8]) -> f64 {
 fn sweep_chunk_impl<const ORDER: usize>(x: &[f64], ms: &[usize], c0: usize, c1: usize) -> Vec<f64> {
     let len = x.len();
     let mut lanes = vec![[0.0f64; 8]; ms.len()];
+    let groups = if ORDER == 2 {
+        octave_groups(ms)
+    } else {
+        vec![false; ms.len()]
+    };
     let mut b0 = c0;
     while b0 < c1 {
         let b1 = (b0 + BLOCK).min(c1);
-        for (k, &m) in ms.iter().enumerate() {
+        let mut k = 0;
+        while k < ms.len() {
+            let m = ms[k];
+            // A group of four is chained when the whole block is in range for its largest lag.
+            if groups[k] && b1 <= len.saturating_sub(2 * ms[k + 3]) {
+                chain4(x, m, b0, b1, &mut lanes[k..k + 4]);
+                k += 4;
+                continue;
+            }
             let e = b1.min(len.saturating_sub(ORDER * m));
             if b0 < e {
                 block::<ORDER>(x, m, b0, e, &mut lanes[k]);
             }
+            k += 1;
         }
         b0 = b1;
     }
@@ -215,7 +292,8 @@ fn sweep_chunk_impl<const ORDER: usize>(x: &[f64], ms: &[usize], c0: usize, c1: 
 /// One strip of the strip pass: columns `[r0, r1)` of `x` viewed as rows of `width_b`, for
 /// averaging factors that are multiples of `width_b`. The strip is gathered once into a
 /// contiguous buffer that fits in L2, and every large m is computed from it: one pass over
-/// memory serves all of them.
+/// memory serves all of them. In the buffer, lag m is `m / width_b` rows, and the full rows of
+/// a lag form one contiguous range, so each m is a single long vector loop.
 #[inline(always)]
 fn strip_impl<const ORDER: usize>(
     x: &[f64],
@@ -233,27 +311,45 @@ fn strip_impl<const ORDER: usize>(
         let e = (s + w).min(len);
         buf[q * w..q * w + (e - s)].copy_from_slice(&x[s..e]);
     }
-    let mut out = Vec::with_capacity(ms.len());
-    for &m in ms {
-        let sh = m / width_b;
-        let mut lanes = [0.0f64; 8];
+    // For lag m: buffer end of the full rows, and of the valid part of the last row.
+    let ends = |m: usize| -> (usize, usize) {
         let n = len.saturating_sub(ORDER * m);
-        let mut q = 0;
-        while q * width_b + r0 < n {
-            let cnt = (n - (q * width_b + r0)).min(w);
-            // In the buffer, lag m is `sh` rows: offset sh * w.
-            let base = q * w;
-            block_lag::<ORDER>(&buf, sh * w, base, base + cnt, &mut lanes);
-            q += 1;
+        if n <= r0 {
+            return (0, 0);
         }
-        out.push(reduce(&lanes));
+        let qfull = if n >= r0 + w {
+            (n - r0 - w) / width_b + 1
+        } else {
+            0
+        };
+        let rest = n.saturating_sub(qfull * width_b + r0).min(w);
+        (qfull * w, qfull * w + rest)
+    };
+    let mut lanes = vec![[0.0f64; 8]; ms.len()];
+    let groups = if ORDER == 2 {
+        octave_groups(ms)
+    } else {
+        vec![false; ms.len()]
+    };
+    let mut k = 0;
+    while k < ms.len() {
+        let width = if groups[k] { 4 } else { 1 };
+        let mut done = 0;
+        if width == 4 {
+            done = ends(ms[k + 3]).0;
+            if done > 0 {
+                chain4(&buf, ms[k] / width_b * w, 0, done, &mut lanes[k..k + 4]);
+            }
+        }
+        for j in k..k + width {
+            let (_, end) = ends(ms[j]);
+            if end > done {
+                block::<ORDER>(&buf, ms[j] / width_b * w, done, end, &mut lanes[j]);
+            }
+        }
+        k += width;
     }
-    out
-}
-
-#[inline(always)]
-fn block_lag<const ORDER: usize>(x: &[f64], lag: usize, s: usize, e: usize, lanes: &mut [f64; 8]) {
-    block::<ORDER>(x, lag, s, e, lanes)
+    lanes.iter().map(reduce).collect()
 }
 
 macro_rules! multiversion {
@@ -485,6 +581,36 @@ mod tests {
                 assert!(rel < 1e-11, "{dev:?} m={m}: {} vs {}", g.sum, want.sum);
             }
         }
+    }
+
+    #[test]
+    fn octave_runs_take_chained_kernels_with_the_same_sums() {
+        // Octave runs take the chained kernels (sweep and strips): same sums as one m at a time.
+        let oct: Vec<usize> = (0..22).map(|k| 1usize << k).collect();
+        let x2: Vec<f64> = (0..(40 * LARGE_M + 77))
+            .map(|i| ((i as f64) * 0.0137).sin() * 2.0 + ((i * 7) % 13) as f64 * 0.1)
+            .collect();
+        let mut large_seen = 0;
+        for dev in [Deviation::Oadev, Deviation::Ohdev] {
+            let all = raw_sums(&x2, dev, &oct);
+            for (g, &m) in all.iter().zip(&oct) {
+                let one = raw_sums(&x2, dev, &[m])[0];
+                assert_eq!(g.n, one.n);
+                if g.n == 0 {
+                    continue;
+                }
+                if m >= LARGE_M {
+                    large_seen += 1;
+                }
+                let rel = (g.sum - one.sum).abs() / one.sum.abs().max(1e-300);
+                assert!(rel < 1e-11, "{dev:?} m={m}: {} vs {}", g.sum, one.sum);
+                if m <= 64 {
+                    let want = naive(&x2, dev, m);
+                    assert!((g.sum - want.sum).abs() / want.sum < 1e-11, "{dev:?} m={m}");
+                }
+            }
+        }
+        assert!(large_seen >= 5, "{large_seen}");
     }
 
     #[test]
