@@ -526,6 +526,43 @@ mod tests {
     }
 
     #[test]
+    fn sequences_of_nested_messages_big_endian() {
+        let schema = "Item[] items\nint32 tail\n\
+=====\nMSG: t/Item\nstring name\nfloat64 v\n";
+        let dec = factory("t/msg/T", schema.as_bytes()).unwrap();
+        let paths: Vec<String> = ["items[1].v", "tail"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let mut ex = dec.compile(&paths).unwrap();
+        let mut m = vec![0u8, 0, 0, 0];
+        m.extend_from_slice(&2u32.to_be_bytes()); // 0: count
+        m.extend_from_slice(&2u32.to_be_bytes()); // 4: "a\0"
+        m.extend_from_slice(b"a\0");
+        m.extend_from_slice(&[0, 0, 0, 0, 0, 0]); // pad 10 -> 16
+        m.extend_from_slice(&1.0f64.to_be_bytes()); // 16
+        m.extend_from_slice(&3u32.to_be_bytes()); // 24: "bc\0"
+        m.extend_from_slice(b"bc\0");
+        m.push(0); // pad 31 -> 32
+        m.extend_from_slice(&2.5f64.to_be_bytes()); // 32
+        m.extend_from_slice(&(-7i32).to_be_bytes()); // 40
+        let mut out = [Num::F64(0.0); 2];
+        ex.extract(&m, &mut out).unwrap();
+        assert_eq!(out, [Num::F64(2.5), Num::I64(-7)]);
+        // Asking for an element the sequence does not have is a data error, not a panic.
+        let mut ex = dec.compile(&["items[5].v".to_string()]).unwrap();
+        assert!(ex.extract(&m, &mut out).is_err());
+        // A corrupt count cannot make the decoder allocate or loop for long.
+        let mut bad = m.clone();
+        bad[4..8].copy_from_slice(&u32::MAX.to_be_bytes());
+        assert!(dec
+            .compile(&paths)
+            .unwrap()
+            .extract(&bad, &mut out)
+            .is_err());
+    }
+
+    #[test]
     fn errors_name_fields() {
         let dec = factory("t/T", b"string s\nfloat64[3] v\n").unwrap();
         match dec.compile(&["s".to_string()]) {
