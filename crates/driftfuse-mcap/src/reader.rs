@@ -279,11 +279,11 @@ impl McapFile {
         self.map.as_deref().unwrap_or(&self.owned)
     }
 
-    /// Drops the mapped pages of `[*released, upto)` from this process's resident set once 64 MiB
+    /// Drops the mapped pages of `[*released, upto)` from this process's resident set once 16 MiB
     /// have been read past, so a long read keeps the map's footprint small (the pages stay in the
     /// page cache and fault back in from the file if touched again).
     fn release(&self, upto: usize, released: &mut usize) {
-        const STEP: usize = 64 << 20;
+        const STEP: usize = 16 << 20;
         const PAGE: usize = 4096;
         let Some(map) = self.map.as_ref() else {
             return;
