@@ -1,10 +1,542 @@
-//! `driftfuse allan` (placeholder until its issue lands).
+//! `driftfuse allan --input FILE --rate HZ [--column NAME | --topic T --field F] [--kind rate|angle]
+//! [--deviation oadev|adev|mdev|hdev|ohdev|tdev] [--taus octave|decade|all|N] [--unit rad/s|deg/s|deg/h]
+//! [--gaps error|split] [--json] [--plot allan.svg]`: Allan analysis of one series.
+//!
+//! Inputs: CSV (own small reader: `#` comments, optional header, `,` `;` tab or space
+//! delimited, empty/`nan`/`NA` cells are gaps), Parquet (polars) and MCAP (through
+//! `driftfuse_mcap::read_signals`, `--topic` + `--field`; missing samples, seen as steps in
+//! `t_ns` longer than 1.5 sample intervals, become gaps). Gaps then follow `--gaps`.
+//!
+//! The JSON (`--json`) is a stable contract: `deviation`, `rate_hz`, `n_samples`, `points`
+//! (`tau_s, m, n, dev, ci_low, ci_high`, plus `edf`, `alpha`) in the input's unit, and
+//! `coefficients` (IEEE NNLS, the primary method) in the paper's units, with
+//! `coefficients_slope_line` as the second method. Coefficients always come from OADEV.
+
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use driftfuse_allan::{
+    analyze, fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, Coefficients, DataKind,
+    Deviation, FitOptions, GapPolicy, Point, RateUnit, SlopeCoefficients, TauSet,
+};
+use serde::Serialize;
 
 /// Flags of `driftfuse allan`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Input file: .csv (or .txt), .parquet or .mcap.
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// Sample rate in Hz.
+    #[arg(long)]
+    pub rate: f64,
+    /// Column to read (CSV header name or 0-based index, Parquet column name).
+    #[arg(long, conflicts_with_all = ["topic", "field"])]
+    pub column: Option<String>,
+    /// MCAP topic.
+    #[arg(long, requires = "field")]
+    pub topic: Option<String>,
+    /// MCAP numeric field path, e.g. `angular_velocity.z`.
+    #[arg(long, requires = "topic")]
+    pub field: Option<String>,
+    /// What the samples are: `rate` (e.g. deg/h) or `angle` (cumulative angle: rad for rad/s,
+    /// deg for deg/s and deg/h).
+    #[arg(long, default_value = "rate", value_parser = ["rate", "angle"])]
+    pub kind: String,
+    /// Which deviation.
+    #[arg(long, default_value = "oadev", value_parser = ["oadev", "adev", "mdev", "hdev", "ohdev", "tdev"])]
+    pub deviation: String,
+    /// Tau set: octave, decade, all, or N per decade.
+    #[arg(long, default_value = "octave")]
+    pub taus: String,
+    /// Unit of the samples (rate unit; see --kind for angle).
+    #[arg(long, default_value = "deg/h")]
+    pub unit: String,
+    /// NaN / missing samples: `error` (default) or `split` into gap-free segments.
+    #[arg(long, default_value = "error", value_parser = ["error", "split"])]
+    pub gaps: String,
+    /// Print the JSON contract instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the Allan plot (SVG) here.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct JsonPoint {
+    tau_s: f64,
+    m: usize,
+    n: usize,
+    dev: f64,
+    ci_low: f64,
+    ci_high: f64,
+    edf: f64,
+    alpha: i32,
+}
+
+impl From<&Point> for JsonPoint {
+    fn from(p: &Point) -> Self {
+        JsonPoint {
+            tau_s: p.tau_s,
+            m: p.m,
+            n: p.n,
+            dev: p.dev,
+            ci_low: p.ci_low,
+            ci_high: p.ci_high,
+            edf: p.edf,
+            alpha: p.alpha,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct JsonOut<'a> {
+    deviation: &'a str,
+    rate_hz: f64,
+    n_samples: usize,
+    n_used: usize,
+    segments: usize,
+    kind: &'a str,
+    unit: &'a str,
+    points: Vec<JsonPoint>,
+    coefficients: Option<Coefficients>,
+    coefficients_slope_line: Option<SlopeCoefficients>,
+    primary_method: &'a str,
+    coefficients_note: Option<String>,
+}
 
 /// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`driftfuse allan` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.rate.is_finite() && args.rate > 0.0) {
+        bail!("--rate {} is not a positive number of Hz", args.rate);
+    }
+    let unit: RateUnit = args.unit.parse()?;
+    let kind = if args.kind == "angle" {
+        DataKind::Angle
+    } else {
+        DataKind::Rate
+    };
+    let deviation = Deviation::from_name(&args.deviation)
+        .with_context(|| format!("unknown deviation `{}`", args.deviation))?;
+    let taus: TauSet = args.taus.parse()?;
+    let gaps = if args.gaps == "split" {
+        GapPolicy::Split
+    } else {
+        GapPolicy::Error
+    };
+
+    let mut data = load(&args)?;
+    if kind == DataKind::Angle && unit == RateUnit::DegPerH {
+        // Angle in deg; phase for a deg/h rate is in deg/h * s.
+        data.iter_mut().for_each(|v| *v *= 3600.0);
+    }
+    let opts = AllanOptions {
+        deviation,
+        taus: taus.clone(),
+        gaps,
+        ..Default::default()
+    };
+    let curve = analyze(&data, kind, args.rate, &opts).with_context(|| {
+        format!(
+            "Allan analysis of {} ({} samples at {} Hz)",
+            args.input.display(),
+            data.len(),
+            args.rate
+        )
+    })?;
+    let oadev_curve = if matches!(deviation, Deviation::Oadev | Deviation::Adev) {
+        None
+    } else {
+        let o = AllanOptions {
+            deviation: Deviation::Oadev,
+            ..opts.clone()
+        };
+        Some(analyze(&data, kind, args.rate, &o)?)
+    };
+    let fit_curve: &AllanCurve = oadev_curve.as_ref().unwrap_or(&curve);
+    let (coefficients, note) = match fit_ieee(fit_curve, unit, &FitOptions::default()) {
+        Ok(c) => (Some(c), None),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    let slope = fit_slope_lines(fit_curve, unit);
+
+    if let Some(plot) = &args.plot {
+        let label = format!("{} ({})", fit_curve.deviation.name(), args.input.display());
+        let series = [driftfuse_report::AllanSeries {
+            label: &label,
+            curve: fit_curve,
+            unit,
+        }];
+        let svg = driftfuse_report::allan_svg(
+            &series,
+            coefficients.as_ref(),
+            &driftfuse_report::AllanPlotOptions {
+                title: format!(
+                    "Allan deviation: {}",
+                    args.input
+                        .file_name()
+                        .map(|f| f.to_string_lossy())
+                        .unwrap_or_default()
+                ),
+                ..Default::default()
+            },
+        )?;
+        driftfuse_report::write_atomic(plot, svg.as_bytes())?;
+    }
+
+    if args.json {
+        let out = JsonOut {
+            deviation: curve.deviation.name(),
+            rate_hz: curve.rate_hz,
+            n_samples: curve.n_samples,
+            n_used: curve.n_used,
+            segments: curve.segments,
+            kind: &args.kind,
+            unit: unit.name(),
+            points: curve.points.iter().map(JsonPoint::from).collect(),
+            coefficients,
+            coefficients_slope_line: Some(slope),
+            primary_method: "ieee",
+            coefficients_note: note,
+        };
+        emit(&(serde_json::to_string_pretty(&out)? + "\n"))?;
+    } else {
+        emit(&table(
+            &args,
+            &curve,
+            unit,
+            coefficients.as_ref(),
+            &slope,
+            note.as_deref(),
+        ))?;
+    }
+    Ok(())
+}
+
+/// Writes to stdout; a closed pipe (`| head`) ends quietly.
+fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
+}
+
+fn table(
+    args: &Args,
+    curve: &AllanCurve,
+    unit: RateUnit,
+    c: Option<&Coefficients>,
+    s: &SlopeCoefficients,
+    note: Option<&str>,
+) -> String {
+    use std::fmt::Write as _;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "{} of {} ({} samples, {} used, {} segment(s), {} Hz, unit {})",
+        curve.deviation.name().to_uppercase(),
+        args.input.display(),
+        curve.n_samples,
+        curve.n_used,
+        curve.segments,
+        curve.rate_hz,
+        unit.name()
+    );
+    let _ = writeln!(
+        o,
+        "{:>12} {:>10} {:>10} {:>13} {:>13} {:>13} {:>6}",
+        "tau_s", "m", "n", "dev", "ci_low", "ci_high", "alpha"
+    );
+    for p in &curve.points {
+        let _ = writeln!(
+            o,
+            "{:>12.4e} {:>10} {:>10} {:>13.6e} {:>13.6e} {:>13.6e} {:>6}",
+            p.tau_s, p.m, p.n, p.dev, p.ci_low, p.ci_high, p.alpha
+        );
+    }
+    match c {
+        Some(c) => {
+            let _ = writeln!(
+                o,
+                "IEEE fit (primary; OADEV, tau {:.3e}..{:.3e} s, {} points):",
+                c.tau_min_s, c.tau_max_s, c.n_points
+            );
+            let _ = writeln!(o, "  Q = {:.4e} +- {:.2e} urad", c.q_urad, c.q_urad_sigma);
+            let _ = writeln!(
+                o,
+                "  N = {:.4e} +- {:.2e} deg/sqrt(h)",
+                c.n_deg_rt_h, c.n_deg_rt_h_sigma
+            );
+            let _ = writeln!(
+                o,
+                "  B = {:.4e} +- {:.2e} deg/h",
+                c.b_deg_h, c.b_deg_h_sigma
+            );
+            let _ = writeln!(
+                o,
+                "  K = {:.4e} +- {:.2e} deg/h^1.5",
+                c.k_deg_h_rt_h, c.k_deg_h_rt_h_sigma
+            );
+            let _ = writeln!(
+                o,
+                "  R = {:.4e} +- {:.2e} deg/h^2",
+                c.r_deg_h2, c.r_deg_h2_sigma
+            );
+        }
+        None => {
+            let _ = writeln!(
+                o,
+                "IEEE fit: not available ({})",
+                note.unwrap_or("no reason given")
+            );
+        }
+    }
+    let f = |v: Option<f64>| v.map(|x| format!("{x:.4e}")).unwrap_or_else(|| "-".into());
+    let _ = writeln!(
+                o,
+        "slope lines (secondary): Q {} urad, N {} deg/sqrt(h), B {} deg/h, K {} deg/h^1.5, R {} deg/h^2",
+        f(s.q_urad),
+        f(s.n_deg_rt_h),
+        f(s.b_deg_h),
+        f(s.k_deg_h_rt_h),
+        f(s.r_deg_h2)
+    );
+    o
+}
+
+fn extension(path: &Path) -> String {
+    path.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+}
+
+fn load(args: &Args) -> anyhow::Result<Vec<f64>> {
+    let path = &args.input;
+    match extension(path).as_str() {
+        "mcap" => {
+            let (Some(topic), Some(field)) = (&args.topic, &args.field) else {
+                bail!(
+                    "{} is MCAP: give --topic and --field (see `driftfuse inspect {}`)",
+                    path.display(),
+                    path.display()
+                );
+            };
+            load_mcap(path, topic, field, args.rate)
+        }
+        "parquet" | "pq" => {
+            if args.topic.is_some() {
+                bail!("--topic/--field are for MCAP input; use --column for Parquet");
+            }
+            load_parquet(path, args.column.as_deref())
+        }
+        _ => {
+            if args.topic.is_some() {
+                bail!("--topic/--field are for MCAP input; use --column for CSV");
+            }
+            load_csv(path, args.column.as_deref())
+        }
+    }
+}
+
+fn load_mcap(path: &Path, topic: &str, field: &str, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
+    use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
+    let spec = SignalSpec::new("signal", topic, field);
+    let set = read_signals(path, &[spec], &ReadOptions::default())
+        .with_context(|| format!("reading {topic} {field} from {}", path.display()))?;
+    let sig = set
+        .get("signal")
+        .with_context(|| format!("{}: no signal {topic} {field}", path.display()))?;
+    let t = sig
+        .frame
+        .column("t_ns")?
+        .as_materialized_series()
+        .i64()?
+        .clone();
+    let v = sig
+        .frame
+        .column("value")?
+        .as_materialized_series()
+        .f64()?
+        .clone();
+    if v.is_empty() {
+        bail!(
+            "{}: topic {topic} field {field} has no messages",
+            path.display()
+        );
+    }
+    // Fill missing samples (time steps longer than 1.5 intervals) with NaN gaps.
+    let dt_ns = 1e9 / rate_hz;
+    let mut out = Vec::with_capacity(v.len());
+    let mut prev: Option<i64> = None;
+    for (ti, vi) in t.iter().zip(v.iter()) {
+        let ti = ti.context("null timestamp")?;
+        if let Some(p) = prev {
+            let missing = ((ti - p) as f64 / dt_ns).round() as i64 - 1;
+            if missing > 0 && (ti - p) as f64 > 1.5 * dt_ns {
+                if missing > 1_000_000_000 {
+                    bail!(
+                        "{}: a {} s gap in {topic}; check --rate",
+                        path.display(),
+                        (ti - p) as f64 / 1e9
+                    );
+                }
+                out.extend(std::iter::repeat_n(f64::NAN, missing as usize));
+            }
+        }
+        prev = Some(ti);
+        out.push(vi.unwrap_or(f64::NAN));
+    }
+    Ok(out)
+}
+
+fn load_parquet(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
+    use polars::prelude::{DataType, ParquetReader, SerReader};
+    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let df = ParquetReader::new(file)
+        .finish()
+        .with_context(|| format!("{} is not a readable Parquet file", path.display()))?;
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let name = pick_column(&names, column, path)?;
+    let s = df
+        .column(&name)?
+        .as_materialized_series()
+        .cast(&DataType::Float64)
+        .with_context(|| format!("{}: column `{name}` is not numeric", path.display()))?;
+    Ok(s.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+}
+
+/// Which column: by name, by 0-based index, `value`, the only column, or the second of
+/// (time, value).
+fn pick_column(names: &[String], column: Option<&str>, path: &Path) -> anyhow::Result<String> {
+    if let Some(c) = column {
+        if let Some(n) = names.iter().find(|n| n.as_str() == c) {
+            return Ok(n.clone());
+        }
+        if let Some(n) = names.iter().find(|n| n.eq_ignore_ascii_case(c)) {
+            return Ok(n.clone());
+        }
+        if let Ok(i) = c.parse::<usize>() {
+            if let Some(n) = names.get(i) {
+                return Ok(n.clone());
+            }
+        }
+        bail!(
+            "{}: no column `{c}`; columns are: {}",
+            path.display(),
+            names.join(", ")
+        );
+    }
+    if names.len() == 1 {
+        return Ok(names[0].clone());
+    }
+    if let Some(n) = names.iter().find(|n| n.eq_ignore_ascii_case("value")) {
+        return Ok(n.clone());
+    }
+    const TIME: [&str; 6] = ["t", "t_s", "t_ns", "time", "time_s", "timestamp"];
+    if names.len() == 2 && TIME.iter().any(|t| names[0].eq_ignore_ascii_case(t)) {
+        return Ok(names[1].clone());
+    }
+    bail!(
+        "{}: several columns ({}); choose one with --column",
+        path.display(),
+        names.join(", ")
+    )
+}
+
+fn parse_cell(s: &str) -> Option<f64> {
+    let s = s.trim().trim_matches('"');
+    if s.is_empty() || ["nan", "na", "null", "none"].contains(&s.to_ascii_lowercase().as_str()) {
+        return Some(f64::NAN);
+    }
+    s.parse().ok()
+}
+
+fn load_csv(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
+    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let reader = BufReader::new(file);
+    let mut delim: Option<char> = None;
+    let mut names: Option<Vec<String>> = None;
+    let mut col: Option<usize> = None;
+    let mut out = Vec::new();
+    let split = |line: &str, d: char| -> Vec<String> {
+        if d == ' ' {
+            line.split_whitespace().map(str::to_string).collect()
+        } else {
+            line.split(d).map(|s| s.trim().to_string()).collect()
+        }
+    };
+    for (lineno, line) in reader.lines().enumerate() {
+        let line = line.with_context(|| {
+            format!("{}: line {} is not UTF-8 text", path.display(), lineno + 1)
+        })?;
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let d = *delim.get_or_insert_with(|| {
+            if line.contains(',') {
+                ','
+            } else if line.contains(';') {
+                ';'
+            } else if line.contains('\t') {
+                '\t'
+            } else {
+                ' '
+            }
+        });
+        let cells = split(line, d);
+        if col.is_none() {
+            let header = cells.iter().any(|c| parse_cell(c).is_none());
+            let list: Vec<String> = if header {
+                cells
+                    .iter()
+                    .map(|c| c.trim_matches('"').to_string())
+                    .collect()
+            } else {
+                (0..cells.len()).map(|i| i.to_string()).collect()
+            };
+            let name = pick_column(&list, column, path)?;
+            col = list.iter().position(|n| *n == name);
+            names = Some(list);
+            if header {
+                continue;
+            }
+        }
+        let c = col.unwrap_or(0);
+        let cell = cells.get(c).with_context(|| {
+            format!(
+                "{}: line {} has {} cells, column {} missing",
+                path.display(),
+                lineno + 1,
+                cells.len(),
+                c
+            )
+        })?;
+        let v = parse_cell(cell).with_context(|| {
+            let cname = names
+                .as_ref()
+                .and_then(|n| n.get(c))
+                .cloned()
+                .unwrap_or_default();
+            format!(
+                "{}: line {}, column `{cname}`: `{cell}` is not a number",
+                path.display(),
+                lineno + 1
+            )
+        })?;
+        out.push(v);
+    }
+    if out.is_empty() {
+        bail!("{}: no data rows", path.display());
+    }
+    Ok(out)
 }

@@ -1,0 +1,242 @@
+//! End-to-end tests of `driftfuse allan`: CSV, Parquet and MCAP input, rate and angle kinds,
+//! the JSON contract, the plot, gap policy and error messages.
+
+use std::path::Path;
+use std::process::Command;
+
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
+
+fn driftfuse(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_driftfuse"))
+        .arg("allan")
+        .args(args)
+        .output()
+        .expect("run driftfuse")
+}
+
+fn json_of(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+fn point(v: &serde_json::Value, m: u64) -> &serde_json::Value {
+    v["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["m"].as_u64() == Some(m))
+        .unwrap_or_else(|| panic!("no point m={m}"))
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+#[test]
+fn csv_rate_input_matches_nbs14_and_keeps_the_contract() {
+    let input = format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt");
+    let v = json_of(&driftfuse(&["--input", &input, "--rate", "1", "--json"]));
+    assert_eq!(v["deviation"], "oadev");
+    assert_eq!(v["rate_hz"], 1.0);
+    assert_eq!(v["n_samples"], 1000);
+    // NIST SP 1065 published OADEV at tau = 1 s (m = 1).
+    let p = point(&v, 1);
+    assert!(rel(p["dev"].as_f64().unwrap(), 2.922319e-1) < 1e-4, "{p}");
+    assert_eq!(p["n"], 999);
+    for key in ["tau_s", "m", "n", "dev", "ci_low", "ci_high"] {
+        assert!(p.get(key).is_some(), "point lacks {key}");
+    }
+    assert!(p["ci_low"].as_f64().unwrap() < p["dev"].as_f64().unwrap());
+    let c = &v["coefficients"];
+    assert_eq!(c["method"], "ieee");
+    for key in [
+        "q_urad",
+        "n_deg_rt_h",
+        "b_deg_h",
+        "k_deg_h_rt_h",
+        "r_deg_h2",
+    ] {
+        assert!(c[key].as_f64().is_some(), "coefficients lack {key}: {c}");
+    }
+    assert_eq!(v["coefficients_slope_line"]["method"], "slope_line");
+    // Deterministic: same input, same bytes.
+    let first = driftfuse(&["--input", &input, "--rate", "1", "--json"]);
+    let again = driftfuse(&["--input", &input, "--rate", "1", "--json"]);
+    assert_eq!(first.stdout, again.stdout);
+}
+
+#[test]
+fn angle_input_and_other_deviations() {
+    let input = format!("{DATA}/allan/phasedat/PHASE.DAT");
+    let v = json_of(&driftfuse(&[
+        "--input",
+        &input,
+        "--rate",
+        "1",
+        "--kind",
+        "angle",
+        "--unit",
+        "deg/s",
+        "--deviation",
+        "mdev",
+        "--taus",
+        "decade",
+        "--json",
+    ]));
+    assert_eq!(v["deviation"], "mdev");
+    // NBS14-1000 published MDEV at tau = 10 s.
+    assert!(rel(point(&v, 10)["dev"].as_f64().unwrap(), 6.172376e-2) < 1e-4);
+    let ms: Vec<u64> = v["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["m"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ms, vec![1, 2, 4, 10, 20, 40, 100, 200]);
+}
+
+#[test]
+fn plot_is_written_atomically() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("allan.svg");
+    let input = format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt");
+    let out = driftfuse(&[
+        "--input",
+        &input,
+        "--rate",
+        "1",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.contains("</svg>"));
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "no temp file left"
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("IEEE fit (primary"), "{table}");
+}
+
+#[test]
+fn gaps_are_an_error_or_split() {
+    let input = format!("{DATA}/allan/gradev/y_gap.dat");
+    let out = driftfuse(&[
+        "--input", &input, "--rate", "1", "--kind", "angle", "--json",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("sample 400") && err.contains("split"), "{err}");
+    let v = json_of(&driftfuse(&[
+        "--input", &input, "--rate", "1", "--kind", "angle", "--gaps", "split", "--json",
+    ]));
+    assert_eq!(v["segments"], 2);
+    assert_eq!(v["n_used"], 800);
+    assert!(!String::from_utf8_lossy(
+        &driftfuse(&[
+            "--input", &input, "--rate", "1", "--kind", "angle", "--gaps", "split", "--json"
+        ])
+        .stdout
+    )
+    .contains("NaN"));
+}
+
+#[test]
+fn csv_header_and_column_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("gyro.csv");
+    let mut text = String::from("t_s,rate_dph,temp_c\n");
+    let y = driftfuse_allan::synth::rate_dph(
+        &driftfuse_allan::synth::NoiseSpec {
+            n_deg_rt_h: 0.01,
+            ..Default::default()
+        },
+        10.0,
+        5000,
+        1,
+    );
+    for (i, v) in y.iter().enumerate() {
+        text.push_str(&format!("{},{v:?},25.0\n", i as f64 / 10.0));
+    }
+    std::fs::write(&csv, text).unwrap();
+    let p = csv.to_str().unwrap();
+    let out = driftfuse(&["--input", p, "--rate", "10"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("rate_dph") && err.contains("--column"),
+        "{err}"
+    );
+    let v = json_of(&driftfuse(&[
+        "--input", p, "--rate", "10", "--column", "rate_dph", "--json",
+    ]));
+    assert_eq!(v["n_samples"], 5000);
+    // The same numbers in rad/s give the same coefficients.
+    let v2 = json_of(&driftfuse(&[
+        "--input", p, "--rate", "10", "--column", "1", "--unit", "deg/h", "--json",
+    ]));
+    assert_eq!(v["coefficients"], v2["coefficients"]);
+}
+
+#[test]
+fn parquet_input() {
+    use polars::prelude::*;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rate.parquet");
+    let freq: Vec<f64> =
+        std::fs::read_to_string(format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .map(|l| l.trim().parse().unwrap())
+            .collect();
+    let mut df = DataFrame::new(freq.len(), vec![Column::new("rate".into(), freq)]).unwrap();
+    let f = std::fs::File::create(&path).unwrap();
+    ParquetWriter::new(f).finish(&mut df).unwrap();
+    let v = json_of(&driftfuse(&[
+        "--input",
+        path.to_str().unwrap(),
+        "--rate",
+        "1",
+        "--column",
+        "rate",
+        "--json",
+    ]));
+    assert!(rel(point(&v, 1)["dev"].as_f64().unwrap(), 2.922319e-1) < 1e-4);
+}
+
+#[test]
+fn mcap_input() {
+    let path = format!("{DATA}/mcap/rlg-fixtures/rlg_ros2_cdr.mcap");
+    if !Path::new(&path).exists() {
+        panic!("fixture {path} missing");
+    }
+    let v = json_of(&driftfuse(&[
+        "--input",
+        &path,
+        "--rate",
+        "100",
+        "--topic",
+        "/rlg/imu",
+        "--field",
+        "angular_velocity.z",
+        "--unit",
+        "rad/s",
+        "--json",
+    ]));
+    assert_eq!(v["n_samples"], 1000);
+    assert_eq!(v["unit"], "rad/s");
+    let out = driftfuse(&["--input", &path, "--rate", "100"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--topic"));
+}
