@@ -25,7 +25,11 @@ fn main() {
     } else {
         sizes
     };
-    println!("threads: {}", rayon::current_num_threads());
+    println!(
+        "threads: {}; VmHWM at start {:.1} MiB",
+        rayon::current_num_threads(),
+        vm_hwm_bytes().unwrap_or(0) as f64 / 1048576.0
+    );
     for n in sizes {
         // Only one series alive at a time, so VmHWM is this size's peak once it exceeds the last.
         let mut rng = Rng::new(n as u64);

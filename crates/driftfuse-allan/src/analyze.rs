@@ -21,8 +21,10 @@ pub enum DataKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NoiseModel {
-    /// Identify alpha at each tau by the lag-1 ACF (default). Where fewer than 30 decimated
-    /// points remain, the alpha of the previous (smaller) tau is carried on (WFM, 0, if none).
+    /// Identify alpha at each tau by the lag-1 ACF (default). Where fewer than
+    /// [`crate::ci::NOISE_ID_MIN_POINTS`] decimated points remain, the alpha of the previous
+    /// (smaller) tau is carried on (WFM, 0, if none). Whatever the model, the EDF is capped at
+    /// the previous tau's (it cannot grow with tau).
     #[default]
     Acf,
     /// One alpha for every tau (e.g. 0 for white FM, as the Stable32 reference tables).
@@ -188,6 +190,7 @@ fn analyze_phases(phases: &[Phase], opts: &AllanOptions) -> Result<AllanCurve> {
     }
     let d = dev.difference_order();
     let mut carried_alpha = 0i32;
+    let mut prev_edf = f64::INFINITY;
     let mut points = Vec::with_capacity(ms.len());
     for (k, &m) in ms.iter().enumerate() {
         if ns[k] < 2 {
@@ -224,6 +227,10 @@ fn analyze_phases(phases: &[Phase], opts: &AllanOptions) -> Result<AllanCurve> {
             };
             edf += e;
         }
+        // The EDF of a variance never grows with tau; a jump up means a misidentified noise
+        // type at a long tau, so cap it at the previous tau's.
+        let edf = edf.min(prev_edf);
+        prev_edf = edf;
         let (ci_low, ci_high) = chi2_bounds(value, edf, opts.ci.confidence);
         points.push(Point {
             tau_s: m as f64 * tau0,

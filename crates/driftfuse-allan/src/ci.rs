@@ -362,11 +362,17 @@ pub struct NoiseId {
 
 /// Most decimated points the noise identification reads (the first ones): the lag-1 ACF is
 /// well determined long before this, and it bounds time and memory on 1e8-sample logs.
-pub const NOISE_ID_MAX_POINTS: usize = 1 << 17;
+pub const NOISE_ID_MAX_POINTS: usize = 1 << 15;
+
+/// Fewest decimated points the noise identification accepts. Riley & Greenhall suggest 30; on
+/// a 32-point decimated random walk the quadratic detrend leaves a low lag-1 ACF often enough
+/// to call white FM "white PM" (whose EDF is huge), so this crate asks for 100.
+pub const NOISE_ID_MIN_POINTS: usize = 100;
 
 /// Identifies the power-law noise at averaging factor `m` from phase data `x` (decimated by
 /// `m`, at most [`NOISE_ID_MAX_POINTS`] points, quadratic trend removed), differencing at most
-/// `dmax` times (2 for Allan, 3 for Hadamard). `None` when fewer than 30 decimated points remain.
+/// `dmax` times (2 for Allan, 3 for Hadamard). `None` when fewer than
+/// [`NOISE_ID_MIN_POINTS`] decimated points remain.
 pub fn noise_id_acf(x: &[f64], m: usize, dmax: u32) -> Option<NoiseId> {
     let m = m.max(1);
     let dec: Vec<f64> = x
@@ -375,7 +381,7 @@ pub fn noise_id_acf(x: &[f64], m: usize, dmax: u32) -> Option<NoiseId> {
         .take(NOISE_ID_MAX_POINTS)
         .copied()
         .collect();
-    if dec.len() < 30 {
+    if dec.len() < NOISE_ID_MIN_POINTS {
         return None;
     }
     let mut z = detrend(&dec, 2);

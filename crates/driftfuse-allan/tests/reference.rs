@@ -273,6 +273,56 @@ fn gps_octave_tables() {
     for (dev, file) in files {
         check_table(&phase, DataKind::Angle, 1.0, dev, file, true, None);
     }
+    // CIs with noise identification, upstream rtol 1e-2, where the table's alpha is ours and
+    // does not rise with tau (a rise, e.g. Stable32's WPM at OADEV AF=2048, is a misidentified
+    // long-tau point whose EDF this crate caps at the previous tau's).
+    let mut checked = 0;
+    let (mut same_alpha, mut with_ci) = (0, 0);
+    for (dev, file) in files {
+        let rows = table(file);
+        let curve = run(
+            &phase,
+            DataKind::Angle,
+            1.0,
+            dev,
+            rows.iter().map(|r| r.af).collect(),
+            NoiseModel::Acf,
+        );
+        for (p, r) in curve.points.iter().zip(&rows) {
+            let raw = driftfuse_allan::ci::edf_greenhall(
+                p.alpha,
+                dev.difference_order(),
+                p.m,
+                phase.len(),
+                dev.overlapping(),
+                dev.modified(),
+            );
+            let rising = raw.is_some_and(|e| e > p.edf * (1.0 + 1e-12));
+            if r.lo > 0.0 {
+                with_ci += 1;
+                same_alpha += usize::from(p.alpha == r.alpha);
+            }
+            if r.lo > 0.0 && p.alpha == r.alpha && !rising {
+                assert!(
+                    rel(p.ci_low, r.lo) < 1e-2,
+                    "{file} AF={}: low {} vs {}",
+                    r.af,
+                    p.ci_low,
+                    r.lo
+                );
+                assert!(
+                    rel(p.ci_high, r.hi) < 1e-2,
+                    "{file} AF={}: high {} vs {}",
+                    r.af,
+                    p.ci_high,
+                    r.hi
+                );
+                checked += 1;
+            }
+        }
+    }
+    println!("GPS noise-ID: alpha agrees on {same_alpha}/{with_ci} rows with CIs; CI rows checked: {checked}");
+    assert!(checked >= 30, "{checked}");
 }
 
 #[test]
