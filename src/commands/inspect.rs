@@ -75,7 +75,9 @@ fn render(r: &InspectReport) -> String {
             format!("{}/{}", c.message_encoding, c.schema_encoding)
         };
         let span = match (c.start_ns, c.end_ns) {
-            (Some(a), Some(b)) => format!("{} .. {} s", seconds(a), seconds(b)),
+            (Some(a), Some(b)) => {
+                format!("{} .. {} s ({} s)", seconds(a), seconds(b), seconds(b - a))
+            }
             _ => "no messages".into(),
         };
         let rate = c

@@ -11,7 +11,7 @@ use crate::reader::Damage;
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
     /// The file could not be opened or mapped.
-    #[error("{path}: cannot read the file: {source}")]
+    #[error("{path}: cannot read the file (check the path and permissions)")]
     Io {
         /// The file.
         path: Box<Path>,
@@ -178,7 +178,7 @@ pub enum IngestError {
     #[error("invalid signal selection: {0}")]
     InvalidSpec(String),
     /// Building the output frame failed.
-    #[error("building the frame of signal `{signal}`: {source}")]
+    #[error("building the frame of signal `{signal}`")]
     Frame {
         /// The signal.
         signal: String,

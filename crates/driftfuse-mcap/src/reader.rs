@@ -100,14 +100,14 @@ impl fmt::Display for Damage {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{} at byte {}; {} messages read, {} chunks lost",
-            self.reason, self.offset, self.messages_read, self.chunks_lost
+            "at byte {}: {}; messages read: {}, chunks lost: {}",
+            self.offset, self.reason, self.messages_read, self.chunks_lost
         )?;
         if let Some(lost) = self.messages_lost {
-            write!(f, ", {lost} messages lost")?;
+            write!(f, ", messages lost: {lost}")?;
         }
         if self.bytes_unread > 0 {
-            write!(f, ", {} bytes unread", self.bytes_unread)?;
+            write!(f, ", bytes unread: {}", self.bytes_unread)?;
         }
         Ok(())
     }
