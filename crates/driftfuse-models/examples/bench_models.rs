@@ -7,6 +7,11 @@
 //! `--search N` also times the default 27-candidate grid search with 5 blocked folds at n = N.
 //! `--csv-dir DIR` writes each data set as `DIR/svr_n<N>_{train,test}.csv` (x0..x4,y) so that
 //! `examples/bench_libsvm.py DIR` can time scikit-learn's libsvm on identical data.
+//!
+//! Measured 2026-12-12 on the 2-core dev machine (shared, load ~2.5), fit seconds, test RMSE:
+//! n = 1000: smo 0.191, linfa 0.962, libsvm (scikit-learn 1.9.1) 0.203, all 0.1408;
+//! n = 3000: smo 0.929, linfa 19.5, libsvm 1.565, all 0.1158;
+//! n = 6000: smo 3.73, libsvm 6.52, both 0.1090 (linfa skipped).
 
 use std::time::Instant;
 
