@@ -1,10 +1,89 @@
-//! `driftfuse sim` (placeholder until its issue lands).
+//! `driftfuse sim SPEC.toml --out FILE.mcap [--seed N] [--duration 2h] [--encoding json|cdr]`:
+//! simulate an MDRLG chamber test and write it as MCAP.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use driftfuse_sim::spec::parse_duration_s;
+use driftfuse_sim::{simulate, DatasetSpec, Encoding, SimOptions};
 
 /// Flags of `driftfuse sim`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Dataset spec (TOML, e.g. pipelines/datasets/paper-default.toml); `default` = the embedded
+    /// paper-like spec.
+    pub spec: String,
+    /// Output MCAP file (written to a temporary file, renamed when complete).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Noise seed (default: the spec's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Duration override, e.g. `90s`, `30min`, `2h` (default: the spec's, else its profile's).
+    #[arg(long)]
+    pub duration: Option<String>,
+    /// Message encoding: `json` (jsonschema) or `cdr` (ROS 2).
+    #[arg(long, default_value = "json", value_parser = ["json", "cdr"])]
+    pub encoding: String,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
 
 /// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`driftfuse sim` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let spec = if args.spec == "default" {
+        DatasetSpec::paper_default()
+    } else {
+        DatasetSpec::from_path(std::path::Path::new(&args.spec))?
+    };
+    let duration_s = match &args.duration {
+        Some(d) => Some(parse_duration_s(d).map_err(|m| anyhow::anyhow!("--duration: {m}"))?),
+        None => None,
+    };
+    let encoding = match args.encoding.as_str() {
+        "cdr" => Encoding::Cdr,
+        _ => Encoding::Json,
+    };
+    let seed = args.seed.unwrap_or(spec.seed);
+    let options = SimOptions {
+        duration_s,
+        encoding,
+    };
+
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} simulating {msg} [{bar:40}] {percent:>3}% eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b.set_message(spec.name.clone());
+        b
+    };
+    let start = std::time::Instant::now();
+    let summary = simulate(&spec, seed, &options, &args.out, &mut |f| {
+        bar.set_position((f * 1000.0) as u64)
+    })
+    .with_context(|| format!("simulating {} into {}", spec.name, args.out.display()))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "wrote {}: {} ({}), seed {seed}, unit {}, {:.2} h, {} messages ({} gyro), {} mode hops, reference rate {:.4} deg/h, {:.1} s",
+        args.out.display(),
+        spec.name,
+        encoding.as_str(),
+        spec.unit.seed,
+        summary.run.duration_s / 3600.0,
+        summary.messages,
+        summary.run.gyro_samples,
+        summary.run.mode_hops,
+        summary.run.reference_rate_dph,
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
 }

@@ -24,7 +24,7 @@ use tempfile::NamedTempFile;
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
     /// Creating the temporary file in the destination's folder failed.
-    #[error("cannot create a temporary file in {dir} for {path}: {source} (does the folder exist and is it writable?)")]
+    #[error("cannot create a temporary file in {} for {} (does the folder exist and is it writable?)", dir.display(), path.display())]
     CreateTemp {
         /// Destination path.
         path: PathBuf,
@@ -35,7 +35,7 @@ pub enum WriteError {
         source: std::io::Error,
     },
     /// The MCAP library rejected a record or the disk write failed.
-    #[error("writing MCAP {what} for {path} failed: {source}")]
+    #[error("writing MCAP {what} for {} failed", path.display())]
     Mcap {
         /// Destination path.
         path: PathBuf,
@@ -46,7 +46,7 @@ pub enum WriteError {
         source: mcap::McapError,
     },
     /// Flushing or renaming the finished temporary file failed.
-    #[error("cannot move the finished MCAP into place at {path}: {source}")]
+    #[error("cannot move the finished MCAP into place at {}", path.display())]
     Persist {
         /// Destination path.
         path: PathBuf,

@@ -28,13 +28,23 @@ pub enum SimError {
         message: String,
     },
     /// The spec file could not be read.
-    #[error("cannot read dataset spec {}: {source}", path.display())]
+    #[error("cannot read dataset spec {}", path.display())]
     ReadSpec {
         /// Spec file.
         path: PathBuf,
         /// Underlying error.
         #[source]
         source: std::io::Error,
+    },
+    /// A value is out of range in a spec read from a file.
+    #[error("{}: key `{key}`: {message}", path.display())]
+    InvalidInFile {
+        /// Spec file.
+        path: PathBuf,
+        /// Dotted key, e.g. `noise.pulse_equivalent_arcsec`.
+        key: String,
+        /// What is wrong and what is expected.
+        message: String,
     },
     /// A value is out of range.
     #[error("dataset spec key `{key}`: {message}")]
@@ -45,7 +55,7 @@ pub enum SimError {
         message: String,
     },
     /// The dataset cache folder could not be created.
-    #[error("cannot create dataset cache folder {}: {source}", path.display())]
+    #[error("cannot create dataset cache folder {}", path.display())]
     CacheDir {
         /// The folder.
         path: PathBuf,

@@ -556,6 +556,11 @@ impl DatasetSpec {
                 column,
                 message,
             },
+            SimError::Invalid { key, message } => SimError::InvalidInFile {
+                path: path.to_path_buf(),
+                key,
+                message,
+            },
             other => other,
         })
     }
@@ -702,11 +707,20 @@ impl DatasetSpec {
                 message: "must be at least noise.flicker_min_tau_s".into(),
             });
         }
-        if self.rates.physics_hz > self.rates.gyro_hz {
-            return Err(SimError::Invalid {
-                key: "rates.physics_hz".into(),
-                message: "must not exceed rates.gyro_hz".into(),
-            });
+        let r = &self.rates;
+        for (key, v) in [
+            ("rates.physics_hz", r.physics_hz),
+            ("rates.thermometer_hz", r.thermometer_hz),
+            ("rates.photodiode_hz", r.photodiode_hz),
+            ("rates.dither_hz", r.dither_hz),
+            ("rates.truth_hz", r.truth_hz),
+        ] {
+            if v > r.gyro_hz {
+                return Err(SimError::Invalid {
+                    key: key.into(),
+                    message: format!("must not exceed rates.gyro_hz ({} Hz), got {v}", r.gyro_hz),
+                });
+            }
         }
         for (i, seg) in self.chamber.segments.iter().enumerate() {
             segment_kind(seg, i)?;
