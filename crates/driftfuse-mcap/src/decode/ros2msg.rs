@@ -5,6 +5,9 @@ use std::collections::HashMap;
 
 use super::DecodeError;
 
+/// Deepest nesting of message types accepted (the decoders recurse once per level).
+const MAX_DEPTH: usize = 64;
+
 /// A primitive type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Prim {
@@ -274,30 +277,43 @@ pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> 
 }
 
 impl MsgSet {
+    /// Rejects types that contain themselves or nest deeper than [`MAX_DEPTH`] (the decoders
+    /// recurse once per level). Linear: each type's height is computed once.
     fn check_acyclic(&self) -> Result<(), DecodeError> {
-        // 0 = unvisited, 1 = on stack, 2 = done.
-        fn visit(set: &MsgSet, k: usize, state: &mut [u8]) -> Result<(), DecodeError> {
-            match state[k] {
-                1 => {
-                    return Err(DecodeError::Schema(format!(
-                        "message `{}` contains itself",
-                        set.msgs[k].name
-                    )))
-                }
-                2 => return Ok(()),
-                _ => {}
+        fn height(
+            set: &MsgSet,
+            k: usize,
+            depth: usize,
+            memo: &mut [Option<usize>],
+            on_stack: &mut [bool],
+        ) -> Result<usize, DecodeError> {
+            if let Some(h) = memo[k] {
+                return Ok(h);
             }
-            state[k] = 1;
+            let name = &set.msgs[k].name;
+            if on_stack[k] {
+                return Err(DecodeError::Schema(format!(
+                    "message `{name}` contains itself"
+                )));
+            }
+            if depth > MAX_DEPTH {
+                return Err(DecodeError::Schema(format!(
+                    "messages nest more than {MAX_DEPTH} deep (at `{name}`)"
+                )));
+            }
+            on_stack[k] = true;
+            let mut h = 1;
             for f in &set.msgs[k].fields {
                 if let Ty::Msg(m) = f.ty {
-                    visit(set, m, state)?;
+                    h = h.max(1 + height(set, m, depth + 1, memo, on_stack)?);
                 }
             }
-            state[k] = 2;
-            Ok(())
+            on_stack[k] = false;
+            memo[k] = Some(h);
+            Ok(h)
         }
-        let mut state = vec![0u8; self.msgs.len()];
-        visit(self, 0, &mut state)
+        let n = self.msgs.len();
+        height(self, 0, 0, &mut vec![None; n], &mut vec![false; n]).map(|_| ())
     }
 }
 
@@ -339,6 +355,19 @@ builtin_interfaces/Time stamp\nstring frame_id\n\
         assert_eq!(f.len(), 3);
         assert_eq!(f[1].arr, Arr::Seq);
         assert_eq!(f[2].ty, Ty::Prim(Prim::U8));
+    }
+
+    #[test]
+    fn cycles_and_deep_nesting_are_errors() {
+        let err = parse("a/A", "B b\n===\nMSG: a/B\nA a\n").unwrap_err();
+        assert!(err.to_string().contains("contains itself"), "{err}");
+        let mut text = String::from("T0 t\n");
+        for i in 0..100 {
+            text.push_str(&format!("===\nMSG: a/T{i}\nT{} t\n", i + 1));
+        }
+        text.push_str("===\nMSG: a/T100\nfloat64 x\n");
+        let err = parse("a/Root", &text).unwrap_err();
+        assert!(err.to_string().contains("nest more than"), "{err}");
     }
 
     #[test]
