@@ -15,7 +15,42 @@ fn vm_hwm_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// `--raw FILE RATE_HZ`: OADEV at octave taus of a raw little-endian f64 file (for a
+/// side-by-side run with allantools on the very same series).
+fn raw_mode(path: &str, rate_hz: f64) {
+    let bytes = std::fs::read(path).expect("read the raw file");
+    let y: Vec<f64> = bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    let n = y.len();
+    let t0 = Instant::now();
+    let phase = Phase::from_rate_vec(y, rate_hz).expect("finite samples");
+    let ms: Vec<usize> = (0..)
+        .map(|k| 1usize << k)
+        .take_while(|&m| m <= (phase.len() - 1) / 4)
+        .collect();
+    let sums = dev::raw_sums(phase.as_slice(), Deviation::Oadev, &ms);
+    let t = t0.elapsed().as_secs_f64();
+    println!(
+        "raw n={n}: phase+OADEV at {} octave taus {:.4} s",
+        ms.len(),
+        t
+    );
+    for (m, r) in ms.iter().zip(&sums).take(3) {
+        let d = Deviation::Oadev
+            .deviation(r.sum, r.n, *m, phase.scale(), phase.tau0_s())
+            .unwrap_or(0.0);
+        println!("  m={m} oadev={d:.15e}");
+    }
+}
+
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() == 4 && args[1] == "--raw" {
+        raw_mode(&args[2], args[3].parse().expect("rate in Hz"));
+        return;
+    }
     let sizes: Vec<usize> = std::env::args()
         .skip(1)
         .filter_map(|a| a.parse::<f64>().ok().map(|v| v as usize))
@@ -25,6 +60,12 @@ fn main() {
     } else {
         sizes
     };
+    // Start the thread pool outside the timed region (a one-off ~1 ms per process).
+    let warm: f64 = {
+        use rayon::prelude::*;
+        (0..1000u32).into_par_iter().map(f64::from).sum()
+    };
+    std::hint::black_box(warm);
     println!(
         "threads: {}; VmHWM at start {:.1} MiB",
         rayon::current_num_threads(),

@@ -301,11 +301,16 @@ fn strip_impl<const ORDER: usize>(
     width_b: usize,
     r0: usize,
     r1: usize,
+    buf: &mut Vec<f64>,
 ) -> Vec<f64> {
     let len = x.len();
     let w = r1 - r0;
     let rows = len.saturating_sub(r0).div_ceil(width_b);
-    let mut buf = vec![0.0f64; rows * w];
+    // One buffer per worker, reused across strips (a fresh 1 MiB allocation per strip would be
+    // mmapped and page-faulted every time).
+    buf.clear();
+    buf.resize(rows * w, 0.0);
+    let buf = &mut buf[..];
     for q in 0..rows {
         let s = q * width_b + r0;
         let e = (s + w).min(len);
@@ -338,13 +343,13 @@ fn strip_impl<const ORDER: usize>(
         if width == 4 {
             done = ends(ms[k + 3]).0;
             if done > 0 {
-                chain4(&buf, ms[k] / width_b * w, 0, done, &mut lanes[k..k + 4]);
+                chain4(buf, ms[k] / width_b * w, 0, done, &mut lanes[k..k + 4]);
             }
         }
         for j in k..k + width {
             let (_, end) = ends(ms[j]);
             if end > done {
-                block::<ORDER>(&buf, ms[j] / width_b * w, done, end, &mut lanes[j]);
+                block::<ORDER>(buf, ms[j] / width_b * w, done, end, &mut lanes[j]);
             }
         }
         k += width;
@@ -388,7 +393,7 @@ macro_rules! multiversion {
 }
 
 multiversion!(sweep_chunk, sweep_chunk_avx2, sweep_chunk_avx512, sweep_chunk_impl, (x: &[f64], ms: &[usize], c0: usize, c1: usize));
-multiversion!(strip, strip_avx2, strip_avx512, strip_impl, (x: &[f64], ms: &[usize], width_b: usize, r0: usize, r1: usize));
+multiversion!(strip, strip_avx2, strip_avx512, strip_impl, (x: &[f64], ms: &[usize], width_b: usize, r0: usize, r1: usize, buf: &mut Vec<f64>));
 
 fn gcd(a: usize, b: usize) -> usize {
     if b == 0 {
@@ -431,7 +436,9 @@ fn overlapping_sums<const ORDER: usize>(x: &[f64], ms: &[usize]) -> Vec<f64> {
         let n_strips = b.div_ceil(width);
         let parts: Vec<Vec<f64>> = (0..n_strips)
             .into_par_iter()
-            .map(|t| strip::<ORDER>(x, &large, b, t * width, ((t + 1) * width).min(b)))
+            .map_init(Vec::new, |buf, t| {
+                strip::<ORDER>(x, &large, b, t * width, ((t + 1) * width).min(b), buf)
+            })
             .collect();
         for (k, &m) in large.iter().enumerate() {
             sums.insert(m, parts.iter().map(|p| p[k]).sum::<f64>());
