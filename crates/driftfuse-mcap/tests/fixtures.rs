@@ -470,3 +470,70 @@ fn inspect_reports_channels_and_fields() {
     assert_eq!(cut.messages, 570);
     assert!(cut.damage.is_some());
 }
+
+/// The first message of each channel of a file, with its channel.
+#[derive(Default)]
+struct FirstOf(Vec<(Arc<ChannelInfo>, Vec<u8>)>);
+
+impl MessageSink for FirstOf {
+    fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+        Ok(())
+    }
+    fn message(
+        &mut self,
+        ch: Option<&Arc<ChannelInfo>>,
+        m: &RawMessage<'_>,
+    ) -> Result<(), IngestError> {
+        if let Some(ch) = ch {
+            if !self.0.iter().any(|(c, _)| c.id == ch.id) {
+                self.0.push((ch.clone(), m.data.to_vec()));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn decoders_survive_mangled_messages() {
+    let registry = driftfuse_mcap::decode::DecoderRegistry::builtin();
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    for file in ["rlg_ros2_cdr.mcap", "rlg_json.mcap", "rlg_protobuf.mcap"] {
+        let mut first = FirstOf::default();
+        read_messages(
+            &fixture(&format!("rlg-fixtures/{file}")),
+            &ReadOptions::default(),
+            &mut first,
+        )
+        .unwrap();
+        for (ch, data) in &first.0 {
+            let dec = registry
+                .decoder_for(ch)
+                .expect("decoder")
+                .expect("schema parses");
+            let fields = dec.numeric_fields(Some(data)).unwrap();
+            let mut ex = dec.compile(&fields).unwrap();
+            let mut out = vec![driftfuse_mcap::decode::Num::F64(0.0); fields.len()];
+            ex.extract(data, &mut out).unwrap();
+            for round in 0..3000 {
+                let mut bad = data.clone();
+                match round % 3 {
+                    0 => bad.truncate((next() as usize) % (data.len() + 1)),
+                    1 => {
+                        let i = (next() as usize) % data.len();
+                        bad[i] ^= (next() as u8) | 1;
+                    }
+                    _ => bad.iter_mut().for_each(|b| *b = next() as u8),
+                }
+                // Any outcome but a panic: an error, or numbers.
+                let _ = ex.extract(&bad, &mut out);
+                let _ = dec.numeric_fields(Some(&bad));
+            }
+        }
+    }
+}
