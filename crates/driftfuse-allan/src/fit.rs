@@ -156,6 +156,16 @@ pub struct Coefficients {
     pub k_rad_s_rt_s: f64,
     /// R in rad/s^2.
     pub r_rad_s2: f64,
+    /// Uncertainty of `q_rad`.
+    pub q_rad_sigma: f64,
+    /// Uncertainty of `n_rad_rt_s`.
+    pub n_rad_rt_s_sigma: f64,
+    /// Uncertainty of `b_rad_s`.
+    pub b_rad_s_sigma: f64,
+    /// Uncertainty of `k_rad_s_rt_s`.
+    pub k_rad_s_rt_s_sigma: f64,
+    /// Uncertainty of `r_rad_s2`.
+    pub r_rad_s2_sigma: f64,
     /// Smallest tau in the fit window, s.
     pub tau_min_s: f64,
     /// Largest tau in the fit window, s.
@@ -491,6 +501,11 @@ pub fn fit_ieee_points(
         b_rad_s: b * si,
         k_rad_s_rt_s: k * si,
         r_rad_s2: r * si,
+        q_rad_sigma: sq * si,
+        n_rad_rt_s_sigma: sn * si,
+        b_rad_s_sigma: sb * si,
+        k_rad_s_rt_s_sigma: sk * si,
+        r_rad_s2_sigma: sr * si,
         tau_min_s: taus.iter().copied().fold(f64::INFINITY, f64::min),
         tau_max_s: taus.iter().copied().fold(0.0, f64::max),
         n_points: sel.len(),
