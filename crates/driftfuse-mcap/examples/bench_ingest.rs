@@ -3,14 +3,15 @@
 //! `cargo run --release -p driftfuse-mcap --example bench_ingest [-- MESSAGES]` (default 10 000 000).
 //! Writes a zstd file of small messages (half `std_msgs/msg/Float64` CDR, half JSON `{"v": x}`)
 //! into a temporary folder, then times each reader in its own child process so that each peak
-//! memory (VmHWM, which includes the file's mapped pages that were touched) is its own.
+//! memory (VmHWM, which includes the file's mapped pages that were touched) is its own. The
+//! decode runs twice: automatic mode (indexed on this file) and forced streamed.
 
 use std::io::BufWriter;
 use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
+use driftfuse_mcap::{read_signals, ReadMode, ReadOptions, SignalSpec};
 
 const FLOAT64: &str = "float64 data\n";
 
@@ -90,13 +91,17 @@ fn raw(path: &Path) -> Result<String, Box<dyn std::error::Error>> {
     Ok(format!("{n} {bytes} {s} {} Streamed", memory()))
 }
 
-fn decode(path: &Path) -> Result<String, Box<dyn std::error::Error>> {
+fn decode(path: &Path, mode: ReadMode) -> Result<String, Box<dyn std::error::Error>> {
     let specs = [
         SignalSpec::new("cdr", "/cdr", "data"),
         SignalSpec::new("json", "/json", "v"),
     ];
     let start = Instant::now();
-    let set = read_signals(path, &specs, &ReadOptions::default())?;
+    let options = ReadOptions {
+        mode,
+        ..ReadOptions::default()
+    };
+    let set = read_signals(path, &specs, &options)?;
     let s = start.elapsed().as_secs_f64();
     let rows: usize = set.signals.iter().map(|s| s.frame.height()).sum();
     Ok(format!("{rows} 0 {s} {} {:?}", memory(), set.path))
@@ -108,7 +113,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let path = Path::new(&args[3]);
         let line = match args[2].as_str() {
             "raw" => raw(path)?,
-            _ => decode(path)?,
+            "streamed" => decode(path, ReadMode::Streamed)?,
+            _ => decode(path, ReadMode::Auto)?,
         };
         println!("{line}");
         return Ok(());
@@ -130,7 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let exe = std::env::current_exe()?;
     let mut raw_rate = 0.0;
-    for kind in ["raw", "decode"] {
+    for kind in ["raw", "decode", "streamed"] {
         let out = Command::new(&exe)
             .args(["--child", kind])
             .arg(&path)
