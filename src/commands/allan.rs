@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use driftfuse_allan::{
-    analyze, fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, Coefficients, DataKind,
-    Deviation, FitOptions, GapPolicy, Point, RateUnit, SlopeCoefficients, TauSet,
+    fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, Coefficients, DataKind, Deviation,
+    FitOptions, GapPolicy, Point, RateUnit, Segments, SlopeCoefficients, TauSet,
 };
 use serde::Serialize;
 
@@ -139,14 +139,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         gaps,
         ..Default::default()
     };
-    let curve = analyze(&data, kind, args.rate, &opts).with_context(|| {
+    let n = data.len();
+    let context = || {
         format!(
-            "Allan analysis of {} ({} samples at {} Hz)",
+            "Allan analysis of {} ({n} samples at {} Hz)",
             args.input.display(),
-            data.len(),
             args.rate
         )
-    })?;
+    };
+    // Integrated once (in place when gap-free), analysed for each deviation needed.
+    let segments = Segments::new(data, kind, args.rate, gaps).with_context(context)?;
+    let curve = segments.analyze(&opts).with_context(context)?;
     let oadev_curve = if matches!(deviation, Deviation::Oadev | Deviation::Adev) {
         None
     } else {
@@ -154,7 +157,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             deviation: Deviation::Oadev,
             ..opts.clone()
         };
-        Some(analyze(&data, kind, args.rate, &o)?)
+        Some(segments.analyze(&o).with_context(context)?)
     };
     let fit_curve: &AllanCurve = oadev_curve.as_ref().unwrap_or(&curve);
     let (coefficients, note) = match fit_ieee(fit_curve, unit, &FitOptions::default()) {

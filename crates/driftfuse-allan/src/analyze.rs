@@ -116,45 +116,111 @@ pub fn analyze(
     rate_hz: f64,
     opts: &AllanOptions,
 ) -> Result<AllanCurve> {
-    if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(AllanError::BadRate { rate_hz });
-    }
-    let min_len = 3;
-    let segs = match opts.gaps {
-        GapPolicy::Error => {
-            if let Some(index) = data.iter().position(|v| !v.is_finite()) {
-                return Err(AllanError::NonFinite {
-                    index,
-                    value: data[index],
-                });
+    Segments::from_slice(data, kind, rate_hz, opts.gaps)?.analyze(opts)
+}
+
+/// The gap-free phase segments of a sample series, built once and analysed as often as needed
+/// (several deviations, say) without copying the samples again.
+#[derive(Debug, Clone)]
+pub struct Segments {
+    phases: Vec<Phase>,
+    n_samples: usize,
+    n_used: usize,
+    rate_hz: f64,
+}
+
+impl Segments {
+    /// Splits `data` by the gap policy and integrates it to phase. A gap-free series is
+    /// converted in place (no second copy of the samples).
+    pub fn new(data: Vec<f64>, kind: DataKind, rate_hz: f64, gaps: GapPolicy) -> Result<Segments> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(AllanError::BadRate { rate_hz });
+        }
+        let first_bad = data.iter().position(|v| !v.is_finite());
+        match (first_bad, gaps) {
+            (Some(index), GapPolicy::Error) => Err(AllanError::NonFinite {
+                index,
+                value: data[index],
+            }),
+            (None, _) => {
+                let n = data.len();
+                let p = match kind {
+                    DataKind::Rate => Phase::from_rate_vec(data, rate_hz)?,
+                    DataKind::Angle => Phase::from_angle_vec(data, rate_hz)?,
+                };
+                Ok(Segments {
+                    phases: vec![p],
+                    n_samples: n,
+                    n_used: n,
+                    rate_hz,
+                })
             }
-            vec![(0, data.len())]
+            (Some(_), GapPolicy::Split) => Self::from_slice(&data, kind, rate_hz, gaps),
         }
-        GapPolicy::Split => segments(data, min_len),
-    };
-    let mut phases = Vec::with_capacity(segs.len());
-    for &(s, e) in &segs {
-        let p = match kind {
-            DataKind::Rate => Phase::from_rate(&data[s..e], rate_hz),
-            DataKind::Angle => Phase::from_angle(&data[s..e], rate_hz),
+    }
+
+    /// Like [`Segments::new`], copying from a slice.
+    pub fn from_slice(
+        data: &[f64],
+        kind: DataKind,
+        rate_hz: f64,
+        gaps: GapPolicy,
+    ) -> Result<Segments> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(AllanError::BadRate { rate_hz });
+        }
+        let min_len = 3;
+        let segs = match gaps {
+            GapPolicy::Error => {
+                if let Some(index) = data.iter().position(|v| !v.is_finite()) {
+                    return Err(AllanError::NonFinite {
+                        index,
+                        value: data[index],
+                    });
+                }
+                vec![(0, data.len())]
+            }
+            GapPolicy::Split => segments(data, min_len),
         };
-        match p {
-            Ok(p) => phases.push(p),
-            Err(AllanError::TooShort { .. }) if segs.len() > 1 => {}
-            Err(e) => return Err(e),
+        let mut phases = Vec::with_capacity(segs.len());
+        for &(s, e) in &segs {
+            let p = match kind {
+                DataKind::Rate => Phase::from_rate(&data[s..e], rate_hz),
+                DataKind::Angle => Phase::from_angle(&data[s..e], rate_hz),
+            };
+            match p {
+                Ok(p) => phases.push(p),
+                Err(AllanError::TooShort { .. }) if segs.len() > 1 => {}
+                Err(e) => return Err(e),
+            }
         }
+        if phases.is_empty() {
+            return Err(AllanError::TooShort {
+                n: data.iter().filter(|v| v.is_finite()).count(),
+                min: min_len,
+            });
+        }
+        Ok(Segments {
+            phases,
+            n_samples: data.len(),
+            n_used: segs.iter().map(|(s, e)| e - s).sum(),
+            rate_hz,
+        })
     }
-    if phases.is_empty() {
-        return Err(AllanError::TooShort {
-            n: data.iter().filter(|v| v.is_finite()).count(),
-            min: min_len,
-        });
+
+    /// The phase segments.
+    pub fn phases(&self) -> &[Phase] {
+        &self.phases
     }
-    let mut curve = analyze_phases(&phases, opts)?;
-    curve.n_samples = data.len();
-    curve.n_used = segs.iter().map(|(s, e)| e - s).sum();
-    curve.duration_s = curve.n_used as f64 / rate_hz;
-    Ok(curve)
+
+    /// Allan analysis of the segments (`opts.gaps` was applied when they were built).
+    pub fn analyze(&self, opts: &AllanOptions) -> Result<AllanCurve> {
+        let mut curve = analyze_phases(&self.phases, opts)?;
+        curve.n_samples = self.n_samples;
+        curve.n_used = self.n_used;
+        curve.duration_s = self.n_used as f64 / self.rate_hz;
+        Ok(curve)
+    }
 }
 
 /// Allan analysis of one gap-free phase series (the zero-copy path for huge inputs, see

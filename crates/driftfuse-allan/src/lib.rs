@@ -30,6 +30,8 @@
 //! * [`TauSet`] (octave, decade 1-2-4, all, N per decade, explicit) with a [`StopRule`]:
 //!   generated sets stop at m <= (L-1)/4 (tau <= T/4, as Stable32) by default; every point
 //!   needs at least 2 terms.
+//! * [`Segments`]: the gap-split phase of a series, built once (in place when gap-free) and
+//!   analysed for several deviations.
 //! * [`analyze`] -> [`AllanCurve`] of [`Point`]s (`tau_s, m, n, dev, ci_low, ci_high, edf,
 //!   alpha`). CIs: chi-square bounds on an EDF from Greenhall & Riley (default) or the SP 1065
 //!   Table 5 forms ([`ci`]), with the noise type identified per tau by the lag-1 ACF or fixed.
@@ -57,7 +59,7 @@ mod taus;
 
 pub use analyze::{
     analyze, analyze_phase, oadev_angle, oadev_rate, AllanCurve, AllanOptions, CiOptions, DataKind,
-    NoiseModel, Point,
+    NoiseModel, Point, Segments,
 };
 pub use ci::EdfMethod;
 pub use dev::Deviation;

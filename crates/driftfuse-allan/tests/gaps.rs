@@ -63,3 +63,24 @@ fn split_segments_pool_and_never_emit_nan() {
         }
     }
 }
+
+#[test]
+fn segments_built_once_serve_several_deviations() {
+    use driftfuse_allan::Segments;
+    let full = values("y.dat");
+    let gap = values("y_gap.dat");
+    for (data, gaps) in [(&full, GapPolicy::Error), (&gap, GapPolicy::Split)] {
+        let segs = Segments::new(data.clone(), DataKind::Rate, 1.0, gaps).unwrap();
+        for dev in [Deviation::Oadev, Deviation::Mdev] {
+            let opts = AllanOptions {
+                deviation: dev,
+                gaps,
+                ..Default::default()
+            };
+            let a = segs.analyze(&opts).unwrap();
+            let b = analyze(data, DataKind::Rate, 1.0, &opts).unwrap();
+            assert_eq!(a, b, "{dev:?} {gaps:?}");
+        }
+    }
+    assert!(Segments::new(gap, DataKind::Rate, 1.0, GapPolicy::Error).is_err());
+}
