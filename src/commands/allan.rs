@@ -457,31 +457,35 @@ fn pick_column(names: &[String], column: Option<&str>, path: &Path) -> anyhow::R
 
 fn parse_cell(s: &str) -> Option<f64> {
     let s = s.trim().trim_matches('"');
-    if s.is_empty() || ["nan", "na", "null", "none"].contains(&s.to_ascii_lowercase().as_str()) {
-        return Some(f64::NAN);
+    if let Ok(v) = s.parse::<f64>() {
+        return Some(v);
     }
-    s.parse().ok()
+    let gap = s.is_empty()
+        || ["nan", "na", "null", "none"]
+            .iter()
+            .any(|g| s.eq_ignore_ascii_case(g));
+    gap.then_some(f64::NAN)
 }
 
 fn load_csv(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
     let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let reader = BufReader::new(file);
+    let mut reader = BufReader::with_capacity(1 << 20, file);
     let mut delim: Option<char> = None;
-    let mut names: Option<Vec<String>> = None;
+    let mut names: Vec<String> = Vec::new();
     let mut col: Option<usize> = None;
     let mut out = Vec::new();
-    let split = |line: &str, d: char| -> Vec<String> {
-        if d == ' ' {
-            line.split_whitespace().map(str::to_string).collect()
-        } else {
-            line.split(d).map(|s| s.trim().to_string()).collect()
-        }
-    };
-    for (lineno, line) in reader.lines().enumerate() {
-        let line = line.with_context(|| {
+    let mut buf = String::new();
+    let mut lineno = 0usize;
+    loop {
+        buf.clear();
+        let read = reader.read_line(&mut buf).with_context(|| {
             format!("{}: line {} is not UTF-8 text", path.display(), lineno + 1)
         })?;
-        let line = line.trim();
+        if read == 0 {
+            break;
+        }
+        lineno += 1;
+        let line = buf.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
@@ -496,44 +500,48 @@ fn load_csv(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
                 ' '
             }
         });
-        let cells = split(line, d);
-        if col.is_none() {
-            let header = cells.iter().any(|c| parse_cell(c).is_none());
-            let list: Vec<String> = if header {
-                cells
-                    .iter()
-                    .map(|c| c.trim_matches('"').to_string())
-                    .collect()
+        let cells = |line: &str| -> Vec<String> {
+            if d == ' ' {
+                line.split_whitespace().map(str::to_string).collect()
             } else {
-                (0..cells.len()).map(|i| i.to_string()).collect()
-            };
-            let name = pick_column(&list, column, path)?;
-            col = list.iter().position(|n| *n == name);
-            names = Some(list);
-            if header {
-                continue;
+                line.split(d).map(|s| s.trim().to_string()).collect()
             }
-        }
-        let c = col.unwrap_or(0);
-        let cell = cells.get(c).with_context(|| {
-            format!(
-                "{}: line {} has {} cells, column {} missing",
-                path.display(),
-                lineno + 1,
-                cells.len(),
+        };
+        let c = match col {
+            Some(c) => c,
+            None => {
+                // First row: a header when any cell is not a number.
+                let first = cells(line);
+                let header = first.iter().any(|c| parse_cell(c).is_none());
+                names = if header {
+                    first
+                        .iter()
+                        .map(|c| c.trim_matches('"').to_string())
+                        .collect()
+                } else {
+                    (0..first.len()).map(|i| i.to_string()).collect()
+                };
+                let name = pick_column(&names, column, path)?;
+                let c = names.iter().position(|n| *n == name).unwrap_or(0);
+                col = Some(c);
+                if header {
+                    continue;
+                }
                 c
-            )
-        })?;
+            }
+        };
+        let cell = if d == ' ' {
+            line.split_whitespace().nth(c)
+        } else {
+            line.split(d).nth(c).map(str::trim)
+        };
+        let cell =
+            cell.with_context(|| format!("{}: line {lineno} has no column {c}", path.display()))?;
         let v = parse_cell(cell).with_context(|| {
-            let cname = names
-                .as_ref()
-                .and_then(|n| n.get(c))
-                .cloned()
-                .unwrap_or_default();
+            let cname = names.get(c).cloned().unwrap_or_default();
             format!(
-                "{}: line {}, column `{cname}`: `{cell}` is not a number",
-                path.display(),
-                lineno + 1
+                "{}: line {lineno}, column `{cname}`: `{cell}` is not a number",
+                path.display()
             )
         })?;
         out.push(v);
