@@ -435,6 +435,29 @@ mod tests {
     }
 
     #[test]
+    fn simple_edf_is_sp1065_table5() {
+        // allantools 2024.6 edf_simple(1001, m, alpha).
+        let want = [
+            (2, 1, 500.499),
+            (2, 64, 466.780_149_413_020_3),
+            (1, 4, 447.990_269_237_066_46),
+            (0, 4, 345.974_720_931_242_7),
+            (0, 64, 21.434_954_574_987_525),
+            (-1, 4, 309.106_922_507_403_74),
+            (-2, 64, 12.919_746_306_239_732),
+        ];
+        for (alpha, m, e) in want {
+            let got = edf_simple(1001, m, alpha);
+            assert!(
+                (got / e - 1.0).abs() < 1e-12,
+                "alpha {alpha} m {m}: {got} vs {e}"
+            );
+        }
+        // SP 1065 gives 0.87 for FFM at m = 1; this crate never reports fewer than 1.
+        assert_eq!(edf_simple(1001, 1, -1), 1.0);
+    }
+
+    #[test]
     fn detrend_removes_a_parabola() {
         let x: Vec<f64> = (0..50)
             .map(|i| 3.0 + 0.5 * i as f64 - 0.01 * (i * i) as f64)

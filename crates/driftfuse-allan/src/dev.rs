@@ -611,13 +611,21 @@ mod tests {
                 }
                 let rel = (g.sum - one.sum).abs() / one.sum.abs().max(1e-300);
                 assert!(rel < 1e-11, "{dev:?} m={m}: {} vs {}", g.sum, one.sum);
-                if m <= 64 {
-                    let want = naive(&x2, dev, m);
-                    assert!((g.sum - want.sum).abs() / want.sum < 1e-11, "{dev:?} m={m}");
-                }
+                let want = naive(&x2, dev, m);
+                assert!((g.sum - want.sum).abs() / want.sum < 1e-11, "{dev:?} m={m}");
             }
         }
         assert!(large_seen >= 5, "{large_seen}");
+        // A decade set: its large factors share gcd 200000, so they take strips of that width.
+        let dec = [
+            1usize, 2, 4, 10, 100, 200_000, 400_000, 1_000_000, 2_000_000,
+        ];
+        let got = raw_sums(&x2, Deviation::Oadev, &dec);
+        for (g, &m) in got.iter().zip(&dec) {
+            let want = naive(&x2, Deviation::Oadev, m);
+            assert_eq!(g.n, want.n);
+            assert!((g.sum - want.sum).abs() / want.sum < 1e-11, "decade m={m}");
+        }
     }
 
     #[test]
