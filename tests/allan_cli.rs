@@ -100,6 +100,35 @@ fn angle_input_and_other_deviations() {
 }
 
 #[test]
+fn ci_and_fit_window_options() {
+    let input = format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt");
+    let g = json_of(&driftfuse(&["--input", &input, "--rate", "1", "--json"]));
+    let s = json_of(&driftfuse(&[
+        "--input",
+        &input,
+        "--rate",
+        "1",
+        "--edf",
+        "simple",
+        "--confidence",
+        "0.95",
+        "--fit-tau-max",
+        "16",
+        "--json",
+    ]));
+    assert_eq!(point(&g, 1)["dev"], point(&s, 1)["dev"]);
+    let width = |v: &serde_json::Value| {
+        let p = point(v, 4);
+        p["ci_high"].as_f64().unwrap() - p["ci_low"].as_f64().unwrap()
+    };
+    assert!(
+        width(&s) > 1.5 * width(&g),
+        "95 % intervals are wider than 68 %"
+    );
+    assert_eq!(s["coefficients"]["tau_max_s"], 16.0);
+}
+
+#[test]
 fn plot_is_written_atomically() {
     let dir = tempfile::tempdir().unwrap();
     let svg = dir.path().join("allan.svg");

@@ -18,8 +18,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use driftfuse_allan::{
-    fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, Coefficients, DataKind, Deviation,
-    FitOptions, GapPolicy, Point, RateUnit, Segments, SlopeCoefficients, TauSet,
+    fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, CiOptions, Coefficients, DataKind,
+    Deviation, EdfMethod, FitOptions, GapPolicy, Point, RateUnit, Segments, SlopeCoefficients,
+    TauSet,
 };
 use serde::Serialize;
 
@@ -57,6 +58,16 @@ pub struct Args {
     /// NaN / missing samples: `error` (default) or `split` into gap-free segments.
     #[arg(long, default_value = "error", value_parser = ["error", "split"])]
     pub gaps: String,
+    /// EDF for the confidence intervals: `greenhall` (Greenhall & Riley) or `simple` (SP 1065
+    /// Table 5).
+    #[arg(long, default_value = "greenhall", value_parser = ["greenhall", "simple"])]
+    pub edf: String,
+    /// Two-sided confidence level of the intervals.
+    #[arg(long, default_value_t = 0.683)]
+    pub confidence: f64,
+    /// Largest tau (s) in the IEEE fit window (default: a tenth of the record).
+    #[arg(long)]
+    pub fit_tau_max: Option<f64>,
     /// Print the JSON contract instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -137,7 +148,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         deviation,
         taus: taus.clone(),
         gaps,
+        ci: CiOptions {
+            edf: if args.edf == "simple" {
+                EdfMethod::Simple
+            } else {
+                EdfMethod::Greenhall
+            },
+            confidence: args.confidence,
+            ..CiOptions::default()
+        },
         ..Default::default()
+    };
+    let fit_opts = FitOptions {
+        tau_max_s: args.fit_tau_max.unwrap_or(f64::INFINITY),
+        max_tau_fraction: if args.fit_tau_max.is_some() {
+            f64::INFINITY
+        } else {
+            0.1
+        },
+        ..FitOptions::default()
     };
     let n = data.len();
     let context = || {
@@ -160,7 +189,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(segments.analyze(&o).with_context(context)?)
     };
     let fit_curve: &AllanCurve = oadev_curve.as_ref().unwrap_or(&curve);
-    let (coefficients, note) = match fit_ieee(fit_curve, unit, &FitOptions::default()) {
+    let (coefficients, note) = match fit_ieee(fit_curve, unit, &fit_opts) {
         Ok(c) => (Some(c), None),
         Err(e) => (None, Some(e.to_string())),
     };
