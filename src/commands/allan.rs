@@ -1,6 +1,7 @@
 //! `driftfuse allan --input FILE --rate HZ [--column NAME | --topic T --field F] [--kind rate|angle]
 //! [--deviation oadev|adev|mdev|hdev|ohdev|tdev] [--taus octave|decade|all|N] [--unit rad/s|deg/s|deg/h]
-//! [--gaps error|split] [--json] [--plot allan.svg]`: Allan analysis of one series.
+//! [--gaps error|split] [--edf greenhall|simple] [--confidence 0.683] [--fit-tau-max S] [--json]
+//! [--plot allan.svg]`: Allan analysis of one series.
 //!
 //! Inputs: CSV (own small reader: `#` comments, optional header, `,` `;` tab or space
 //! delimited, empty/`nan`/`NA` cells are gaps), Parquet (polars) and MCAP (through
