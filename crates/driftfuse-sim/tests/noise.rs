@@ -60,6 +60,7 @@ fn fit(
 }
 
 fn within(got: f64, want: f64, tol: f64, what: &str) {
+    eprintln!("{what}: fitted {got:.4e}, configured {want:.4e}");
     assert!(
         (got / want - 1.0).abs() < tol,
         "{what}: got {got:.4e}, configured {want:.4e}"
@@ -101,6 +102,18 @@ fn rate_random_walk() {
     let spec = noise_only(noise, 10.0);
     let c = fit(&spec, 13, 24.0, [false, true, false, true, false], 0.0);
     within(c.k_deg_h_rt_h, 0.02, 0.10, "K");
+}
+
+#[test]
+fn rate_ramp() {
+    let noise = NoiseSpec {
+        rate_ramp_dph_per_h: 0.05,
+        angle_random_walk_deg_per_sqrt_h: 1e-4,
+        ..quiet()
+    };
+    let spec = noise_only(noise, 10.0);
+    let c = fit(&spec, 14, 12.0, [false, true, false, false, true], 0.0);
+    within(c.r_deg_h2, 0.05, 0.10, "R");
 }
 
 #[test]

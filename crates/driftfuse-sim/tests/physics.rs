@@ -197,3 +197,20 @@ fn another_unit_is_another_gyro_but_noise_seed_keeps_physics() {
     );
     assert_ne!(ra.pulses, rc.pulses);
 }
+
+#[test]
+fn hysteresis_puts_heating_above_cooling() {
+    let mut spec = DatasetSpec::paper_default();
+    spec.rates.gyro_hz = 10.0;
+    spec.unit.spread = 0.0;
+    spec.drift = driftfuse_sim::spec::DriftSpec {
+        hysteresis_dph: 0.01,
+        ..driftfuse_sim::spec::DriftSpec::none()
+    };
+    let (rec, _) = simulate_in_memory(&spec, 1, None, false).unwrap();
+    // Cooling ramp (~1 h) and heating ramp (~5.5 h): the play operator is saturated on each.
+    let cooling = at(&rec.truth, 1.2 * 3600.0).drift_dph;
+    let heating = at(&rec.truth, 5.5 * 3600.0).drift_dph;
+    assert!((cooling + 0.01).abs() < 1e-9, "cooling branch {cooling}");
+    assert!((heating - 0.01).abs() < 1e-9, "heating branch {heating}");
+}
