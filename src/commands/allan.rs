@@ -197,7 +197,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let slope = fit_slope_lines(fit_curve, unit);
 
     if let Some(plot) = &args.plot {
-        let label = format!("{} ({})", fit_curve.deviation.name(), args.input.display());
+        let file = args
+            .input
+            .file_name()
+            .map(|f| f.to_string_lossy())
+            .unwrap_or_default();
+        let label = format!("{} ({file})", fit_curve.deviation.name());
         let series = [driftfuse_report::AllanSeries {
             label: &label,
             curve: fit_curve,

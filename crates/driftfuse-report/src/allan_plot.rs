@@ -102,6 +102,8 @@ pub fn allan_svg(
             .map_err(|e| err(e.to_string()))?;
         chart
             .configure_mesh()
+            .x_labels(12)
+            .y_labels(12)
             .x_desc("tau (s)")
             .y_desc("Allan deviation (deg/h)")
             .label_style(("sans-serif", 16))
