@@ -136,7 +136,7 @@ impl Segments {
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(AllanError::BadRate { rate_hz });
         }
-        let first_bad = data.iter().position(|v| !v.is_finite());
+        let first_bad = crate::phase::first_non_finite(&data);
         match (first_bad, gaps) {
             (Some(index), GapPolicy::Error) => Err(AllanError::NonFinite {
                 index,
@@ -172,7 +172,7 @@ impl Segments {
         let min_len = 3;
         let segs = match gaps {
             GapPolicy::Error => {
-                if let Some(index) = data.iter().position(|v| !v.is_finite()) {
+                if let Some(index) = crate::phase::first_non_finite(data) {
                     return Err(AllanError::NonFinite {
                         index,
                         value: data[index],

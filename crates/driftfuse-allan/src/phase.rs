@@ -25,8 +25,23 @@ fn check_rate(rate_hz: f64) -> Result<f64> {
     }
 }
 
+/// Index of the first NaN/infinite sample: a branch-free (vectorized) scan of fixed blocks in
+/// parallel, then an exact search inside the first bad block.
+pub(crate) fn first_non_finite(v: &[f64]) -> Option<usize> {
+    let ok: Vec<bool> = v
+        .par_chunks(CONV_CHUNK)
+        .map(|c| c.iter().fold(true, |a, x| a & x.is_finite()))
+        .collect();
+    let b = ok.iter().position(|&o| !o)?;
+    let start = b * CONV_CHUNK;
+    v[start..]
+        .iter()
+        .position(|x| !x.is_finite())
+        .map(|i| start + i)
+}
+
 fn check_finite(v: &[f64]) -> Result<()> {
-    match v.iter().position(|x| !x.is_finite()) {
+    match first_non_finite(v) {
         Some(index) => Err(AllanError::NonFinite {
             index,
             value: v[index],
@@ -153,9 +168,16 @@ impl Phase {
         if y.len() < 2 {
             return Err(AllanError::TooShort { n: y.len(), min: 2 });
         }
-        check_finite(&y)?;
         let n = y.len();
+        // A NaN or infinity makes its block's sum non-finite, so the sums double as the check.
         let sums = block_sums(&y);
+        if sums.iter().any(|s| !s.is_finite()) {
+            check_finite(&y)?;
+            return Err(AllanError::BadOption {
+                name: "samples",
+                reason: "their sum overflows f64; rescale the input (e.g. another --unit)".into(),
+            });
+        }
         let mu = sums.iter().sum::<f64>() / n as f64;
         // Large buffers are mmapped by the allocator, so this grows in place (mremap), not by copy.
         y.reserve_exact(1);
