@@ -46,6 +46,12 @@ fn raw_mode(path: &str, rate_hz: f64) {
 }
 
 fn main() {
+    // Start the thread pool outside the timed region (a one-off ~1 ms per process).
+    let warm: f64 = {
+        use rayon::prelude::*;
+        (0..1000u32).into_par_iter().map(f64::from).sum()
+    };
+    std::hint::black_box(warm);
     let args: Vec<String> = std::env::args().collect();
     if args.len() == 4 && args[1] == "--raw" {
         raw_mode(&args[2], args[3].parse().expect("rate in Hz"));
@@ -60,12 +66,6 @@ fn main() {
     } else {
         sizes
     };
-    // Start the thread pool outside the timed region (a one-off ~1 ms per process).
-    let warm: f64 = {
-        use rayon::prelude::*;
-        (0..1000u32).into_par_iter().map(f64::from).sum()
-    };
-    std::hint::black_box(warm);
     println!(
         "threads: {}; VmHWM at start {:.1} MiB",
         rayon::current_num_threads(),
