@@ -78,8 +78,8 @@ fn verdict(rate_dph: &[f64], rate_hz: f64) -> Verdict {
     let long = curve
         .points
         .iter()
-        .filter(|p| p.tau_s <= limit_s)
-        .last()
+        .rev()
+        .find(|p| p.tau_s <= limit_s)
         .expect("a point below T/10");
     Verdict {
         b_slope_dph: slope.b_deg_h.expect("a flat point"),
