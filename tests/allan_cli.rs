@@ -269,3 +269,16 @@ fn mcap_input() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--topic"));
 }
+
+#[test]
+fn scale_multiplies_samples_before_the_analysis() {
+    let input = format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt");
+    let v = json_of(&driftfuse(&[
+        "--input", &input, "--rate", "1", "--scale", "9", "--json",
+    ]));
+    // OADEV is linear in the samples: 9 x the NIST SP 1065 value at tau = 1 s.
+    assert!(rel(point(&v, 1)["dev"].as_f64().unwrap(), 9.0 * 2.922319e-1) < 1e-4);
+    let out = driftfuse(&["--input", &input, "--rate", "1", "--scale", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--scale"));
+}

@@ -69,6 +69,11 @@ pub struct Args {
     /// Largest tau (s) in the IEEE fit window (default: a tenth of the record).
     #[arg(long)]
     pub fit_tau_max: Option<f64>,
+    /// Multiply every sample by this factor before the analysis, e.g. the deg/h of one RLG pulse
+    /// per sample interval (pulse equivalent in arcsec / interval in s: 0.09 / 0.01 = 9 for the
+    /// simulator's `/rlg/gyro` `pulses` at 100 Hz), so raw counts come out in `--unit`.
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
     /// Print the JSON contract instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -140,7 +145,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         GapPolicy::Error
     };
 
+    if !(args.scale.is_finite() && args.scale != 0.0) {
+        bail!("--scale {} must be a finite, non-zero factor", args.scale);
+    }
     let mut data = load(&args)?;
+    if args.scale != 1.0 {
+        data.iter_mut().for_each(|v| *v *= args.scale);
+    }
     if kind == DataKind::Angle && unit == RateUnit::DegPerH {
         // Angle in deg; phase for a deg/h rate is in deg/h * s.
         data.iter_mut().for_each(|v| *v *= 3600.0);
