@@ -4,6 +4,12 @@
 default:
     @just --list
 
+# The main job on the embedded default (the README's first command): simulate the
+# paper-like chamber run, then the Allan analysis of its raw gyro with a plot.
+demo:
+    cargo run --release -- sim pipelines/datasets/paper-default.toml --out runs/paper-default.mcap
+    cargo run --release -- allan --input runs/paper-default.mcap --topic /rlg/gyro --field pulses --rate 100 --scale 9 --plot runs/paper-default-allan.svg
+
 # Run the whole test suite (the README's test command).
 test:
     cargo test --workspace
@@ -17,8 +23,28 @@ lint:
 inspect FILE:
     cargo run --release -- inspect {{FILE}}
 
-# All benchmarks.
-bench: bench-ingest bench-allan bench-sim bench-models
+# Simulate a dataset spec into an MCAP file (e.g. `just sim pipelines/datasets/paper-default.toml runs/paper-default.mcap`).
+sim SPEC OUT *ARGS:
+    cargo run --release -- sim {{SPEC}} --out {{OUT}} {{ARGS}}
+
+# Allan analysis of a series (e.g. `just allan runs/x.mcap --topic /rlg/gyro --field pulses --rate 100 --scale 9`).
+allan INPUT *ARGS:
+    cargo run --release -- allan --input {{INPUT}} {{ARGS}}
+
+# All benchmarks (each prints its throughput; release builds).
+bench: bench-ingest bench-allan bench-sim bench-features bench-models
+
+# Ingest throughput: raw mcap::MessageStream vs read_signals into DataFrames, 10 million zstd messages; peak memory.
+bench-ingest:
+    cargo run --release -p driftfuse-mcap --example bench_ingest
+
+# Allan benchmark: OADEV at octave taus on 1e7 and 1e8 rate samples (time, VmHWM).
+bench-allan:
+    cargo run --release -p driftfuse-allan --example bench_oadev
+
+# Simulator benchmark: simulate and write a 24 h, 100 Hz run; prints messages/s and total time.
+bench-sim:
+    cargo run --release -p driftfuse-sim --example bench_sim -- 24
 
 # Resampling benchmark: 10 million 100 Hz rows of 4 signals -> 1 s means, 10 features; time and peak memory.
 bench-features:
@@ -27,19 +53,3 @@ bench-features:
 # SVR fit time, own SMO vs linfa-svm, n = 1000/3000/6000, d = 5 (linfa skipped above 3000: 141 s at 6000).
 bench-models:
     cargo run --release -p driftfuse-models --example bench_models -- --linfa-max 3000 --search 1000
-
-# Ingest throughput: raw mcap::MessageStream vs read_signals into DataFrames, 10 million zstd messages; peak memory.
-bench-ingest:
-    cargo run --release -p driftfuse-mcap --example bench_ingest
-
-# Simulate a dataset spec into an MCAP file (e.g. `just sim pipelines/datasets/paper-default.toml runs/paper-default.mcap`).
-sim SPEC OUT *ARGS:
-    cargo run --release -- sim {{SPEC}} --out {{OUT}} {{ARGS}}
-
-# Simulator benchmark: simulate and write a 24 h, 100 Hz run; prints messages/s and total time.
-bench-sim:
-    cargo run --release -p driftfuse-sim --example bench_sim -- 24
-
-# Allan benchmark: OADEV at octave taus on 1e7 and 1e8 rate samples (time, VmHWM).
-bench-allan:
-    cargo run --release -p driftfuse-allan --example bench_oadev
