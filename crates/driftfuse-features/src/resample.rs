@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use polars::prelude::{
     col, ClosedWindow, Column, DataFrame, DataType, Duration as PlDuration, DynamicGroupOptions,
-    Expr, IntoLazy, Label, NamedFrom, Series, StartBy,
+    Expr, Int64Chunked, IntoLazy, IntoSeries, Label, NamedFrom, Series, StartBy,
 };
 use polars::series::IsSorted;
 use serde::{Deserialize, Serialize};
@@ -56,7 +56,8 @@ pub struct ResampleSpec {
 /// Per-signal counts of what the gap policy did, over the gyro's span of bins.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
 pub struct SignalGaps {
-    /// Nominal sample interval, ns: the median interval between consecutive samples.
+    /// Nominal sample interval, ns: the median interval between consecutive samples (of up to
+    /// 100 000 intervals spread evenly over the signal).
     pub sample_interval_ns: i64,
     /// Bins where this signal had samples covering less than the minimum fraction (for the gyro also
     /// bins with no samples).
@@ -429,15 +430,14 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
             });
         }
     }
-    let t: Vec<i64> = t_col
-        .i64()
-        .map_err(|_| FeatureError::BadColumn {
+    // Work on the input's own buffers (one chunk, no copy when it already is one chunk).
+    if t_col.dtype() != &DataType::Int64 {
+        return Err(FeatureError::BadColumn {
             signal: name.to_string(),
             column: TIME_COLUMN,
             problem: format!("must be i64 nanoseconds, found {}", t_col.dtype()),
-        })?
-        .into_no_null_iter()
-        .collect();
+        });
+    }
     if !v_col.dtype().is_primitive_numeric() {
         return Err(FeatureError::BadColumn {
             signal: name.to_string(),
@@ -445,16 +445,20 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
             problem: format!("must be numeric (f64), found {}", v_col.dtype()),
         });
     }
-    let v_cast = v_col
-        .cast(&DataType::Float64)
-        .map_err(FeatureError::polars(format!(
-            "casting `{name}`.value to f64"
-        )))?;
-    let v: Vec<f64> = v_cast
-        .f64()
-        .map_err(FeatureError::polars(format!("reading `{name}`.value")))?
-        .into_no_null_iter()
-        .collect();
+    let read = |what: &str| FeatureError::polars(format!("reading `{name}`.{what}"));
+    let mut t_col = t_col.rechunk();
+    let v_col = if v_col.dtype() == &DataType::Float64 {
+        v_col.rechunk()
+    } else {
+        v_col
+            .cast(&DataType::Float64)
+            .map_err(read("value as f64"))?
+            .rechunk()
+    };
+    let t_ca = t_col.i64().map_err(read(TIME_COLUMN))?;
+    let t = t_ca.cont_slice().map_err(read(TIME_COLUMN))?;
+    let v_ca = v_col.f64().map_err(read(VALUE_COLUMN))?;
+    let v = v_ca.cont_slice().map_err(read(VALUE_COLUMN))?;
     if t.is_empty() {
         return Err(FeatureError::EmptySignal {
             signal: name.to_string(),
@@ -476,7 +480,7 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
         });
     }
 
-    let interval_ns = nominal_interval(&t).unwrap_or(period_ns);
+    let interval_ns = nominal_interval(t).unwrap_or(period_ns);
     // Each sample covers the interval since the previous one, except after a gap (more than 1.5x the
     // nominal interval) or for the first sample, where it covers one nominal interval.
     let cap = interval_ns + interval_ns / 2;
@@ -491,20 +495,12 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
         }
     }));
 
-    let mut t_series = Series::new(TIME_COLUMN.into(), t);
-    t_series.set_sorted_flag(IsSorted::Ascending);
-    let height = t_series.len();
-    let df = DataFrame::new(
-        height,
-        vec![
-            Column::from(t_series),
-            Column::new(VALUE_COLUMN.into(), v),
-            Column::new("dur_ns".into(), dur),
-        ],
-    )
-    .map_err(FeatureError::polars(format!(
-        "building the frame of `{name}`"
-    )))?;
+    let height = t.len();
+    t_col.set_sorted_flag(IsSorted::Ascending);
+    let dur = Column::from(Int64Chunked::from_vec("dur_ns".into(), dur).into_series());
+    let df = DataFrame::new(height, vec![t_col, v_col, dur]).map_err(FeatureError::polars(
+        format!("building the frame of `{name}`"),
+    ))?;
     let options = DynamicGroupOptions {
         index_column: TIME_COLUMN.into(),
         every: PlDuration::new(period_ns),
@@ -555,11 +551,14 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
     Ok((bins, interval_ns))
 }
 
-/// Median of the positive intervals between consecutive timestamps.
+/// Median of the positive intervals between consecutive timestamps (of at most about 100 000
+/// intervals spread evenly over the signal, which is plenty for a median and keeps it cheap).
 fn nominal_interval(t: &[i64]) -> Option<i64> {
-    let mut d: Vec<i64> = t
-        .windows(2)
-        .map(|w| w[1] - w[0])
+    let n = t.len().saturating_sub(1);
+    let stride = (n / 100_000).max(1);
+    let mut d: Vec<i64> = (0..n)
+        .step_by(stride)
+        .map(|i| t[i + 1] - t[i])
         .filter(|d| *d > 0)
         .collect();
     if d.is_empty() {
