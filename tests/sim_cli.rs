@@ -84,3 +84,20 @@ fn sim_bad_spec_names_the_key() {
     assert!(err.contains("bad.toml:4"), "{err}");
     assert!(!out.exists(), "no output on error");
 }
+
+#[test]
+fn sim_creates_the_output_folder() {
+    // The README's first command writes into `runs/`, which a fresh checkout does not have.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("runs").join("nested").join("x.mcap");
+    let o = driftfuse(&[
+        "sim",
+        &spec("paper-default.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--duration",
+        "10s",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.is_file());
+}

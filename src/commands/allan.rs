@@ -233,6 +233,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ..Default::default()
             },
         )?;
+        super::ensure_parent_dir(plot)?;
         driftfuse_report::write_atomic(plot, svg.as_bytes())?;
     }
 

@@ -66,6 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         b.set_message(spec.name.clone());
         b
     };
+    super::ensure_parent_dir(&args.out)?;
     let start = std::time::Instant::now();
     let summary = simulate(&spec, seed, &options, &args.out, &mut |f| {
         bar.set_position((f * 1000.0) as u64)

@@ -154,9 +154,16 @@ impl McapFileWriter {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        let tmp = tempfile::Builder::new()
-            .prefix(".driftfuse-")
-            .suffix(".mcap.tmp")
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(".driftfuse-").suffix(".mcap.tmp");
+        // A temp file is private (0600) by default; the finished file should get the ordinary
+        // mode of a new file (0666 less the umask), like any other output.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            builder.permissions(std::fs::Permissions::from_mode(0o666));
+        }
+        let tmp = builder
             .tempfile_in(&dir)
             .map_err(|source| WriteError::CreateTemp {
                 path: path.clone(),
@@ -469,6 +476,23 @@ mod tests {
         }
         assert!(!path.exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn finished_file_has_an_ordinary_mode_not_the_temp_files() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.mcap");
+        let w = McapFileWriter::create(&path, &WriterOptions::default()).unwrap();
+        w.finish().unwrap();
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode();
+        // Same mode as a file created the ordinary way (0666 less the umask), not the temp
+        // file's private 0600.
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, b"").unwrap();
+        let plain_mode = std::fs::metadata(&plain).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, plain_mode & 0o777, "mode {mode:o}");
     }
 
     #[test]
