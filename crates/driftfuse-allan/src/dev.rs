@@ -78,29 +78,34 @@ impl Deviation {
     /// Number of terms the estimator has on `len` phase points at averaging factor `m`
     /// (0 when `m` is too large).
     pub fn n_terms(self, len: usize, m: usize) -> usize {
+        // An averaging factor too large to span the series has no terms; checked arithmetic keeps
+        // an absurd explicit m (e.g. from `--taus` on a huge value) from wrapping around.
+        let (Some(m2), Some(m3)) = (m.checked_mul(2), m.checked_mul(3)) else {
+            return 0;
+        };
         if m == 0 {
             return 0;
         }
         match self {
-            Deviation::Oadev => len.saturating_sub(2 * m),
-            Deviation::Ohdev => len.saturating_sub(3 * m),
+            Deviation::Oadev => len.saturating_sub(m2),
+            Deviation::Ohdev => len.saturating_sub(m3),
             Deviation::Mdev | Deviation::Tdev => {
-                if len >= 3 * m {
-                    len - 3 * m + 1
+                if len >= m3 {
+                    len - m3 + 1
                 } else {
                     0
                 }
             }
             Deviation::Adev => {
-                if len > 2 * m {
-                    (len - 2 * m - 1) / m + 1
+                if len > m2 {
+                    (len - m2 - 1) / m + 1
                 } else {
                     0
                 }
             }
             Deviation::Hdev => {
-                if len > 3 * m {
-                    (len - 3 * m - 1) / m + 1
+                if len > m3 {
+                    (len - m3 - 1) / m + 1
                 } else {
                     0
                 }
@@ -527,6 +532,22 @@ pub fn raw_sums(x: &[f64], dev: Deviation, ms: &[usize]) -> Vec<RawSum> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn absurd_averaging_factors_have_no_terms() {
+        for dev in [
+            Deviation::Adev,
+            Deviation::Oadev,
+            Deviation::Mdev,
+            Deviation::Tdev,
+            Deviation::Hdev,
+            Deviation::Ohdev,
+        ] {
+            assert_eq!(dev.n_terms(1000, usize::MAX), 0);
+            assert_eq!(dev.n_terms(1000, usize::MAX / 2 + 1), 0);
+            assert_eq!(dev.n_terms(1000, 1000), 0);
+        }
+    }
 
     fn naive(x: &[f64], dev: Deviation, m: usize) -> RawSum {
         let len = x.len();

@@ -7,6 +7,11 @@
 //! sit on both sides. The standardizer is refitted on each fold's training rows. Candidates ×
 //! folds run in parallel with rayon and are collected in order, so the table and the choice are
 //! the same for any thread count.
+//!
+//! The *centre* of the candidate grid or random ranges ([`data_driven_defaults`]) is a scale
+//! heuristic measured once on all rows given to the search (the target's spread, the median
+//! distance of standardized rows, the noise of first differences). It sets where candidates lie,
+//! not any fitted value; the scores that choose among them come only from held-out blocks.
 
 use std::ops::Range;
 
@@ -183,6 +188,14 @@ pub struct SvrDefaults {
 /// Computes [`SvrDefaults`] from standardized features `z` and target `y`.
 pub fn data_driven_defaults(z: ArrayView2<f64>, y: ArrayView1<f64>) -> SvrDefaults {
     let n = y.len();
+    if n == 0 {
+        // Nothing to measure: unit scales (fitting checks its own minimum row count).
+        return SvrDefaults {
+            c: 1.0,
+            gamma: 1.0 / z.ncols().max(1) as f64,
+            epsilon: 1e-3,
+        };
+    }
     let mean = y.sum() / n as f64;
     let std = (y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64).sqrt();
     let c = (mean + 3.0 * std)
@@ -192,7 +205,7 @@ pub fn data_driven_defaults(z: ArrayView2<f64>, y: ArrayView1<f64>) -> SvrDefaul
     // gamma: median squared distance over at most 400 evenly spaced rows.
     let m = n.min(400);
     let idx: Vec<usize> = (0..m).map(|k| k * n / m).collect();
-    let mut d2 = Vec::with_capacity(m * (m - 1) / 2);
+    let mut d2 = Vec::with_capacity(m * m.saturating_sub(1) / 2);
     for a in 0..m {
         for b in a + 1..m {
             let (ra, rb) = (z.row(idx[a]), z.row(idx[b]));

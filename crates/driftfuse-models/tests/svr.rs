@@ -168,3 +168,33 @@ fn bad_input_gives_clear_errors() {
         .unwrap_err();
     assert!(matches!(e, ModelError::FeatureMismatch { .. }), "{e}");
 }
+
+#[test]
+fn bad_fixed_hyperparameters_are_refused_by_name() {
+    // The spec path without a search used to skip the parameter check and fit garbage.
+    let (x, y, n) = nonlinear(100, 2, 0.05, 5);
+    for (json, key) in [
+        (r#"{"kind": "svr", "c": -1.0}"#, "c"),
+        (r#"{"kind": "svr", "gamma": 0.0}"#, "gamma"),
+        (r#"{"kind": "svr", "epsilon": -0.5}"#, "epsilon"),
+        (r#"{"kind": "svr", "tol": 0.0}"#, "tol"),
+    ] {
+        let spec: ModelSpec = serde_json::from_str(json).unwrap();
+        let err = spec.fit(x.view(), &n, y.view()).unwrap_err();
+        assert!(
+            matches!(&err, ModelError::InvalidParam { name, .. } if name == key),
+            "{json}: {err}"
+        );
+    }
+}
+
+#[test]
+fn linfa_fit_reports_its_iterations() {
+    let (x, y, n) = nonlinear(80, 2, 0.05, 6);
+    let mut p = SvrParams::new(10.0, 0.01, 0.5);
+    p.solver = SolverChoice::Linfa;
+    let m = p.fit(x.view(), &n, y.view()).unwrap();
+    let info = &m.fit;
+    assert!(info.converged);
+    assert!(info.iterations.is_some_and(|i| i > 0), "{info:?}");
+}

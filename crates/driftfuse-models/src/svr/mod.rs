@@ -142,6 +142,10 @@ impl SvrParams {
         standardizer: Standardizer,
         parallel_rows: bool,
     ) -> Result<SvrModel, ModelError> {
+        // Every fit path ends here (fixed parameters, data-driven defaults, search candidates),
+        // so the parameters are checked here: a bad C, gamma, epsilon or tol is an error naming
+        // it, never a model fitted on garbage that its own artifact check would then refuse.
+        self.check()?;
         let n = z.nrows();
         let used = match self.solver {
             SolverChoice::Linfa => SolverUsed::Linfa,
@@ -158,7 +162,15 @@ impl SvrParams {
                     .eps(self.tol)
                     .fit(&ds)
                     .map_err(|e| ModelError::Linfa(e.to_string()))?;
-                (svm.alpha.clone(), -svm.rho, None, true)
+                // linfa-svm 0.8 keeps its exit reason and iteration count private; its Display
+                // form is the only public report of them ("Exited after N iterations ..." or
+                // "Reached maximal iterations N ...").
+                let summary = svm.to_string();
+                let converged = !summary.starts_with("Reached maximal iterations");
+                let iterations = summary
+                    .split_whitespace()
+                    .find_map(|w| w.parse::<usize>().ok());
+                (svm.alpha.clone(), -svm.rho, iterations, converged)
             }
             SolverUsed::Smo => {
                 let zc = z.as_standard_layout();
@@ -224,7 +236,7 @@ pub struct SvrFitInfo {
     pub n_rows: usize,
     /// Support vectors (non-zero dual coefficients).
     pub n_support: usize,
-    /// SMO iterations (own solver only; linfa does not expose them).
+    /// Solver iterations (for linfa, read from its summary line).
     pub iterations: Option<usize>,
     /// False when the iteration limit stopped the solver.
     pub converged: bool,
