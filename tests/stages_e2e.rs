@@ -54,6 +54,7 @@ fn features(
         period: TimeSpan::parse(period).expect("period"),
         coverage_min_fraction: 0.5,
         max_gap: TimeSpan::parse("30s").expect("max gap"),
+        fill: Default::default(),
         gyro: gyro.clone(),
     };
     let aligned = resample(signals, &spec).expect("resample");

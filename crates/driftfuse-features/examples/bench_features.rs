@@ -7,7 +7,7 @@
 use std::time::Instant;
 
 use driftfuse_features::{
-    derive, resample, DeriveOptions, FeatureExpr, GyroSpec, ResampleSpec, TimeSpan,
+    derive, resample, DeriveOptions, FeatureExpr, GapFill, GyroSpec, ResampleSpec, TimeSpan,
 };
 use polars::prelude::{Column, DataFrame, NamedFrom, Series};
 
@@ -90,6 +90,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         period: TimeSpan::parse("1s")?,
         coverage_min_fraction: 0.9,
         max_gap: TimeSpan::parse("5s")?,
+        fill: GapFill::Hold,
         gyro: GyroSpec {
             signal: "gyro_pulses".into(),
             pulse_equivalent_deg: 1e-4,

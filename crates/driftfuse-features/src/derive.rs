@@ -18,7 +18,9 @@ use crate::{Aligned, FeatureError, FeatureExpr, TimeSpan};
 #[serde(rename_all = "lowercase")]
 pub enum SlopeWindow {
     /// Only the row and the `W/period - 1` bins before it: uses no future samples, so a fitted model
-    /// can run in real time. The default.
+    /// can run in real time, provided the grid was resampled with the causal gap fill
+    /// ([`crate::GapFill::Hold`], the default); a bin filled with [`crate::GapFill::Linear`] already
+    /// reads the next present bin. The default.
     #[default]
     Causal,
     /// `W/(2 period)` bins either side of the row (an odd number of bins in all). Not causal.
@@ -28,6 +30,11 @@ pub enum SlopeWindow {
 
 /// Settings for [`derive()`]. Deserializes from TOML with unknown keys rejected; missing keys take the
 /// defaults.
+///
+/// Causality is end to end: `slope = "causal"` (the default) only looks back along the grid, and the
+/// grid's filled bins are causal only with `fill = "hold"` in [`crate::ResampleSpec`] (also the
+/// default). With `fill = "linear"` a filled bin interpolates towards the next present bin, so a
+/// "causal" slope or lag over it uses a sample from after the row: fine offline, not in real time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DeriveOptions {

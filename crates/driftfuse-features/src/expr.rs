@@ -16,6 +16,11 @@
 //! number  := digits ['.' digits] [('e'|'E') ['+'|'-'] digits]
 //! duration:= number unit                            e.g. 10s, 10min, 2h (see TimeSpan)
 //! ```
+//!
+//! Names are ASCII only, exactly as above: a non-ASCII letter (`T_é`) is an error pointing at it,
+//! so a name always matches the signal and column names byte for byte. Nesting (parentheses,
+//! function arguments, unary minus) is limited to [`MAX_DEPTH`] levels, so a hostile or mistyped
+//! string is an error at the offending character, never a stack overflow.
 
 use std::fmt;
 
@@ -23,6 +28,9 @@ use serde::{Deserialize, Deserializer};
 
 use crate::error::closest;
 use crate::{FeatureError, TimeSpan};
+
+/// Deepest nesting the parser accepts: each `(`, function call or unary `-` is one level.
+pub const MAX_DEPTH: usize = 64;
 
 /// Function names the parser knows (for suggestions).
 const FUNCTIONS: &[&str] = &["mean", "pow", "grad", "lag"];
@@ -101,6 +109,7 @@ impl FeatureExpr {
             src: trimmed,
             chars: trimmed.chars().collect(),
             pos: 0,
+            depth: 0,
         };
         if p.chars.is_empty() {
             return Err(p.error(
@@ -212,6 +221,8 @@ struct Parser<'a> {
     src: &'a str,
     chars: Vec<char>,
     pos: usize,
+    /// Current nesting depth of `unary` (every recursive path passes through it).
+    depth: usize,
 }
 
 type PResult<T> = Result<T, FeatureError>;
@@ -290,7 +301,24 @@ impl Parser<'_> {
         }
     }
 
+    /// One nesting level deeper around `unary_inner`: every recursion (`(`, a function's arguments,
+    /// `-`) passes through here, so the limit bounds the stack.
     fn unary(&mut self) -> PResult<Node> {
+        if self.depth >= MAX_DEPTH {
+            self.skip_ws();
+            return Err(self.error(
+                self.pos,
+                &format!("nested too deeply (more than {MAX_DEPTH} levels)"),
+                Some("simplify the expression, or split it with `define`d names"),
+            ));
+        }
+        self.depth += 1;
+        let node = self.unary_inner();
+        self.depth -= 1;
+        node
+    }
+
+    fn unary_inner(&mut self) -> PResult<Node> {
         if self.eat('-') {
             return Ok(Node::Neg(Box::new(self.unary()?)));
         }
@@ -383,16 +411,33 @@ impl Parser<'_> {
             self.expect(')', "to close the `(`")?;
             return Ok(inner);
         }
-        if !(c.is_alphabetic() || c == '_') {
+        let non_ascii = |c: char| {
+            format!("`{c}` is not allowed in a name: names use ASCII letters, digits, `_` and `.`")
+        };
+        if c.is_alphabetic() && !c.is_ascii() {
+            return Err(self.error(
+                start,
+                &non_ascii(c),
+                Some("rename the signal, or `define` an ASCII name for it"),
+            ));
+        }
+        if !(c.is_ascii_alphabetic() || c == '_') {
             return Err(self.error(start, &format!("expected an expression, found `{c}`"), None));
         }
         let mut end = self.pos;
         while self
             .chars
             .get(end)
-            .is_some_and(|c| c.is_alphanumeric() || *c == '_' || *c == '.')
+            .is_some_and(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '.')
         {
             end += 1;
+        }
+        if let Some(&c) = self.chars.get(end).filter(|c| c.is_alphanumeric()) {
+            return Err(self.error(
+                end,
+                &non_ascii(c),
+                Some("rename the signal, or `define` an ASCII name for it"),
+            ));
         }
         let name: String = self.chars[start..end].iter().collect();
         self.pos = end;
@@ -555,6 +600,40 @@ mod tests {
         assert!(msg.contains("d/dt(T_a)@W"), "{msg}");
         let (_, msg) = column_of("T_a^");
         assert!(msg.contains("  T_a^\n      ^"), "{msg}");
+    }
+
+    #[test]
+    fn deep_nesting_is_an_error_not_a_stack_overflow() {
+        // 100 000 levels used to overflow the stack and abort the process.
+        for open in ["(", "-", "mean(", "d/dt("] {
+            let src = format!("{}x", open.repeat(100_000));
+            let (col, msg) = column_of(&src);
+            assert!(msg.contains("nested too deeply"), "{open}: {msg}");
+            assert_eq!(col, MAX_DEPTH * open.len() + 1, "{open}");
+        }
+        // The limit itself still parses.
+        let ok = format!(
+            "{}x{}",
+            "(".repeat(MAX_DEPTH - 1),
+            ")".repeat(MAX_DEPTH - 1)
+        );
+        assert!(FeatureExpr::parse(&ok).is_ok());
+        let ok = format!("{}x", "-".repeat(MAX_DEPTH - 1));
+        assert!(FeatureExpr::parse(&ok).is_ok());
+    }
+
+    #[test]
+    fn names_are_ascii_as_the_grammar_says() {
+        let (col, msg) = column_of("émission + 1");
+        assert_eq!(col, 1);
+        assert!(msg.contains("`é` is not allowed in a name"), "{msg}");
+        let (col, msg) = column_of("T_a + T_é");
+        assert_eq!(col, 9);
+        assert!(msg.contains("`é` is not allowed in a name"), "{msg}");
+        let (col, _) = column_of("Tµ");
+        assert_eq!(col, 2);
+        // Durations keep their `µs` unit.
+        assert!(FeatureExpr::parse("lag(T_a, 5µs)").is_ok());
     }
 
     #[test]

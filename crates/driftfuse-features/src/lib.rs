@@ -13,14 +13,18 @@
 //!    the data it has, not half of it. `bias_dph = rate_dph − reference_rate_dph` is the model target.
 //! 2. The gap policy, reported in a [`GapReport`]: a bin where any signal covers less than
 //!    `coverage_min_fraction` of it is dropped (the gyro with no samples counts as uncovered); an empty
-//!    bin of another signal is linearly interpolated from its neighbouring bins when they are at most
-//!    `max_gap` apart, else dropped. The gyro is never interpolated.
+//!    bin of another signal is filled per [`GapFill`] within `max_gap`, else dropped. The default,
+//!    `fill = "hold"`, carries the last present value forward for at most `max_gap` and is causal;
+//!    `fill = "linear"` interpolates between the bins either side of the gap, which reads the next
+//!    present bin, i.e. the future. The gyro is never filled.
 //! 3. [`FeatureExpr::parse`] → [`derive()`] → [`FeatureTable`]: named derivations written as strings
 //!    (so the pipeline TOML can list them), parsed into an AST with errors that point at the column
 //!    and suggest names. Grammar in [`expr`]: signals by name, `+ - * /`, `x^2` / `pow(x,2)`,
 //!    `mean(a,b,..)`, `grad(a,b)` = a − b, `lag(x, D)`, and `d/dt(x)@W`, the least-squares slope per
 //!    second over a window `W` that is causal by default (only the row and earlier bins, so a fitted
-//!    model can run in real time) or centred ([`DeriveOptions`]). Names can be defined once and
+//!    model can run in real time) or centred ([`DeriveOptions`]). Causal end to end only with
+//!    `fill = "hold"`: with `"linear"` a filled bin inside a causal window already reads a later
+//!    sample. Names can be defined once and
 //!    reused (`define.T = "mean(T_a,T_b)"`, then `T^2`, `d/dt(T)@10min`): the issue's "T, any
 //!    thermometer or their mean". Each feature column is named by its expression string. Windows and lags are counted in time on the full grid, with the gap policy's
 //!    holes undefined; a row where any feature is undefined (warm-up, lag, too sparse a window) is
@@ -40,7 +44,9 @@
 //! every computation is sequential and order-fixed.
 //!
 //! ```
-//! use driftfuse_features::{derive, resample, DeriveOptions, FeatureExpr, GyroSpec, ResampleSpec, TimeSpan};
+//! use driftfuse_features::{
+//!     derive, resample, DeriveOptions, FeatureExpr, GapFill, GyroSpec, ResampleSpec, TimeSpan,
+//! };
 //! use polars::prelude::{Column, DataFrame};
 //!
 //! let frame = |f: &dyn Fn(i64) -> f64| {
@@ -56,6 +62,7 @@
 //!     period: TimeSpan::parse("1s")?,
 //!     coverage_min_fraction: 0.9,
 //!     max_gap: TimeSpan::parse("5s")?,
+//!     fill: GapFill::Hold,
 //!     gyro: GyroSpec { signal: "gyro_pulses".into(), pulse_equivalent_deg: 1e-4, reference_rate_dph: 0.0 },
 //! };
 //! let aligned = resample(&signals, &spec)?;
@@ -100,7 +107,7 @@ pub use derive::{derive, DeriveOptions, DeriveReport, FeatureTable, SlopeWindow}
 pub use error::FeatureError;
 pub use expr::FeatureExpr;
 pub use resample::{
-    resample, Aligned, GapReport, GyroSpec, ResampleSpec, SignalGaps, BIAS_COLUMN, RATE_COLUMN,
-    TIME_COLUMN, VALUE_COLUMN,
+    resample, Aligned, GapFill, GapReport, GyroSpec, ResampleSpec, SignalGaps, BIAS_COLUMN,
+    RATE_COLUMN, TIME_COLUMN, VALUE_COLUMN,
 };
 pub use timespan::TimeSpan;

@@ -37,6 +37,24 @@ pub struct GyroSpec {
     pub reference_rate_dph: f64,
 }
 
+/// How an empty bin of a non-gyro signal is filled across a short gap (at most
+/// [`ResampleSpec::max_gap`]). In TOML `fill = "hold"` or `fill = "linear"`; `"hold"` when absent.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GapFill {
+    /// Carry the last present bin's value forward, for at most `max_gap` after that bin (bins later
+    /// in the same gap are gap bins). Causal: a filled bin depends only on earlier bins, so features
+    /// built on the grid (including a causal `d/dt`) use no future samples and a fitted model can
+    /// run in real time. Also fills bins after a signal's last sample, up to `max_gap`. The default.
+    #[default]
+    Hold,
+    /// Interpolate linearly between the present bins either side of the gap, when they are at most
+    /// `max_gap` apart (else the whole gap is gap bins). NOT causal: a filled bin reads the next
+    /// present bin, i.e. the future, so even a causal `d/dt` window over it sees later samples.
+    /// Closer for offline analysis of a smooth signal.
+    Linear,
+}
+
 /// How to resample: grid period, gap policy and the gyro. Deserializes from TOML with unknown keys
 /// rejected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,9 +64,14 @@ pub struct ResampleSpec {
     pub period: TimeSpan,
     /// Smallest fraction of a bin a signal's samples must cover for the bin to be kept, in (0, 1].
     pub coverage_min_fraction: f64,
-    /// Longest gap across which a non-gyro signal is linearly interpolated into empty bins; `"0s"`
-    /// interpolates nothing. The gyro is never interpolated.
+    /// Longest gap a non-gyro signal's empty bins are filled across (see [`GapFill`]): with
+    /// `"hold"` the longest time a value is carried forward after its bin, with `"linear"` the
+    /// longest distance between the two bins interpolated between. `"0s"` fills nothing. The gyro
+    /// is never filled.
     pub max_gap: TimeSpan,
+    /// How empty bins are filled within `max_gap`; `"hold"` (causal) when absent.
+    #[serde(default)]
+    pub fill: GapFill,
     /// The gyro signal and its scale.
     pub gyro: GyroSpec,
 }
@@ -62,10 +85,12 @@ pub struct SignalGaps {
     /// Bins where this signal had samples covering less than the minimum fraction (for the gyro also
     /// bins with no samples).
     pub low_coverage_bins: usize,
-    /// Bins with no samples of this signal inside a gap longer than `max_gap` (or before its first /
-    /// after its last sample).
+    /// Bins with no samples of this signal that the fill rule left empty: beyond `max_gap` (with
+    /// `"hold"`, the part of a gap more than `max_gap` after the last present bin; with `"linear"`,
+    /// a whole gap longer than `max_gap`), before its first sample, and (`"linear"` only) after its
+    /// last sample.
     pub gap_bins: usize,
-    /// Kept bins whose value of this signal was linearly interpolated across a short gap.
+    /// Kept bins whose value of this signal was filled (held or interpolated) across a short gap.
     pub interpolated_bins: usize,
 }
 
@@ -272,6 +297,7 @@ pub fn resample(
             }
         } else {
             fill_gaps(
+                spec.fill,
                 &mut value,
                 &present,
                 max_gap_bins,
@@ -364,9 +390,11 @@ pub fn resample(
     })
 }
 
-/// Fill empty bins by linear interpolation between the neighbouring bins with samples when they are
-/// at most `max_gap_bins` apart; mark the others as gap bins.
+/// Fill empty bins per `fill` (hold: the last present value, at most `max_gap_bins` after it;
+/// linear: between the neighbouring present bins when they are at most `max_gap_bins` apart); mark
+/// the others as gap bins.
 fn fill_gaps(
+    fill: GapFill,
     value: &mut [f64],
     present: &[bool],
     max_gap_bins: i64,
@@ -387,8 +415,18 @@ fn fill_gaps(
             i += 1;
         }
         let next = (i < len).then_some(i);
-        match (prev, next) {
-            (Some(p), Some(n)) if (n - p) as i64 <= max_gap_bins => {
+        match (fill, prev, next) {
+            (GapFill::Hold, Some(p), _) => {
+                for m in start..i {
+                    if (m - p) as i64 <= max_gap_bins {
+                        value[m] = value[p];
+                        interp[m] = true;
+                    } else {
+                        gap[m] = true;
+                    }
+                }
+            }
+            (GapFill::Linear, Some(p), Some(n)) if (n - p) as i64 <= max_gap_bins => {
                 let (vp, vn) = (value[p], value[n]);
                 let span = (n - p) as f64;
                 for m in start..n {

@@ -96,11 +96,20 @@ impl TimeSpan {
         if !frac_part.is_empty() {
             let digits = frac_part.trim_end_matches('0');
             if !digits.is_empty() {
-                let frac: i128 = digits.parse().map_err(|_| overflow())?;
-                let denom = 10_i128
-                    .checked_pow(u32::try_from(digits.len()).map_err(|_| overflow())?)
-                    .ok_or_else(|| err("too many decimal places".into()))?;
-                let scaled = frac * i128::from(scale);
+                // A unit is at most 8.64e13 ns, so a fraction with more digits than fit in the
+                // exact arithmetic below cannot be a whole number of nanoseconds anyway.
+                let too_many = || {
+                    err(format!(
+                        "too many decimal places ({}); a duration is held in whole nanoseconds",
+                        digits.len()
+                    ))
+                };
+                let frac: i128 = digits.parse().map_err(|_| too_many())?;
+                let denom = u32::try_from(digits.len())
+                    .ok()
+                    .and_then(|n| 10_i128.checked_pow(n))
+                    .ok_or_else(too_many)?;
+                let scaled = frac.checked_mul(i128::from(scale)).ok_or_else(too_many)?;
                 if scaled % denom != 0 {
                     return Err(err("not a whole number of nanoseconds".into()));
                 }
@@ -205,6 +214,24 @@ mod tests {
         assert!(msg("1.2.3s").contains("not a number"));
         assert!(msg("99999999999d").contains("too large"));
         assert!(msg("").contains("empty"));
+        // Long decimals used to overflow `frac * scale` (a panic in debug builds).
+        for long in [
+            "0.1111111111111111111111111111111s",
+            "0.1111111111111111111111111111111d",
+            "1.99999999999999999999999999999999999999999999s",
+        ] {
+            assert!(
+                msg(long).contains("too many decimal places"),
+                "{}",
+                msg(long)
+            );
+        }
+        assert_eq!(
+            TimeSpan::parse("1.000000000000000000000000000000000000000000s")
+                .ok()
+                .map(TimeSpan::as_ns),
+            Some(1_000_000_000)
+        );
     }
 
     #[test]

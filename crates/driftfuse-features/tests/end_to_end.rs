@@ -2,7 +2,8 @@
 //! the pulses were generated from: checks the rate conversion, the grid and the slope together.
 
 use driftfuse_features::{
-    derive, resample, DeriveOptions, FeatureExpr, GyroSpec, ResampleSpec, SlopeWindow, TimeSpan,
+    derive, resample, DeriveOptions, FeatureExpr, GapFill, GyroSpec, ResampleSpec, SlopeWindow,
+    TimeSpan,
 };
 use polars::prelude::{Column, DataFrame};
 
@@ -83,6 +84,7 @@ fn least_squares_on_the_features_recovers_the_drift_law() {
         period: TimeSpan::parse("10s").expect("period"),
         coverage_min_fraction: 0.95,
         max_gap: TimeSpan::parse("30s").expect("gap"),
+        fill: GapFill::Hold,
         gyro: GyroSpec {
             signal: "gyro_pulses".into(),
             pulse_equivalent_deg: PE_DEG,

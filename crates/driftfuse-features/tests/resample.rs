@@ -1,6 +1,6 @@
 //! Resampling on hand-built signals: bins, rates, gap rules and their counts, input errors.
 
-use driftfuse_features::{resample, FeatureError, GyroSpec, ResampleSpec, TimeSpan};
+use driftfuse_features::{resample, FeatureError, GapFill, GyroSpec, ResampleSpec, TimeSpan};
 use polars::prelude::{Column, DataFrame};
 
 const S: i64 = 1_000_000_000;
@@ -20,16 +20,27 @@ fn frame(t: Vec<i64>, v: Vec<f64>) -> DataFrame {
     .expect("hand-built frame")
 }
 
+/// A spec with the default, causal gap fill (hold).
 fn spec(period: &str, coverage: f64, max_gap: &str) -> ResampleSpec {
+    let fill = GapFill::Hold;
     ResampleSpec {
         period: TimeSpan::parse(period).expect("period"),
         coverage_min_fraction: coverage,
         max_gap: TimeSpan::parse(max_gap).expect("max_gap"),
+        fill,
         gyro: GyroSpec {
             signal: "gyro_pulses".into(),
             pulse_equivalent_deg: PE,
             reference_rate_dph: 10.0,
         },
+    }
+}
+
+/// The same spec with linear (non-causal) gap fill.
+fn linear(spec: ResampleSpec) -> ResampleSpec {
+    ResampleSpec {
+        fill: GapFill::Linear,
+        ..spec
     }
 }
 
@@ -169,7 +180,7 @@ fn short_gaps_are_interpolated_long_gaps_dropped() {
         ),
         ("T_a".to_string(), frame(t, ramp)),
     ];
-    let aligned = resample(&signals, &spec("1s", 0.9, "5s")).expect("resample");
+    let aligned = resample(&signals, &linear(spec("1s", 0.9, "5s"))).expect("resample");
     let r = &aligned.gap_report;
     assert_eq!(
         (
@@ -205,7 +216,7 @@ fn slow_signal_is_interpolated_onto_a_finer_grid() {
         ),
         ("T_slow".to_string(), frame(t, v)),
     ];
-    let aligned = resample(&signals, &spec("1s", 0.9, "4s")).expect("resample");
+    let aligned = resample(&signals, &linear(spec("1s", 0.9, "4s"))).expect("resample");
     let r = &aligned.gap_report;
     // Bins 13..15 come after the last sample: no right neighbour, so they are gap bins.
     assert_eq!((r.kept_bins, r.dropped_gap), (13, 3));
@@ -213,6 +224,74 @@ fn slow_signal_is_interpolated_onto_a_finer_grid() {
     let got = col(&aligned.frame, "T_slow");
     let want: Vec<f64> = (0..13).map(f64::from).collect();
     assert_eq!(got, want);
+}
+
+/// Gyro everywhere for 20 s at 10 Hz; T_a a ramp (value = t in s) missing 3..6 s and 10..17 s,
+/// with `bump` added to its samples from 17 s on (after the second gap).
+fn gappy_ramp(bump: f64) -> Vec<(String, DataFrame)> {
+    let gyro_t = times_10hz(0, 20_000, &[]);
+    let skip: Vec<i64> = (3000..6000).chain(10_000..17_000).step_by(100).collect();
+    let t = times_10hz(0, 20_000, &skip);
+    let ramp: Vec<f64> = t
+        .iter()
+        .map(|&t| t as f64 / S as f64 + if t >= 17 * S { bump } else { 0.0 })
+        .collect();
+    vec![
+        (
+            "gyro_pulses".to_string(),
+            frame(gyro_t.clone(), vec![1.0; gyro_t.len()]),
+        ),
+        ("T_a".to_string(), frame(t, ramp)),
+    ]
+}
+
+#[test]
+fn hold_carries_the_last_value_forward_for_at_most_max_gap() {
+    // Gap 3..6 s: bins 3, 4, 5 held from bin 2. Gap 10..17 s: bins 10..14 are within 5 s of bin 9
+    // and held; bins 15, 16 are gap bins (linear fill drops the whole 7-bin gap instead).
+    let aligned = resample(&gappy_ramp(0.0), &spec("1s", 0.9, "5s")).expect("resample");
+    let r = &aligned.gap_report;
+    assert_eq!((r.grid_bins, r.kept_bins, r.dropped_gap), (20, 18, 2));
+    assert_eq!(r.per_signal["T_a"].interpolated_bins, 8);
+    assert_eq!(r.per_signal["T_a"].gap_bins, 2);
+    let t_ns = times(&aligned.frame);
+    let t_a = col(&aligned.frame, "T_a");
+    for (t, v) in t_ns.iter().zip(&t_a) {
+        let k = t / S;
+        let source = match k {
+            3..=5 => 2,
+            10..=14 => 9,
+            _ => k,
+        };
+        assert!((v - (source as f64 + 0.45)).abs() < 1e-9, "bin {k}: {v}");
+    }
+    assert!(!t_ns.contains(&(15 * S)) && !t_ns.contains(&(16 * S)));
+}
+
+#[test]
+fn hold_is_causal_linear_is_not() {
+    // Changing T_a after the gap must not change any filled bin before it with the causal fill;
+    // linear fill reads the next present bin, so there it does.
+    let filled = |fill: GapFill, bump: f64| {
+        let s = ResampleSpec {
+            fill,
+            ..spec("1s", 0.9, "8s")
+        };
+        let aligned = resample(&gappy_ramp(bump), &s).expect("resample");
+        let t_ns = times(&aligned.frame);
+        let t_a = col(&aligned.frame, "T_a");
+        t_ns.iter()
+            .zip(t_a)
+            .filter(|(t, _)| (10 * S..17 * S).contains(*t))
+            .map(|(_, v)| v)
+            .collect::<Vec<f64>>()
+    };
+    let held = filled(GapFill::Hold, 0.0);
+    assert_eq!(held.len(), 7);
+    assert_eq!(held, filled(GapFill::Hold, 100.0));
+    let lin = filled(GapFill::Linear, 0.0);
+    assert_eq!(lin.len(), 7);
+    assert_ne!(lin, filled(GapFill::Linear, 100.0));
 }
 
 #[test]
@@ -273,6 +352,18 @@ fn spec_reads_from_toml_and_rejects_unknown_keys() {
     let spec: ResampleSpec = toml::from_str(good).expect("valid spec");
     assert_eq!(spec.period.as_ns(), 10 * S);
     assert_eq!(spec.max_gap.as_ns(), 60 * S);
+    assert_eq!(spec.fill, GapFill::Hold, "hold is the default");
+    let lin: ResampleSpec =
+        toml::from_str(&good.replace("max_gap", "fill = \"linear\"\n        max_gap"))
+            .expect("linear fill");
+    assert_eq!(lin.fill, GapFill::Linear);
+    let err = toml::from_str::<ResampleSpec>(
+        &good.replace("max_gap", "fill = \"lerp\"\n        max_gap"),
+    )
+    .err()
+    .map(|e| e.to_string())
+    .unwrap_or_default();
+    assert!(err.contains("lerp") && err.contains("hold"), "{err}");
     let typo = good.replace("max_gap", "max_gaps");
     let err = toml::from_str::<ResampleSpec>(&typo)
         .err()
