@@ -398,6 +398,7 @@ impl FittedModel {
         let bad = |what: String| Err(ModelError::Artifact(format!("inconsistent model: {what}")));
         match self {
             FittedModel::PolyLs(m) => {
+                m.validate()?;
                 for t in &m.terms {
                     for f in &t.factors {
                         if !m.feature_names.contains(&f.feature) {

@@ -20,6 +20,11 @@ use crate::ModelError;
 /// Relative pivot below which a term is called collinear with the terms before it.
 pub const RANK_TOLERANCE: f64 = 1e-10;
 
+/// Highest power a feature may carry in one term (after merging repeated factors, `T^2*T` = `T^3`).
+/// Far above any physical drift law; it keeps `powi` exponents small and exact, and turns a typo
+/// such as `T^4294967295` into an error naming the term rather than an overflow.
+pub const MAX_POWER: u32 = 16;
+
 /// Hyperparameters of `poly_ls`: the term list.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -28,13 +33,13 @@ pub struct PolyLsParams {
     pub terms: Vec<String>,
 }
 
-/// One factor of a term: a feature raised to a positive integer power.
+/// One factor of a term: a feature raised to a positive integer power, at most [`MAX_POWER`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Factor {
     /// Feature name.
     pub feature: String,
-    /// Power (>= 1).
+    /// Power, in `1..=MAX_POWER`.
     pub power: u32,
 }
 
@@ -84,6 +89,11 @@ pub struct PolyLsModel {
 }
 
 /// Parses one term against the available feature names.
+///
+/// # Errors
+/// [`ModelError::BadTerm`] naming the term for an empty term or factor, a power that is not an
+/// integer in `1..=MAX_POWER` (also after merging repeated factors); [`ModelError::UnknownFeature`]
+/// for a name not among `feature_names`.
 pub fn parse_term(term: &str, feature_names: &[String]) -> Result<Vec<Factor>, ModelError> {
     let t = term.trim();
     if t.is_empty() {
@@ -113,9 +123,14 @@ pub fn parse_term(term: &str, feature_names: &[String]) -> Result<Vec<Factor>, M
         let (name, power) = if feature_names.iter().any(|n| n == f) {
             (f, 1)
         } else if let Some((name, pow)) = f.rsplit_once('^') {
-            let p: u32 = pow.trim().parse().map_err(|_| ModelError::BadTerm {
+            let pow = pow.trim();
+            let p: u32 = pow.parse().map_err(|_| ModelError::BadTerm {
                 term: term.into(),
-                why: format!("power '{pow}' is not a positive integer"),
+                why: if !pow.is_empty() && pow.bytes().all(|b| b.is_ascii_digit()) {
+                    format!("power '{pow}' is above the limit {MAX_POWER}")
+                } else {
+                    format!("power '{pow}' is not a positive integer")
+                },
             })?;
             if p == 0 {
                 return Err(ModelError::BadTerm {
@@ -134,8 +149,24 @@ pub fn parse_term(term: &str, feature_names: &[String]) -> Result<Vec<Factor>, M
                 available: feature_names.join(", "),
             });
         }
+        let too_high = |total: String| ModelError::BadTerm {
+            term: term.into(),
+            why: format!(
+                "'{name}' is raised to the power {total} in all, above the limit {MAX_POWER}"
+            ),
+        };
         match factors.iter_mut().find(|x: &&mut Factor| x.feature == name) {
-            Some(existing) => existing.power += power,
+            Some(existing) => {
+                let total = existing
+                    .power
+                    .checked_add(power)
+                    .ok_or_else(|| too_high(format!("{} + {power}", existing.power)))?;
+                if total > MAX_POWER {
+                    return Err(too_high(total.to_string()));
+                }
+                existing.power = total;
+            }
+            None if power > MAX_POWER => return Err(too_high(power.to_string())),
             None => factors.push(Factor {
                 feature: name.into(),
                 power,
@@ -145,8 +176,65 @@ pub fn parse_term(term: &str, feature_names: &[String]) -> Result<Vec<Factor>, M
     Ok(factors)
 }
 
-/// Resolves factor feature names to column indices.
-fn resolve(factors: &[Factor], feature_names: &[String]) -> Result<Vec<(usize, i32)>, ModelError> {
+/// Checks a term's stored factors (as read from a possibly hand-edited artifact): each power in
+/// `1..=MAX_POWER`, no feature twice. The error says which factor is wrong.
+fn check_factors(factors: &[Factor]) -> Result<(), String> {
+    for (i, f) in factors.iter().enumerate() {
+        if !(1..=MAX_POWER).contains(&f.power) {
+            return Err(format!(
+                "factor '{}' has power {}; powers must be in 1..={MAX_POWER}",
+                f.feature, f.power
+            ));
+        }
+        if factors[..i].iter().any(|g| g.feature == f.feature) {
+            return Err(format!("feature '{}' appears in two factors", f.feature));
+        }
+    }
+    Ok(())
+}
+
+impl PolyLsModel {
+    /// Checks the model's internal consistency (as after loading a possibly hand-edited artifact):
+    /// every factor names a feature in `feature_names` and has a power in `1..=MAX_POWER`.
+    ///
+    /// # Errors
+    /// [`ModelError::Artifact`] naming the term and the factor.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |term: &str, why: String| {
+            Err(ModelError::Artifact(format!(
+                "inconsistent model: term '{term}': {why}"
+            )))
+        };
+        for t in &self.terms {
+            if let Err(why) = check_factors(&t.factors) {
+                return bad(&t.term, why);
+            }
+            if let Some(f) = t
+                .factors
+                .iter()
+                .find(|f| !self.feature_names.contains(&f.feature))
+            {
+                return bad(
+                    &t.term,
+                    format!("uses feature '{}' not in feature_names", f.feature),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Resolves factor feature names to column indices, with powers checked (so the `i32` exponent is
+/// exact and positive).
+fn resolve(
+    term: &str,
+    factors: &[Factor],
+    feature_names: &[String],
+) -> Result<Vec<(usize, i32)>, ModelError> {
+    check_factors(factors).map_err(|why| ModelError::BadTerm {
+        term: term.into(),
+        why,
+    })?;
     factors
         .iter()
         .map(|f| {
@@ -154,11 +242,15 @@ fn resolve(factors: &[Factor], feature_names: &[String]) -> Result<Vec<(usize, i
                 .iter()
                 .position(|n| *n == f.feature)
                 .ok_or_else(|| ModelError::UnknownFeature {
-                    term: f.feature.clone(),
+                    term: term.into(),
                     feature: f.feature.clone(),
                     available: feature_names.join(", "),
                 })?;
-            Ok((idx, f.power as i32))
+            let power = i32::try_from(f.power).map_err(|_| ModelError::BadTerm {
+                term: term.into(),
+                why: format!("factor '{}' has power {}", f.feature, f.power),
+            })?;
+            Ok((idx, power))
         })
         .collect()
 }
@@ -199,7 +291,8 @@ impl PolyLsParams {
             .collect::<Result<_, _>>()?;
         let resolved: Vec<Vec<(usize, i32)>> = parsed
             .iter()
-            .map(|f| resolve(f, feature_names))
+            .zip(&self.terms)
+            .map(|(f, t)| resolve(t, f, feature_names))
             .collect::<Result<_, _>>()?;
         let m = x.nrows();
         let mut a = ColMajor::zeros(m, p);
@@ -280,7 +373,12 @@ impl PolyLsModel {
         let resolved: Vec<(Vec<(usize, i32)>, f64)> = self
             .terms
             .iter()
-            .map(|t| Ok((resolve(&t.factors, &self.feature_names)?, t.coefficient)))
+            .map(|t| {
+                Ok((
+                    resolve(&t.term, &t.factors, &self.feature_names)?,
+                    t.coefficient,
+                ))
+            })
             .collect::<Result<_, ModelError>>()?;
         Ok(x.outer_iter()
             .map(|row| resolved.iter().map(|(f, c)| c * term_value(row, f)).sum())

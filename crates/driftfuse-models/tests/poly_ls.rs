@@ -162,3 +162,48 @@ fn fits_through_the_model_trait() {
     assert_eq!(d.solver, "householder_qr");
     assert!(d.metrics["r2"] > 0.999_999);
 }
+
+#[test]
+fn powers_are_bounded_in_terms_and_artifacts() {
+    use driftfuse_models::poly_ls::{parse_term, MAX_POWER};
+    let n = names(&["T", "I"]);
+    // `T^4294967295*T` used to overflow u32 when the factors merged (a panic in debug builds).
+    // Powers are checked per factor and after merging; the merge itself uses checked_add.
+    for (term, shows) in [
+        ("T^4294967295*T", "4294967295"),
+        ("T*T^4294967295", "1 + 4294967295"),
+        ("T^4294967295", "4294967295"),
+        ("T^17", "17"),
+        ("T^9*I*T^8", "17"),
+        ("T^99999999999", "99999999999"),
+    ] {
+        match parse_term(term, &n) {
+            Err(e @ ModelError::BadTerm { .. }) => {
+                let msg = e.to_string();
+                assert!(
+                    msg.contains(term) && msg.contains(shows) && msg.contains("limit"),
+                    "{term}: {msg}"
+                );
+            }
+            other => panic!("{term}: expected BadTerm, got {other:?}"),
+        }
+    }
+    let max = parse_term(&format!("T^{}*T", MAX_POWER - 1), &n).unwrap();
+    assert_eq!(max[0].power, MAX_POWER);
+
+    // A hand-edited artifact with a power beyond i32 (which used to become a negative exponent) or
+    // beyond the limit is rejected on load, naming the term.
+    let (x, n) = thermal(100);
+    let y = Array1::from_shape_fn(100, |i| 1.0 + 0.01 * x[[i, 0]] * x[[i, 0]]);
+    let spec = PolyLsParams {
+        terms: names(&["1", "T^2"]),
+    };
+    let m = FittedModel::PolyLs(spec.fit(x.view(), &n, y.view()).unwrap());
+    let json = m.to_json().unwrap();
+    assert!(json.contains("\"power\": 2"), "{json}");
+    for bad in ["3000000000", "17", "0"] {
+        let edited = json.replace("\"power\": 2", &format!("\"power\": {bad}"));
+        let e = FittedModel::from_json(&edited).unwrap_err().to_string();
+        assert!(e.contains("T^2") && e.contains(bad), "{bad}: {e}");
+    }
+}
