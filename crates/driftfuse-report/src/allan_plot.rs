@@ -1,7 +1,7 @@
 //! The Allan deviation plot.
 
 use crate::ReportError;
-use driftfuse_allan::{AllanCurve, Coefficients, RateUnit};
+use driftfuse_allan::{AllanCurve, Coefficients, Deviation, RateUnit};
 use plotters::prelude::*;
 
 /// One curve on the plot.
@@ -11,14 +11,15 @@ pub struct AllanSeries<'a> {
     pub label: &'a str,
     /// The curve.
     pub curve: &'a AllanCurve,
-    /// Unit of the curve's deviations (the plot is drawn in deg/h).
+    /// Rate unit of the data the curve came from (the plot is drawn in deg/h; a TDEV curve, in
+    /// phase units, in deg/h · s).
     pub unit: RateUnit,
 }
 
 /// Plot options.
 #[derive(Debug, Clone)]
 pub struct AllanPlotOptions {
-    /// Title.
+    /// Title; empty (the default) names the plotted deviation, e.g. "Modified Allan deviation".
     pub title: String,
     /// Width in pixels.
     pub width: u32,
@@ -31,7 +32,7 @@ pub struct AllanPlotOptions {
 impl Default for AllanPlotOptions {
     fn default() -> Self {
         AllanPlotOptions {
-            title: "Allan deviation".into(),
+            title: String::new(),
             width: 900,
             height: 640,
             show_terms: true,
@@ -54,17 +55,91 @@ const TERM_COLORS: [RGBColor; 5] = [
     RGBColor(227, 119, 194),
 ];
 
-/// Renders the Allan plot as SVG text: each series' points with CI bars (deg/h), and, with
-/// `model`, the fitted model curve and its terms' asymptotes.
+/// Full name of a deviation, for axis labels and titles.
+fn long_name(d: Deviation) -> &'static str {
+    match d {
+        Deviation::Adev => "Allan deviation",
+        Deviation::Oadev => "Overlapping Allan deviation",
+        Deviation::Mdev => "Modified Allan deviation",
+        Deviation::Hdev => "Hadamard deviation",
+        Deviation::Ohdev => "Overlapping Hadamard deviation",
+        Deviation::Tdev => "Time deviation",
+    }
+}
+
+/// The unit a deviation is plotted in: deg/h for the rate-type deviations; TDEV is a phase
+/// deviation, rate × time, so deg/h · s (which is one arcsecond).
+fn plot_unit(d: Deviation) -> &'static str {
+    match d {
+        Deviation::Tdev => "deg/h * s = arcsec",
+        _ => "deg/h",
+    }
+}
+
+/// The y-axis label and default title for `series`, from their deviations. Curves of different
+/// deviations share a plot only when they share a unit (no TDEV next to a rate deviation), and the
+/// IEEE model (an Allan-variance model) is drawn only over Allan deviations.
+fn axis_text(series: &[AllanSeries<'_>], with_model: bool) -> Result<(String, String), String> {
+    let Some(first) = series.first().map(|s| s.curve.deviation) else {
+        return Err("no curves to plot".into());
+    };
+    let unit = plot_unit(first);
+    if let Some(other) = series
+        .iter()
+        .map(|s| s.curve.deviation)
+        .find(|d| plot_unit(*d) != unit)
+    {
+        return Err(format!(
+            "{} ({}) and {} ({unit}) cannot share one y axis; plot them separately",
+            other.name(),
+            plot_unit(other),
+            first.name()
+        ));
+    }
+    if with_model {
+        if let Some(s) = series
+            .iter()
+            .find(|s| !matches!(s.curve.deviation, Deviation::Adev | Deviation::Oadev))
+        {
+            return Err(format!(
+                "the IEEE model is an Allan-deviation model, but curve `{}` is {}; \
+                 draw the model over an adev/oadev curve",
+                s.label,
+                s.curve.deviation.name()
+            ));
+        }
+    }
+    let name = if series.iter().all(|s| s.curve.deviation == first) {
+        long_name(first)
+    } else {
+        "Deviation"
+    };
+    Ok((format!("{name} ({unit})"), name.to_string()))
+}
+
+/// Renders the Allan plot as SVG text: each series' points with CI bars (deg/h, or deg/h · s for
+/// TDEV), and, with `model`, the fitted model curve and its terms' asymptotes. The y axis and the
+/// default title name the curves' deviation.
+///
+/// # Errors
+/// [`ReportError::Plot`] for no positive points, curves whose units cannot share an axis, a model
+/// over a non-Allan deviation, or a drawing failure.
 pub fn allan_svg(
     series: &[AllanSeries<'_>],
     model: Option<&Coefficients>,
     opts: &AllanPlotOptions,
 ) -> Result<String, ReportError> {
+    let axis = axis_text(series, model.is_some());
+    let title = match (&axis, opts.title.is_empty()) {
+        (Ok((_, name)), true) => name.clone(),
+        (Err(_), true) => "Allan plot".to_string(),
+        (_, false) => opts.title.clone(),
+    };
     let err = |e: String| ReportError::Plot {
-        what: opts.title.clone(),
+        what: title.clone(),
         reason: e,
     };
+    let (y_label, _) = axis.map_err(err)?;
     let mut tmin = f64::INFINITY;
     let mut tmax = 0.0f64;
     let mut dmin = f64::INFINITY;
@@ -94,7 +169,7 @@ pub fn allan_svg(
         let root = SVGBackend::with_string(&mut svg, (opts.width, opts.height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let mut chart = ChartBuilder::on(&root)
-            .caption(&opts.title, ("sans-serif", 28))
+            .caption(&title, ("sans-serif", 28))
             .margin(16)
             .x_label_area_size(48)
             .y_label_area_size(72)
@@ -105,7 +180,7 @@ pub fn allan_svg(
             .x_labels(12)
             .y_labels(12)
             .x_desc("tau (s)")
-            .y_desc("Allan deviation (deg/h)")
+            .y_desc(y_label.as_str())
             .label_style(("sans-serif", 16))
             .axis_desc_style(("sans-serif", 18))
             .x_label_formatter(&|v| format!("{v:.0e}"))
@@ -237,6 +312,81 @@ mod tests {
         assert!(svg.matches("<circle").count() >= curve.points.len());
         let again = allan_svg(&series, Some(&fit), &AllanPlotOptions::default()).unwrap();
         assert_eq!(svg, again, "same inputs, same bytes");
+    }
+
+    fn curve_of(deviation: driftfuse_allan::Deviation) -> AllanCurve {
+        let spec = synth::NoiseSpec {
+            n_deg_rt_h: 0.002,
+            ..Default::default()
+        };
+        let y = synth::rate_dph(&spec, 10.0, 1 << 12, 5);
+        let opts = AllanOptions {
+            deviation,
+            ..AllanOptions::default()
+        };
+        analyze(&y, DataKind::Rate, 10.0, &opts).unwrap()
+    }
+
+    fn svg_of(curves: &[&AllanCurve], opts: &AllanPlotOptions) -> Result<String, ReportError> {
+        let series: Vec<AllanSeries> = curves
+            .iter()
+            .map(|c| AllanSeries {
+                label: c.deviation.name(),
+                curve: c,
+                unit: RateUnit::DegPerH,
+            })
+            .collect();
+        allan_svg(&series, None, opts)
+    }
+
+    #[test]
+    fn axis_and_title_name_the_deviation_and_its_unit() {
+        let d = AllanPlotOptions::default();
+        for (dev, label) in [
+            (Deviation::Oadev, "Overlapping Allan deviation (deg/h)"),
+            (Deviation::Mdev, "Modified Allan deviation (deg/h)"),
+            (Deviation::Hdev, "Hadamard deviation (deg/h)"),
+            (Deviation::Tdev, "Time deviation (deg/h * s = arcsec)"),
+        ] {
+            let svg = svg_of(&[&curve_of(dev)], &d).unwrap();
+            assert!(svg.contains(label), "{label}");
+            // The caption is the first text element, one line on its own.
+            let caption = svg.split("<text").nth(1).and_then(|t| t.lines().nth(1));
+            assert_eq!(caption, label.split(" (").next(), "title of {label}");
+            // The old fixed label, wrong for all of these, is gone.
+            let old = svg.contains("\nAllan deviation (deg/h)\n");
+            assert!(!old, "{label}");
+        }
+        // A given title wins; mixed rate deviations get a generic label.
+        let custom = AllanPlotOptions {
+            title: "run 7".into(),
+            ..AllanPlotOptions::default()
+        };
+        let (o, m) = (curve_of(Deviation::Oadev), curve_of(Deviation::Mdev));
+        let svg = svg_of(&[&o, &m], &custom).unwrap();
+        assert!(svg.contains("\nrun 7\n") && svg.contains("\nDeviation (deg/h)\n"));
+    }
+
+    #[test]
+    fn incompatible_units_and_models_are_errors() {
+        let (o, t) = (curve_of(Deviation::Oadev), curve_of(Deviation::Tdev));
+        let e = svg_of(&[&o, &t], &AllanPlotOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot share one y axis"), "{e}");
+        let fit = fit_ieee(&o, RateUnit::DegPerH, &FitOptions::default()).unwrap();
+        let series = [AllanSeries {
+            label: "tdev",
+            curve: &t,
+            unit: RateUnit::DegPerH,
+        }];
+        let e = allan_svg(&series, Some(&fit), &AllanPlotOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("Allan-deviation model") && e.contains("tdev"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -3,7 +3,10 @@
 //! For now it draws the Allan plot ([`allan_svg`]): log-log deviation against tau with the
 //! confidence bars of every point, the fitted IEEE model and each fitted term's asymptote
 //! (Q: slope -1, N: -1/2, B: flat, K: +1/2, R: +1). Several curves can share one plot (raw
-//! and compensated rate, say), so later report stages reuse it.
+//! and compensated rate, say), so later report stages reuse it. The y axis and the default title
+//! name the curves' deviation and its unit (`Modified Allan deviation (deg/h)`; TDEV, a phase
+//! deviation, in deg/h · s); curves whose units differ, or the IEEE model (an Allan-variance
+//! model) over a non-Allan deviation, are an error rather than a misleading plot.
 //!
 //! Key decisions:
 //! * SVG only, through plotters' SVG backend without its font stack: no system fonts, no
