@@ -1,4 +1,4 @@
-//! `driftfuse inspect FILE [--json] [--strict] [--verify]`: what an MCAP file holds, field-aware.
+//! `driftfuse inspect FILE [--json] [--strict] [--verify] [--record-length-limit BYTES]`: what an MCAP file holds, field-aware.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -20,6 +20,10 @@ pub struct Args {
     /// Check chunk CRCs.
     #[arg(long)]
     pub verify: bool,
+    /// Largest record or decompressed chunk accepted, in bytes (default 1 GiB): the guard
+    /// against corrupt length fields. Raise it only for a genuine file with huge records.
+    #[arg(long, value_name = "BYTES", value_parser = clap::value_parser!(u64).range(1..))]
+    pub record_length_limit: Option<u64>,
 }
 
 /// Runs the subcommand.
@@ -27,7 +31,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let options = InspectOptions {
         strict: args.strict,
         verify_crc: args.verify,
-        ..InspectOptions::default()
+        record_length_limit: args.record_length_limit.unwrap_or(0),
     };
     let report = inspect(&args.file, &options)
         .with_context(|| format!("cannot inspect {}", args.file.display()))?;

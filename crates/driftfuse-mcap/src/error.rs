@@ -33,7 +33,9 @@ pub enum IngestError {
     /// A record (or a chunk's uncompressed content) is longer than the configured limit.
     #[error(
         "{path}: {what} at byte {offset} claims {length} bytes, over the record length limit of {limit} bytes; \
-         the length field is probably corrupt; if the file is genuine, raise `record_length_limit`"
+         the length field is probably corrupt (the file is likely damaged); if the file is genuine, \
+         raise the limit: `driftfuse inspect --record-length-limit BYTES`, or \
+         `ReadOptions::record_length_limit` when using the library"
     )]
     RecordTooLong {
         /// The file.

@@ -32,7 +32,10 @@
 //!   and decompresses only the chunks that hold wanted channels in the wanted time range; the
 //!   *streamed* path needs no summary. [`ReadMode::Auto`] streams when the summary is missing,
 //!   does not parse (mcap 0.26 fails on summaries that repeat channels but not schemas), has no
-//!   chunk indexes (messages outside chunks would be missed), or does not repeat the channels.
+//!   chunk indexes, does not repeat the channels, or when the data section holds Message records
+//!   outside chunks (found by walking the top-level record framing, one 9-byte header per
+//!   record, jumping over the indexed chunks): the indexed path would miss those. A chunk listed
+//!   twice is read once; counts and sizes from the summary only ever size a bounded reservation.
 //!   Memory is one decompressed chunk (log-time order: one group of chunks whose times overlap),
 //!   never the whole decompressed file.
 //! - **Damage is data, not a crash.** A cut or corrupt file yields every complete message before
@@ -61,7 +64,7 @@ pub use error::IngestError;
 pub use inspect::{inspect, ChannelReport, InspectOptions, InspectReport};
 pub use reader::{
     read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode, ReadOptions, ReadPath,
-    ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT,
+    ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
 };
 pub use signals::{
     read_signals, read_signals_with, Signal, SignalSet, SignalSpec, SignalStats, TimeBase,

@@ -7,7 +7,7 @@
 //! overlap, for log-time order). Record parsing (`mcap::parse_record`) and the summary
 //! (`mcap::sans_io::SummaryReader`, driven with a record length limit) come from the `mcap` crate.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -24,14 +24,20 @@ const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// Default [`ReadOptions::record_length_limit`]: 1 GiB.
 pub const DEFAULT_RECORD_LENGTH_LIMIT: u64 = 1 << 30;
 
+/// The largest count [`MessageSink::expect_messages`] passes on (4 Mi messages): the summary's
+/// counts and sizes are unchecked claims, so a sink must not allocate by them unbounded.
+pub const EXPECT_MAX: u64 = 1 << 22;
+
 /// Which read path to take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ReadMode {
-    /// Indexed when the summary has chunk indexes and parses, streamed otherwise.
+    /// Indexed when the summary has chunk indexes and parses and the data section holds no
+    /// message outside chunks; streamed otherwise.
     #[default]
     Auto,
-    /// Only through the summary's chunk indexes; an error if the file has none.
+    /// Only through the summary's chunk indexes; an error ([`IngestError::IndexUnavailable`])
+    /// if the file has none or if messages outside chunks would be missed.
     Indexed,
     /// From start to end, no summary needed.
     Streamed,
@@ -201,7 +207,8 @@ pub trait MessageSink {
         true
     }
     /// How many messages the channel should have, from the statistics (indexed path, whole time
-    /// range only), bounded by what the chunks can hold. Lets a sink reserve its columns once.
+    /// range only), bounded by what the chunks can hold and by [`EXPECT_MAX`]. A hint from
+    /// claims in the file: lets a sink reserve its columns once, never a promise.
     fn expect_messages(&mut self, _channel_id: u16, _count: u64) {}
 }
 
@@ -437,9 +444,73 @@ impl McapFile {
                 if s.channels.is_empty() {
                     return Err("the summary repeats no channels".into());
                 }
+                if let Some(reason) = self.unindexed_messages(&s) {
+                    return Err(reason);
+                }
                 Ok(s)
             }
         }
+    }
+
+    /// Why the indexed path could miss messages, or `None` when it cannot.
+    ///
+    /// The indexed path reads only the chunks the summary lists, so a Message record stored
+    /// outside every chunk would be dropped. Statistics counts cannot rule that out (they are
+    /// optional and may be wrong), so the rule is structural: walk the top-level record framing
+    /// of the data section, from the header to the Data End record (or the summary start),
+    /// jumping over each listed chunk by its indexed length and over every other record by its
+    /// length prefix. Only one 9-byte record header is read per record and no chunk is
+    /// decompressed. Any top-level Message record, or framing that cannot be walked (damage:
+    /// then none can be ruled out), makes the read stream instead.
+    fn unindexed_messages(&self, s: &Summary) -> Option<String> {
+        let buf = self.bytes();
+        let chunks: BTreeMap<u64, u64> = s
+            .chunk_indexes
+            .iter()
+            .map(|ci| (ci.chunk_start_offset, ci.chunk_length))
+            .collect();
+        let data_end = self
+            .summary_start()
+            .filter(|&at| at > 0)
+            .map_or(buf.len(), |at| usize::try_from(at).unwrap_or(usize::MAX))
+            .min(buf.len());
+        let cannot_walk = |pos: usize| {
+            format!(
+                "the data section's record framing cannot be walked at byte {pos} (damaged), \
+                 so messages outside chunks cannot be ruled out"
+            )
+        };
+        let mut pos = MAGIC.len();
+        while pos < data_end {
+            if let Some(&len) = chunks.get(&(pos as u64)) {
+                match usize::try_from(len)
+                    .ok()
+                    .filter(|&l| l >= 9)
+                    .and_then(|l| pos.checked_add(l))
+                    .filter(|&e| e <= data_end)
+                {
+                    Some(end) => {
+                        pos = end;
+                        continue;
+                    }
+                    None => return Some(cannot_walk(pos)),
+                }
+            }
+            let Some((opcode, _, end)) = frame(buf, pos).filter(|&(_, _, e)| e <= data_end) else {
+                return Some(cannot_walk(pos));
+            };
+            match opcode {
+                op::MESSAGE => {
+                    return Some(format!(
+                        "the data section holds a message record outside chunks (at byte {pos}), \
+                         which only streaming reads"
+                    ))
+                }
+                op::DATA_END | op::FOOTER => return None,
+                _ => pos = end,
+            }
+        }
+        None
     }
 
     fn read_streamed(
@@ -546,23 +617,26 @@ impl McapFile {
             sink.channel(&info)?;
             st.set_channel(info);
         }
+        // A chunk listed twice (a corrupt or odd summary) is read once.
+        let mut unique: Vec<&mcap::records::ChunkIndex> = summary.chunk_indexes.iter().collect();
+        unique.sort_by_key(|ci| ci.chunk_start_offset);
+        unique.dedup_by_key(|ci| ci.chunk_start_offset);
         if let (Some(stats), None, None) = (&summary.stats, options.start_ns, options.end_ns) {
-            // A message record takes at least 31 bytes: bound corrupt counts by the chunk sizes.
-            let room: u64 = summary
-                .chunk_indexes
+            // A message record takes at least 31 bytes: bound corrupt counts by the chunk sizes,
+            // and by EXPECT_MAX, since the summary's sizes are only claims.
+            let room: u64 = unique
                 .iter()
                 .map(|ci| ci.uncompressed_size.min(options.record_length_limit) / 31)
-                .sum();
+                .fold(0, u64::saturating_add);
             for (&id, &count) in &stats.channel_message_counts {
                 if wanted.contains(&id) {
-                    sink.expect_messages(id, count.min(room));
+                    sink.expect_messages(id, count.min(room).min(EXPECT_MAX));
                 }
             }
         }
         let (lo, hi) = st.bounds;
-        let mut chunks: Vec<&mcap::records::ChunkIndex> = summary
-            .chunk_indexes
-            .iter()
+        let mut chunks: Vec<&mcap::records::ChunkIndex> = unique
+            .into_iter()
             .filter(|ci| {
                 let has_wanted = ci.message_index_offsets.is_empty()
                     || ci

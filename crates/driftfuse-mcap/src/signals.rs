@@ -373,11 +373,12 @@ impl MessageSink for SignalSink<'_> {
 
     fn expect_messages(&mut self, channel_id: u16, count: u64) {
         if let Some(plan) = self.plans.get(&channel_id) {
-            let n = usize::try_from(count).unwrap_or(0);
+            // A hint from the file's summary: bounded again here, the columns grow past it.
+            let n = usize::try_from(count.min(crate::reader::EXPECT_MAX)).unwrap_or(0);
             for (sig, _, _) in &plan.targets {
                 let c = &mut self.columns[*sig];
-                c.t.reserve_exact(n.saturating_sub(c.t.len()));
-                c.v.reserve_exact(n.saturating_sub(c.v.len()));
+                c.t.reserve(n.saturating_sub(c.t.len()));
+                c.v.reserve(n.saturating_sub(c.v.len()));
             }
         }
     }

@@ -11,7 +11,10 @@
 use std::collections::BTreeMap;
 
 use super::ros2msg::{self, Arr, MsgSet, Prim, Ty};
-use super::{parse_path, render_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg};
+use super::{
+    more_marker, parse_path, render_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg,
+    MAX_LISTED_FIELDS,
+};
 
 /// Arrays longer than this are not expanded element by element in field listings.
 const LIST_ARRAY_MAX: usize = 64;
@@ -19,13 +22,45 @@ const LIST_ARRAY_MAX: usize = 64;
 pub(crate) fn factory(name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
     let text = std::str::from_utf8(schema)
         .map_err(|e| DecodeError::Schema(format!("ros2msg schema is not UTF-8 ({e})")))?;
+    let set = ros2msg::parse(name, text)?;
     Ok(Box::new(CdrDecoder {
-        set: ros2msg::parse(name, text)?,
+        listed: listed_counts(&set),
+        set,
     }))
 }
 
 struct CdrDecoder {
     set: MsgSet,
+    /// Per message type, how many numeric paths [`CdrDecoder::list`] gives for it uncapped
+    /// (saturating): lets a capped listing say how many it left out, and skip types with none.
+    listed: Vec<u64>,
+}
+
+/// The uncapped listing size of each type the root reaches (the set is acyclic), memoised.
+fn listed_counts(set: &MsgSet) -> Vec<u64> {
+    fn count(set: &MsgSet, k: usize, memo: &mut [Option<u64>]) -> u64 {
+        if let Some(v) = memo[k] {
+            return v;
+        }
+        let mut total = 0u64;
+        for f in &set.msgs[k].fields {
+            let n = match (&f.ty, f.arr) {
+                (Ty::Prim(_), Arr::Scalar) => 1,
+                (Ty::Prim(_), Arr::Fixed(n)) if n <= LIST_ARRAY_MAX => n as u64,
+                (Ty::Msg(m), Arr::Scalar) => count(set, *m, memo),
+                (Ty::Msg(m), Arr::Fixed(n)) if n <= LIST_ARRAY_MAX => {
+                    (n as u64).saturating_mul(count(set, *m, memo))
+                }
+                _ => 0,
+            };
+            total = total.saturating_add(n);
+        }
+        memo[k] = Some(total);
+        total
+    }
+    let mut memo = vec![None; set.msgs.len()];
+    count(set, 0, &mut memo);
+    memo.into_iter().map(|v| v.unwrap_or(0)).collect()
 }
 
 #[derive(Debug, Clone)]
@@ -48,8 +83,14 @@ struct Node {
 }
 
 impl CdrDecoder {
+    /// Lists the numeric paths of `msg` under `prefix`, stopping at [`MAX_LISTED_FIELDS`].
+    /// Types with no numeric path are not entered, so the work is bounded by the cap times the
+    /// nesting depth, however the arrays multiply.
     fn list(&self, msg: usize, prefix: &str, out: &mut Vec<String>) {
         for f in &self.set.msgs[msg].fields {
+            if out.len() >= MAX_LISTED_FIELDS {
+                return;
+            }
             let path = if prefix.is_empty() {
                 f.name.clone()
             } else {
@@ -58,11 +99,16 @@ impl CdrDecoder {
             match (&f.ty, f.arr) {
                 (Ty::Prim(_), Arr::Scalar) => out.push(path),
                 (Ty::Prim(_), Arr::Fixed(n)) if n <= LIST_ARRAY_MAX => {
-                    out.extend((0..n).map(|i| format!("{path}[{i}]")))
+                    let room = MAX_LISTED_FIELDS - out.len();
+                    out.extend((0..n).take(room).map(|i| format!("{path}[{i}]")))
                 }
+                (Ty::Msg(m), _) if self.listed[*m] == 0 => {}
                 (Ty::Msg(m), Arr::Scalar) => self.list(*m, &path, out),
                 (Ty::Msg(m), Arr::Fixed(n)) if n <= LIST_ARRAY_MAX => {
                     for i in 0..n {
+                        if out.len() >= MAX_LISTED_FIELDS {
+                            return;
+                        }
                         self.list(*m, &format!("{path}[{i}]"), out);
                     }
                 }
@@ -71,9 +117,15 @@ impl CdrDecoder {
         }
     }
 
+    /// At most [`MAX_LISTED_FIELDS`] paths, then a `… (N more)` entry if there are more.
     fn available(&self) -> Vec<String> {
         let mut v = Vec::new();
         self.list(0, "", &mut v);
+        let total = self.listed.first().copied().unwrap_or(0);
+        if total > v.len() as u64 {
+            let more = total - v.len() as u64;
+            v.push(more_marker(more));
+        }
         v
     }
 
@@ -341,17 +393,41 @@ fn skip_elem(set: &MsgSet, ty: &Ty, cur: &mut Cursor<'_>) -> Result<(), DecodeEr
     }
 }
 
-fn count(arr: Arr, cur: &mut Cursor<'_>) -> Result<usize, DecodeError> {
-    Ok(match arr {
+/// The element count of field `f` at the cursor (reading a sequence's count). Checked against a
+/// sequence's schema bound (`T[<=N]`) and against the bytes left: `n` elements take at least
+/// `n` times the element type's minimum size (for sequences at least one byte each), so a
+/// corrupt count fails here rather than looping or allocating.
+fn count(set: &MsgSet, f: &ros2msg::Field, cur: &mut Cursor<'_>) -> Result<usize, DecodeError> {
+    let elem = set.elem_min_size(&f.ty);
+    let left = |cur: &Cursor<'_>| cur.buf.len().saturating_sub(cur.pos);
+    Ok(match f.arr {
         Arr::Scalar => 1,
-        Arr::Fixed(n) => n,
-        Arr::Seq => {
-            let n = cur.u32("a sequence length")? as usize;
-            // Each element takes at least one byte: a larger count is corrupt, not a big allocation.
-            if n > cur.buf.len().saturating_sub(cur.pos) && n > 0 {
+        Arr::Fixed(n) => {
+            let need = n.saturating_mul(elem);
+            if need > left(cur) {
                 return Err(DecodeError::Data(format!(
-                    "sequence claims {n} elements but only {} bytes remain",
-                    cur.buf.len().saturating_sub(cur.pos)
+                    "field `{}` is a fixed array of {n} elements, at least {need} bytes, but only {} bytes remain",
+                    f.name,
+                    left(cur)
+                )));
+            }
+            n
+        }
+        Arr::Seq(bound) => {
+            let n = cur.u32("a sequence length")? as usize;
+            if let Some(max) = bound {
+                if n > max {
+                    return Err(DecodeError::Data(format!(
+                        "sequence `{}` holds {n} elements, over its schema bound `<={max}`",
+                        f.name
+                    )));
+                }
+            }
+            if n > 0 && n.saturating_mul(elem.max(1)) > left(cur) {
+                return Err(DecodeError::Data(format!(
+                    "sequence `{}` claims {n} elements but only {} bytes remain",
+                    f.name,
+                    left(cur)
                 )));
             }
             n
@@ -360,9 +436,11 @@ fn count(arr: Arr, cur: &mut Cursor<'_>) -> Result<usize, DecodeError> {
 }
 
 fn skip_field(set: &MsgSet, f: &ros2msg::Field, cur: &mut Cursor<'_>) -> Result<(), DecodeError> {
-    let n = count(f.arr, cur)?;
+    let n = count(set, f, cur)?;
     match &f.ty {
         Ty::Prim(p) => cur.skip_prims(*p, n),
+        // Elements of a type that always encodes to nothing: nothing to skip, in O(1).
+        Ty::Msg(m) if set.msgs[*m].min_size == 0 => Ok(()),
         ty => {
             for _ in 0..n {
                 skip_elem(set, ty, cur)?;
@@ -424,8 +502,8 @@ fn walk(
                         act(set, &f.ty, a, cur, out, field_need_end)?;
                     }
                 }
-                arr => {
-                    let n = count(arr, cur)?;
+                _ => {
+                    let n = count(set, f, cur)?;
                     let max_wanted = w.elems.keys().next_back().copied().unwrap_or(0);
                     if max_wanted >= n {
                         return Err(DecodeError::Data(format!(
@@ -522,6 +600,12 @@ mod tests {
         );
         // Truncated: a clear error, no panic.
         let err = ex.extract(&m[..26], &mut out).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("sequence `q` claims 2 elements but only 6 bytes remain"),
+            "{err}"
+        );
+        let err = ex.extract(&m[..30], &mut out).unwrap_err();
         assert!(err.to_string().contains("needs bytes"), "{err}");
     }
 

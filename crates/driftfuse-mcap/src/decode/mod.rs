@@ -74,11 +74,26 @@ pub enum DecodeError {
     Data(String),
 }
 
+/// Most numeric field paths a listing holds ([`MessageDecoder::numeric_fields`] and the
+/// `available` lists of errors): nested fixed arrays multiply paths exponentially.
+pub const MAX_LISTED_FIELDS: usize = 10_000;
+
+/// The entry that ends a listing capped at [`MAX_LISTED_FIELDS`]: `… (N more)`.
+pub(crate) fn more_marker(more: u64) -> String {
+    format!("… ({more} more)")
+}
+
+/// The entry that ends a capped listing whose full size is not known: `… (more)`.
+pub(crate) fn more_marker_unknown() -> String {
+    "… (more)".to_string()
+}
+
 /// A channel's decoder, built once from its schema.
 pub trait MessageDecoder: Send {
     /// Numeric field paths, from the schema and (where the schema says little, as for
     /// schemaless JSON) from decoding `sample`, one message of the channel. Decoding the sample
-    /// also checks the schema matches the data.
+    /// also checks the schema matches the data. At most [`MAX_LISTED_FIELDS`] paths, then, when
+    /// there are more, one last entry `… (N more)` (or `… (more)` where N is not known).
     fn numeric_fields(&self, sample: Option<&[u8]>) -> Result<Vec<String>, DecodeError>;
     /// Compiles `paths` into an extractor writing `out[i]` for `paths[i]`.
     fn compile(&self, paths: &[String]) -> Result<Box<dyn FieldExtractor>, DecodeError>;

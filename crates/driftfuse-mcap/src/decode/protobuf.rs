@@ -4,7 +4,14 @@ use prost_reflect::{
     DescriptorPool, DynamicMessage, FieldDescriptor, Kind, MessageDescriptor, Value,
 };
 
-use super::{parse_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg};
+use super::{
+    more_marker_unknown, parse_path, DecodeError, FieldExtractor, MessageDecoder, Num, Seg,
+    MAX_LISTED_FIELDS,
+};
+
+/// Most fields a listing visits (numeric or not): sub-messages reused by several fields make the
+/// tree of paths exponential in the nesting depth.
+const LIST_VISITS_MAX: usize = 10 * MAX_LISTED_FIELDS;
 
 pub(crate) fn factory(name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
     let pool = DescriptorPool::decode(schema).map_err(|e| {
@@ -30,11 +37,23 @@ fn numeric_kind(k: &Kind) -> bool {
     !matches!(k, Kind::String | Kind::Bytes | Kind::Message(_))
 }
 
-fn list(desc: &MessageDescriptor, prefix: &str, out: &mut Vec<String>, depth: usize) {
+/// Lists numeric paths into `out`; `visits` counts down the fields still allowed to be visited.
+/// Returns `false` when a cap (paths or visits) cut the listing short.
+fn list(
+    desc: &MessageDescriptor,
+    prefix: &str,
+    out: &mut Vec<String>,
+    depth: usize,
+    visits: &mut usize,
+) -> bool {
     if depth > 8 {
-        return;
+        return true;
     }
     for f in desc.fields() {
+        if out.len() >= MAX_LISTED_FIELDS || *visits == 0 {
+            return false;
+        }
+        *visits -= 1;
         let path = if prefix.is_empty() {
             f.name().to_string()
         } else {
@@ -44,11 +63,13 @@ fn list(desc: &MessageDescriptor, prefix: &str, out: &mut Vec<String>, depth: us
             continue;
         }
         match f.kind() {
-            Kind::Message(m) => list(&m, &path, out, depth + 1),
+            Kind::Message(m) if !list(&m, &path, out, depth + 1, visits) => return false,
+            Kind::Message(_) => {}
             k if numeric_kind(&k) => out.push(path),
             _ => {}
         }
     }
+    true
 }
 
 /// One step of a compiled path.
@@ -61,7 +82,10 @@ enum Step {
 impl ProtoDecoder {
     fn available(&self) -> Vec<String> {
         let mut v = Vec::new();
-        list(&self.desc, "", &mut v, 0);
+        let mut visits = LIST_VISITS_MAX;
+        if !list(&self.desc, "", &mut v, 0, &mut visits) {
+            v.push(more_marker_unknown());
+        }
         v
     }
 

@@ -7,6 +7,9 @@ use super::DecodeError;
 
 /// Deepest nesting of message types accepted (the decoders recurse once per level).
 const MAX_DEPTH: usize = 64;
+/// Largest fixed array size accepted (`T[N]`): 16 Mi elements. Fixed arrays in real messages
+/// are small (covariances, calibration tables); bulk data uses sequences.
+pub(crate) const MAX_FIXED_ARRAY: usize = 1 << 24;
 
 /// A primitive type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,8 +53,8 @@ pub(crate) enum Ty {
 pub(crate) enum Arr {
     Scalar,
     Fixed(usize),
-    /// A sequence (`T[]` or `T[<=N]`): a u32 count precedes the elements.
-    Seq,
+    /// A sequence (`T[]`, or `T[<=N]` with its bound): a u32 count precedes the elements.
+    Seq(Option<usize>),
 }
 
 #[derive(Debug, Clone)]
@@ -65,6 +68,9 @@ pub(crate) struct Field {
 pub(crate) struct MsgDef {
     pub(crate) name: String,
     pub(crate) fields: Vec<Field>,
+    /// A lower bound of the encoded size in bytes (no padding counted), saturating. Zero means
+    /// the type always encodes to nothing (only empty types and zero-length fixed arrays).
+    pub(crate) min_size: usize,
 }
 
 /// All message definitions of one schema; `msgs[0]` is the root.
@@ -124,10 +130,24 @@ fn parse_type(token: &str, line_no: usize) -> Result<(RawTy, Arr), DecodeError> 
                 .strip_suffix(']')
                 .ok_or_else(|| bad("unclosed `[`"))?
                 .trim();
-            let arr = if inner.is_empty() || inner.starts_with("<=") {
-                Arr::Seq
+            let arr = if inner.is_empty() {
+                Arr::Seq(None)
+            } else if let Some(bound) = inner.strip_prefix("<=") {
+                Arr::Seq(Some(
+                    bound
+                        .trim()
+                        .parse()
+                        .map_err(|_| bad("bad sequence bound"))?,
+                ))
             } else {
-                Arr::Fixed(inner.parse().map_err(|_| bad("bad array size"))?)
+                let n: usize = inner.parse().map_err(|_| bad("bad array size"))?;
+                if n > MAX_FIXED_ARRAY {
+                    return Err(bad(&format!(
+                        "fixed array size {n} over the bound of {MAX_FIXED_ARRAY} elements \
+                         (a corrupt schema; large arrays are sequences, `T[]`)"
+                    )));
+                }
+                Arr::Fixed(n)
             };
             (&token[..i], arr)
         }
@@ -269,14 +289,58 @@ pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> 
         msgs.push(MsgDef {
             name: own.clone(),
             fields,
+            min_size: 0,
         });
     }
-    let set = MsgSet { msgs };
+    let mut set = MsgSet { msgs };
     set.check_acyclic()?;
+    set.compute_min_sizes();
     Ok(set)
 }
 
 impl MsgSet {
+    /// The lower bound of one element's encoded size.
+    pub(crate) fn elem_min_size(&self, ty: &Ty) -> usize {
+        match ty {
+            Ty::Prim(p) => p.size(),
+            // A u32 length, then the characters.
+            Ty::String | Ty::WString => 4,
+            Ty::Msg(m) => self.msgs[*m].min_size,
+        }
+    }
+
+    /// Fills [`MsgDef::min_size`] of the types the root reaches (acyclic: checked first).
+    /// Linear, memoised.
+    fn compute_min_sizes(&mut self) {
+        fn size(set: &MsgSet, k: usize, memo: &mut [Option<usize>]) -> usize {
+            if let Some(v) = memo[k] {
+                return v;
+            }
+            let mut total = 0usize;
+            for f in &set.msgs[k].fields {
+                let elem = match f.ty {
+                    Ty::Msg(m) => size(set, m, memo),
+                    ref ty => set.elem_min_size(ty),
+                };
+                let field = match f.arr {
+                    Arr::Scalar => elem,
+                    Arr::Fixed(n) => n.saturating_mul(elem),
+                    Arr::Seq(_) => 4,
+                };
+                total = total.saturating_add(field);
+            }
+            memo[k] = Some(total);
+            total
+        }
+        // From the root only: sections it does not reach are never decoded, and were not
+        // checked for cycles.
+        let mut memo = vec![None; self.msgs.len()];
+        size(self, 0, &mut memo);
+        for (def, v) in self.msgs.iter_mut().zip(memo) {
+            def.min_size = v.unwrap_or(0);
+        }
+    }
+
     /// Rejects types that contain themselves or nest deeper than [`MAX_DEPTH`] (the decoders
     /// recurse once per level). Linear: each type's height is computed once.
     fn check_acyclic(&self) -> Result<(), DecodeError> {
@@ -353,8 +417,24 @@ builtin_interfaces/Time stamp\nstring frame_id\n\
         .unwrap();
         let f = &set.msgs[0].fields;
         assert_eq!(f.len(), 3);
-        assert_eq!(f[1].arr, Arr::Seq);
+        assert_eq!(f[1].arr, Arr::Seq(Some(3)));
         assert_eq!(f[2].ty, Ty::Prim(Prim::U8));
+    }
+
+    #[test]
+    fn huge_fixed_arrays_are_rejected_and_min_sizes_known() {
+        let err = parse("p/R", "p/E[1000000000000000] e\n===\nMSG: p/E\n").unwrap_err();
+        assert!(err.to_string().contains("fixed array size"), "{err}");
+        assert!(parse("p/R", "float64[16777217] v\n").is_err());
+        assert!(parse("p/R", "float64[<=x] v\n").is_err());
+        let set = parse(
+            "p/R",
+            "p/E[1000] e\nfloat64 x\nstring s\nint8[] q\np/V[2] v\n===\nMSG: p/E\n\
+             ===\nMSG: p/V\nint16 a\nfloat32[0] z\n",
+        )
+        .unwrap();
+        assert_eq!(set.msgs[0].min_size, 8 + 4 + 4 + 2 * 2);
+        assert_eq!(set.msgs[1].min_size, 0);
     }
 
     #[test]
