@@ -282,3 +282,104 @@ fn scale_multiplies_samples_before_the_analysis() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--scale"));
 }
+
+/// A minimal unchunked MCAP (header, one jsonschema channel `/a`, messages `{"v":k}` at `t_ns`,
+/// data end, footer), written byte by byte so the test needs no writer.
+fn tiny_mcap(stamps_ns: &[u64]) -> Vec<u8> {
+    fn s(x: &[u8]) -> Vec<u8> {
+        let mut o = (x.len() as u32).to_le_bytes().to_vec();
+        o.extend_from_slice(x);
+        o
+    }
+    fn rec(op: u8, body: &[u8]) -> Vec<u8> {
+        let mut o = vec![op];
+        o.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        o.extend_from_slice(body);
+        o
+    }
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+    let mut out = MAGIC.to_vec();
+    out.extend(rec(1, &[s(b""), s(b"x")].concat()));
+    let schema = [
+        1u16.to_le_bytes().to_vec(),
+        s(b"S"),
+        s(b"jsonschema"),
+        s(b"{}"),
+    ]
+    .concat();
+    out.extend(rec(3, &schema));
+    let channel = [
+        1u16.to_le_bytes().to_vec(),
+        1u16.to_le_bytes().to_vec(),
+        s(b"/a"),
+        s(b"json"),
+        0u32.to_le_bytes().to_vec(),
+    ]
+    .concat();
+    out.extend(rec(4, &channel));
+    for (i, &t) in stamps_ns.iter().enumerate() {
+        let mut body = 1u16.to_le_bytes().to_vec();
+        body.extend_from_slice(&(i as u32).to_le_bytes());
+        body.extend_from_slice(&t.to_le_bytes());
+        body.extend_from_slice(&t.to_le_bytes());
+        body.extend_from_slice(format!("{{\"v\":{}}}", (i * 7919) % 13).as_bytes());
+        out.extend(rec(5, &body));
+    }
+    out.extend(rec(15, &0u32.to_le_bytes()));
+    let footer = [
+        0u64.to_le_bytes().to_vec(),
+        0u64.to_le_bytes().to_vec(),
+        0u32.to_le_bytes().to_vec(),
+    ]
+    .concat();
+    out.extend(rec(2, &footer));
+    out.extend_from_slice(MAGIC);
+    out
+}
+
+#[test]
+fn mcap_with_huge_timestamp_gaps_is_refused_not_allocated() {
+    let dir = tempfile::tempdir().unwrap();
+    // Six messages 9e8 s apart at 1 Hz: the NaN fill would be 4.5e9 samples (36 GB).
+    let far = dir.path().join("far.mcap");
+    let stamps: Vec<u64> = (0..6).map(|i| i * 900_000_000 * 1_000_000_000).collect();
+    std::fs::write(&far, tiny_mcap(&stamps)).unwrap();
+    let out = driftfuse(&[
+        "--input",
+        far.to_str().unwrap(),
+        "--rate",
+        "1",
+        "--topic",
+        "/a",
+        "--field",
+        "v",
+        "--gaps",
+        "split",
+        "--json",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("huge gaps") && err.contains("--rate"), "{err}");
+
+    // Small gaps are still filled and split: 3 x 400 messages at 1 Hz with two 10 s holes.
+    let near = dir.path().join("near.mcap");
+    let stamps: Vec<u64> = (0..1200u64)
+        .map(|i| (i + 10 * (i / 400)) * 1_000_000_000)
+        .collect();
+    std::fs::write(&near, tiny_mcap(&stamps)).unwrap();
+    let v = json_of(&driftfuse(&[
+        "--input",
+        near.to_str().unwrap(),
+        "--rate",
+        "1",
+        "--topic",
+        "/a",
+        "--field",
+        "v",
+        "--gaps",
+        "split",
+        "--json",
+    ]));
+    assert_eq!(v["segments"], 3);
+    assert_eq!(v["n_used"], 1200);
+}

@@ -101,3 +101,70 @@ fn sim_creates_the_output_folder() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.is_file());
 }
+
+#[test]
+fn sim_duration_errors_are_precise() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.mcap");
+    let run = |d: &str| {
+        let o = driftfuse(&[
+            "sim",
+            "default",
+            "--out",
+            out.to_str().unwrap(),
+            &format!("--duration={d}"),
+            "--quiet",
+        ]);
+        assert!(!o.status.success(), "--duration={d} was accepted");
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let neg = run("-5s");
+    assert!(neg.contains("must be positive"), "{neg}");
+    let short = run("1ms");
+    assert!(
+        short.contains("duration") && short.contains("rates.gyro_hz"),
+        "{short}"
+    );
+    let long = run("1000000000000d");
+    assert!(long.contains("365 d"), "{long}");
+    assert!(!out.exists(), "a failed run must not leave a file");
+}
+
+#[test]
+fn sim_refuses_non_finite_and_non_physical_specs_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    for (text, key) in [
+        ("[chamber]\nstart_celsius = inf\n", "chamber.start_celsius"),
+        (
+            "[thermal]\nself_heating_block_a_celsius = nan\n",
+            "thermal.self_heating_block_a_celsius",
+        ),
+        ("[drift]\noffset_dph = nan\n", "drift.offset_dph"),
+        (
+            "[pzt]\nmodes_per_celsius = 1e300\n",
+            "pzt.modes_per_celsius",
+        ),
+        ("[unit]\nspread = 1e300\n", "unit.spread"),
+        ("[pzt]\nhalf_range_modes = 0.3\n", "pzt.half_range_modes"),
+        (
+            "[noise]\nflicker_per_decade = 1e18\n",
+            "noise.flicker_per_decade",
+        ),
+        ("duration = \"1000000000000d\"\n", "duration"),
+    ] {
+        let path = dir.path().join("spec.toml");
+        std::fs::write(&path, text).unwrap();
+        let out = dir.path().join("x.mcap");
+        let o = driftfuse(&[
+            "sim",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{text} accepted");
+        assert!(err.contains(&format!("`{key}`")), "{text}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}

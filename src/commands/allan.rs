@@ -419,22 +419,45 @@ fn load_mcap(path: &Path, topic: &str, field: &str, rate_hz: f64) -> anyhow::Res
             path.display()
         );
     }
-    // Fill missing samples (time steps longer than 1.5 intervals) with NaN gaps.
+    // Fill missing samples (time steps longer than 1.5 intervals) with NaN gaps. First count
+    // what the fill would make: a few messages far apart would otherwise ask for an absurd
+    // allocation (6 messages 9e8 s apart at 1 Hz = 4.5e9 samples).
     let dt_ns = 1e9 / rate_hz;
-    let mut out = Vec::with_capacity(v.len());
+    let stamps: Vec<i64> = t
+        .iter()
+        .map(|ti| ti.context("null timestamp"))
+        .collect::<anyhow::Result<_>>()?;
+    let missing_after = |p: i64, ti: i64| -> f64 {
+        let step = ti as f64 - p as f64;
+        let missing = (step / dt_ns).round() - 1.0;
+        if missing > 0.0 && step > 1.5 * dt_ns {
+            missing
+        } else {
+            0.0
+        }
+    };
+    let n = stamps.len();
+    let filled: f64 = stamps
+        .windows(2)
+        .map(|w| missing_after(w[0], w[1]))
+        .sum::<f64>()
+        + n as f64;
+    let limit = max_filled_len(n);
+    if filled > limit as f64 {
+        bail!(
+            "{}: the timestamps of {topic} have huge gaps: filling them with NaN at --rate {rate_hz} Hz \
+             would make {filled:.0} samples from {n} messages (at most {limit}, {GAP_FILL_FACTOR}x the \
+             message count or {GAP_FILL_FLOOR}); check that --rate is the topic's real rate, or \
+             cut the recording into its gap-free parts",
+            path.display()
+        );
+    }
+    let mut out = Vec::with_capacity(filled as usize);
     let mut prev: Option<i64> = None;
-    for (ti, vi) in t.iter().zip(v.iter()) {
-        let ti = ti.context("null timestamp")?;
+    for (&ti, vi) in stamps.iter().zip(v.iter()) {
         if let Some(p) = prev {
-            let missing = ((ti - p) as f64 / dt_ns).round() as i64 - 1;
-            if missing > 0 && (ti - p) as f64 > 1.5 * dt_ns {
-                if missing > 1_000_000_000 {
-                    bail!(
-                        "{}: a {} s gap in {topic}; check --rate",
-                        path.display(),
-                        (ti - p) as f64 / 1e9
-                    );
-                }
+            let missing = missing_after(p, ti);
+            if missing > 0.0 {
                 out.extend(std::iter::repeat_n(f64::NAN, missing as usize));
             }
         }
@@ -442,6 +465,20 @@ fn load_mcap(path: &Path, topic: &str, field: &str, rate_hz: f64) -> anyhow::Res
         out.push(vi.unwrap_or(f64::NAN));
     }
     Ok(out)
+}
+
+/// The NaN gap fill of MCAP input may make at most this many times the message count...
+const GAP_FILL_FACTOR: usize = 10;
+/// ...or this many samples, whichever is larger (80 MB of f64)...
+const GAP_FILL_FLOOR: usize = 10_000_000;
+/// ...and never more than this (8 GB of f64).
+const GAP_FILL_CEILING: usize = 1_000_000_000;
+
+/// Longest series the gap fill may make from `n` messages.
+fn max_filled_len(n: usize) -> usize {
+    n.saturating_mul(GAP_FILL_FACTOR)
+        .clamp(GAP_FILL_FLOOR, GAP_FILL_CEILING)
+        .max(n)
 }
 
 fn load_parquet(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {

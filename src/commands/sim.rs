@@ -20,7 +20,9 @@ pub struct Args {
     /// Noise seed (default: the spec's `seed`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Duration override, e.g. `90s`, `30min`, `2h` (default: the spec's, else its profile's).
+    /// Duration override, e.g. `90s`, `30min`, `2h`, `1.5d` (at most 365 d; default: the spec's
+    /// `duration`, else its chamber profile's length, else 1 h when the spec has no chamber
+    /// segments). Must cover at least one gyro period (1 / `rates.gyro_hz`).
     #[arg(long)]
     pub duration: Option<String>,
     /// Message encoding: `json` (jsonschema) or `cdr` (ROS 2).

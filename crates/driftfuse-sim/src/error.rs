@@ -54,6 +54,19 @@ pub enum SimError {
         /// What is wrong and what is expected.
         message: String,
     },
+    /// The model left the range of f64 / the pulse counter: the spec's coefficients, though
+    /// finite and each in range, combine to a non-physical rig.
+    #[error(
+        "simulation diverged at t = {t_s} s: {what} left the representable range; the spec's \
+         coefficients are far outside physical values (check drift.*, noise.*, thermal.* and the \
+         temperatures)"
+    )]
+    Diverged {
+        /// Simulated time, s.
+        t_s: f64,
+        /// Which quantity.
+        what: &'static str,
+    },
     /// The dataset cache folder could not be created.
     #[error("cannot create dataset cache folder {}", path.display())]
     CacheDir {

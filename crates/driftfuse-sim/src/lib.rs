@@ -82,7 +82,8 @@ pub use spec::{DatasetSpec, DEFAULT_SPEC_TOML};
 /// Options of one simulation run.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SimOptions {
-    /// Duration override, s (else the spec's `duration`, else the chamber profile's length).
+    /// Duration override, s, at most [`spec::MAX_DURATION_S`] and at least one gyro period (else
+    /// the spec's `duration`, else the chamber profile's length, else 1 h without segments).
     pub duration_s: Option<f64>,
     /// Message encoding.
     pub encoding: Encoding,

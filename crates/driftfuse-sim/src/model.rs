@@ -3,7 +3,7 @@
 
 use crate::error::SimError;
 use crate::rng::{keyed_normal, Rng};
-use crate::spec::{parse_duration_s, segment_kind, DatasetSpec, Segment};
+use crate::spec::{parse_duration_s, segment_kind, DatasetSpec, Segment, MAX_DURATION_S};
 
 /// Earth's rotation rate, °/h (7.2921150e-5 rad/s).
 pub const EARTH_RATE_DPH: f64 = 15.041_067_178_669_1;
@@ -266,10 +266,16 @@ pub(crate) fn run_duration_s(
     override_s: Option<f64>,
 ) -> Result<f64, SimError> {
     if let Some(d) = override_s {
-        if !(d.is_finite() && d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return Err(SimError::Invalid {
                 key: "duration".into(),
                 message: format!("must be positive, got {d} s"),
+            });
+        }
+        if d > MAX_DURATION_S {
+            return Err(SimError::Invalid {
+                key: "duration".into(),
+                message: format!("must be at most 365 d ({MAX_DURATION_S} s), got {d} s"),
             });
         }
         return Ok(d);
@@ -281,6 +287,16 @@ pub(crate) fn run_duration_s(
         });
     }
     let p = profile.duration_s();
+    if p > MAX_DURATION_S {
+        return Err(SimError::Invalid {
+            key: "chamber.segment".into(),
+            message: format!(
+                "the profile lasts {:.1} d, longer than the 365 d maximum: shorten its holds, \
+                 speed up its ramps or set `duration`",
+                p / 86400.0
+            ),
+        });
+    }
     Ok(if p > 0.0 { p } else { 3600.0 })
 }
 
@@ -488,22 +504,30 @@ impl Physics {
             relax(sensor, node, k);
         }
         // Path-length control and mode hops.
+        // Closed form of "reset by one mode while |p| > half": the fewest whole modes k that
+        // bring p back into [-half, half] (half >= 0.5 is validated, so one k always does).
         let half = s.pzt.half_range_modes;
         let mut p = (self.op - self.t_lock) * s.pzt.modes_per_celsius - self.mode as f64;
-        while p > half {
-            self.mode += 1;
-            self.hops += 1;
-            p -= 1.0;
-        }
-        while p < -half {
-            self.mode -= 1;
-            self.hops += 1;
-            p += 1.0;
+        let k = if p > half {
+            libm::ceil(p - half)
+        } else if p < -half {
+            -libm::ceil(-half - p)
+        } else {
+            0.0
+        };
+        if k != 0.0 {
+            // Saturating casts: a non-physical jump cannot overflow (the run's finiteness guard
+            // reports it).
+            let k_i = k as i64;
+            self.mode = self.mode.saturating_add(k_i);
+            self.hops = self.hops.saturating_add(k_i.unsigned_abs());
+            p -= k;
         }
         self.pzt = p;
         // Hysteresis play operator.
         let w = s.drift.hysteresis_width_celsius;
-        self.hyst_z = self.hyst_z.clamp(self.op - w, self.op + w);
+        // max/min rather than clamp: clamp panics on NaN bounds.
+        self.hyst_z = self.hyst_z.max(self.op - w).min(self.op + w);
         // Dither drive jitter, its size set by the wheel's Q.
         let kj = self.k_jit;
         let sig = self.jitter_sigma_hz();
@@ -609,8 +633,11 @@ struct Noise {
 impl Noise {
     fn new(spec: &crate::spec::NoiseSpec, gyro_dt: f64, rng: &mut Rng) -> Self {
         let per_decade = spec.flicker_per_decade;
-        let decades = libm::log10(spec.flicker_max_tau_s / spec.flicker_min_tau_s);
-        let n = (decades * per_decade).floor() as usize + 1;
+        // Validated: per_decade in 0.1..=100 and at most MAX_FLICKER_COMPONENTS; the min()
+        // keeps an unvalidated spec from allocating without bound.
+        let n = spec
+            .flicker_components()
+            .clamp(1.0, crate::spec::MAX_FLICKER_COMPONENTS as f64) as usize;
         let ratio = libm::pow(10.0, 1.0 / per_decade);
         let var = spec.bias_instability_dph * spec.bias_instability_dph * libm::log(ratio)
             / core::f64::consts::PI;
@@ -673,6 +700,16 @@ impl Noise {
     }
 }
 
+/// Largest |angle| the pulse counter holds, pulses (2^53: exact in f64).
+const MAX_ANGLE_PULSES: f64 = 9_007_199_254_740_992.0;
+
+fn diverged(t_ns: u64, what: &'static str) -> SimError {
+    SimError::Diverged {
+        t_s: t_ns as f64 * 1e-9,
+        what,
+    }
+}
+
 pub(crate) fn period_ns(hz: f64) -> u64 {
     (libm::round(1e9 / hz) as u64).max(1)
 }
@@ -695,7 +732,27 @@ pub fn run_model(
     let gyro_dt = gyro_dt_ns as f64 * 1e-9;
     let phys_dt_ns = period_ns(r.physics_hz);
     let n_gyro = (duration_s / gyro_dt).floor() as u64;
-    let end_ns = n_gyro * gyro_dt_ns;
+    if n_gyro == 0 {
+        return Err(SimError::Invalid {
+            key: "duration".into(),
+            message: format!(
+                "{duration_s} s is shorter than one gyro period ({gyro_dt} s at rates.gyro_hz = \
+                 {} Hz), so no gyro sample would be written: lengthen duration or raise \
+                 rates.gyro_hz",
+                r.gyro_hz
+            ),
+        });
+    }
+    let end_ns = n_gyro
+        .checked_mul(gyro_dt_ns)
+        .filter(|&e| e <= i64::MAX as u64)
+        .ok_or_else(|| SimError::Invalid {
+            key: "duration".into(),
+            message: format!(
+                "{duration_s} s does not fit the nanosecond clock (at most {} s)",
+                i64::MAX as f64 * 1e-9
+            ),
+        })?;
 
     let mut rng_noise = Rng::new(seed, 1);
     let mut rng_read = Rng::new(seed, 2);
@@ -728,10 +785,18 @@ pub fn run_model(
             while phys_next <= t_ns {
                 phys.step(&mut rng_phys);
                 phys_next += phys_dt_ns;
+                if !(phys.drift_dph.is_finite() && phys.op.is_finite() && phys.wheel.is_finite()) {
+                    return Err(diverged(t_ns, "the thermal model or the drift"));
+                }
             }
             let t_s = t_ns as f64 * 1e-9;
             let rate = reference + phys.drift_dph + noise.next(&mut rng_noise, t_s);
             angle += rate * pulses_per_dph;
+            // The counter is an i64 read through f64: keep the angle where f64 counts exactly
+            // (2^53 pulses), so `c - counter` cannot overflow and no pulse is lost.
+            if !(angle.is_finite() && angle.abs() < MAX_ANGLE_PULSES) {
+                return Err(diverged(t_ns, "the integrated gyro angle (pulse counter)"));
+            }
             let c = libm::floor(angle + rng_read.uniform()) as i64;
             let sample = GyroSample {
                 t_ns,
@@ -812,6 +877,91 @@ mod tests {
         assert_eq!(quantize(400.0123456, 0.001).to_string(), "400.012");
         assert_eq!(quantize(21.40, 0.0625), 21.375);
         assert_eq!(quantize(1.234, 0.0), 1.234);
+    }
+
+    fn run(
+        toml_text: &str,
+        duration_s: Option<f64>,
+    ) -> Result<(RunSummary, MemoryRecorder), SimError> {
+        let spec = DatasetSpec::from_toml_str(toml_text)?;
+        let mut rec = MemoryRecorder::default();
+        let summary = run_model(&spec, 7, duration_s, &mut rec, &mut |_| {})?;
+        Ok((summary, rec))
+    }
+
+    fn invalid(r: Result<(RunSummary, MemoryRecorder), SimError>) -> (String, String) {
+        match r {
+            Err(SimError::Invalid { key, message }) => (key, message),
+            Err(other) => panic!("expected Invalid, got {other}"),
+            Ok((s, _)) => panic!("expected an error, got {s:?}"),
+        }
+    }
+
+    #[test]
+    fn duration_shorter_than_a_gyro_period_is_an_error() {
+        let (key, message) = invalid(run("", Some(1e-3)));
+        assert_eq!(key, "duration");
+        assert!(message.contains("rates.gyro_hz"), "{message}");
+        // One whole period is enough.
+        let (s, rec) = run("", Some(0.01)).unwrap();
+        assert_eq!((s.gyro_samples, rec.pulses.len()), (1, 1));
+    }
+
+    #[test]
+    fn huge_duration_override_is_an_error_not_an_overflow() {
+        for d in [1e12 * 86400.0, 1e300, f64::INFINITY] {
+            let (key, message) = invalid(run("", Some(d)));
+            assert_eq!(key, "duration", "{d}: {message}");
+        }
+        // A profile longer than the maximum, from many long holds.
+        let holds = "[[chamber.segment]]\nhold = \"300d\"\n".repeat(2);
+        let (key, message) = invalid(run(&holds, None));
+        assert_eq!(key, "chamber.segment", "{message}");
+    }
+
+    #[test]
+    fn mode_hops_are_closed_form_and_keep_the_pzt_in_range() {
+        // 10 modes/°C over a 20 °C ramp: ~200 hops, each counted once, the PZT always within
+        // ±half_range_modes and the mode index following the temperature monotonically.
+        let text = "[unit]\nspread = 0\n[pzt]\nmodes_per_celsius = 10\nhalf_range_modes = 0.5\n\
+                    [[chamber.segment]]\nramp_to_celsius = 40\nrate_celsius_per_min = 5\n";
+        let (s, rec) = run(text, Some(3600.0)).unwrap();
+        let last = rec.truth.last().unwrap();
+        assert!(s.mode_hops > 150, "{}", s.mode_hops);
+        assert_eq!(s.mode_hops, last.mode_index.unsigned_abs());
+        for t in &rec.truth {
+            assert!(t.pzt_modes.abs() <= 0.5 + 1e-12, "{t:?}");
+            let expect = (t.optical_path_celsius - rec.truth[0].optical_path_celsius) * 10.0;
+            assert!(
+                (expect - t.mode_index as f64 - t.pzt_modes).abs() < 1e-6,
+                "{t:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_wide_pzt_range_hops_rarely() {
+        // The reviewer's case: 0.6 modes of half range, 1 mode/°C, a 20 °C ramp: a handful of
+        // hops, not thousands (0.3 used to give 4451 and is now refused by validation).
+        let text = "[pzt]\nhalf_range_modes = 0.6\nmodes_per_celsius = 1.0\n\
+                    [[chamber.segment]]\nramp_to_celsius = 40\nrate_celsius_per_min = 5\n";
+        let (s, _) = run(text, Some(4.0 * 3600.0)).unwrap();
+        assert!(s.mode_hops < 100, "{}", s.mode_hops);
+    }
+
+    #[test]
+    fn an_absurd_drift_is_an_error_not_an_overflow() {
+        for text in [
+            "[drift]\noffset_dph = 1e300\n",
+            "[drift]\noffset_dph = -1e300\n",
+        ] {
+            match run(text, Some(10.0)) {
+                Err(e @ SimError::Diverged { .. }) => {
+                    assert!(e.to_string().contains("pulse counter"), "{e}")
+                }
+                other => panic!("{text}: {:?}", other.map(|r| r.0)),
+            }
+        }
     }
 
     #[test]

@@ -7,6 +7,30 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
 
+/// Longest run (and longest single duration anywhere in a spec): 365 days, s. A chamber
+/// campaign is hours to weeks; a longer value is a typo (and far longer ones would overflow
+/// the nanosecond clock).
+pub const MAX_DURATION_S: f64 = 365.0 * 86400.0;
+
+/// Largest |`pzt.modes_per_celsius`|, modes/°C. A 0.4 m cavity at 633 nm is about 6e5
+/// wavelengths long, so even an unstabilised glass body (1e-5 /°C) moves 6 modes/°C; the
+/// zero-expansion ceramics of real RLGs move about 0.03.
+pub const MAX_MODES_PER_CELSIUS: f64 = 10.0;
+
+/// Largest `unit.spread` (a 100 % 1-σ unit-to-unit spread).
+pub const MAX_UNIT_SPREAD: f64 = 1.0;
+
+/// Range of `noise.flicker_per_decade`.
+pub const FLICKER_PER_DECADE_RANGE: std::ops::RangeInclusive<f64> = 0.1..=100.0;
+
+/// Most flicker components (`flicker_per_decade` × decades from `flicker_min_tau_s` to
+/// `flicker_max_tau_s`, + 1); each costs work on every gyro sample.
+pub const MAX_FLICKER_COMPONENTS: usize = 1000;
+
+/// Range of every temperature in a spec (`chamber.start_celsius`, ramp targets,
+/// `drift.reference_celsius`), °C: absolute zero to a furnace.
+pub const CELSIUS_RANGE: std::ops::RangeInclusive<f64> = -273.15..=1000.0;
+
 /// The paper-like default spec, shipped as `pipelines/datasets/paper-default.toml`.
 pub const DEFAULT_SPEC_TOML: &str = include_str!("../../../pipelines/datasets/paper-default.toml");
 
@@ -20,7 +44,8 @@ pub struct DatasetSpec {
     pub description: String,
     /// Noise seed used when the caller gives none (`driftfuse sim` without `--seed`).
     pub seed: u64,
-    /// Total duration, e.g. `"12h"`; empty = the chamber profile's length.
+    /// Total duration, e.g. `"12h"`, at most [`MAX_DURATION_S`]; empty = the chamber profile's
+    /// length, or one hour when the spec has no chamber segments.
     pub duration: String,
     /// Which gyro this is (unit-to-unit variation).
     pub unit: UnitSpec,
@@ -75,8 +100,17 @@ pub struct UnitSpec {
     /// Seed of this unit's coefficient perturbation (a different seed = another gyro of the
     /// same type). Independent of the noise seed.
     pub seed: u64,
-    /// Relative 1-σ spread applied to the drift, photodiode and dither coefficients (and half of it
-    /// to the thermal time constants); 0 = the spec's values exactly. Dimensionless.
+    /// Relative 1-σ spread of this unit's coefficients; 0 = the spec's values exactly.
+    /// Dimensionless, at most [`MAX_UNIT_SPREAD`]. The full spread goes to `drift.offset_dph`
+    /// (either sign), the other `drift.*` coefficients except `reference_celsius`,
+    /// `hysteresis_width_celsius` and `mode_hop_step_dph`, `photodiode.linear_per_celsius`,
+    /// `quadratic_per_celsius2` and `pzt_loss_per_mode2`, `dither.tempco_ppm_per_celsius` and
+    /// `q_factor_ref`; half of it to the thermal time constants `thermal.case_tau_s`,
+    /// `block_a_tau_s`, `block_b_tau_s`, `optical_path_tau_s`, `wheel_tau_s`, to the three
+    /// `thermal.self_heating_*` and to `pzt.modes_per_celsius`; 2 % of it to `dither.nominal_hz`.
+    /// `thermal.block_coupling_tau_s` (conduction inside the one monolithic block, set by its
+    /// geometry) and everything else (sensors, noise, rates) are not perturbed. Each factor is
+    /// `1 + k · spread · g` with g a normal draw clipped to ±3, floored at 0.05.
     pub spread: f64,
 }
 
@@ -308,14 +342,19 @@ impl Default for ThermometerSpec {
 
 /// Path-length control. The PZT displacement, in modes, is
 /// `p = (T_op − T_lock) · modes_per_celsius − n`; when |p| passes `half_range_modes` the
-/// controller resets by one mode (n ± 1): a mode hop, which steps both intensity and bias.
-/// `T_lock` is the optical-path temperature at power-on.
+/// controller resets by whole modes (n ± 1, or more after a large step): a mode hop, which steps
+/// both intensity and bias. `T_lock` is the optical-path temperature at power-on.
+///
+/// `half_range_modes` must be at least 0.5: a reset moves p by one whole mode, so with a range
+/// narrower than ±0.5 mode a displacement near ±0.5 lands outside the range on the other side
+/// after the reset and the controller would hop back and forth every step (phantom hops).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PztSpec {
-    /// Cavity length change per °C of optical path, in longitudinal modes (wavelengths) per °C.
+    /// Cavity length change per °C of optical path, in longitudinal modes (wavelengths) per °C;
+    /// |value| at most [`MAX_MODES_PER_CELSIUS`].
     pub modes_per_celsius: f64,
-    /// Half range of the PZT, modes.
+    /// Half range of the PZT, modes; at least 0.5 (see above).
     pub half_range_modes: f64,
 }
 
@@ -496,7 +535,8 @@ pub struct NoiseSpec {
     pub flicker_min_tau_s: f64,
     /// Longest flicker correlation time, s.
     pub flicker_max_tau_s: f64,
-    /// Flicker components per decade of correlation time.
+    /// Flicker components per decade of correlation time, 0.1 to 100; at most
+    /// [`MAX_FLICKER_COMPONENTS`] components in all.
     pub flicker_per_decade: f64,
     /// K, rate random walk, °/h^(3/2).
     pub rate_random_walk_deg_per_h_sqrt_h: f64,
@@ -577,8 +617,11 @@ impl DatasetSpec {
         toml::to_string(self).unwrap_or_default()
     }
 
-    /// Checks value ranges; the error names the key.
+    /// Checks value ranges; the error names the key. Every number in the spec must be finite
+    /// (checked generically over the serialized spec, so a new field is covered without being
+    /// listed), then each field is checked against its own range.
     pub fn validate(&self) -> Result<(), SimError> {
+        self.check_all_finite()?;
         let positive = [
             ("rates.gyro_hz", self.rates.gyro_hz),
             ("rates.thermometer_hz", self.rates.thermometer_hz),
@@ -635,7 +678,7 @@ impl DatasetSpec {
             if !(v.is_finite() && v > 0.0) {
                 return Err(SimError::Invalid {
                     key: key.into(),
-                    message: format!("must be a positive number, got {v}"),
+                    message: format!("must be a positive number, got {}", num(v)),
                 });
             }
         }
@@ -697,7 +740,7 @@ impl DatasetSpec {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SimError::Invalid {
                     key: key.into(),
-                    message: format!("must be zero or positive, got {v}"),
+                    message: format!("must be zero or positive, got {}", num(v)),
                 });
             }
         }
@@ -706,6 +749,87 @@ impl DatasetSpec {
                 key: "noise.flicker_max_tau_s".into(),
                 message: "must be at least noise.flicker_min_tau_s".into(),
             });
+        }
+        let per_decade = self.noise.flicker_per_decade;
+        if !FLICKER_PER_DECADE_RANGE.contains(&per_decade) {
+            return Err(SimError::Invalid {
+                key: "noise.flicker_per_decade".into(),
+                message: format!(
+                    "must be from {} to {} components per decade, got {}",
+                    FLICKER_PER_DECADE_RANGE.start(),
+                    FLICKER_PER_DECADE_RANGE.end(),
+                    num(per_decade)
+                ),
+            });
+        }
+        let components = self.noise.flicker_components();
+        if components > MAX_FLICKER_COMPONENTS as f64 {
+            return Err(SimError::Invalid {
+                key: "noise.flicker_per_decade".into(),
+                message: format!(
+                    "with noise.flicker_min_tau_s = {} and noise.flicker_max_tau_s = {} this \
+                     makes {components:.0} flicker components, more than {MAX_FLICKER_COMPONENTS}: \
+                     narrow the tau band or use fewer per decade",
+                    self.noise.flicker_min_tau_s, self.noise.flicker_max_tau_s
+                ),
+            });
+        }
+        if self.pzt.half_range_modes < 0.5 {
+            return Err(SimError::Invalid {
+                key: "pzt.half_range_modes".into(),
+                message: format!(
+                    "must be at least 0.5 (a mode hop moves the PZT by one whole mode, so a \
+                     narrower range hops back and forth), got {}",
+                    num(self.pzt.half_range_modes)
+                ),
+            });
+        }
+        if self.pzt.modes_per_celsius.abs() > MAX_MODES_PER_CELSIUS {
+            return Err(SimError::Invalid {
+                key: "pzt.modes_per_celsius".into(),
+                message: format!(
+                    "must be within ±{MAX_MODES_PER_CELSIUS} modes/°C (real cavities move about \
+                     0.03), got {}",
+                    num(self.pzt.modes_per_celsius)
+                ),
+            });
+        }
+        if self.unit.spread > MAX_UNIT_SPREAD {
+            return Err(SimError::Invalid {
+                key: "unit.spread".into(),
+                message: format!(
+                    "must be at most {MAX_UNIT_SPREAD} (a relative 1-σ spread), got {}",
+                    num(self.unit.spread)
+                ),
+            });
+        }
+        let mut temperatures = vec![
+            (
+                "chamber.start_celsius".to_string(),
+                self.chamber.start_celsius,
+            ),
+            (
+                "drift.reference_celsius".to_string(),
+                self.drift.reference_celsius,
+            ),
+        ];
+        for (i, seg) in self.chamber.segments.iter().enumerate() {
+            if let Some(t) = seg.ramp_to_celsius {
+                temperatures.push((format!("chamber.segment[{i}].ramp_to_celsius"), t));
+            }
+        }
+        for (key, v) in temperatures {
+            if !CELSIUS_RANGE.contains(&v) {
+                return Err(SimError::Invalid {
+                    key,
+                    message: format!(
+                        "must be a temperature from {} to {} °C, got {}",
+                        CELSIUS_RANGE.start(),
+                        CELSIUS_RANGE.end(),
+                        num(v)
+                    ),
+                });
+            }
         }
         let r = &self.rates;
         for (key, v) in [
@@ -718,7 +842,11 @@ impl DatasetSpec {
             if v > r.gyro_hz {
                 return Err(SimError::Invalid {
                     key: key.into(),
-                    message: format!("must not exceed rates.gyro_hz ({} Hz), got {v}", r.gyro_hz),
+                    message: format!(
+                        "must not exceed rates.gyro_hz ({} Hz), got {}",
+                        r.gyro_hz,
+                        num(v)
+                    ),
                 });
             }
         }
@@ -732,6 +860,53 @@ impl DatasetSpec {
             })?;
         }
         Ok(())
+    }
+
+    /// Every floating-point value in the spec must be finite: walks the serialized spec, so
+    /// the error names the dotted key (`chamber.segment[2].ramp_to_celsius`) and any field added
+    /// later is covered too.
+    fn check_all_finite(&self) -> Result<(), SimError> {
+        let value = toml::Value::try_from(self).map_err(|e| SimError::Invalid {
+            key: "(spec)".into(),
+            message: format!("cannot be represented as TOML: {e}"),
+        })?;
+        match first_non_finite(&value, String::new()) {
+            Some((key, v)) => Err(SimError::Invalid {
+                key,
+                message: format!("must be a finite number, got {}", num(v)),
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+impl NoiseSpec {
+    /// Number of flicker components: `floor(decades · flicker_per_decade) + 1` (as f64, so a
+    /// huge value cannot overflow).
+    pub(crate) fn flicker_components(&self) -> f64 {
+        let decades = libm::log10(self.flicker_max_tau_s / self.flicker_min_tau_s);
+        libm::floor(decades * self.flicker_per_decade) + 1.0
+    }
+}
+
+/// The first float in `value` (depth first, in key order) that is NaN or infinite, with its
+/// dotted key path.
+fn first_non_finite(value: &toml::Value, path: String) -> Option<(String, f64)> {
+    match value {
+        toml::Value::Float(f) if !f.is_finite() => Some((path, *f)),
+        toml::Value::Table(t) => t.iter().find_map(|(k, v)| {
+            let p = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            first_non_finite(v, p)
+        }),
+        toml::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| first_non_finite(v, format!("{path}[{i}]"))),
+        _ => None,
     }
 }
 
@@ -761,7 +936,7 @@ pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimEr
             if !(rate.is_finite() && rate > 0.0 && to.is_finite()) {
                 return Err(SimError::Invalid {
                     key: format!("{key}.rate_celsius_per_min"),
-                    message: format!("must be a positive number, got {rate}"),
+                    message: format!("must be a positive number, got {}", num(rate)),
                 });
             }
             Ok(Segment::Ramp {
@@ -779,17 +954,36 @@ pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimEr
     }
 }
 
-/// Parses `"90s"`, `"30min"`, `"2h"`, `"1.5h"`, `"500ms"`, `"1d"` into seconds.
+/// Parses `"90s"`, `"30min"`, `"2h"`, `"1.5h"`, `"500ms"`, `"1d"`, `"1e3s"` into seconds. The
+/// value must be positive and at most [`MAX_DURATION_S`]; a bare number is seconds.
 pub fn parse_duration_s(text: &str) -> Result<f64, String> {
     let t = text.trim();
-    let split = t
-        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '_'))
-        .unwrap_or(t.len());
-    let (num, unit) = t.split_at(split);
-    let value: f64 = num
-        .replace('_', "")
-        .parse()
-        .map_err(|_| format!("`{text}` is not a duration like \"90s\", \"30min\", \"2h\""))?;
+    let b = t.as_bytes();
+    // Numeric prefix: sign, digits / `.` / `_`, then an optional exponent `e[+-]digits` (no
+    // unit starts with `e`, so `1e3s` is 1000 s).
+    let mut i = 0;
+    if matches!(b.first(), Some(b'+' | b'-')) {
+        i = 1;
+    }
+    while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.' || b[i] == b'_') {
+        i += 1;
+    }
+    if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
+        let mut j = i + 1;
+        if matches!(b.get(j), Some(b'+' | b'-')) {
+            j += 1;
+        }
+        if b.get(j).is_some_and(u8::is_ascii_digit) {
+            while j < b.len() && b[j].is_ascii_digit() {
+                j += 1;
+            }
+            i = j;
+        }
+    }
+    let (num, unit) = t.split_at(i);
+    let value: f64 = num.replace('_', "").parse().map_err(|_| {
+        format!("`{text}` is not a duration like \"90s\", \"30min\", \"2h\" (a number, then ms, s, min, h or d)")
+    })?;
     let scale = match unit.trim() {
         "ms" => 1e-3,
         "s" | "" => 1.0,
@@ -803,10 +997,24 @@ pub fn parse_duration_s(text: &str) -> Result<f64, String> {
         }
     };
     let s = value * scale;
-    if !(s.is_finite() && s > 0.0) {
+    if s.is_nan() || s <= 0.0 {
         return Err(format!("duration `{text}` must be positive"));
     }
+    if s > MAX_DURATION_S {
+        return Err(format!(
+            "duration `{text}` is longer than the maximum of 365 d ({MAX_DURATION_S} s)"
+        ));
+    }
     Ok(s)
+}
+
+/// A number for an error message: plain, or in exponent form when huge or tiny.
+fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -859,6 +1067,176 @@ mod tests {
         assert_eq!(parse_duration_s("1.5h").unwrap(), 5400.0);
         assert!(parse_duration_s("3 parsecs").is_err());
         assert!(parse_duration_s("0s").is_err());
+    }
+
+    fn invalid_key(toml_text: &str) -> String {
+        match DatasetSpec::from_toml_str(toml_text) {
+            Err(SimError::Invalid { key, .. }) => key,
+            other => panic!("expected an Invalid error for {toml_text:?}, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn every_float_must_be_finite() {
+        // Set each float of the shipped spec (segments included) to NaN and to inf in turn: each
+        // must be refused naming exactly that key, so no field can be left unchecked.
+        let base = toml::Value::try_from(DatasetSpec::paper_default()).unwrap();
+        fn leaves(v: &toml::Value, path: Vec<String>, out: &mut Vec<Vec<String>>) {
+            match v {
+                toml::Value::Float(_) => out.push(path),
+                toml::Value::Table(t) => {
+                    for (k, v) in t {
+                        let mut p = path.clone();
+                        p.push(k.clone());
+                        leaves(v, p, out);
+                    }
+                }
+                toml::Value::Array(a) => {
+                    for (i, v) in a.iter().enumerate() {
+                        let mut p = path.clone();
+                        p.push(format!("[{i}]"));
+                        leaves(v, p, out);
+                    }
+                }
+                _ => {}
+            }
+        }
+        fn leaf<'a>(v: &'a mut toml::Value, path: &[String]) -> &'a mut toml::Value {
+            path.iter().fold(v, |v, k| match k.strip_prefix('[') {
+                Some(i) => &mut v[i.trim_end_matches(']').parse::<usize>().unwrap()],
+                None => &mut v[k.as_str()],
+            })
+        }
+        let mut paths = Vec::new();
+        leaves(&base, Vec::new(), &mut paths);
+        assert!(paths.len() > 60, "only {} floats found", paths.len());
+        for path in &paths {
+            let dotted = path.join(".").replace(".[", "[");
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut v = base.clone();
+                *leaf(&mut v, path) = toml::Value::Float(bad);
+                let spec: DatasetSpec = v.try_into().unwrap();
+                match spec.validate() {
+                    Err(SimError::Invalid { key, message }) => {
+                        assert_eq!(key, dotted, "{bad}: {message}");
+                        assert!(message.contains("finite"), "{dotted}: {message}");
+                    }
+                    other => panic!("{dotted} = {bad} accepted: {other:?}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_values_from_toml_name_their_key() {
+        assert_eq!(
+            invalid_key("[chamber]\nstart_celsius = inf\n"),
+            "chamber.start_celsius"
+        );
+        assert_eq!(
+            invalid_key("[thermal]\nself_heating_block_a_celsius = nan\n"),
+            "thermal.self_heating_block_a_celsius"
+        );
+        assert_eq!(
+            invalid_key("[drift]\noffset_dph = nan\n"),
+            "drift.offset_dph"
+        );
+        assert_eq!(
+            invalid_key("[noise]\nrate_ramp_dph_per_h = -inf\n"),
+            "noise.rate_ramp_dph_per_h"
+        );
+    }
+
+    #[test]
+    fn physical_ranges() {
+        assert_eq!(
+            invalid_key("[pzt]\nmodes_per_celsius = 1e300\n"),
+            "pzt.modes_per_celsius"
+        );
+        assert_eq!(
+            invalid_key("[pzt]\nmodes_per_celsius = -11\n"),
+            "pzt.modes_per_celsius"
+        );
+        assert!(DatasetSpec::from_toml_str("[pzt]\nmodes_per_celsius = -10\n").is_ok());
+        assert_eq!(invalid_key("[unit]\nspread = 1e300\n"), "unit.spread");
+        assert!(DatasetSpec::from_toml_str("[unit]\nspread = 1.0\n").is_ok());
+        assert_eq!(
+            invalid_key("[chamber]\nstart_celsius = -300\n"),
+            "chamber.start_celsius"
+        );
+        assert_eq!(
+            invalid_key("[[chamber.segment]]\nramp_to_celsius = 1e6\nrate_celsius_per_min = 1\n"),
+            "chamber.segment[0].ramp_to_celsius"
+        );
+        assert_eq!(
+            invalid_key("[drift]\nreference_celsius = 5000\n"),
+            "drift.reference_celsius"
+        );
+    }
+
+    #[test]
+    fn half_range_below_half_a_mode_is_refused() {
+        assert_eq!(
+            invalid_key("[pzt]\nhalf_range_modes = 0.3\n"),
+            "pzt.half_range_modes"
+        );
+        assert_eq!(
+            invalid_key("[pzt]\nhalf_range_modes = 0.4999\n"),
+            "pzt.half_range_modes"
+        );
+        assert!(DatasetSpec::from_toml_str("[pzt]\nhalf_range_modes = 0.5\n").is_ok());
+    }
+
+    #[test]
+    fn flicker_per_decade_is_bounded() {
+        for bad in ["1e18", "1e-30", "0.09", "101"] {
+            let text = format!("[noise]\nflicker_per_decade = {bad}\n");
+            assert_eq!(invalid_key(&text), "noise.flicker_per_decade", "{bad}");
+        }
+        // In range per decade, but too many components over a wide band.
+        let err = DatasetSpec::from_toml_str(
+            "[noise]\nflicker_per_decade = 100\nflicker_min_tau_s = 1e-100\nflicker_max_tau_s = 1e100\n",
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("flicker components"), "{err}");
+        assert!(DatasetSpec::from_toml_str("[noise]\nflicker_per_decade = 100\n").is_ok());
+        assert!(DatasetSpec::from_toml_str("[noise]\nflicker_per_decade = 0.1\n").is_ok());
+    }
+
+    #[test]
+    fn huge_duration_is_refused_naming_duration() {
+        let err = DatasetSpec::from_toml_str("duration = \"1000000000000d\"\n").unwrap_err();
+        match &err {
+            SimError::Invalid { key, message } => {
+                assert_eq!(key, "duration");
+                assert!(message.contains("365 d"), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(DatasetSpec::from_toml_str("duration = \"365d\"\n").is_ok());
+        assert_eq!(
+            invalid_key("[[chamber.segment]]\nhold = \"400d\"\n"),
+            "chamber.segment[0].hold"
+        );
+    }
+
+    #[test]
+    fn duration_messages_are_precise() {
+        let neg = parse_duration_s("-5s").unwrap_err();
+        assert!(neg.contains("must be positive"), "{neg}");
+        assert!(parse_duration_s("-0.5h")
+            .unwrap_err()
+            .contains("must be positive"));
+        assert_eq!(parse_duration_s("1e3s").unwrap(), 1000.0);
+        assert_eq!(parse_duration_s("2.5E-1h").unwrap(), 900.0);
+        assert_eq!(parse_duration_s("1_000ms").unwrap(), 1.0);
+        let unit = parse_duration_s("1e3x").unwrap_err();
+        assert!(unit.contains("unknown unit `x`"), "{unit}");
+        let big = parse_duration_s("1e400s").unwrap_err();
+        assert!(big.contains("longer than the maximum"), "{big}");
+        assert!(parse_duration_s("e3s")
+            .unwrap_err()
+            .contains("is not a duration"));
     }
 
     #[test]
