@@ -288,16 +288,21 @@ pub(crate) fn run_duration_s(
     }
     let p = profile.duration_s();
     if p > MAX_DURATION_S {
-        return Err(SimError::Invalid {
-            key: "chamber.segment".into(),
-            message: format!(
-                "the profile lasts {:.1} d, longer than the 365 d maximum: shorten its holds, \
-                 speed up its ramps or set `duration`",
-                p / 86400.0
-            ),
-        });
+        return Err(profile_too_long(p));
     }
     Ok(if p > 0.0 { p } else { 3600.0 })
+}
+
+/// The error for a chamber profile longer than [`MAX_DURATION_S`].
+pub(crate) fn profile_too_long(profile_s: f64) -> SimError {
+    SimError::Invalid {
+        key: "chamber.segment".into(),
+        message: format!(
+            "the profile lasts {:.1} d, longer than the 365 d maximum: shorten its holds or \
+             speed up its ramps",
+            profile_s / 86400.0
+        ),
+    }
 }
 
 /// Physical coefficients after the unit perturbation.

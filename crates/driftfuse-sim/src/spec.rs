@@ -853,6 +853,10 @@ impl DatasetSpec {
         for (i, seg) in self.chamber.segments.iter().enumerate() {
             segment_kind(seg, i)?;
         }
+        let profile_s = crate::model::Profile::new(self)?.duration_s();
+        if profile_s > MAX_DURATION_S {
+            return Err(crate::model::profile_too_long(profile_s));
+        }
         if !self.duration.is_empty() {
             parse_duration_s(&self.duration).map_err(|message| SimError::Invalid {
                 key: "duration".into(),
