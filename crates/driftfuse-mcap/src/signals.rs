@@ -238,13 +238,30 @@ struct SignalSink<'a> {
     columns: Vec<Columns>,
 }
 
+/// The field list an error message shows: the first [`ERROR_FIELDS_SHOWN`] paths, then a count
+/// of the rest and where to see them all, so a very wide schema still gives a readable message.
 fn join(v: &[String]) -> String {
     if v.is_empty() {
-        "(none)".into()
-    } else {
-        v.join(", ")
+        return "(none)".into();
     }
+    if v.len() <= ERROR_FIELDS_SHOWN {
+        return v.join(", ");
+    }
+    // A capped listing already ends in its own "… (N more)" marker: keep it as the tail.
+    let tail = match v.last() {
+        Some(last) if last.starts_with('…') => format!(" {last}"),
+        _ => String::new(),
+    };
+    let real = v.iter().filter(|f| !f.starts_with('…')).count();
+    format!(
+        "{}, ... and {} more{tail} (`driftfuse inspect FILE` lists them)",
+        v[..ERROR_FIELDS_SHOWN].join(", "),
+        real.saturating_sub(ERROR_FIELDS_SHOWN)
+    )
 }
+
+/// How many field paths an error message lists.
+const ERROR_FIELDS_SHOWN: usize = 40;
 
 impl SignalSink<'_> {
     fn decode_error(&self, ch: &ChannelInfo, err: DecodeError) -> IngestError {
