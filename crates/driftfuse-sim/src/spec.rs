@@ -12,6 +12,9 @@ use crate::error::SimError;
 /// the nanosecond clock).
 pub const MAX_DURATION_S: f64 = 365.0 * 86400.0;
 
+/// Largest accepted gyro read rate, Hz (`rates.gyro_hz`).
+pub const MAX_GYRO_HZ: f64 = 1e5;
+
 /// Largest |`pzt.modes_per_celsius`|, modes/°C. A 0.4 m cavity at 633 nm is about 6e5
 /// wavelengths long, so even an unstabilised glass body (1e-5 /°C) moves 6 modes/°C; the
 /// zero-expansion ceramics of real RLGs move about 0.03.
@@ -832,6 +835,19 @@ impl DatasetSpec {
             }
         }
         let r = &self.rates;
+        // Whole-ns sample periods need gyro_hz well below 1 GHz; 100 kHz is far above any RLG
+        // pulse readout (the dither itself runs at a few hundred Hz), and keeps a day-long run
+        // finite in size.
+        if r.gyro_hz > MAX_GYRO_HZ {
+            return Err(SimError::Invalid {
+                key: "rates.gyro_hz".into(),
+                message: format!(
+                    "must be at most {} Hz (an RLG pulse readout), got {}",
+                    num(MAX_GYRO_HZ),
+                    num(r.gyro_hz)
+                ),
+            });
+        }
         for (key, v) in [
             ("rates.physics_hz", r.physics_hz),
             ("rates.thermometer_hz", r.thermometer_hz),
@@ -1189,6 +1205,13 @@ mod tests {
             "pzt.half_range_modes"
         );
         assert!(DatasetSpec::from_toml_str("[pzt]\nhalf_range_modes = 0.5\n").is_ok());
+    }
+
+    #[test]
+    fn gyro_rate_is_bounded() {
+        assert_eq!(invalid_key("[rates]\ngyro_hz = 1e10\n"), "rates.gyro_hz");
+        assert_eq!(invalid_key("[rates]\ngyro_hz = 100001\n"), "rates.gyro_hz");
+        assert!(DatasetSpec::from_toml_str("[rates]\ngyro_hz = 2000\n").is_ok());
     }
 
     #[test]
