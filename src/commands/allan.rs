@@ -83,33 +83,6 @@ pub struct Args {
 }
 
 #[derive(Serialize)]
-struct JsonPoint {
-    tau_s: f64,
-    m: usize,
-    n: usize,
-    dev: f64,
-    ci_low: f64,
-    ci_high: f64,
-    edf: f64,
-    alpha: i32,
-}
-
-impl From<&Point> for JsonPoint {
-    fn from(p: &Point) -> Self {
-        JsonPoint {
-            tau_s: p.tau_s,
-            m: p.m,
-            n: p.n,
-            dev: p.dev,
-            ci_low: p.ci_low,
-            ci_high: p.ci_high,
-            edf: p.edf,
-            alpha: p.alpha,
-        }
-    }
-}
-
-#[derive(Serialize)]
 struct JsonOut<'a> {
     deviation: &'a str,
     rate_hz: f64,
@@ -118,7 +91,7 @@ struct JsonOut<'a> {
     segments: usize,
     kind: &'a str,
     unit: &'a str,
-    points: Vec<JsonPoint>,
+    points: &'a [Point],
     coefficients: Option<Coefficients>,
     coefficients_slope_line: Option<SlopeCoefficients>,
     primary_method: &'a str,
@@ -246,7 +219,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             segments: curve.segments,
             kind: &args.kind,
             unit: unit.name(),
-            points: curve.points.iter().map(JsonPoint::from).collect(),
+            points: &curve.points,
             coefficients,
             coefficients_slope_line: Some(slope),
             primary_method: "ieee",
@@ -316,27 +289,15 @@ fn table(
                 "IEEE fit (primary; OADEV, tau {:.3e}..{:.3e} s, {} points):",
                 c.tau_min_s, c.tau_max_s, c.n_points
             );
-            let _ = writeln!(o, "  Q = {:.4e} +- {:.2e} urad", c.q_urad, c.q_urad_sigma);
-            let _ = writeln!(
-                o,
-                "  N = {:.4e} +- {:.2e} deg/sqrt(h)",
-                c.n_deg_rt_h, c.n_deg_rt_h_sigma
-            );
-            let _ = writeln!(
-                o,
-                "  B = {:.4e} +- {:.2e} deg/h",
-                c.b_deg_h, c.b_deg_h_sigma
-            );
-            let _ = writeln!(
-                o,
-                "  K = {:.4e} +- {:.2e} deg/h^1.5",
-                c.k_deg_h_rt_h, c.k_deg_h_rt_h_sigma
-            );
-            let _ = writeln!(
-                o,
-                "  R = {:.4e} +- {:.2e} deg/h^2",
-                c.r_deg_h2, c.r_deg_h2_sigma
-            );
+            for (name, value, sigma, unit) in [
+                ("Q", c.q_urad, c.q_urad_sigma, "urad"),
+                ("N", c.n_deg_rt_h, c.n_deg_rt_h_sigma, "deg/sqrt(h)"),
+                ("B", c.b_deg_h, c.b_deg_h_sigma, "deg/h"),
+                ("K", c.k_deg_h_rt_h, c.k_deg_h_rt_h_sigma, "deg/h^1.5"),
+                ("R", c.r_deg_h2, c.r_deg_h2_sigma, "deg/h^2"),
+            ] {
+                let _ = writeln!(o, "  {name} = {value:.4e} +- {sigma:.2e} {unit}");
+            }
         }
         None => {
             let _ = writeln!(
