@@ -28,11 +28,11 @@
 //! # Key decisions
 //! - **Two read paths, one walker.** The file is memory-mapped and walked record by record by this
 //!   crate, so every message and every failure has an exact byte offset and no message is copied.
-//!   The *indexed* path reads the summary (`mcap`'s `SummaryReader`, with a record length limit)
+//!   The *indexed* path reads the summary (walked by this crate too, with a record length limit)
 //!   and decompresses only the chunks that hold wanted channels in the wanted time range; the
 //!   *streamed* path needs no summary. [`ReadMode::Auto`] streams when the summary is missing,
-//!   does not parse (mcap 0.26 fails on summaries that repeat channels but not schemas), has no
-//!   chunk indexes, does not repeat the channels, or when the data section holds Message records
+//!   does not parse (as with mcap 0.26, a summary repeating channels but not schemas fails), has
+//!   no chunk indexes, does not repeat the channels, or when the data section holds Message records
 //!   outside chunks (found by walking the top-level record framing, one 9-byte header per
 //!   record, jumping over the indexed chunks): the indexed path would miss those. A chunk listed
 //!   twice is read once; counts and sizes from the summary only ever size a bounded reservation.
@@ -42,7 +42,11 @@
 //!   the damage plus a [`Damage`] report (offset, chunks and messages lost); a chunk whose content
 //!   is corrupt (bad compression, CRC mismatch with [`ReadOptions::verify_crc`]) is skipped and
 //!   reading goes on. [`ReadOptions::strict`] turns damage into [`IngestError::Damaged`]. Lengths
-//!   are checked against the file and [`ReadOptions::record_length_limit`] before any allocation.
+//!   are checked against the file and [`ReadOptions::record_length_limit`] before any allocation,
+//!   and every length inside a record against the bytes left in it: Schema, Channel, Chunk and
+//!   the summary's records are parsed here, not by mcap 0.26 (whose `parse_record` and
+//!   `SummaryReader` reserve a claimed length first: 4 GiB from a 23-byte file, issue 12).
+//!   A protobuf schema prost-reflect would panic on is a [`IngestError::BadSchema`].
 //! - **Decoders compile a plan.** [`decode::MessageDecoder`] is built once per channel from its
 //!   schema, keyed by `(message_encoding, schema_encoding)` in a [`decode::DecoderRegistry`], and
 //!   compiles the wanted paths into a [`decode::FieldExtractor`] that reads only those numbers.
@@ -58,6 +62,7 @@ mod error;
 mod inspect;
 mod reader;
 mod signals;
+mod wire;
 pub mod write;
 
 pub use error::IngestError;

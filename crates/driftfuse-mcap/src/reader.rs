@@ -4,8 +4,9 @@
 //! every message and every failure carries an exact byte offset, messages are handed out as
 //! slices borrowed from the map or from one reusable chunk buffer (no copy, no allocation per
 //! message), and memory stays at one decompressed chunk (or one group of chunks whose log times
-//! overlap, for log-time order). Record parsing (`mcap::parse_record`) and the summary
-//! (`mcap::sans_io::SummaryReader`, driven with a record length limit) come from the `mcap` crate.
+//! overlap, for log-time order). Records and the summary section are parsed by hand too
+//! (`wire.rs`): every length inside a record is checked against the bytes left in it before any
+//! allocation, which mcap 0.26's `parse_record` and `SummaryReader` do not do (issue 12).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
@@ -13,16 +14,19 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use mcap::records::{op, ChunkHeader, Record};
-use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
-use mcap::Summary;
+use mcap::records::op;
 use serde::Serialize;
 
 use crate::error::IngestError;
+use crate::wire::{self, frame, ChunkRec, Summary};
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// Default [`ReadOptions::record_length_limit`]: 1 GiB.
 pub const DEFAULT_RECORD_LENGTH_LIMIT: u64 = 1 << 30;
+
+/// The most output a zstd frame can give per input byte: a block of at most 128 KiB takes at
+/// least 4 bytes (block header and one RLE byte).
+const ZSTD_MAX_RATIO: u64 = 32 * 1024;
 
 /// The largest count [`MessageSink::expect_messages`] passes on (4 Mi messages): the summary's
 /// counts and sizes are unchecked claims, so a sink must not allocate by them unbounded.
@@ -334,47 +338,14 @@ impl McapFile {
 
     /// The footer's `summary_start`, when the footer is intact.
     pub(crate) fn summary_start(&self) -> Option<u64> {
-        mcap::read::footer(self.bytes())
+        wire::footer(self.bytes(), MAGIC)
             .ok()
-            .map(|f| f.summary_start)
+            .map(|(_, start)| start)
     }
 
     /// Reads the summary with the record length limit. `Ok(None)`: complete file without summary.
     pub(crate) fn summary(&self, limit: u64) -> Result<Option<Summary>, String> {
-        let buf = self.bytes();
-        let mut reader = SummaryReader::new_with_options(
-            SummaryReaderOptions::default()
-                .with_file_size(buf.len() as u64)
-                .with_record_length_limit(usize::try_from(limit).unwrap_or(usize::MAX)),
-        );
-        let mut pos: usize = 0;
-        while let Some(event) = reader.next_event() {
-            match event.map_err(|e| e.to_string())? {
-                SummaryReadEvent::ReadRequest(n) => {
-                    let start = pos.min(buf.len());
-                    let end = pos.saturating_add(n).min(buf.len());
-                    let dst = reader.insert(end - start);
-                    dst.copy_from_slice(&buf[start..end]);
-                    reader.notify_read(end - start);
-                    pos = end;
-                }
-                SummaryReadEvent::SeekRequest(to) => {
-                    let target = match to {
-                        std::io::SeekFrom::Start(o) => o as i128,
-                        std::io::SeekFrom::End(o) => buf.len() as i128 + o as i128,
-                        std::io::SeekFrom::Current(o) => pos as i128 + o as i128,
-                    };
-                    if target < 0 || target > buf.len() as i128 {
-                        return Err(format!(
-                            "summary points outside the file (to byte {target})"
-                        ));
-                    }
-                    pos = target as usize;
-                    reader.notify_seeked(pos as u64);
-                }
-            }
-        }
-        Ok(reader.finish())
+        wire::summary(self.bytes(), MAGIC, limit)
     }
 
     /// Reads the file through `sink` with the path `options.mode` asks for.
@@ -597,20 +568,7 @@ impl McapFile {
         ids.sort_unstable();
         let mut wanted = BTreeSet::new();
         for id in ids {
-            let ch = &summary.channels[&id];
-            let info = Arc::new(ChannelInfo {
-                id,
-                topic: ch.topic.clone(),
-                message_encoding: ch.message_encoding.clone(),
-                schema: ch.schema.as_ref().map(|s| {
-                    Arc::new(SchemaInfo {
-                        id: s.id,
-                        name: s.name.clone(),
-                        encoding: s.encoding.clone(),
-                        data: s.data.to_vec(),
-                    })
-                }),
-            });
+            let info = summary.channels[&id].clone();
             if sink.wants(&info) {
                 wanted.insert(id);
             }
@@ -907,28 +865,27 @@ impl<'f> State<'f> {
                     .and_then(|c| c.as_ref());
                 sink.message(ch, &msg)?;
             }
-            op::SCHEMA => match mcap::parse_record(opcode, body) {
-                Ok(Record::Schema { header, data }) => {
-                    if header.id != 0 {
-                        let id = usize::from(header.id);
+            op::SCHEMA => match wire::schema(body) {
+                Ok(schema) => {
+                    if schema.id != 0 {
+                        let id = usize::from(schema.id);
                         if self.schemas.len() <= id {
                             self.schemas.resize(id + 1, None);
                         }
                         if self.schemas[id].is_none() {
                             self.schemas[id] = Some(Arc::new(SchemaInfo {
-                                id: header.id,
-                                name: header.name,
-                                encoding: header.encoding,
-                                data: data.into_owned(),
+                                id: schema.id,
+                                name: schema.name.to_string(),
+                                encoding: schema.encoding.to_string(),
+                                data: schema.data.to_vec(),
                             }));
                         }
                     }
                 }
-                Ok(_) => {}
                 Err(e) => return Ok(Err(format!("a schema record is corrupt ({e})"))),
             },
-            op::CHANNEL => match mcap::parse_record(opcode, body) {
-                Ok(Record::Channel(ch)) => {
+            op::CHANNEL => match wire::channel(body) {
+                Ok(ch) => {
                     if self.channel(ch.id).is_none() {
                         let schema = if ch.schema_id == 0 {
                             None
@@ -939,15 +896,14 @@ impl<'f> State<'f> {
                         };
                         let info = Arc::new(ChannelInfo {
                             id: ch.id,
-                            topic: ch.topic,
-                            message_encoding: ch.message_encoding,
+                            topic: ch.topic.to_string(),
+                            message_encoding: ch.message_encoding.to_string(),
                             schema,
                         });
                         sink.channel(&info)?;
                         self.set_channel(info);
                     }
                 }
-                Ok(_) => {}
                 Err(e) => return Ok(Err(format!("a channel record is corrupt ({e})"))),
             },
             _ => {}
@@ -964,9 +920,8 @@ impl<'f> State<'f> {
         out: &mut Vec<u8>,
         sink: &mut dyn MessageSink,
     ) -> Result<(), IngestError> {
-        let (header, data) = match mcap::parse_record(op::CHUNK, body) {
-            Ok(Record::Chunk { header, data }) => (header, data),
-            Ok(_) => return Ok(()),
+        let header = match wire::chunk(body) {
+            Ok(header) => header,
             Err(e) => {
                 self.skip_chunk(offset, format!("the chunk header is corrupt ({e})"));
                 return Ok(());
@@ -974,15 +929,15 @@ impl<'f> State<'f> {
         };
         self.chunks += 1;
         self.check_len("chunk (uncompressed)", offset, header.uncompressed_size)?;
-        let content: &[u8] = match self.decompress(offset, &header, &data, out)? {
+        let content: &[u8] = match self.decompress(offset, &header, out)? {
             Ok(true) => out.as_slice(),
-            Ok(false) => &data,
+            Ok(false) => header.data,
             Err(reason) => {
                 self.skip_chunk(offset, reason);
                 return Ok(());
             }
         };
-        self.compressions.insert(header.compression.clone());
+        self.compressions.insert(header.compression.to_string());
         if self.verify_crc && header.uncompressed_crc != 0 {
             let crc = crc32fast::hash(content);
             if crc != header.uncompressed_crc {
@@ -1062,12 +1017,12 @@ impl<'f> State<'f> {
     fn decompress(
         &mut self,
         offset: u64,
-        header: &ChunkHeader,
-        data: &[u8],
+        header: &ChunkRec<'_>,
         out: &mut Vec<u8>,
     ) -> Result<Result<bool, String>, IngestError> {
+        let data = header.data;
         let size = header.uncompressed_size as usize;
-        match header.compression.as_str() {
+        match header.compression {
             "" => {
                 if data.len() as u64 != header.uncompressed_size {
                     return Ok(Err(format!(
@@ -1079,6 +1034,17 @@ impl<'f> State<'f> {
                 Ok(Ok(false))
             }
             "zstd" => {
+                // The output buffer is reserved in full (bulk decompression), so bound the claim
+                // by what the compressed bytes can hold first: a zstd block takes at least 4
+                // bytes (3-byte header, 1-byte RLE content) for at most 128 KiB of output.
+                if header.uncompressed_size / ZSTD_MAX_RATIO > data.len() as u64 {
+                    return Ok(Err(format!(
+                        "zstd chunk of {} bytes cannot decompress to the {size} bytes its header \
+                         claims (at most {} per compressed byte)",
+                        data.len(),
+                        ZSTD_MAX_RATIO
+                    )));
+                }
                 // Check the frame's own size field before reserving anything.
                 if let Ok(Some(declared)) = zstd::zstd_safe::get_frame_content_size(data) {
                     if declared != header.uncompressed_size {
@@ -1159,18 +1125,6 @@ fn index_has_entries(buf: &[u8], offset: u64) -> bool {
         Some((op::MESSAGE_INDEX, body, _)) if body.len() >= 6 => body[2..6] != [0, 0, 0, 0],
         _ => true,
     }
-}
-
-/// The record at `pos`: opcode, body and end offset, or `None` when it does not fit in `buf`.
-fn frame(buf: &[u8], pos: usize) -> Option<(u8, &[u8], usize)> {
-    let head = buf.get(pos..pos.checked_add(9)?)?;
-    let opcode = head[0];
-    let mut len = [0u8; 8];
-    len.copy_from_slice(&head[1..9]);
-    let len = usize::try_from(u64::from_le_bytes(len)).ok()?;
-    let end = (pos + 9).checked_add(len)?;
-    let body = buf.get(pos + 9..end)?;
-    Some((opcode, body, end))
 }
 
 fn is_chunk_at(buf: &[u8], pos: usize) -> bool {
