@@ -1,5 +1,7 @@
 //! `protobuf` messages with a FileDescriptorSet schema, through `prost-reflect`.
 
+use prost_reflect::prost::Message as _;
+use prost_reflect::prost_types::FileDescriptorSet;
 use prost_reflect::{
     DescriptorPool, DynamicMessage, FieldDescriptor, Kind, MessageDescriptor, Value,
 };
@@ -14,9 +16,7 @@ use super::{
 const LIST_VISITS_MAX: usize = 10 * MAX_LISTED_FIELDS;
 
 pub(crate) fn factory(name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
-    let pool = DescriptorPool::decode(schema).map_err(|e| {
-        DecodeError::Schema(format!("the schema is not a valid FileDescriptorSet ({e})"))
-    })?;
+    let pool = descriptor_pool(schema)?;
     let desc = pool.get_message_by_name(name).ok_or_else(|| {
         DecodeError::Schema(format!(
             "the FileDescriptorSet has no message `{name}` (it has: {})",
@@ -27,6 +27,64 @@ pub(crate) fn factory(name: &str, schema: &[u8]) -> Result<Box<dyn MessageDecode
         ))
     })?;
     Ok(Box::new(ProtoDecoder { desc }))
+}
+
+/// Builds the descriptor pool of a schema, checking first what prost-reflect 0.16.5 trips on.
+///
+/// The set is decoded with prost's own `FileDescriptorSet` type (length-delimited fields are
+/// bounded by the input there) and each file's `syntax` is checked: prost-reflect accepts only
+/// an absent field, `proto2` and `proto3`, and on anything else its error path indexes the file
+/// list before the file is added (`DescriptorError` label, error.rs:782 via build/names.rs:60)
+/// and panics (issue 12). An explicitly empty `syntax` means proto2 (descriptor.proto) and is
+/// cleared so prost-reflect accepts it; any other value is a schema error naming it.
+fn descriptor_pool(schema: &[u8]) -> Result<DescriptorPool, DecodeError> {
+    let mut set = FileDescriptorSet::decode(schema).map_err(|e| {
+        DecodeError::Schema(format!("the schema is not a valid FileDescriptorSet ({e})"))
+    })?;
+    for file in &mut set.file {
+        match file.syntax.as_deref() {
+            None | Some("proto2") | Some("proto3") => {}
+            Some("") => file.syntax = None,
+            Some(other) => {
+                let name = match file.name() {
+                    "" => "(unnamed)".to_string(),
+                    n => format!("`{}`", n.escape_debug()),
+                };
+                return Err(DecodeError::Schema(format!(
+                    "file {name} of the FileDescriptorSet declares syntax `{}`; supported: \
+                     proto2, proto3 (or none, meaning proto2)",
+                    other.escape_debug()
+                )));
+            }
+        }
+    }
+    let pool = contain_panic("building the protobuf descriptor pool", move || {
+        DescriptorPool::from_file_descriptor_set(set)
+    })?;
+    pool.map_err(|e| {
+        DecodeError::Schema(format!("the schema is not a valid FileDescriptorSet ({e})"))
+    })
+}
+
+/// Runs `f`, turning a panic into a schema error: the last resort around a dependency that is
+/// fed untrusted input (prost-reflect on a file's descriptor set).
+///
+/// The checks in [`descriptor_pool`] reject the known trigger; this guard makes sure that an
+/// unknown one costs the channel its decoder, not the process. Limits: the panic hook still
+/// runs, so the panic message is printed to stderr before the error is returned; with
+/// `panic = "abort"` in a profile nothing is caught. `f` owns its input and its result is
+/// dropped on a panic, so no broken state is observed afterwards (hence `AssertUnwindSafe`).
+fn contain_panic<T>(what: &str, f: impl FnOnce() -> T) -> Result<T, DecodeError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|payload| {
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".into());
+        DecodeError::Schema(format!(
+            "{what} panicked inside a dependency ({msg}); the schema is invalid"
+        ))
+    })
 }
 
 struct ProtoDecoder {
@@ -235,5 +293,69 @@ impl FieldExtractor for ProtoExtractor {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use prost_reflect::prost_types::{DescriptorProto, FileDescriptorProto};
+
+    use super::*;
+
+    /// The descriptor set of `tests/data/fuzz/mcap-protobuf-unknown-syntax.mcap`: one file with
+    /// `syntax = "x"` (field 12) and nothing else.
+    const UNKNOWN_SYNTAX: &[u8] = b"\x0a\x03\x62\x01\x78";
+
+    fn set_with_syntax(syntax: Option<&str>) -> Vec<u8> {
+        FileDescriptorSet {
+            file: vec![FileDescriptorProto {
+                name: Some("m.proto".into()),
+                package: Some("p".into()),
+                syntax: syntax.map(String::from),
+                message_type: vec![DescriptorProto {
+                    name: Some("M".into()),
+                    ..Default::default()
+                }],
+                ..Default::default()
+            }],
+        }
+        .encode_to_vec()
+    }
+
+    #[test]
+    fn unknown_syntax_is_a_schema_error() {
+        let Err(DecodeError::Schema(e)) = factory("x", UNKNOWN_SYNTAX) else {
+            panic!("accepted");
+        };
+        assert!(e.contains("declares syntax `x`"), "{e}");
+        let Err(DecodeError::Schema(e)) = factory("p.M", &set_with_syntax(Some("editions"))) else {
+            panic!("accepted");
+        };
+        assert!(e.contains("`editions`"), "{e}");
+    }
+
+    #[test]
+    fn known_syntaxes_build_a_decoder() {
+        for syntax in [None, Some(""), Some("proto2"), Some("proto3")] {
+            let set = set_with_syntax(syntax);
+            assert!(factory("p.M", &set).is_ok(), "{syntax:?}");
+        }
+    }
+
+    /// The guard holds against the real trigger: unchecked, prost-reflect 0.16.5 panics on this
+    /// set. If an upgrade makes it return an error instead, the guard is still harmless.
+    #[test]
+    fn the_panic_guard_contains_prost_reflect() {
+        match contain_panic("decoding", || DescriptorPool::decode(UNKNOWN_SYNTAX)) {
+            Err(DecodeError::Schema(e)) => assert!(e.contains("panicked"), "{e}"),
+            Ok(Err(_)) => {} // fixed upstream: an error, no panic
+            Ok(Ok(_)) => panic!("an unknown syntax was accepted"),
+            Err(e) => panic!("{e:?}"),
+        }
+        let Err(DecodeError::Schema(e)) = contain_panic("x", || -> u8 { panic!("boom {}", 1) })
+        else {
+            panic!("not contained");
+        };
+        assert!(e.contains("boom 1"), "{e}");
     }
 }
