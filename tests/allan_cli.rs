@@ -62,7 +62,40 @@ fn csv_rate_input_matches_nbs14_and_keeps_the_contract() {
     ] {
         assert!(c[key].as_f64().is_some(), "coefficients lack {key}: {c}");
     }
-    assert_eq!(v["coefficients_slope_line"]["method"], "slope_line");
+    // The B that ranks: the slope-line reading at the flat bottom, inside tau <= T/10, with
+    // the tau, EDF and interval of the point it was read at.
+    assert_eq!(v["primary_method"], "slope_line");
+    assert_eq!(v["confidence"], 0.683);
+    let s = &v["coefficients_slope_line"];
+    assert_eq!(s["method"], "slope_line");
+    assert_eq!(s["window_tau_max_s"], 100.0);
+    let b = s["b_deg_h"].as_f64().expect("a slope-line B");
+    let tau_b = s["tau_read_s"][2].as_f64().expect("the tau B was read at");
+    assert!(tau_b <= 100.0, "{s}");
+    let at = v["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["tau_s"].as_f64() == Some(tau_b))
+        .expect("B is read at a curve point");
+    let ff = driftfuse_allan::fit::FLICKER_FACTOR;
+    assert!(rel(b, at["dev"].as_f64().unwrap() / ff) < 1e-12, "{s}");
+    // It is the window's minimum.
+    for p in v["points"].as_array().unwrap() {
+        if p["tau_s"].as_f64().unwrap() <= 100.0 {
+            assert!(p["dev"].as_f64().unwrap() >= at["dev"].as_f64().unwrap());
+        }
+    }
+    let ci = s["b_ci_deg_h"].as_array().expect("B's interval");
+    assert!(rel(ci[0].as_f64().unwrap(), at["ci_low"].as_f64().unwrap() / ff) < 1e-12);
+    assert!(
+        rel(
+            ci[1].as_f64().unwrap(),
+            at["ci_high"].as_f64().unwrap() / ff
+        ) < 1e-12
+    );
+    assert_eq!(s["b_edf"], at["edf"]);
+    assert!(s["b_at_window_edge"].is_boolean(), "{s}");
     // Deterministic: same input, same bytes.
     let first = driftfuse(&["--input", &input, "--rate", "1", "--json"]);
     let again = driftfuse(&["--input", &input, "--rate", "1", "--json"]);
@@ -126,6 +159,11 @@ fn ci_and_fit_window_options() {
         "95 % intervals are wider than 68 %"
     );
     assert_eq!(s["coefficients"]["tau_max_s"], 16.0);
+    // The slope-line reading uses the same window.
+    let sl = &s["coefficients_slope_line"];
+    assert_eq!(sl["window_tau_max_s"], 16.0);
+    assert!(sl["tau_read_s"][2].as_f64().unwrap() <= 16.0, "{sl}");
+    assert_eq!(s["confidence"], 0.95);
 }
 
 #[test]
@@ -153,8 +191,16 @@ fn plot_is_written_atomically() {
         1,
         "no temp file left"
     );
+    // The table leads with the B that ranks (slope line, flat bottom), says why, then the
+    // IEEE fit.
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("IEEE fit (primary"), "{table}");
+    let b = table
+        .find("B (ranks; flat bottom")
+        .expect("slope-line B line");
+    let why = table.find("why this B").expect("the reason line");
+    let ieee = table.find("IEEE fit (OADEV").expect("IEEE fit block");
+    assert!(b < why && why < ieee, "{table}");
+    assert!(!table.contains("primary"), "{table}");
 }
 
 #[test]

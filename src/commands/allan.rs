@@ -8,10 +8,18 @@
 //! `driftfuse_mcap::read_signals`, `--topic` + `--field`; missing samples, seen as steps in
 //! `t_ns` longer than 1.5 sample intervals, become gaps). Gaps then follow `--gaps`.
 //!
-//! The JSON (`--json`) is a stable contract: `deviation`, `rate_hz`, `n_samples`, `points`
-//! (`tau_s, m, n, dev, ci_low, ci_high`, plus `edf`, `alpha`) in the input's unit, and
-//! `coefficients` (IEEE NNLS, the primary method) in the paper's units, with
-//! `coefficients_slope_line` as the second method. Coefficients always come from OADEV.
+//! The B that ranks is the slope-line reading at the curve's flat bottom (the minimum inside
+//! the IEEE fit's window, tau <= T/10 by default, / 0.6643), printed first with its tau and
+//! confidence interval; then the IEEE fit. On drifting curves the IEEE fit's R and K terms
+//! absorb the drift, so its B is too small and not comparable across compensations.
+//!
+//! The JSON (`--json`) is a stable contract: `deviation`, `rate_hz`, `n_samples`, `confidence`,
+//! `points` (`tau_s, m, n, dev, ci_low, ci_high`, plus `edf`, `alpha`) in the input's unit,
+//! `coefficients_slope_line` (the B that ranks: `b_deg_h`, `b_ci_deg_h` [low, high] at
+//! `confidence`, `b_edf`, `b_at_window_edge`, `tau_read_s`, `window_tau_max_s`, and Q, N, K, R
+//! by slope lines) and `coefficients` (IEEE NNLS, or null with `coefficients_note`) in the
+//! paper's units; `primary_method` is `"slope_line"`, the method whose B ranks. Coefficients
+//! always come from OADEV.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader};
@@ -91,6 +99,7 @@ struct JsonOut<'a> {
     segments: usize,
     kind: &'a str,
     unit: &'a str,
+    confidence: f64,
     points: &'a [Point],
     coefficients: Option<Coefficients>,
     coefficients_slope_line: Option<SlopeCoefficients>,
@@ -178,7 +187,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Ok(c) => (Some(c), None),
         Err(e) => (None, Some(e.to_string())),
     };
-    let slope = fit_slope_lines(fit_curve, unit);
+    let slope = fit_slope_lines(fit_curve, unit, &fit_opts);
 
     if let Some(plot) = &args.plot {
         let file = args
@@ -219,10 +228,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             segments: curve.segments,
             kind: &args.kind,
             unit: unit.name(),
+            confidence: args.confidence,
             points: &curve.points,
             coefficients,
             coefficients_slope_line: Some(slope),
-            primary_method: "ieee",
+            primary_method: "slope_line",
             coefficients_note: note,
         };
         emit(&(serde_json::to_string_pretty(&out)? + "\n"))?;
@@ -282,11 +292,47 @@ fn table(
             p.tau_s, p.m, p.n, p.dev, p.ci_low, p.ci_high, p.alpha
         );
     }
+    let f = |v: Option<f64>| v.map(|x| format!("{x:.4e}")).unwrap_or_else(|| "-".into());
+    let pct = args.confidence * 100.0;
+    match (s.b_deg_h, s.tau_read_s[2]) {
+        (Some(b), Some(tau)) => {
+            let ci = s
+                .b_ci_deg_h
+                .map(|[lo, hi]| format!("{pct:.1} % CI [{lo:.4e}, {hi:.4e}]"))
+                .unwrap_or_else(|| "no CI".into());
+            let edf = s
+                .b_edf
+                .map(|e| format!("{e:.1}"))
+                .unwrap_or_else(|| "-".into());
+            let _ = writeln!(
+                o,
+                "B (ranks; flat bottom of the OADEV, tau <= {:.3e} s): {b:.4e} deg/h at tau = {tau:.4e} s, {ci}, edf {edf}",
+                s.window_tau_max_s
+            );
+            if s.b_at_window_edge {
+                let _ = writeln!(
+                    o,
+                    "  upper bound: the minimum is at the window's edge (no flat bottom inside it)"
+                );
+            }
+        }
+        _ => {
+            let _ = writeln!(
+                o,
+                "B (ranks; flat bottom): not available (no point with tau <= {:.3e} s and enough edf)",
+                s.window_tau_max_s
+            );
+        }
+    }
+    let _ = writeln!(
+        o,
+        "  why this B: on drifting curves the IEEE fit's R/K terms absorb the drift, so its B is not comparable across compensations"
+    );
     match c {
         Some(c) => {
             let _ = writeln!(
                 o,
-                "IEEE fit (primary; OADEV, tau {:.3e}..{:.3e} s, {} points):",
+                "IEEE fit (OADEV, tau {:.3e}..{:.3e} s, {} points):",
                 c.tau_min_s, c.tau_max_s, c.n_points
             );
             for (name, value, sigma, unit) in [
@@ -307,13 +353,11 @@ fn table(
             );
         }
     }
-    let f = |v: Option<f64>| v.map(|x| format!("{x:.4e}")).unwrap_or_else(|| "-".into());
     let _ = writeln!(
-                o,
-        "slope lines (secondary): Q {} urad, N {} deg/sqrt(h), B {} deg/h, K {} deg/h^1.5, R {} deg/h^2",
+        o,
+        "slope lines: Q {} urad, N {} deg/sqrt(h), K {} deg/h^1.5, R {} deg/h^2",
         f(s.q_urad),
         f(s.n_deg_rt_h),
-        f(s.b_deg_h),
         f(s.k_deg_h_rt_h),
         f(s.r_deg_h2)
     );

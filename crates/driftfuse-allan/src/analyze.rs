@@ -103,7 +103,9 @@ pub struct AllanCurve {
     pub n_used: usize,
     /// Gap-free segments analysed.
     pub segments: usize,
-    /// Time span of the samples used, seconds (sum over segments).
+    /// Time span of the samples used, seconds (sum over segments); for a curve pooled over
+    /// several runs ([`crate::pool_curves`]) the shortest run's, so that the `T / 10` fit
+    /// window stays that of one run.
     pub duration_s: f64,
     /// The points, ascending in tau; never a NaN.
     pub points: Vec<Point>,

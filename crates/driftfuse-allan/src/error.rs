@@ -37,6 +37,12 @@ pub enum AllanError {
         /// Why the fit could not run.
         reason: String,
     },
+    /// Curves that cannot be pooled ([`crate::pool_curves`]).
+    #[error("cannot pool Allan curves: {reason}")]
+    Pool {
+        /// What differs between the curves, or what is missing.
+        reason: String,
+    },
     /// An option value out of range.
     #[error("invalid option `{name}`: {reason}")]
     BadOption {

@@ -1,6 +1,13 @@
 //! Noise coefficients Q, N, B, K, R from an Allan curve.
 //!
-//! **Primary method: IEEE Std 952 weighted NNLS.** The Allan variance is modelled as
+//! Two readings, for two purposes: the **slope-line B** (below) is the number that ranks
+//! compensations; the **IEEE fit** describes the whole curve. On a drifting curve the fit's K and
+//! R terms absorb the drift and its B comes out too small (on the simulator's raw 12 h runs,
+//! zero or a few mdeg/h, the paper's figure for its *fused* gyro, while the flat bottom reads
+//! the paper's raw 0.027 deg/h), and how much they absorb differs from one compensation to the
+//! next, so the IEEE B is not comparable across compensations.
+//!
+//! **IEEE Std 952 weighted NNLS.** The Allan variance is modelled as
 //!
 //! `sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 + R^2 tau^2 / 2`
 //!
@@ -17,11 +24,35 @@
 //! Neighbouring overlapping-ADEV points are correlated, so treat the uncertainties as
 //! indicative.
 //!
-//! **Second method: slope lines** (MATLAB `allanvar` example style): on log-log, at the point
-//! whose local slope is closest to -1/2 read N at tau = 1 s on the -1/2 line, at +1/2 read K at
-//! tau = 3 s, at 0 read B = sigma / sqrt(2 ln 2 / pi) (= sigma / 0.6643); likewise Q at
-//! tau = sqrt 3 s on the -1 line and R at tau = sqrt 2 s on the +1 line. A term whose slope is
-//! not within 0.25 of the curve's is reported as absent (`None`).
+//! **Slope lines and the B that ranks** (MATLAB `allanvar` example style, with B read at the
+//! flat bottom): [`fit_slope_lines`] reads the curve only inside the **same tau window** as the
+//! IEEE fit (`tau_min_s <= tau <= min(tau_max_s, max_tau_fraction * T)`, `edf >= min_edf`,
+//! and never below `edf = 1`; [`FitOptions::terms`] is not used).
+//!
+//! * **B is read at the flat bottom of the bathtub: the minimum of the deviation inside the
+//!   window**, `B = sigma_min / sqrt(2 ln 2 / pi)` (= `sigma_min / 0.6643`, [`FLICKER_FACTOR`]),
+//!   with the tau it was read at, the EDF of that point and its confidence interval
+//!   (`ci_low`, `ci_high` of the point divided by the same factor, so `b_ci_deg_h` is at the
+//!   confidence level the curve was analysed at). When the minimum is the first or the last
+//!   point of the window (`b_at_window_edge`), the curve shows no bottom inside the window
+//!   (typically still falling at `T / 10` under angle random walk): B is then an **upper
+//!   bound**, not a reading of the floor.
+//!
+//!   Why not "the point whose local slope is closest to 0", as before: a slope of 0 is as much a
+//!   maximum as a minimum. On compensated curves with a long-tau hump (residual thermal drift
+//!   that the compensation turned into a bump, then the last few clusters falling again) it read
+//!   the top of the hump: one sub-module got B = 0.0207 deg/h at tau = 8192 s, worse than raw,
+//!   although its curve lay below raw's at every tau >= 256 s (issue 8). A maximum is never bias
+//!   instability: flicker noise is a floor that the other terms only raise. The minimum rule is
+//!   monotone (a curve below another at every tau gets a B no larger) and, restricted to the
+//!   fit window, never reads the few-cluster points beyond `T / 10`. It picks the lowest of
+//!   several noisy estimates, so it leans low by a fraction of the interval; the interval of
+//!   the chosen point is reported so that rankings can treat overlaps as ties.
+//! * Q, N, K, R keep the nearest-slope rule inside the window: at the window point whose local
+//!   slope (central difference on log-log, one-sided at the window's ends) is closest to -1/2
+//!   read N at tau = 1 s on the -1/2 line, at +1/2 read K at tau = 3 s; likewise Q at
+//!   tau = sqrt 3 s on the -1 line and R at tau = sqrt 2 s on the +1 line. A term whose slope is
+//!   not within 0.25 of the curve's is reported as absent (`None`).
 // Index loops mirror the matrix algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
@@ -83,7 +114,8 @@ impl std::str::FromStr for RateUnit {
     }
 }
 
-/// Options of the IEEE fit (see the module docs for the window rule).
+/// Options of the IEEE fit and of the slope-line reading: the tau window both read the curve
+/// in (see the module docs for the window rule).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FitOptions {
     /// Smallest tau used, seconds (default 0).
@@ -94,7 +126,7 @@ pub struct FitOptions {
     pub max_tau_fraction: f64,
     /// Points with fewer equivalent degrees of freedom are left out (default 2).
     pub min_edf: f64,
-    /// Which terms to fit, in the order Q, N, B, K, R (default all).
+    /// Which terms to fit, in the order Q, N, B, K, R (default all). Used by the IEEE fit only.
     pub terms: [bool; 5],
 }
 
@@ -114,9 +146,9 @@ impl Default for FitOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FitMethod {
-    /// IEEE Std 952 weighted NNLS (primary).
+    /// IEEE Std 952 weighted NNLS (the full noise model).
     Ieee,
-    /// Slope-line reading (secondary).
+    /// Slope-line reading, B at the flat bottom (the B that ranks compensations).
     SlopeLine,
 }
 
@@ -213,7 +245,8 @@ impl Coefficients {
     }
 }
 
-/// Coefficients read by the slope-line method; `None` where the curve shows no such slope.
+/// Coefficients read by the slope-line method (see the module docs); `None` where the window
+/// shows no such slope (or, for B, holds no point).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SlopeCoefficients {
     /// Always [`FitMethod::SlopeLine`].
@@ -222,14 +255,25 @@ pub struct SlopeCoefficients {
     pub q_urad: Option<f64>,
     /// N, deg/sqrt(h).
     pub n_deg_rt_h: Option<f64>,
-    /// B, deg/h.
+    /// B, deg/h: the window's smallest deviation / 0.6643 (the flat bottom).
     pub b_deg_h: Option<f64>,
+    /// Confidence interval `[low, high]` of `b_deg_h`, deg/h: the chosen point's `ci_low` and
+    /// `ci_high` / 0.6643, at the confidence level the curve was analysed at.
+    pub b_ci_deg_h: Option<[f64; 2]>,
+    /// Equivalent degrees of freedom of the point B was read at.
+    pub b_edf: Option<f64>,
+    /// The minimum is the first or last point of the window: no bottom is seen inside it (the
+    /// curve was still falling at the window's end, or rises from its start), so `b_deg_h` is
+    /// an upper bound on bias instability. `false` when `b_deg_h` is `None`.
+    pub b_at_window_edge: bool,
     /// K, deg/h^1.5.
     pub k_deg_h_rt_h: Option<f64>,
     /// R, deg/h^2.
     pub r_deg_h2: Option<f64>,
     /// tau (s) of the point each value was read at, order Q, N, B, K, R.
     pub tau_read_s: [Option<f64>; 5],
+    /// Largest tau (s) the window allowed: `min(tau_max_s, max_tau_fraction * T)`.
+    pub window_tau_max_s: f64,
 }
 
 fn basis(tau: f64) -> [f64; 5] {
@@ -513,14 +557,24 @@ pub fn fit_ieee_points(
     })
 }
 
-/// Slope-line coefficients of `curve` (ADEV/OADEV; samples in `unit`). Uses every point with
-/// `edf >= 1`.
-pub fn fit_slope_lines(curve: &AllanCurve, unit: RateUnit) -> SlopeCoefficients {
+/// Slope-line coefficients of `curve` (ADEV or OADEV; samples in `unit`), read inside the
+/// window of `opts` (the IEEE fit's; see the module docs): B at the window's minimum, Q, N, K,
+/// R on the nearest-slope rule.
+pub fn fit_slope_lines(curve: &AllanCurve, unit: RateUnit, opts: &FitOptions) -> SlopeCoefficients {
     let u = unit.to_deg_per_h();
+    let tau_hi = opts.tau_max_s.min(opts.max_tau_fraction * curve.duration_s);
+    let min_edf = opts.min_edf.max(1.0);
     let pts: Vec<&Point> = curve
         .points
         .iter()
-        .filter(|p| p.dev > 0.0 && p.edf >= 1.0)
+        .filter(|p| {
+            p.tau_s >= opts.tau_min_s
+                && p.tau_s <= tau_hi
+                && p.edf >= min_edf
+                && p.dev > 0.0
+                && p.dev.is_finite()
+                && p.tau_s > 0.0
+        })
         .collect();
     let lt: Vec<f64> = pts.iter().map(|p| p.tau_s.log10()).collect();
     let ls: Vec<f64> = pts.iter().map(|p| (p.dev * u).log10()).collect();
@@ -554,17 +608,34 @@ pub fn fit_slope_lines(curve: &AllanCurve, unit: RateUnit) -> SlopeCoefficients 
     };
     let q = read(-1.0, 3f64.sqrt()); // sigma = sqrt3 Q / tau -> Q at tau = sqrt 3
     let nn = read(-0.5, 1.0);
-    let b = read(0.0, 1.0);
     let k = read(0.5, 3.0);
     let r = read(1.0, 2f64.sqrt());
+    // B: the flat bottom, the window's minimum (first one on ties).
+    let bottom = pts
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.dev.total_cmp(&b.1.dev));
+    let b_point = bottom.map(|(_, p)| *p);
+    let b_at_window_edge = bottom.is_some_and(|(i, _)| i == 0 || i + 1 == n);
+    let b_scale = u / FLICKER_FACTOR;
     SlopeCoefficients {
         method: FitMethod::SlopeLine,
         q_urad: q.map(|(v, _)| v / 3600.0 * DEG * 1e6),
         n_deg_rt_h: nn.map(|(v, _)| v / 60.0),
-        b_deg_h: b.map(|(v, _)| v / FLICKER_FACTOR),
+        b_deg_h: b_point.map(|p| p.dev * b_scale),
+        b_ci_deg_h: b_point.map(|p| [p.ci_low * b_scale, p.ci_high * b_scale]),
+        b_edf: b_point.map(|p| p.edf),
+        b_at_window_edge,
         k_deg_h_rt_h: k.map(|(v, _)| v * 60.0),
         r_deg_h2: r.map(|(v, _)| v * 3600.0),
-        tau_read_s: [q, nn, b, k, r].map(|o| o.map(|(_, t)| t)),
+        tau_read_s: [
+            q.map(|(_, t)| t),
+            nn.map(|(_, t)| t),
+            b_point.map(|p| p.tau_s),
+            k.map(|(_, t)| t),
+            r.map(|(_, t)| t),
+        ],
+        window_tau_max_s: tau_hi,
     }
 }
 
@@ -607,5 +678,135 @@ mod tests {
     fn units_convert() {
         assert!((RateUnit::RadPerS.to_deg_per_h() - 206264.80624709636).abs() < 1e-6);
         assert_eq!("deg/s".parse::<RateUnit>().unwrap(), RateUnit::DegPerS);
+    }
+    /// An OADEV curve at octave taus 1, 2, 4, ... s of a record `duration_s` long, with the
+    /// EDF of white FM (about T / tau) and chi-square 68.3 % intervals.
+    fn curve_of(devs: &[f64], duration_s: f64) -> AllanCurve {
+        let points = devs
+            .iter()
+            .enumerate()
+            .map(|(k, &dev)| {
+                let tau = 2f64.powi(k as i32);
+                let edf = (duration_s / tau).max(1.0);
+                let (ci_low, ci_high) = crate::ci::chi2_bounds(dev, edf, 0.683);
+                Point {
+                    tau_s: tau,
+                    m: 1 << k,
+                    n: (duration_s - 2.0 * tau).max(2.0) as usize,
+                    dev,
+                    ci_low,
+                    ci_high,
+                    edf,
+                    alpha: 0,
+                }
+            })
+            .collect();
+        AllanCurve {
+            deviation: Deviation::Oadev,
+            rate_hz: 1.0,
+            n_samples: duration_s as usize,
+            n_used: duration_s as usize,
+            segments: 1,
+            duration_s,
+            points,
+        }
+    }
+
+    /// A compensated curve of issue 8, taus 1 .. 32768 s: angle random walk falls to a flat
+    /// bottom of 0.0113 at 256 s, residual drift makes a hump of 0.0207 at 8192 s (its central
+    /// slope exactly 0), and the last points fall again.
+    const HUMP: [f64; 16] = [
+        0.100, 0.071, 0.050, 0.036, 0.026, 0.019, 0.0145, 0.0122, 0.0113, 0.0115, 0.0125, 0.0145,
+        0.0185, 0.0207, 0.0185, 0.0150,
+    ];
+    /// The raw curve: above `HUMP` at every tau, bottom 0.0140 at 512 s, then thermal drift.
+    const RAW: [f64; 16] = [
+        0.100, 0.071, 0.050, 0.036, 0.027, 0.020, 0.0160, 0.0145, 0.0141, 0.0140, 0.0150, 0.0175,
+        0.0220, 0.0290, 0.0380, 0.0500,
+    ];
+    /// Long enough that every tau of the curves lies inside T / 10.
+    const T_LONG_S: f64 = 400_000.0;
+
+    #[test]
+    fn b_is_read_at_the_flat_bottom_not_the_hump_top() {
+        let curve = curve_of(&HUMP, T_LONG_S);
+        let s = fit_slope_lines(&curve, RateUnit::DegPerH, &FitOptions::default());
+        let b = s.b_deg_h.expect("a B");
+        assert!((b - 0.0113 / FLICKER_FACTOR).abs() < 1e-12, "{s:?}");
+        assert_eq!(s.tau_read_s[2], Some(256.0), "{s:?}");
+        assert!(
+            !s.b_at_window_edge,
+            "the bottom is inside the window: {s:?}"
+        );
+        let p = curve.points[8];
+        let [lo, hi] = s.b_ci_deg_h.expect("a CI");
+        assert!((lo - p.ci_low / FLICKER_FACTOR).abs() < 1e-15);
+        assert!((hi - p.ci_high / FLICKER_FACTOR).abs() < 1e-15);
+        assert!(lo < b && b < hi);
+        assert_eq!(s.b_edf, Some(p.edf));
+        // The hump top is where the old nearest-zero-slope rule read B (0.0207 / 0.6643).
+        assert!(b < 0.0207 / FLICKER_FACTOR * 0.6);
+    }
+
+    #[test]
+    fn a_curve_below_another_gets_a_lower_b() {
+        let opts = FitOptions::default();
+        for (low, high) in [(HUMP, RAW), (HUMP.map(|v| v * 0.9), HUMP)] {
+            assert!(low.iter().zip(&high).all(|(l, h)| l <= h));
+            let bl = fit_slope_lines(&curve_of(&low, T_LONG_S), RateUnit::DegPerH, &opts);
+            let bh = fit_slope_lines(&curve_of(&high, T_LONG_S), RateUnit::DegPerH, &opts);
+            assert!(bl.b_deg_h < bh.b_deg_h, "{bl:?}\n{bh:?}");
+        }
+        let raw = fit_slope_lines(&curve_of(&RAW, T_LONG_S), RateUnit::DegPerH, &opts);
+        assert!((raw.b_deg_h.unwrap() - 0.0140 / FLICKER_FACTOR).abs() < 1e-12);
+    }
+
+    #[test]
+    fn points_beyond_the_window_are_ignored() {
+        // T = 20000 s: the window ends at 2000 s (1024 s is its last octave tau), so neither the
+        // hump nor a spuriously low last point can be read.
+        let mut devs = HUMP;
+        devs[15] = 0.001;
+        let curve = curve_of(&devs, 20_000.0);
+        let s = fit_slope_lines(&curve, RateUnit::DegPerH, &FitOptions::default());
+        assert_eq!(s.window_tau_max_s, 2000.0);
+        assert_eq!(s.tau_read_s[2], Some(256.0), "{s:?}");
+        assert!(s.tau_read_s.iter().flatten().all(|&t| t <= 2000.0), "{s:?}");
+        // Cut the window before the bottom: B comes from its last point and is flagged as an
+        // upper bound (the curve is still falling there).
+        let opts = FitOptions {
+            tau_max_s: 64.0,
+            ..FitOptions::default()
+        };
+        let s = fit_slope_lines(&curve, RateUnit::DegPerH, &opts);
+        assert_eq!(s.tau_read_s[2], Some(64.0), "{s:?}");
+        assert!(s.b_at_window_edge);
+        assert!((s.b_deg_h.unwrap() - 0.0145 / FLICKER_FACTOR).abs() < 1e-12);
+        // Points with too few degrees of freedom are not read either.
+        let opts = FitOptions {
+            min_edf: 1e9,
+            ..FitOptions::default()
+        };
+        let s = fit_slope_lines(&curve, RateUnit::DegPerH, &opts);
+        assert_eq!(s.b_deg_h, None);
+        assert_eq!(s.b_ci_deg_h, None);
+        assert!(!s.b_at_window_edge);
+    }
+
+    #[test]
+    fn slope_lines_scale_with_the_unit() {
+        let dph = curve_of(&HUMP, T_LONG_S);
+        let mut rad = dph.clone();
+        let f = 1.0 / RateUnit::RadPerS.to_deg_per_h();
+        for p in &mut rad.points {
+            p.dev *= f;
+            p.ci_low *= f;
+            p.ci_high *= f;
+        }
+        let a = fit_slope_lines(&dph, RateUnit::DegPerH, &FitOptions::default());
+        let b = fit_slope_lines(&rad, RateUnit::RadPerS, &FitOptions::default());
+        let (x, y) = (a.b_deg_h.unwrap(), b.b_deg_h.unwrap());
+        assert!((x - y).abs() < 1e-12 * x);
+        assert!((a.b_ci_deg_h.unwrap()[1] - b.b_ci_deg_h.unwrap()[1]).abs() < 1e-12 * x);
     }
 }

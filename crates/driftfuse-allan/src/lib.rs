@@ -38,10 +38,19 @@
 //! * Gaps ([`GapPolicy`]): NaN/inf samples are an error naming the index (default), or
 //!   `Split`: each finite run is a segment, sums and term counts are pooled per tau and EDFs
 //!   add. No NaN ever reaches a point.
+//! * [`fit_slope_lines`] -> [`SlopeCoefficients`]: **the B that ranks compensations** is read
+//!   at the curve's flat bottom, the minimum of the deviation inside the fit window
+//!   (tau <= T/10, edf >= 2), divided by 0.6643, with the tau, EDF and confidence interval of
+//!   that point and a flag when the minimum sits at the window's edge (B is then an upper
+//!   bound); Q, N, K, R by MATLAB-style slope lines inside the same window.
 //! * [`fit_ieee`] -> [`Coefficients`] Q (urad), N (deg/sqrt h), B (deg/h), K (deg/h^1.5),
-//!   R (deg/h^2) with SI forms and uncertainties: weighted NNLS over a documented tau window
-//!   (tau <= T/10, edf >= 2). [`fit_slope_lines`] is the secondary, MATLAB-style method. The
-//!   IEEE fit is primary. See [`fit`] for the window and weighting rules.
+//!   R (deg/h^2) with SI forms and uncertainties: weighted NNLS over the same tau window. It
+//!   describes the whole curve, but on drifting curves its K and R terms absorb the drift and
+//!   its B comes out too small and not comparable across compensations, so rank by the
+//!   slope-line B. See [`fit`] for the window and weighting rules.
+//! * [`pool_curves`]: Allan variance pooled over several runs of the same unit (EDF-weighted
+//!   variances, EDFs added, the shortest run's T/10 window), so a campaign resolves B better
+//!   than one run.
 //! * [`synth`]: seeded generators of the five noise terms, for tests and calibration.
 //!
 //! Units: deviations come out in the input's rate unit (phase unit for TDEV); the fit takes
@@ -54,6 +63,7 @@ pub mod dev;
 mod error;
 pub mod fit;
 mod phase;
+pub mod pool;
 pub mod synth;
 mod taus;
 
@@ -69,4 +79,5 @@ pub use fit::{
     SlopeCoefficients,
 };
 pub use phase::{segments, GapPolicy, Phase};
+pub use pool::{pool_curves, pool_curves_at};
 pub use taus::{select_ms, StopRule, TauSet};

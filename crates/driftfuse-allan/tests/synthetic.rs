@@ -96,7 +96,7 @@ fn combined_terms_are_separated() {
     assert!(within(c.b_deg_h, 0.01, 0.1), "{c:?}");
     let y = rate_dph(&spec, RATE_HZ, N, 6);
     let curve = analyze(&y, DataKind::Rate, RATE_HZ, &AllanOptions::default()).unwrap();
-    let s = fit_slope_lines(&curve, RateUnit::DegPerH);
+    let s = fit_slope_lines(&curve, RateUnit::DegPerH, &FitOptions::default());
     let n = s.n_deg_rt_h.expect("a -1/2 slope is visible");
     assert!(within(n, 0.001, 0.15), "{s:?}");
 }
