@@ -72,6 +72,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod fusion;
 mod linalg;
 pub mod poly_ls;
 pub mod search;
@@ -84,6 +85,10 @@ use ndarray::{Array1, ArrayView1, ArrayView2};
 use serde::{Deserialize, Serialize};
 
 pub use error::ModelError;
+pub use fusion::{
+    fuse, out_of_fold, FusedMember, FusionMemberSpec, FusionModel, FusionSpec, WeightRule,
+    WeightRuleSpec,
+};
 pub use poly_ls::{PolyLsModel, PolyLsParams};
 pub use search::{CvSpec, SearchSpec};
 pub use standardize::Standardizer;
@@ -227,6 +232,8 @@ pub enum ModelSpec {
     PolyLs(PolyLsParams),
     /// Epsilon-SVR, Gaussian kernel.
     Svr(SvrSpec),
+    /// Weighted fusion of member models (see [`fusion`]).
+    Fusion(FusionSpec),
 }
 
 impl Model for ModelSpec {
@@ -240,6 +247,7 @@ impl Model for ModelSpec {
         match self {
             ModelSpec::PolyLs(p) => p.fit_timed(x, feature_names, y, t_ns),
             ModelSpec::Svr(s) => s.fit_timed(x, feature_names, y, t_ns),
+            ModelSpec::Fusion(f) => f.fit_timed(x, feature_names, y, t_ns),
         }
     }
 }
@@ -254,6 +262,8 @@ pub enum FittedModel {
     PolyLs(PolyLsModel),
     /// Fitted SVR.
     Svr(SvrModel),
+    /// Fitted fusion.
+    Fusion(FusionModel),
 }
 
 /// A model's self-description: kind, hyperparameters, metrics, solver.
@@ -275,6 +285,41 @@ impl FittedModel {
         match self {
             FittedModel::PolyLs(m) => &m.feature_names,
             FittedModel::Svr(m) => &m.feature_names,
+            FittedModel::Fusion(m) => &m.feature_names,
+        }
+    }
+
+    /// The spec that refits this model's recipe on other rows with the hyperparameters it was
+    /// given or chose (an SVR's searched C, γ, ε become fixed): what out-of-fold predictions
+    /// and cross-run refits use.
+    pub fn refit_spec(&self) -> ModelSpec {
+        match self {
+            FittedModel::PolyLs(m) => ModelSpec::PolyLs(PolyLsParams {
+                terms: m.terms.iter().map(|t| t.term.clone()).collect(),
+            }),
+            FittedModel::Svr(m) => ModelSpec::Svr(SvrSpec {
+                c: Some(m.params.c),
+                epsilon: Some(m.params.epsilon),
+                gamma: Some(m.params.gamma),
+                tol: Some(m.params.tol),
+                solver: m.params.solver,
+                cache_mib: Some(m.params.cache_mib),
+                search: None,
+            }),
+            FittedModel::Fusion(f) => ModelSpec::Fusion(FusionSpec {
+                members: f
+                    .members
+                    .iter()
+                    .map(|m| FusionMemberSpec {
+                        name: m.name.clone(),
+                        features: m.model.feature_names().to_vec(),
+                        model: m.model.refit_spec(),
+                    })
+                    .collect(),
+                rule: f.rule,
+                stacker: f.stacker.as_ref().map(|s| Box::new(s.refit_spec())),
+                cv: f.cv.clone(),
+            }),
         }
     }
 
@@ -283,6 +328,7 @@ impl FittedModel {
         match self {
             FittedModel::PolyLs(m) => m.predict(x),
             FittedModel::Svr(m) => m.predict(x),
+            FittedModel::Fusion(m) => m.predict(x),
         }
     }
 
@@ -343,6 +389,26 @@ impl FittedModel {
                     hyperparameters: h,
                     metrics: m,
                     solver: solver.into(),
+                }
+            }
+            FittedModel::Fusion(f) => {
+                h.insert("rule".into(), json!(f.rule.name()));
+                h.insert(
+                    "members".into(),
+                    json!(f.members.iter().map(|m| m.name.clone()).collect::<Vec<_>>()),
+                );
+                h.insert("cv_folds".into(), json!(f.cv.folds));
+                m.insert("n_rows".into(), f.oof_rows as f64);
+                for mem in &f.members {
+                    m.insert(format!("weight.{}", mem.name), mem.weight);
+                    m.insert(format!("oof_correlation.{}", mem.name), mem.oof_correlation);
+                    m.insert(format!("oof_rmse.{}", mem.name), mem.oof_rmse);
+                }
+                Description {
+                    kind: "fusion".into(),
+                    hyperparameters: h,
+                    metrics: m,
+                    solver: "out_of_fold".into(),
                 }
             }
         }
@@ -443,6 +509,7 @@ impl FittedModel {
                     }
                 }
             }
+            FittedModel::Fusion(f) => f.validate()?,
         }
         Ok(())
     }

@@ -133,10 +133,11 @@ pub fn blocked_folds(n: usize, cv: &CvSpec, t_ns: Option<&[i64]>) -> Result<Vec<
 }
 
 /// How candidates are generated.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum SearchMethod {
-    /// Every combination of the listed values.
+    /// Every combination of the listed values (the default).
+    #[default]
     Grid,
     /// `candidates` draws, log-uniform in each `[low, high]`, from `seed`.
     Random,
@@ -148,10 +149,14 @@ pub enum SearchMethod {
 /// default × {0.1, 1, 10} (C), × {0.25, 1, 4} (gamma), × {0.5, 1, 2} (epsilon).
 /// Random: they are `[low, high]` ranges; an omitted range is the default ×/÷ 100 (C),
 /// ×/÷ 10 (gamma, epsilon); `candidates` and `seed` are required.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// `SearchSpec::default()` is the 27-candidate grid around the data-driven defaults with
+/// 5 blocked folds and no guard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SearchSpec {
-    /// Candidate generation.
+    /// Candidate generation (default grid).
+    #[serde(default)]
     pub method: SearchMethod,
     /// C values (grid) or range (random).
     #[serde(default)]

@@ -1,0 +1,822 @@
+//! Weighted fusion: a model whose members are models (the paper's Eq. 7,
+//! `S_f(x) = Σ_m λ_m S_m(x)`), and out-of-fold predictions to fit the weights on.
+//!
+//! # How a fusion is fitted
+//! 1. Each member is fitted on all training rows (an SVR member runs its own search there).
+//! 2. Each member's **out-of-fold** predictions are made over blocked folds with a guard gap
+//!    ([`crate::search::blocked_folds`]): for every fold the member is refitted on the fold's
+//!    training rows *with the hyperparameters its search chose on all training rows*
+//!    ([`FittedModel::refit_spec`]) and predicts the fold's validation block. Every row lies in
+//!    exactly one validation block, so every training row has an out-of-fold prediction; the
+//!    guard only removes rows from the training side.
+//! 3. A [`WeightRule`] turns the out-of-fold prediction matrix (rows × members) and the target
+//!    into one weight per member; `stacking` instead fits a model over the members' outputs.
+//!
+//! Weights are never fitted on in-sample predictions: an in-sample SVR output correlates with
+//! the target at ≈ 0.99 whatever its quality, so the paper's correlation weights would come out
+//! uniform. Test rows are never seen: the caller passes training rows only.
+//!
+//! # Rules
+//! - `correlation` (the paper): `λ_m = max(ρ_m, 0) / Σ_k max(ρ_k, 0)` with `ρ_m` the Pearson
+//!   correlation of member m's out-of-fold output with the bias. A member whose output is
+//!   anti-correlated (or uncorrelated) with the bias gets weight 0; if no member correlates
+//!   positively the fit fails.
+//! - `correlation_squared`: the same with `max(ρ_m, 0)²`, sharper towards the best member.
+//! - `inverse_variance`: `λ_m ∝ 1 / mean((y − p_m)²)`, the out-of-fold mean squared error.
+//! - `simplex_ls`: least squares of the target on the members' outputs with `λ ≥ 0`,
+//!   `Σ λ = 1` (exact, by enumeration of active sets; at most 12 members).
+//! - `equal`: `1/M` each. `best_single`: weight 1 on the member of lowest out-of-fold RMSE.
+//! - `stacking`: any model (`stacker`) fitted on the out-of-fold outputs, whose feature names
+//!   are the member names (e.g. `poly_ls` with terms `["1", "optical", "thermal"]`).
+//!
+//! A new rule implements [`WeightRule`] and gets a [`WeightRuleSpec`] variant.
+
+use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::search::{blocked_folds, CvSpec};
+use crate::{FittedModel, Model, ModelError, ModelSpec};
+
+/// Largest member count `simplex_ls` accepts (it enumerates 2^M active sets).
+pub const SIMPLEX_MAX_MEMBERS: usize = 12;
+
+/// A pluggable weight rule: member predictions (rows = samples, columns = members) and the
+/// target in, one weight per member out.
+pub trait WeightRule {
+    /// Weights, one per column of `member_predictions`.
+    fn weights(
+        &self,
+        member_predictions: ArrayView2<f64>,
+        target: ArrayView1<f64>,
+    ) -> Result<Vec<f64>, ModelError>;
+}
+
+/// The weight rules a pipeline can name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WeightRuleSpec {
+    /// λ ∝ max(ρ, 0), ρ the correlation of a member's output with the bias (the paper).
+    Correlation,
+    /// λ ∝ max(ρ, 0)².
+    CorrelationSquared,
+    /// λ ∝ 1 / out-of-fold mean squared error.
+    InverseVariance,
+    /// Least squares on the simplex (λ ≥ 0, Σλ = 1).
+    SimplexLs,
+    /// 1/M each.
+    Equal,
+    /// 1 for the member of lowest out-of-fold RMSE.
+    BestSingle,
+    /// A model (`stacker`) over the members' outputs.
+    Stacking,
+}
+
+impl WeightRuleSpec {
+    /// The rule's name as written in TOML.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightRuleSpec::Correlation => "correlation",
+            WeightRuleSpec::CorrelationSquared => "correlation_squared",
+            WeightRuleSpec::InverseVariance => "inverse_variance",
+            WeightRuleSpec::SimplexLs => "simplex_ls",
+            WeightRuleSpec::Equal => "equal",
+            WeightRuleSpec::BestSingle => "best_single",
+            WeightRuleSpec::Stacking => "stacking",
+        }
+    }
+
+    /// The rule object; `None` for `stacking`, which fits a model instead of weights.
+    pub fn rule(self) -> Option<Box<dyn WeightRule + Send + Sync>> {
+        Some(match self {
+            WeightRuleSpec::Correlation => Box::new(CorrelationRule { power: 1 }),
+            WeightRuleSpec::CorrelationSquared => Box::new(CorrelationRule { power: 2 }),
+            WeightRuleSpec::InverseVariance => Box::new(InverseVarianceRule),
+            WeightRuleSpec::SimplexLs => Box::new(SimplexLsRule),
+            WeightRuleSpec::Equal => Box::new(EqualRule),
+            WeightRuleSpec::BestSingle => Box::new(BestSingleRule),
+            WeightRuleSpec::Stacking => return None,
+        })
+    }
+}
+
+fn check_shapes(p: ArrayView2<f64>, y: ArrayView1<f64>) -> Result<(), ModelError> {
+    if p.ncols() == 0 {
+        return Err(ModelError::InvalidParam {
+            name: "fusion.members".into(),
+            value: "[]".into(),
+            why: "a fusion needs at least one member".into(),
+        });
+    }
+    if p.nrows() != y.len() {
+        return Err(ModelError::ShapeMismatch {
+            what: format!(
+                "{} rows of member predictions for {} targets",
+                p.nrows(),
+                y.len()
+            ),
+        });
+    }
+    if p.nrows() < 3 {
+        return Err(ModelError::TooFewRows {
+            got: p.nrows(),
+            need: 3,
+            why: "fusion weights need a spread of predictions".into(),
+        });
+    }
+    for ((r, c), v) in p.indexed_iter() {
+        if !v.is_finite() {
+            return Err(ModelError::NonFinite {
+                place: format!("member {c} predictions"),
+                row: r,
+                value: *v,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Pearson correlation; 0 when either side has no spread.
+pub fn pearson(a: ArrayView1<f64>, b: ArrayView1<f64>) -> f64 {
+    let n = a.len() as f64;
+    if n < 2.0 {
+        return 0.0;
+    }
+    let ma = a.sum() / n;
+    let mb = b.sum() / n;
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b.iter()) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa <= 0.0 || sbb <= 0.0 {
+        0.0
+    } else {
+        sab / (saa.sqrt() * sbb.sqrt())
+    }
+}
+
+fn mse(p: ArrayView1<f64>, y: ArrayView1<f64>) -> f64 {
+    p.iter().zip(y.iter()).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / y.len().max(1) as f64
+}
+
+fn normalize(raw: Vec<f64>, rule: &str) -> Result<Vec<f64>, ModelError> {
+    let s: f64 = raw.iter().sum();
+    if !(s > 0.0 && s.is_finite()) {
+        return Err(ModelError::InvalidParam {
+            name: "fusion.rule".into(),
+            value: rule.into(),
+            why: format!(
+                "no member earns a positive weight (raw scores {raw:?}); check that the members predict the bias, or use another rule"
+            ),
+        });
+    }
+    Ok(raw.into_iter().map(|v| v / s).collect())
+}
+
+/// `correlation` (power 1) and `correlation_squared` (power 2).
+#[derive(Debug, Clone, Copy)]
+pub struct CorrelationRule {
+    /// Exponent of the clipped correlation.
+    pub power: i32,
+}
+
+impl WeightRule for CorrelationRule {
+    fn weights(&self, p: ArrayView2<f64>, y: ArrayView1<f64>) -> Result<Vec<f64>, ModelError> {
+        check_shapes(p, y)?;
+        let raw = p
+            .axis_iter(Axis(1))
+            .map(|c| pearson(c, y).max(0.0).powi(self.power))
+            .collect();
+        normalize(
+            raw,
+            if self.power == 1 {
+                "correlation"
+            } else {
+                "correlation_squared"
+            },
+        )
+    }
+}
+
+/// `inverse_variance`.
+#[derive(Debug, Clone, Copy)]
+pub struct InverseVarianceRule;
+
+impl WeightRule for InverseVarianceRule {
+    fn weights(&self, p: ArrayView2<f64>, y: ArrayView1<f64>) -> Result<Vec<f64>, ModelError> {
+        check_shapes(p, y)?;
+        let m: Vec<f64> = p.axis_iter(Axis(1)).map(|c| mse(c, y)).collect();
+        if let Some(k) = m.iter().position(|&v| v <= 0.0) {
+            // A perfect member takes all the weight.
+            return Ok((0..m.len()).map(|i| if i == k { 1.0 } else { 0.0 }).collect());
+        }
+        normalize(m.iter().map(|v| 1.0 / v).collect(), "inverse_variance")
+    }
+}
+
+/// `equal`.
+#[derive(Debug, Clone, Copy)]
+pub struct EqualRule;
+
+impl WeightRule for EqualRule {
+    fn weights(&self, p: ArrayView2<f64>, y: ArrayView1<f64>) -> Result<Vec<f64>, ModelError> {
+        check_shapes(p, y)?;
+        Ok(vec![1.0 / p.ncols() as f64; p.ncols()])
+    }
+}
+
+/// `best_single`.
+#[derive(Debug, Clone, Copy)]
+pub struct BestSingleRule;
+
+impl WeightRule for BestSingleRule {
+    fn weights(&self, p: ArrayView2<f64>, y: ArrayView1<f64>) -> Result<Vec<f64>, ModelError> {
+        check_shapes(p, y)?;
+        let m: Vec<f64> = p.axis_iter(Axis(1)).map(|c| mse(c, y)).collect();
+        let best = m
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| i)
+            .unwrap_or(0);
+        Ok((0..m.len())
+            .map(|i| if i == best { 1.0 } else { 0.0 })
+            .collect())
+    }
+}
+
+/// `simplex_ls`: min ‖y − Pλ‖² subject to λ ≥ 0, Σλ = 1.
+#[derive(Debug, Clone, Copy)]
+pub struct SimplexLsRule;
+
+impl WeightRule for SimplexLsRule {
+    fn weights(&self, p: ArrayView2<f64>, y: ArrayView1<f64>) -> Result<Vec<f64>, ModelError> {
+        check_shapes(p, y)?;
+        let m = p.ncols();
+        if m > SIMPLEX_MAX_MEMBERS {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.rule".into(),
+                value: "simplex_ls".into(),
+                why: format!(
+                    "{m} members; simplex_ls takes at most {SIMPLEX_MAX_MEMBERS} (use inverse_variance or stacking)"
+                ),
+            });
+        }
+        // Gram matrix and P^T y once; each active set solves its KKT system.
+        let g = p.t().dot(&p);
+        let py = p.t().dot(&y);
+        let yy = y.dot(&y);
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        for mask in 1u32..(1u32 << m) {
+            let s: Vec<usize> = (0..m).filter(|&j| mask & (1 << j) != 0).collect();
+            let k = s.len();
+            // [2 G_s  1; 1^T 0] [λ; μ] = [2 (P^T y)_s; 1]
+            let mut a = vec![vec![0.0; k + 1]; k + 1];
+            let mut b = vec![0.0; k + 1];
+            for (i, &si) in s.iter().enumerate() {
+                for (j, &sj) in s.iter().enumerate() {
+                    a[i][j] = 2.0 * g[[si, sj]];
+                }
+                a[i][k] = 1.0;
+                a[k][i] = 1.0;
+                b[i] = 2.0 * py[si];
+            }
+            b[k] = 1.0;
+            let Some(sol) = solve_dense(a, b) else {
+                continue;
+            };
+            if sol[..k].iter().any(|&v| v < -1e-12 || !v.is_finite()) {
+                continue;
+            }
+            let mut lambda = vec![0.0; m];
+            for (i, &si) in s.iter().enumerate() {
+                lambda[si] = sol[i].max(0.0);
+            }
+            // RSS = y'y − 2 λ'P'y + λ'Gλ
+            let l = Array1::from(lambda.clone());
+            let rss = yy - 2.0 * l.dot(&py) + l.dot(&g.dot(&l));
+            if best.as_ref().is_none_or(|(r, _)| rss < *r - 1e-15 * r.abs()) {
+                best = Some((rss, lambda));
+            }
+        }
+        let (_, lambda) = best.ok_or_else(|| ModelError::InvalidParam {
+            name: "fusion.rule".into(),
+            value: "simplex_ls".into(),
+            why: "no feasible weights: member predictions are degenerate".into(),
+        })?;
+        normalize(lambda, "simplex_ls")
+    }
+}
+
+/// Gaussian elimination with partial pivoting; `None` when singular.
+fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    let scale = a
+        .iter()
+        .flat_map(|r| r.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for col in 0..n {
+        let piv = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[piv][col].abs() <= 1e-13 * scale.max(f64::MIN_POSITIVE) {
+            return None;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        for r in (col + 1)..n {
+            let f = a[r][col] / a[col][col];
+            if f != 0.0 {
+                for c in col..n {
+                    a[r][c] -= f * a[col][c];
+                }
+                b[r] -= f * b[col];
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = ((r + 1)..n).map(|c| a[r][c] * x[c]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    Some(x)
+}
+
+/// One member of a fusion spec: a name, the feature columns it reads, its model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FusionMemberSpec {
+    /// Member name (a stacker's feature name for this member's output).
+    pub name: String,
+    /// Feature columns, by name, that this member reads.
+    pub features: Vec<String>,
+    /// The member's model.
+    pub model: ModelSpec,
+}
+
+/// `kind = "fusion"`: members and the rule that weighs them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FusionSpec {
+    /// Members, fusions allowed.
+    pub members: Vec<FusionMemberSpec>,
+    /// Weight rule.
+    pub rule: WeightRuleSpec,
+    /// The model over member outputs when `rule = "stacking"`.
+    #[serde(default)]
+    pub stacker: Option<Box<ModelSpec>>,
+    /// Folds for the out-of-fold predictions the weights are fitted on.
+    #[serde(default)]
+    pub cv: CvSpec,
+}
+
+/// A fitted member.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FusedMember {
+    /// Member name.
+    pub name: String,
+    /// The fitted member (reads its own `feature_names` from the fusion's columns).
+    pub model: FittedModel,
+    /// Weight (for `stacking`, the stacker's linear coefficient where it has one, else NaN
+    /// is never written: 0).
+    pub weight: f64,
+    /// Correlation of its out-of-fold output with the target.
+    pub oof_correlation: f64,
+    /// Out-of-fold RMSE against the target.
+    pub oof_rmse: f64,
+}
+
+/// A fitted fusion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FusionModel {
+    /// Columns the fusion expects: the union of its members' features, first-use order.
+    pub feature_names: Vec<String>,
+    /// Members with their weights.
+    pub members: Vec<FusedMember>,
+    /// The rule that set the weights.
+    pub rule: WeightRuleSpec,
+    /// The fitted stacker (`rule = "stacking"`), over columns named by the members.
+    pub stacker: Option<Box<FittedModel>>,
+    /// Rows the out-of-fold predictions covered.
+    pub oof_rows: usize,
+    /// Folds used.
+    pub cv: CvSpec,
+}
+
+/// Column indices of `wanted` in `have`.
+pub(crate) fn column_indices(
+    have: &[String],
+    wanted: &[String],
+    who: &str,
+) -> Result<Vec<usize>, ModelError> {
+    wanted
+        .iter()
+        .map(|w| {
+            have.iter()
+                .position(|h| h == w)
+                .ok_or_else(|| ModelError::UnknownFeature {
+                    term: who.to_string(),
+                    feature: w.clone(),
+                    available: have.join(", "),
+                })
+        })
+        .collect()
+}
+
+/// Union of feature lists, first-use order.
+pub fn union_features<'a>(lists: impl IntoIterator<Item = &'a [String]>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for l in lists {
+        for f in l {
+            if !out.contains(f) {
+                out.push(f.clone());
+            }
+        }
+    }
+    out
+}
+
+/// Out-of-fold predictions of `model`'s recipe on (`x`, `y`): for each blocked fold (with its
+/// guard) the model's [`FittedModel::refit_spec`] is fitted on the fold's training rows and
+/// predicts its validation block. Folds run in parallel; the result is in row order and does
+/// not depend on the thread count. `x` has the model's own columns.
+pub fn out_of_fold(
+    model: &FittedModel,
+    x: ArrayView2<f64>,
+    y: ArrayView1<f64>,
+    t_ns: Option<&[i64]>,
+    cv: &CvSpec,
+) -> Result<Array1<f64>, ModelError> {
+    let names = model.feature_names().to_vec();
+    if x.ncols() != names.len() || x.nrows() != y.len() {
+        return Err(ModelError::ShapeMismatch {
+            what: format!(
+                "out-of-fold input {}×{} with {} targets for a model of {} features",
+                x.nrows(),
+                x.ncols(),
+                y.len(),
+                names.len()
+            ),
+        });
+    }
+    let spec = model.refit_spec();
+    let folds = blocked_folds(x.nrows(), cv, t_ns)?;
+    let parts: Vec<Result<(usize, Array1<f64>), ModelError>> = folds
+        .par_iter()
+        .map(|f| {
+            let xt = x.select(Axis(0), &f.train);
+            let yt = y.select(Axis(0), &f.train);
+            let tt: Option<Vec<i64>> = t_ns.map(|t| f.train.iter().map(|&i| t[i]).collect());
+            let fitted = spec.fit_timed(xt.view(), &names, yt.view(), tt.as_deref())?;
+            let xv = x.slice(ndarray::s![f.valid.clone(), ..]);
+            Ok((f.valid.start, fitted.predict(xv)?))
+        })
+        .collect();
+    let mut out = Array1::from_elem(x.nrows(), f64::NAN);
+    for p in parts {
+        let (start, pred) = p?;
+        out.slice_mut(ndarray::s![start..start + pred.len()])
+            .assign(&pred);
+    }
+    Ok(out)
+}
+
+/// Builds a fitted fusion from fitted members and their out-of-fold predictions (`oof`,
+/// rows × members, on the same training rows as `y`). This is the entry point for callers that
+/// fit members once and reuse them in several fusions (the pipeline does).
+pub fn fuse(
+    members: Vec<(String, FittedModel)>,
+    oof: ArrayView2<f64>,
+    y: ArrayView1<f64>,
+    rule: WeightRuleSpec,
+    stacker: Option<&ModelSpec>,
+    cv: &CvSpec,
+) -> Result<FusionModel, ModelError> {
+    if oof.ncols() != members.len() {
+        return Err(ModelError::ShapeMismatch {
+            what: format!(
+                "{} out-of-fold columns for {} members",
+                oof.ncols(),
+                members.len()
+            ),
+        });
+    }
+    for (i, (n, _)) in members.iter().enumerate() {
+        if members[..i].iter().any(|(m, _)| m == n) {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.members".into(),
+                value: n.clone(),
+                why: "member names must be unique".into(),
+            });
+        }
+    }
+    check_shapes(oof, y)?;
+    let names: Vec<String> = members.iter().map(|(n, _)| n.clone()).collect();
+    let (weights, fitted_stacker) = match (rule.rule(), stacker) {
+        (Some(r), None) => (r.weights(oof, y)?, None),
+        (Some(_), Some(_)) => {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.stacker".into(),
+                value: rule.name().into(),
+                why: "a stacker is only used with rule = \"stacking\"; remove it".into(),
+            })
+        }
+        (None, None) => {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.stacker".into(),
+                value: "missing".into(),
+                why: "rule = \"stacking\" needs a stacker model over the member outputs, e.g. { kind = \"poly_ls\", terms = [\"1\", <member names>] }".into(),
+            })
+        }
+        (None, Some(spec)) => {
+            let s = spec.fit(oof, &names, y)?;
+            let w = stacker_weights(&s, &names);
+            (w, Some(Box::new(s)))
+        }
+    };
+    let union = union_features(members.iter().map(|(_, m)| m.feature_names()));
+    let members = members
+        .into_iter()
+        .zip(oof.axis_iter(Axis(1)))
+        .zip(weights)
+        .map(|(((name, model), col), weight)| FusedMember {
+            name,
+            model,
+            weight,
+            oof_correlation: pearson(col, y),
+            oof_rmse: mse(col, y).sqrt(),
+        })
+        .collect();
+    Ok(FusionModel {
+        feature_names: union,
+        members,
+        rule,
+        stacker: fitted_stacker,
+        oof_rows: y.len(),
+        cv: cv.clone(),
+    })
+}
+
+/// The linear coefficient of each member in a `poly_ls` stacker (0 where none).
+fn stacker_weights(s: &FittedModel, names: &[String]) -> Vec<f64> {
+    match s {
+        FittedModel::PolyLs(p) => names
+            .iter()
+            .map(|n| {
+                p.terms
+                    .iter()
+                    .find(|t| t.factors.len() == 1 && &t.factors[0].feature == n && t.factors[0].power == 1)
+                    .map(|t| t.coefficient)
+                    .unwrap_or(0.0)
+            })
+            .collect(),
+        _ => vec![0.0; names.len()],
+    }
+}
+
+impl FusionModel {
+    /// Each member's prediction on `x` (columns in [`Self::feature_names`] order), as columns.
+    pub fn member_predictions(&self, x: ArrayView2<f64>) -> Result<Array2<f64>, ModelError> {
+        if x.ncols() != self.feature_names.len() {
+            return Err(ModelError::ShapeMismatch {
+                what: format!(
+                    "fusion input has {} columns, expected {} ({})",
+                    x.ncols(),
+                    self.feature_names.len(),
+                    self.feature_names.join(", ")
+                ),
+            });
+        }
+        let mut out = Array2::zeros((x.nrows(), self.members.len()));
+        for (j, m) in self.members.iter().enumerate() {
+            let idx = column_indices(&self.feature_names, m.model.feature_names(), &m.name)?;
+            let xm = x.select(Axis(1), &idx);
+            out.column_mut(j).assign(&m.model.predict(xm.view())?);
+        }
+        Ok(out)
+    }
+
+    /// The fused prediction.
+    pub fn predict(&self, x: ArrayView2<f64>) -> Result<Array1<f64>, ModelError> {
+        let p = self.member_predictions(x)?;
+        match &self.stacker {
+            Some(s) => s.predict(p.view()),
+            None => {
+                let w = Array1::from(self.members.iter().map(|m| m.weight).collect::<Vec<_>>());
+                Ok(p.dot(&w))
+            }
+        }
+    }
+
+    /// The weights, one per member.
+    pub fn weights(&self) -> Vec<(String, f64)> {
+        self.members
+            .iter()
+            .map(|m| (m.name.clone(), m.weight))
+            .collect()
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), ModelError> {
+        if self.members.is_empty() {
+            return Err(ModelError::Artifact("fusion without members".into()));
+        }
+        for m in &self.members {
+            m.model.validate()?;
+            column_indices(&self.feature_names, m.model.feature_names(), &m.name)
+                .map_err(|e| ModelError::Artifact(format!("fusion member '{}': {e}", m.name)))?;
+            if !m.weight.is_finite() {
+                return Err(ModelError::Artifact(format!(
+                    "fusion member '{}' has a non-finite weight",
+                    m.name
+                )));
+            }
+        }
+        match (&self.stacker, self.rule) {
+            (Some(s), WeightRuleSpec::Stacking) => {
+                s.validate()?;
+                let names: Vec<String> = self.members.iter().map(|m| m.name.clone()).collect();
+                if s.feature_names() != names.as_slice() {
+                    return Err(ModelError::Artifact(
+                        "the stacker's features are not the member names".into(),
+                    ));
+                }
+            }
+            (None, WeightRuleSpec::Stacking) => {
+                return Err(ModelError::Artifact("stacking fusion without a stacker".into()))
+            }
+            (Some(_), _) => {
+                return Err(ModelError::Artifact(
+                    "a stacker is stored but the rule is not stacking".into(),
+                ))
+            }
+            (None, _) => {}
+        }
+        Ok(())
+    }
+}
+
+impl Model for FusionSpec {
+    fn fit_timed(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+        t_ns: Option<&[i64]>,
+    ) -> Result<FittedModel, ModelError> {
+        if self.members.is_empty() {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.members".into(),
+                value: "[]".into(),
+                why: "a fusion needs at least one member".into(),
+            });
+        }
+        let mut fitted = Vec::with_capacity(self.members.len());
+        let mut oof = Array2::zeros((x.nrows(), self.members.len()));
+        for (j, m) in self.members.iter().enumerate() {
+            let idx = column_indices(feature_names, &m.features, &m.name)?;
+            let xm = x.select(Axis(1), &idx);
+            let model = m.model.fit_timed(xm.view(), &m.features, y, t_ns)?;
+            oof.column_mut(j)
+                .assign(&out_of_fold(&model, xm.view(), y, t_ns, &self.cv)?);
+            fitted.push((m.name.clone(), model));
+        }
+        Ok(FittedModel::Fusion(fuse(
+            fitted,
+            oof.view(),
+            y,
+            self.rule,
+            self.stacker.as_deref(),
+            &self.cv,
+        )?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::{array, Array2};
+
+    fn preds() -> (Array2<f64>, Array1<f64>) {
+        // y = truth; member 0 close, member 1 noisier, member 2 anti-correlated.
+        let n = 200;
+        let y = Array1::from_shape_fn(n, |i| (i as f64 * 0.05).sin());
+        let p = Array2::from_shape_fn((n, 3), |(i, j)| {
+            let noise = ((i * 7919 + j * 104729) % 1000) as f64 / 1000.0 - 0.5;
+            match j {
+                0 => y[i] + 0.05 * noise,
+                1 => y[i] + 0.5 * noise,
+                _ => -y[i] + 0.1 * noise,
+            }
+        });
+        (p, y)
+    }
+
+    #[test]
+    fn correlation_weights_clip_negative_and_sum_to_one() {
+        let (p, y) = preds();
+        let w = CorrelationRule { power: 1 }.weights(p.view(), y.view()).unwrap();
+        assert_eq!(w[2], 0.0, "anti-correlated member gets nothing: {w:?}");
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!(w[0] > w[1], "{w:?}");
+        let w2 = CorrelationRule { power: 2 }.weights(p.view(), y.view()).unwrap();
+        assert!(w2[0] / w2[1] > w[0] / w[1], "squared is sharper: {w2:?} vs {w:?}");
+    }
+
+    #[test]
+    fn inverse_variance_and_best_single_prefer_the_accurate_member() {
+        let (p, y) = preds();
+        let w = InverseVarianceRule.weights(p.view(), y.view()).unwrap();
+        assert!(w[0] > 0.9, "{w:?}");
+        let b = BestSingleRule.weights(p.view(), y.view()).unwrap();
+        assert_eq!(b, vec![1.0, 0.0, 0.0]);
+        assert_eq!(
+            EqualRule.weights(p.view(), y.view()).unwrap(),
+            vec![1.0 / 3.0; 3]
+        );
+    }
+
+    #[test]
+    fn simplex_ls_recovers_a_convex_mixture() {
+        // y = 0.3 a + 0.7 b exactly: the simplex LS finds those weights.
+        let n = 100;
+        let a = Array1::from_shape_fn(n, |i| (i as f64 * 0.1).sin());
+        let b = Array1::from_shape_fn(n, |i| (i as f64 * 0.037).cos());
+        let c = Array1::from_shape_fn(n, |i| ((i * 31) % 17) as f64);
+        let y = &a * 0.3 + &b * 0.7;
+        let mut p = Array2::zeros((n, 3));
+        p.column_mut(0).assign(&a);
+        p.column_mut(1).assign(&b);
+        p.column_mut(2).assign(&c);
+        let w = SimplexLsRule.weights(p.view(), y.view()).unwrap();
+        assert!((w[0] - 0.3).abs() < 1e-9 && (w[1] - 0.7).abs() < 1e-9, "{w:?}");
+        assert!(w[2].abs() < 1e-9);
+    }
+
+    #[test]
+    fn no_positive_correlation_is_an_error() {
+        let y = array![1.0, 2.0, 3.0, 4.0];
+        let p = array![[-1.0], [-2.0], [-3.0], [-4.0]];
+        let e = CorrelationRule { power: 1 }
+            .weights(p.view(), y.view())
+            .unwrap_err();
+        assert!(e.to_string().contains("positive weight"), "{e}");
+    }
+
+    #[test]
+    fn fusion_fits_on_out_of_fold_predictions_and_round_trips() {
+        let n = 240;
+        let x = Array2::from_shape_fn((n, 2), |(i, j)| {
+            let t = i as f64 / n as f64;
+            if j == 0 {
+                20.0 + 30.0 * (t * 6.0).sin()
+            } else {
+                1.0 + 0.2 * (t * 4.0).cos()
+            }
+        });
+        let y = Array1::from_shape_fn(n, |i| 0.01 * x[[i, 0]] + 0.5 * x[[i, 1]]);
+        let names = vec!["T".to_string(), "I".to_string()];
+        let spec: ModelSpec = serde_json::from_value(serde_json::json!({
+            "kind": "fusion",
+            "rule": "inverse_variance",
+            "members": [
+                {"name": "thermal", "features": ["T"], "model": {"kind": "poly_ls", "terms": ["1", "T"]}},
+                {"name": "both", "features": ["T", "I"], "model": {"kind": "poly_ls", "terms": ["1", "T", "I"]}}
+            ]
+        }))
+        .unwrap();
+        let fitted = spec.fit(x.view(), &names, y.view()).unwrap();
+        let FittedModel::Fusion(f) = &fitted else {
+            panic!("not a fusion")
+        };
+        assert_eq!(f.feature_names, names);
+        assert!(f.members[1].weight > 0.99, "the exact member wins: {:?}", f.weights());
+        let pred = fitted.predict(x.view()).unwrap();
+        let rmse = mse(pred.view(), y.view()).sqrt();
+        assert!(rmse < 1e-3, "{rmse}");
+        let back = FittedModel::from_json(&fitted.to_json().unwrap()).unwrap();
+        assert_eq!(back.predict(x.view()).unwrap(), pred);
+        assert_eq!(back.describe().kind, "fusion");
+    }
+
+    #[test]
+    fn stacking_fits_a_model_over_member_outputs() {
+        let n = 120;
+        let x = Array2::from_shape_fn((n, 1), |(i, _)| i as f64 / 10.0);
+        let y = x.column(0).mapv(|t| 2.0 + 0.5 * t);
+        let names = vec!["T".to_string()];
+        let spec: ModelSpec = serde_json::from_value(serde_json::json!({
+            "kind": "fusion",
+            "rule": "stacking",
+            "stacker": {"kind": "poly_ls", "terms": ["1", "lin"]},
+            "members": [
+                {"name": "lin", "features": ["T"], "model": {"kind": "poly_ls", "terms": ["1", "T"]}}
+            ]
+        }))
+        .unwrap();
+        let fitted = spec.fit(x.view(), &names, y.view()).unwrap();
+        let pred = fitted.predict(x.view()).unwrap();
+        assert!(mse(pred.view(), y.view()).sqrt() < 1e-9);
+    }
+}
