@@ -158,7 +158,11 @@ pub fn pearson(a: ArrayView1<f64>, b: ArrayView1<f64>) -> f64 {
 }
 
 fn mse(p: ArrayView1<f64>, y: ArrayView1<f64>) -> f64 {
-    p.iter().zip(y.iter()).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / y.len().max(1) as f64
+    p.iter()
+        .zip(y.iter())
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / y.len().max(1) as f64
 }
 
 fn normalize(raw: Vec<f64>, rule: &str) -> Result<Vec<f64>, ModelError> {
@@ -210,7 +214,9 @@ impl WeightRule for InverseVarianceRule {
         let m: Vec<f64> = p.axis_iter(Axis(1)).map(|c| mse(c, y)).collect();
         if let Some(k) = m.iter().position(|&v| v <= 0.0) {
             // A perfect member takes all the weight.
-            return Ok((0..m.len()).map(|i| if i == k { 1.0 } else { 0.0 }).collect());
+            return Ok((0..m.len())
+                .map(|i| if i == k { 1.0 } else { 0.0 })
+                .collect());
         }
         normalize(m.iter().map(|v| 1.0 / v).collect(), "inverse_variance")
     }
@@ -297,7 +303,10 @@ impl WeightRule for SimplexLsRule {
             // RSS = y'y − 2 λ'P'y + λ'Gλ
             let l = Array1::from(lambda.clone());
             let rss = yy - 2.0 * l.dot(&py) + l.dot(&g.dot(&l));
-            if best.as_ref().is_none_or(|(r, _)| rss < *r - 1e-15 * r.abs()) {
+            if best
+                .as_ref()
+                .is_none_or(|(r, _)| rss < *r - 1e-15 * r.abs())
+            {
                 best = Some((rss, lambda));
             }
         }
@@ -324,13 +333,15 @@ fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
         }
         a.swap(col, piv);
         b.swap(col, piv);
-        for r in (col + 1)..n {
-            let f = a[r][col] / a[col][col];
+        let (top, rest) = a.split_at_mut(col + 1);
+        let pivot_row = &top[col];
+        for (k, row) in rest.iter_mut().enumerate() {
+            let f = row[col] / pivot_row[col];
             if f != 0.0 {
-                for c in col..n {
-                    a[r][c] -= f * a[col][c];
+                for (x, p) in row[col..].iter_mut().zip(&pivot_row[col..]) {
+                    *x -= f * p;
                 }
-                b[r] -= f * b[col];
+                b[col + 1 + k] -= f * b[col];
             }
         }
     }
@@ -567,7 +578,11 @@ fn stacker_weights(s: &FittedModel, names: &[String]) -> Vec<f64> {
             .map(|n| {
                 p.terms
                     .iter()
-                    .find(|t| t.factors.len() == 1 && &t.factors[0].feature == n && t.factors[0].power == 1)
+                    .find(|t| {
+                        t.factors.len() == 1
+                            && &t.factors[0].feature == n
+                            && t.factors[0].power == 1
+                    })
                     .map(|t| t.coefficient)
                     .unwrap_or(0.0)
             })
@@ -644,7 +659,9 @@ impl FusionModel {
                 }
             }
             (None, WeightRuleSpec::Stacking) => {
-                return Err(ModelError::Artifact("stacking fusion without a stacker".into()))
+                return Err(ModelError::Artifact(
+                    "stacking fusion without a stacker".into(),
+                ))
             }
             (Some(_), _) => {
                 return Err(ModelError::Artifact(
@@ -716,12 +733,19 @@ mod tests {
     #[test]
     fn correlation_weights_clip_negative_and_sum_to_one() {
         let (p, y) = preds();
-        let w = CorrelationRule { power: 1 }.weights(p.view(), y.view()).unwrap();
+        let w = CorrelationRule { power: 1 }
+            .weights(p.view(), y.view())
+            .unwrap();
         assert_eq!(w[2], 0.0, "anti-correlated member gets nothing: {w:?}");
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(w[0] > w[1], "{w:?}");
-        let w2 = CorrelationRule { power: 2 }.weights(p.view(), y.view()).unwrap();
-        assert!(w2[0] / w2[1] > w[0] / w[1], "squared is sharper: {w2:?} vs {w:?}");
+        let w2 = CorrelationRule { power: 2 }
+            .weights(p.view(), y.view())
+            .unwrap();
+        assert!(
+            w2[0] / w2[1] > w[0] / w[1],
+            "squared is sharper: {w2:?} vs {w:?}"
+        );
     }
 
     #[test]
@@ -750,7 +774,10 @@ mod tests {
         p.column_mut(1).assign(&b);
         p.column_mut(2).assign(&c);
         let w = SimplexLsRule.weights(p.view(), y.view()).unwrap();
-        assert!((w[0] - 0.3).abs() < 1e-9 && (w[1] - 0.7).abs() < 1e-9, "{w:?}");
+        assert!(
+            (w[0] - 0.3).abs() < 1e-9 && (w[1] - 0.7).abs() < 1e-9,
+            "{w:?}"
+        );
         assert!(w[2].abs() < 1e-9);
     }
 
@@ -791,7 +818,11 @@ mod tests {
             panic!("not a fusion")
         };
         assert_eq!(f.feature_names, names);
-        assert!(f.members[1].weight > 0.99, "the exact member wins: {:?}", f.weights());
+        assert!(
+            f.members[1].weight > 0.99,
+            "the exact member wins: {:?}",
+            f.weights()
+        );
         let pred = fitted.predict(x.view()).unwrap();
         let rmse = mse(pred.view(), y.view()).sqrt();
         assert!(rmse < 1e-3, "{rmse}");
