@@ -34,6 +34,13 @@ impl TimeSpan {
         (ns >= 0).then_some(Self { ns })
     }
 
+    /// A span of whole seconds (for defaults in spec types).
+    pub const fn from_secs(s: u32) -> Self {
+        Self {
+            ns: s as i64 * 1_000_000_000,
+        }
+    }
+
     /// Parse `"10s"`, `"1min"`, `"2h"`, `"500ms"`, `"1.5s"`.
     ///
     /// # Errors

@@ -1,6 +1,7 @@
 //! driftfuse-report: turns analysis results into files people read.
 //!
-//! For now it draws the Allan plot ([`allan_svg`]): log-log deviation against tau with the
+//! It writes the run report ([`RunReport`]: `report.json`'s types, [`render_markdown`] for
+//! `report.md`, a Table 1 per protocol) and draws the Allan plot ([`allan_svg`]): log-log deviation against tau with the
 //! confidence bars of every point, the fitted IEEE model and each fitted term's asymptote
 //! (Q: slope -1, N: -1/2, B: flat, K: +1/2, R: +1). Several curves can share one plot (raw
 //! and compensated rate, say), so later report stages reuse it. The y axis and the default title
@@ -20,9 +21,14 @@
 
 mod allan_plot;
 mod output;
+pub mod run_report;
 
 pub use allan_plot::{allan_svg, AllanPlotOptions, AllanSeries};
 pub use output::write_atomic;
+pub use run_report::{
+    render_markdown, AllanReadings, Evaluation, ModelSummary, Row, RunReport, REPORT_FORMAT,
+    REPORT_FORMAT_VERSION,
+};
 
 /// What went wrong while producing a report file.
 #[derive(Debug, thiserror::Error)]

@@ -1,0 +1,211 @@
+//! The run directory: written in full into a temporary sibling folder, then swapped in, so a
+//! failed or killed run never leaves a half-written directory.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::run::{hex, RunOutcome};
+use crate::{Pipeline, PipelineError};
+
+/// `format` of model.json.
+pub const MODELS_FORMAT: &str = "driftfuse-run-models";
+
+fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> PipelineError {
+    let path = path.to_path_buf();
+    move |source| PipelineError::Io { what, path, source }
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), PipelineError> {
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).map_err(io("writing", &path))
+}
+
+fn json<T: Serialize>(v: &T) -> Result<Vec<u8>, PipelineError> {
+    let mut s = serde_json::to_string_pretty(v).map_err(|e| PipelineError::Data {
+        what: format!("serializing: {e}"),
+        hint: "this is a bug".into(),
+    })?;
+    s.push('\n');
+    Ok(s.into_bytes())
+}
+
+fn num(v: f64) -> String {
+    if v.is_finite() {
+        let mut b = String::new();
+        let _ = write!(b, "{v}");
+        b
+    } else {
+        String::new()
+    }
+}
+
+#[derive(Serialize)]
+struct ModelsFile<'a> {
+    format: &'a str,
+    format_version: u32,
+    pipeline: &'a str,
+    grid: &'a crate::spec::GridSpec,
+    define: BTreeMap<String, String>,
+    derive: &'a crate::spec::DeriveSettings,
+    /// training-set label → model name → { role, features, artifact }
+    training_sets: BTreeMap<String, BTreeMap<String, ModelEntryOut<'a>>>,
+}
+
+#[derive(Serialize)]
+struct ModelEntryOut<'a> {
+    role: &'a str,
+    features: &'a [String],
+    artifact: driftfuse_models::Artifact,
+}
+
+#[derive(Serialize)]
+struct Manifest<'a> {
+    driftfuse_version: &'a str,
+    pipeline_file: String,
+    pipeline_sha256: String,
+    datasets: &'a [crate::run::DatasetInfo],
+    timings_s: BTreeMap<String, f64>,
+    outputs: Vec<String>,
+}
+
+/// Writes the run directory `out` (replacing an earlier one only once the new one is complete).
+/// Returns the files written (relative names).
+pub fn write_run_dir(
+    p: &Pipeline,
+    outcome: &RunOutcome,
+    out: &Path,
+) -> Result<Vec<String>, PipelineError> {
+    let parent = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(io("creating", &parent))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".driftfuse-run-")
+        .tempdir_in(&parent)
+        .map_err(io("creating a temporary folder in", &parent))?;
+    let dir = tmp.path();
+    let mut files = Vec::new();
+
+    let report = json(&outcome.report)?;
+    write(dir, "report.json", &report)?;
+    files.push("report.json".to_string());
+    write(
+        dir,
+        "report.md",
+        driftfuse_report::render_markdown(&outcome.report).as_bytes(),
+    )?;
+    files.push("report.md".to_string());
+
+    let mut sets = BTreeMap::new();
+    for (key, models) in &outcome.models {
+        let mut m = BTreeMap::new();
+        for (name, (features, model)) in models {
+            m.insert(
+                name.clone(),
+                ModelEntryOut {
+                    role: p.models[name].role().name(),
+                    features,
+                    artifact: model.to_artifact(),
+                },
+            );
+        }
+        sets.insert(key.clone(), m);
+    }
+    let mf = ModelsFile {
+        format: MODELS_FORMAT,
+        format_version: 1,
+        pipeline: &p.spec.name,
+        grid: &p.spec.grid,
+        define: p
+            .spec
+            .define
+            .iter()
+            .map(|(k, v)| (k.clone(), v.name().to_string()))
+            .collect(),
+        derive: &p.spec.derive,
+        training_sets: sets,
+    };
+    write(dir, "model.json", &json(&mf)?)?;
+    files.push("model.json".to_string());
+
+    for t in &outcome.tables {
+        let mut s = String::from("t_ns");
+        for (c, _) in &t.columns {
+            s.push(',');
+            s.push_str(c);
+        }
+        s.push('\n');
+        for (i, tn) in t.t_ns.iter().enumerate() {
+            let _ = write!(s, "{tn}");
+            for (_, v) in &t.columns {
+                s.push(',');
+                s.push_str(&num(v[i]));
+            }
+            s.push('\n');
+        }
+        let name = format!("{}-predictions.csv", t.stem);
+        write(dir, &name, s.as_bytes())?;
+        files.push(name);
+        let mut a = String::from("row,tau_s,m,n,dev_dph,ci_low_dph,ci_high_dph,edf\n");
+        for (row, c) in &t.curves {
+            for pt in &c.points {
+                let _ = writeln!(
+                    a,
+                    "{row},{},{},{},{},{},{},{}",
+                    num(pt.tau_s),
+                    pt.m,
+                    pt.n,
+                    num(pt.dev),
+                    num(pt.ci_low),
+                    num(pt.ci_high),
+                    num(pt.edf)
+                );
+            }
+        }
+        let name = format!("{}-allan.csv", t.stem);
+        write(dir, &name, a.as_bytes())?;
+        files.push(name);
+    }
+
+    use sha2::Digest;
+    let manifest = Manifest {
+        driftfuse_version: env!("CARGO_PKG_VERSION"),
+        pipeline_file: p.file.display().to_string(),
+        pipeline_sha256: hex(&sha2::Sha256::digest(p.text.as_bytes())),
+        datasets: &outcome.datasets,
+        timings_s: outcome.timings_s.iter().cloned().collect(),
+        outputs: files.clone(),
+    };
+    write(dir, "manifest.json", &json(&manifest)?)?;
+    files.push("manifest.json".to_string());
+
+    // Swap in: move an old run aside, rename the new one, remove the old one.
+    let done = tmp.keep();
+    let old = if out.exists() {
+        let aside = tempfile::Builder::new()
+            .prefix(".driftfuse-old-")
+            .tempdir_in(&parent)
+            .map_err(io("creating a temporary folder in", &parent))?
+            .keep();
+        let target = aside.join("run");
+        std::fs::rename(out, &target).map_err(io("moving the previous run aside:", out))?;
+        Some(aside)
+    } else {
+        None
+    };
+    if let Err(e) = std::fs::rename(&done, out) {
+        if let Some(aside) = &old {
+            let _ = std::fs::rename(aside.join("run"), out);
+        }
+        let _ = std::fs::remove_dir_all(&done);
+        return Err(io("renaming the finished run to", out)(e));
+    }
+    if let Some(aside) = old {
+        let _ = std::fs::remove_dir_all(aside);
+    }
+    Ok(files)
+}

@@ -1,0 +1,1174 @@
+//! The runner: datasets → signals → grids → features → fitted models → evaluated rows.
+//!
+//! Data flow of one run:
+//! 1. every dataset the protocols name is simulated into the cache (or read from its file) and
+//!    ingested once ([`driftfuse_mcap::read_signals`]);
+//! 2. protocols are expanded into *evaluations*: a training set (one or more dataset segments)
+//!    and a test segment. A chronological split cuts the signals themselves at the split time,
+//!    so no window or lag on either side reads across it;
+//! 3. each segment is resampled once on the fit grid and once on the evaluation grid;
+//! 4. each model is fitted once per training set (fusions reuse their fitted members and the
+//!    members' out-of-fold predictions, see [`driftfuse_models::fusion`]);
+//! 5. on the test segment's evaluation grid every model predicts where its features are
+//!    defined; rows are judged on the rows where *every* model is defined (and the truth, where
+//!    there is one), with holes left as gaps for the Allan analysis.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use driftfuse_allan::{
+    analyze, fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, CiOptions, DataKind, FitOptions,
+    GapPolicy, RateUnit,
+};
+use driftfuse_features::{
+    derive, resample, Aligned, FeatureExpr, FeatureTable, GyroSpec, ResampleSpec, TimeSpan,
+    BIAS_COLUMN, TIME_COLUMN,
+};
+use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
+use driftfuse_models::{fuse, out_of_fold, FittedModel, Model};
+use driftfuse_report::{AllanReadings, Evaluation, ModelSummary, Row, RunReport};
+use ndarray::{Array1, Array2, Axis};
+use polars::prelude::DataFrame;
+
+use crate::spec::{ModelEntry, Pipeline, ProtocolSpec, RankBy};
+use crate::PipelineError;
+
+/// How to run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Folder simulated datasets are cached in.
+    pub cache_dir: PathBuf,
+    /// Dataset sources replaced from the command line: name → MCAP file.
+    pub dataset_overrides: BTreeMap<String, PathBuf>,
+}
+
+/// A stage of the run, for progress display.
+#[derive(Debug, Clone)]
+pub enum Stage {
+    /// Simulating a dataset into the cache.
+    Simulating {
+        /// Dataset name.
+        dataset: String,
+        /// Completed fraction.
+        fraction: f64,
+    },
+    /// Something else, in words.
+    Step(String),
+}
+
+/// Where a dataset's bytes came from and its gyro scale.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DatasetInfo {
+    /// Dataset name.
+    pub name: String,
+    /// The MCAP file read.
+    pub file: PathBuf,
+    /// SHA-256 of the file.
+    pub sha256: String,
+    /// `sim` spec (path) and seed, when simulated.
+    pub simulated_from: Option<(PathBuf, u64)>,
+    /// Pulse equivalent used, arcsec.
+    pub pulse_equivalent_arcsec: f64,
+    /// Reference rate used, deg/h.
+    pub reference_rate_dph: f64,
+    /// Damage found while reading, if any.
+    pub damage: Option<String>,
+}
+
+/// Everything a run produced, ready to be written.
+pub struct RunOutcome {
+    /// The report.
+    pub report: RunReport,
+    /// Fitted models: training-set label → model name → (features, model).
+    pub models: BTreeMap<String, BTreeMap<String, (Vec<String>, FittedModel)>>,
+    /// Per evaluation: predictions table and Allan curves.
+    pub tables: Vec<EvalTables>,
+    /// Datasets read.
+    pub datasets: Vec<DatasetInfo>,
+    /// Seconds per stage.
+    pub timings_s: Vec<(String, f64)>,
+}
+
+/// The per-evaluation tables written as CSV.
+pub struct EvalTables {
+    /// File stem (`e01-cross_dataset-rerun`).
+    pub stem: String,
+    /// Evaluation grid times of the evaluated rows.
+    pub t_ns: Vec<i64>,
+    /// Columns: `bias_dph`, `truth_dph` (if any), `<model>_dph`...
+    pub columns: Vec<(String, Vec<f64>)>,
+    /// Allan curves per row.
+    pub curves: Vec<(String, AllanCurve)>,
+}
+
+/// One segment of one dataset (a whole run, or one side of a chronological split).
+struct Segment {
+    label: String,
+    fit: Aligned,
+    eval: Aligned,
+}
+
+/// A training matrix, its target, its (shifted) row times and its column names.
+type Stacked = (Array2<f64>, Array1<f64>, Vec<i64>, Vec<String>);
+
+/// Where a segment comes from: its dataset and, for one side of a chronological split, the
+/// split time and whether the segment is the part before it.
+type SegmentSource = (String, Option<(i64, bool)>);
+
+/// RMSE, centred RMSE and their intervals.
+type RmseStats = (f64, f64, Option<[f64; 2]>, Option<[f64; 2]>);
+
+/// A model's name, its predictions on the evaluation grid and its feature table there.
+type Predictions = (String, Vec<f64>, FeatureTable);
+
+struct Trained {
+    /// Stacked training matrix (model's own columns), target and shifted timestamps.
+    x: Array2<f64>,
+    y: Array1<f64>,
+    t: Vec<i64>,
+    names: Vec<String>,
+    model: FittedModel,
+    oof: Option<Array1<f64>>,
+}
+
+fn feat_err(
+    dataset: &str,
+    stage: impl Into<String>,
+) -> impl FnOnce(driftfuse_features::FeatureError) -> PipelineError {
+    let dataset = dataset.to_string();
+    let stage = stage.into();
+    move |source| PipelineError::Features {
+        dataset,
+        stage,
+        source: Box::new(source),
+    }
+}
+
+fn model_err(
+    model: &str,
+    stage: impl Into<String>,
+) -> impl FnOnce(driftfuse_models::ModelError) -> PipelineError {
+    let model = model.to_string();
+    let stage = stage.into();
+    move |source| PipelineError::Model {
+        model,
+        stage,
+        source: Box::new(source),
+    }
+}
+
+fn sha256_file(path: &Path) -> Result<String, PipelineError> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).map_err(|source| PipelineError::Io {
+        what: "hashing",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).map_err(|source| PipelineError::Io {
+            what: "hashing",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(hex(&h.finalize()))
+}
+
+/// Lower-case hex of bytes.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The datasets the protocols use, in first-use order.
+fn used_datasets(p: &Pipeline) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let mut add = |d: &String| {
+        if !out.contains(d) {
+            out.push(d.clone());
+        }
+    };
+    for pr in &p.spec.evaluation.protocols {
+        match pr {
+            ProtocolSpec::InSample { datasets } | ProtocolSpec::LeaveOneDatasetOut { datasets } => {
+                datasets.iter().for_each(&mut add)
+            }
+            ProtocolSpec::Chronological { dataset, .. } => add(dataset),
+            ProtocolSpec::CrossDataset { train, test } => {
+                train.iter().chain(test.iter()).for_each(&mut add)
+            }
+        }
+    }
+    out
+}
+
+/// Resolves a dataset to a file (simulating it when needed) and its gyro scale.
+fn resolve_dataset(
+    p: &Pipeline,
+    name: &str,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<DatasetInfo, PipelineError> {
+    let src = &p.spec.datasets[name];
+    let g = &p.spec.gyro;
+    let (file, simulated_from, sim_spec) =
+        match (opts.dataset_overrides.get(name), &src.sim, &src.path) {
+            (Some(path), _, _) => (path.clone(), None, None),
+            (None, Some(sim), _) => {
+                let spec_path = p.resolve(sim);
+                let text =
+                    std::fs::read_to_string(&spec_path).map_err(|source| PipelineError::Io {
+                        what: "reading dataset spec",
+                        path: spec_path.clone(),
+                        source,
+                    })?;
+                let spec = driftfuse_sim::DatasetSpec::from_toml_str(&text).map_err(|source| {
+                    PipelineError::Sim {
+                        dataset: name.into(),
+                        spec: spec_path.clone(),
+                        source: Box::new(source),
+                    }
+                })?;
+                let seed = src.seed.unwrap_or(spec.seed);
+                let options = driftfuse_sim::SimOptions {
+                    duration_s: src.duration.map(|d| d.as_secs_f64()),
+                    encoding: Default::default(),
+                };
+                let ds = name.to_string();
+                let file = driftfuse_sim::ensure_cached(
+                    &opts.cache_dir,
+                    &spec,
+                    seed,
+                    &options,
+                    &mut |f| {
+                        progress(Stage::Simulating {
+                            dataset: ds.clone(),
+                            fraction: f,
+                        })
+                    },
+                )
+                .map_err(|source| PipelineError::Sim {
+                    dataset: name.into(),
+                    spec: spec_path.clone(),
+                    source: Box::new(source),
+                })?;
+                (file, Some((spec_path, seed)), Some(spec))
+            }
+            (None, None, Some(path)) => (p.resolve(path), None, None),
+            (None, None, None) => {
+                return Err(PipelineError::Data {
+                    what: format!("dataset `{name}` has no source"),
+                    hint: "give sim or path".into(),
+                })
+            }
+        };
+    let spec_q = sim_spec.as_ref().map(|s| s.noise.pulse_equivalent_arcsec);
+    let pulse_equivalent_arcsec = match (g.pulse_equivalent_arcsec, spec_q) {
+        (Some(q), Some(sq)) if (q - sq).abs() > 1e-9 * sq.abs() => {
+            return Err(PipelineError::Data {
+                what: format!("gyro.pulse_equivalent_arcsec = {q} contradicts dataset `{name}`'s simulator spec ({sq} arcsec)"),
+                hint: "remove the key (it is read from the spec) or fix it".into(),
+            })
+        }
+        (Some(q), _) => q,
+        (None, Some(sq)) => sq,
+        (None, None) => {
+            return Err(PipelineError::Data {
+                what: format!("dataset `{name}` is a file and [gyro] gives no pulse_equivalent_arcsec"),
+                hint: "add gyro.pulse_equivalent_arcsec (the angle of one pulse, arcsec)".into(),
+            })
+        }
+    };
+    let spec_ref = sim_spec
+        .as_ref()
+        .map(|s| driftfuse_sim::reference_rate_dph(&s.site));
+    let from_lat = g
+        .latitude_deg
+        .map(|l| driftfuse_sim::EARTH_RATE_DPH * l.to_radians().sin());
+    let reference_rate_dph = match (g.reference_rate_dph.or(from_lat), spec_ref) {
+        (Some(r), Some(sr)) if (r - sr).abs() > 1e-6 * sr.abs().max(1e-3) => {
+            return Err(PipelineError::Data {
+                what: format!("the gyro reference rate {r} deg/h contradicts dataset `{name}`'s simulated site ({sr} deg/h)"),
+                hint: "remove gyro.reference_rate_dph / latitude_deg (they are read from the spec) or fix them".into(),
+            })
+        }
+        (Some(r), _) => r,
+        (None, Some(sr)) => sr,
+        (None, None) => {
+            return Err(PipelineError::Data {
+                what: format!("dataset `{name}` is a file and [gyro] gives no reference rate"),
+                hint: "add gyro.reference_rate_dph, or gyro.latitude_deg for a vertical sensitive axis".into(),
+            })
+        }
+    };
+    let sha256 = sha256_file(&file)?;
+    Ok(DatasetInfo {
+        name: name.into(),
+        file,
+        sha256,
+        simulated_from,
+        pulse_equivalent_arcsec,
+        reference_rate_dph,
+        damage: None,
+    })
+}
+
+fn split_frame(
+    frame: &DataFrame,
+    at_ns: i64,
+    before: bool,
+) -> Result<DataFrame, polars::error::PolarsError> {
+    let t = frame.column(TIME_COLUMN)?.i64()?;
+    let mask: polars::prelude::BooleanChunked = t
+        .iter()
+        .map(|v| v.map(|v| if before { v < at_ns } else { v >= at_ns }))
+        .collect();
+    frame.filter(&mask)
+}
+
+fn frame_span(frames: &[(String, DataFrame)]) -> Option<(i64, i64)> {
+    let mut lo = i64::MAX;
+    let mut hi = i64::MIN;
+    for (_, f) in frames {
+        if let Ok(c) = f.column(TIME_COLUMN).and_then(|c| c.i64().cloned()) {
+            if let (Some(a), Some(b)) = (c.first(), c.last()) {
+                lo = lo.min(a);
+                hi = hi.max(b);
+            }
+        }
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// One evaluation before it runs.
+struct Plan {
+    protocol: &'static str,
+    train: Vec<String>,
+    test: String,
+    segment: &'static str,
+    tests: String,
+}
+
+/// Runs the pipeline. `progress` receives stages (the CLI draws them on a TTY).
+pub fn run(
+    p: &Pipeline,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<RunOutcome, PipelineError> {
+    let mut timings: Vec<(String, f64)> = Vec::new();
+    let mut clock = Instant::now();
+    let mut lap = |what: &str, timings: &mut Vec<(String, f64)>| {
+        timings.push((what.to_string(), clock.elapsed().as_secs_f64()));
+        clock = Instant::now();
+    };
+    for name in opts.dataset_overrides.keys() {
+        if !p.spec.datasets.contains_key(name) {
+            let names: Vec<&str> = p.spec.datasets.keys().map(String::as_str).collect();
+            return Err(PipelineError::Data {
+                what: format!("--dataset names `{name}`, which the pipeline does not declare"),
+                hint: match crate::did_you_mean(name, names.iter().copied()) {
+                    Some(m) => format!("did you mean `{m}`?"),
+                    None => format!("datasets: {}", names.join(", ")),
+                },
+            });
+        }
+    }
+    let used = used_datasets(p);
+    let mut infos = Vec::new();
+    for d in &used {
+        infos.push(resolve_dataset(p, d, opts, progress)?);
+    }
+    lap("datasets", &mut timings);
+
+    // Ingest.
+    let mut specs = vec![SignalSpec::new(
+        "gyro",
+        &p.spec.gyro.topic,
+        &p.spec.gyro.field,
+    )];
+    for (n, s) in &p.spec.signals {
+        specs.push(SignalSpec::new(n, &s.topic, &s.field));
+    }
+    if let Some(t) = &p.spec.truth {
+        specs.push(SignalSpec::new("truth", &t.topic, &t.field));
+    }
+    let mut frames: BTreeMap<String, Vec<(String, DataFrame)>> = BTreeMap::new();
+    for info in infos.iter_mut() {
+        progress(Stage::Step(format!("reading {}", info.name)));
+        let set = read_signals(&info.file, &specs, &ReadOptions::default()).map_err(|source| {
+            PipelineError::Ingest {
+                dataset: info.name.clone(),
+                path: info.file.clone(),
+                source: Box::new(source),
+            }
+        })?;
+        info.damage = set.damage.as_ref().map(|d| format!("{d:?}"));
+        frames.insert(
+            info.name.clone(),
+            set.signals
+                .iter()
+                .map(|s| (s.spec.name.clone(), s.frame.clone()))
+                .collect(),
+        );
+    }
+    lap("ingest", &mut timings);
+
+    // Plans and segments.
+    let mut plans: Vec<Plan> = Vec::new();
+    let mut seg_sources: BTreeMap<String, SegmentSource> = BTreeMap::new();
+    let whole = |d: &String, s: &mut BTreeMap<String, SegmentSource>| {
+        s.entry(d.clone()).or_insert((d.clone(), None));
+        d.clone()
+    };
+    for pr in &p.spec.evaluation.protocols {
+        match pr {
+            ProtocolSpec::InSample { datasets } => {
+                for d in datasets {
+                    let l = whole(d, &mut seg_sources);
+                    plans.push(Plan { protocol: pr.name(), train: vec![l.clone()], test: l, segment: "train", tests: "the training rows themselves (in-sample: flatters, as the fit absorbs noise)".into() });
+                }
+            }
+            ProtocolSpec::Chronological {
+                dataset,
+                train_fraction,
+            } => {
+                let (lo, hi) = frame_span(&frames[dataset]).ok_or_else(|| PipelineError::Data {
+                    what: format!("dataset `{dataset}` has no samples"),
+                    hint: "check the topics in [gyro] and [signals]".into(),
+                })?;
+                let at = lo + ((hi - lo) as f64 * train_fraction) as i64;
+                let pct = (train_fraction * 100.0).round();
+                let a = format!("{dataset}[0-{pct}%]");
+                let b = format!("{dataset}[{pct}-100%]");
+                seg_sources.insert(a.clone(), (dataset.clone(), Some((at, true))));
+                seg_sources.insert(b.clone(), (dataset.clone(), Some((at, false))));
+                plans.push(Plan { protocol: pr.name(), train: vec![a], test: b, segment: "test", tests: "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into() });
+            }
+            ProtocolSpec::CrossDataset { train, test } => {
+                let tr: Vec<String> = train.iter().map(|d| whole(d, &mut seg_sources)).collect();
+                for d in test {
+                    let l = whole(d, &mut seg_sources);
+                    plans.push(Plan { protocol: pr.name(), train: tr.clone(), test: l, segment: "test", tests: "another run (a new turn-on: other offsets; another unit if the dataset is one)".into() });
+                }
+            }
+            ProtocolSpec::LeaveOneDatasetOut { datasets } => {
+                for d in datasets {
+                    let l = whole(d, &mut seg_sources);
+                    let tr: Vec<String> = datasets
+                        .iter()
+                        .filter(|x| *x != d)
+                        .map(|x| whole(x, &mut seg_sources))
+                        .collect();
+                    plans.push(Plan {
+                        protocol: pr.name(),
+                        train: tr,
+                        test: l,
+                        segment: "test",
+                        tests: "a run left out of training".into(),
+                    });
+                }
+            }
+        }
+    }
+
+    let grid = &p.spec.grid;
+    let mut segments: BTreeMap<String, Segment> = BTreeMap::new();
+    for (label, (dataset, split)) in &seg_sources {
+        progress(Stage::Step(format!("resampling {label}")));
+        let info =
+            infos
+                .iter()
+                .find(|i| &i.name == dataset)
+                .ok_or_else(|| PipelineError::Data {
+                    what: format!("dataset `{dataset}` was not read"),
+                    hint: "this is a bug in the runner".into(),
+                })?;
+        let mut fr = frames[dataset].clone();
+        if let Some((at, before)) = split {
+            for (_, f) in fr.iter_mut() {
+                *f = split_frame(f, *at, *before).map_err(|e| PipelineError::Data {
+                    what: format!("splitting `{dataset}`: {e}"),
+                    hint: "this is a bug in the runner".into(),
+                })?;
+            }
+        }
+        let gyro = GyroSpec {
+            signal: "gyro".into(),
+            pulse_equivalent_deg: info.pulse_equivalent_arcsec / 3600.0,
+            reference_rate_dph: info.reference_rate_dph,
+        };
+        let rs = |period: TimeSpan| ResampleSpec {
+            period,
+            coverage_min_fraction: grid.coverage_min_fraction,
+            max_gap: grid.max_gap,
+            fill: grid.fill,
+            gyro: gyro.clone(),
+        };
+        let fit =
+            resample(&fr, &rs(grid.fit)).map_err(feat_err(label, "resampling the fit grid"))?;
+        let eval = resample(&fr, &rs(grid.evaluation))
+            .map_err(feat_err(label, "resampling the evaluation grid"))?;
+        segments.insert(
+            label.clone(),
+            Segment {
+                label: label.clone(),
+                fit,
+                eval,
+            },
+        );
+    }
+    lap("resample", &mut timings);
+
+    // Fit every model on every training set.
+    let derive_opts = p.derive_options();
+    let order = p.model_order();
+    let mut trained: BTreeMap<String, BTreeMap<String, Trained>> = BTreeMap::new();
+    let mut train_sets: Vec<Vec<String>> = Vec::new();
+    for pl in &plans {
+        if !train_sets.contains(&pl.train) {
+            train_sets.push(pl.train.clone());
+        }
+    }
+    for ts in &train_sets {
+        let key = ts.join("+");
+        progress(Stage::Step(format!("fitting on {key}")));
+        let mut done: BTreeMap<String, Trained> = BTreeMap::new();
+        // Singles first (in order), then fusions in dependency order.
+        let mut pending: Vec<String> = order.clone();
+        let mut guard = 0;
+        while !pending.is_empty() {
+            guard += 1;
+            if guard > 10_000 {
+                return Err(PipelineError::Data {
+                    what: "fusion members could not be ordered".into(),
+                    hint: "check for cycles".into(),
+                });
+            }
+            let name = pending.remove(0);
+            match &p.models[&name] {
+                ModelEntry::Single { features, spec, .. } => {
+                    let (x, y, t, names) = stacked(&segments, ts, features, &derive_opts, &name)?;
+                    let model = spec
+                        .fit_timed(x.view(), &names, y.view(), Some(&t))
+                        .map_err(model_err(&name, format!("fit on {key}")))?;
+                    done.insert(
+                        name,
+                        Trained {
+                            x,
+                            y,
+                            t,
+                            names,
+                            model,
+                            oof: None,
+                        },
+                    );
+                }
+                ModelEntry::Fusion {
+                    members,
+                    rule,
+                    stacker,
+                    cv,
+                    ..
+                } => {
+                    if members.iter().any(|m| !done.contains_key(m)) {
+                        pending.push(name);
+                        continue;
+                    }
+                    for m in members {
+                        let need = done.get(m).is_some_and(|d| d.oof.is_none());
+                        if need {
+                            if let Some(d) = done.get_mut(m) {
+                                let o =
+                                    out_of_fold(&d.model, d.x.view(), d.y.view(), Some(&d.t), cv)
+                                        .map_err(model_err(
+                                        m,
+                                        format!("out-of-fold predictions on {key}"),
+                                    ))?;
+                                d.oof = Some(o);
+                            }
+                        }
+                    }
+                    // Rows where every member has a training row.
+                    let mut common: Vec<i64> = done[&members[0]].t.clone();
+                    for m in &members[1..] {
+                        let tm = &done[m].t;
+                        common.retain(|t| tm.binary_search(t).is_ok());
+                    }
+                    let mut oof = Array2::zeros((common.len(), members.len()));
+                    let mut y = Array1::zeros(common.len());
+                    for (j, m) in members.iter().enumerate() {
+                        let d = &done[m];
+                        let o = d.oof.as_ref().ok_or_else(|| PipelineError::Data {
+                            what: format!("no out-of-fold predictions for `{m}`"),
+                            hint: "this is a bug in the runner".into(),
+                        })?;
+                        for (i, t) in common.iter().enumerate() {
+                            if let Ok(k) = d.t.binary_search(t) {
+                                oof[[i, j]] = o[k];
+                                y[i] = d.y[k];
+                            }
+                        }
+                    }
+                    let fitted_members: Vec<(String, FittedModel)> = members
+                        .iter()
+                        .map(|m| (m.clone(), done[m].model.clone()))
+                        .collect();
+                    let fm = fuse(
+                        fitted_members,
+                        oof.view(),
+                        y.view(),
+                        *rule,
+                        stacker.as_ref(),
+                        cv,
+                    )
+                    .map_err(model_err(&name, format!("fusion weights on {key}")))?;
+                    let model = FittedModel::Fusion(fm);
+                    let names = model.feature_names().to_vec();
+                    // The fusion's training matrix (for ranges): the union features on the common rows.
+                    let feats = p.features_of(&name);
+                    let (x, y2, t2, n2) = stacked(&segments, ts, &feats, &derive_opts, &name)?;
+                    let idx: Vec<usize> = names
+                        .iter()
+                        .filter_map(|n| n2.iter().position(|m| m == n))
+                        .collect();
+                    let x = x.select(Axis(1), &idx);
+                    done.insert(
+                        name,
+                        Trained {
+                            x,
+                            y: y2,
+                            t: t2,
+                            names,
+                            model,
+                            oof: None,
+                        },
+                    );
+                }
+            }
+        }
+        trained.insert(key, done);
+    }
+    lap("fit", &mut timings);
+
+    // Evaluate.
+    let mut evaluations = Vec::new();
+    let mut tables = Vec::new();
+    for (ei, pl) in plans.iter().enumerate() {
+        let key = pl.train.join("+");
+        progress(Stage::Step(format!(
+            "evaluating {} on {}",
+            pl.protocol, pl.test
+        )));
+        let seg = &segments[&pl.test];
+        let (e, tb) = evaluate(p, pl, ei, seg, &trained[&key], &order, &derive_opts)?;
+        evaluations.push(e);
+        tables.push(tb);
+    }
+    lap("evaluate", &mut timings);
+
+    let mut models_report = BTreeMap::new();
+    let mut models_out = BTreeMap::new();
+    for (key, done) in &trained {
+        let mut rep = BTreeMap::new();
+        let mut out = BTreeMap::new();
+        for (name, tr) in done {
+            let d = tr.model.describe();
+            rep.insert(
+                name.clone(),
+                ModelSummary {
+                    role: p.models[name].role().name().into(),
+                    kind: d.kind,
+                    features: tr.names.clone(),
+                    hyperparameters: d.hyperparameters,
+                    metrics: d.metrics,
+                    training_rows: tr.y.len(),
+                },
+            );
+            out.insert(name.clone(), (tr.names.clone(), tr.model.clone()));
+        }
+        models_report.insert(key.clone(), rep);
+        models_out.insert(key.clone(), out);
+    }
+    let rank_by = match p.spec.evaluation.rank_by {
+        RankBy::B => "b",
+        RankBy::Rmse => "rmse",
+        RankBy::RmseCentred => "rmse_centred",
+    };
+    let report = RunReport {
+        format: driftfuse_report::REPORT_FORMAT.into(),
+        format_version: driftfuse_report::REPORT_FORMAT_VERSION,
+        pipeline: p.spec.name.clone(),
+        description: p.spec.description.clone(),
+        rank_by: rank_by.into(),
+        method_notes: method_notes(p),
+        evaluations,
+        models: models_report,
+    };
+    Ok(RunOutcome {
+        report,
+        models: models_out,
+        tables,
+        datasets: infos,
+        timings_s: timings,
+    })
+}
+
+fn method_notes(p: &Pipeline) -> Vec<String> {
+    let a = &p.spec.evaluation.allan;
+    vec![
+        format!("B is the slope-line reading: the minimum of the overlapping Allan deviation over τ ≤ {} T (the IEEE fit's window), divided by 0.6643; its interval is that point's χ² interval at {:.1} % confidence. It ranks because it reads the curve where bias instability shows; the IEEE fit's B is listed below the table, but on drifting curves its R and K terms absorb the drift, so it is not comparable across compensations.", a.max_tau_fraction, a.confidence * 100.0),
+        "Every row of an evaluation is judged on the same evaluation-grid rows: those where every model's features (and the truth) are defined; holes are gaps in the Allan analysis, never filled.".into(),
+        format!("RMSE is against the true drift where the log has it; `centred` removes the mean error, i.e. the turn-on and mode-hop offsets of a new run that no signal predicts. Intervals: moving-block bootstrap ({} replicates, blocks of {}, seed {}).", p.spec.evaluation.bootstrap.replicates, p.spec.evaluation.bootstrap.block, p.spec.evaluation.bootstrap.seed),
+        "rank = 1 + the number of rows better beyond both intervals; rows whose intervals overlap share ranks (ties).".into(),
+        format!("Flags: `over_fitted` = B below the oracle's (the fit absorbed noise; in-sample only), `extrapolating` = more than {:.0} % of the rows outside some feature's training range, `b_at_window_edge` = the curve still falls at the window's end (B is an upper bound).", p.spec.evaluation.extrapolation_flag_fraction * 100.0),
+    ]
+}
+
+/// The model's features derived on each training segment's fit grid, rows stacked in segment
+/// order; timestamps of later segments shifted so they stay increasing with a day's gap.
+fn stacked(
+    segments: &BTreeMap<String, Segment>,
+    ts: &[String],
+    features: &[FeatureExpr],
+    opts: &driftfuse_features::DeriveOptions,
+    model: &str,
+) -> Result<Stacked, PipelineError> {
+    let names: Vec<String> = features.iter().map(|f| f.name().to_string()).collect();
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    let mut t_all: Vec<i64> = Vec::new();
+    for label in ts {
+        let seg = &segments[label];
+        let table = derive(&seg.fit, features, opts).map_err(feat_err(
+            label,
+            format!("deriving model `{model}`'s features on the fit grid"),
+        ))?;
+        let (x, t) = table
+            .to_matrix(&names)
+            .map_err(feat_err(label, "feature matrix"))?;
+        let y = table.target_dph().map_err(feat_err(label, "target"))?;
+        let shift = match (t_all.last(), t.first()) {
+            (Some(&last), Some(&first)) => last
+                .saturating_add(86_400_000_000_000)
+                .saturating_sub(first),
+            _ => 0,
+        };
+        t_all.extend(t.iter().map(|v| v.saturating_add(shift)));
+        xs.push(x);
+        ys.push(y);
+    }
+    let views: Vec<_> = xs.iter().map(|a| a.view()).collect();
+    let x = ndarray::concatenate(Axis(0), &views).map_err(|e| PipelineError::Data {
+        what: format!("stacking training rows: {e}"),
+        hint: "this is a bug in the runner".into(),
+    })?;
+    let yv: Vec<_> = ys.iter().map(|a| a.view()).collect();
+    let y = ndarray::concatenate(Axis(0), &yv).map_err(|e| PipelineError::Data {
+        what: format!("stacking targets: {e}"),
+        hint: "this is a bug in the runner".into(),
+    })?;
+    Ok((x, y, t_all, names))
+}
+
+fn column(frame: &DataFrame, name: &str) -> Option<Vec<f64>> {
+    let c = frame.column(name).ok()?;
+    Some(
+        c.f64()
+            .ok()?
+            .iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect(),
+    )
+}
+
+/// SplitMix64, for the seeded bootstrap.
+struct SplitMix(u64);
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// RMSE and centred RMSE of `err` with moving-block bootstrap intervals (central `conf`).
+fn rmse_with_ci(err: &[f64], block: usize, reps: usize, seed: u64, conf: f64) -> RmseStats {
+    let n = err.len();
+    let stats = |sum: f64, sum2: f64, k: f64| {
+        let m = sum / k;
+        let ms = sum2 / k;
+        (ms.sqrt(), (ms - m * m).max(0.0).sqrt())
+    };
+    let (s, s2) = err.iter().fold((0.0, 0.0), |(a, b), e| (a + e, b + e * e));
+    let (r, rc) = stats(s, s2, n as f64);
+    if reps == 0 || n < 2 {
+        return (r, rc, None, None);
+    }
+    let block = block.clamp(1, n);
+    // Prefix sums for O(1) block sums.
+    let mut p1 = vec![0.0; n + 1];
+    let mut p2 = vec![0.0; n + 1];
+    for i in 0..n {
+        p1[i + 1] = p1[i] + err[i];
+        p2[i + 1] = p2[i] + err[i] * err[i];
+    }
+    let blocks = n.div_ceil(block);
+    let starts = (n - block + 1) as u64;
+    let mut rng = SplitMix(seed);
+    let mut rs = Vec::with_capacity(reps);
+    let mut rcs = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let (mut a, mut b) = (0.0, 0.0);
+        for _ in 0..blocks {
+            let st = (rng.next() % starts) as usize;
+            a += p1[st + block] - p1[st];
+            b += p2[st + block] - p2[st];
+        }
+        let (x, y) = stats(a, b, (blocks * block) as f64);
+        rs.push(x);
+        rcs.push(y);
+    }
+    let q = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let lo = ((1.0 - conf) / 2.0 * (v.len() - 1) as f64).round() as usize;
+        let hi = ((1.0 + conf) / 2.0 * (v.len() - 1) as f64).round() as usize;
+        [v[lo], v[hi.min(v.len() - 1)]]
+    };
+    (r, rc, Some(q(&mut rs)), Some(q(&mut rcs)))
+}
+
+fn evaluate(
+    p: &Pipeline,
+    pl: &Plan,
+    ei: usize,
+    seg: &Segment,
+    done: &BTreeMap<String, Trained>,
+    order: &[String],
+    opts: &driftfuse_features::DeriveOptions,
+) -> Result<(Evaluation, EvalTables), PipelineError> {
+    let ev = &p.spec.evaluation;
+    let frame = &seg.eval.frame;
+    let grid_t: Vec<i64> = frame
+        .column(TIME_COLUMN)
+        .and_then(|c| c.i64().map(|ca| ca.into_no_null_iter().collect()))
+        .map_err(|e| PipelineError::Data {
+            what: format!("reading the evaluation grid of {}: {e}", seg.label),
+            hint: "this is a bug".into(),
+        })?;
+    let bias = column(frame, BIAS_COLUMN).ok_or_else(|| PipelineError::Data {
+        what: format!("no bias column on {}", seg.label),
+        hint: "this is a bug".into(),
+    })?;
+    let truth = if p.spec.truth.is_some() {
+        column(frame, "truth")
+    } else {
+        None
+    };
+    let n = grid_t.len();
+    // Predictions of every model on the grid (NaN where undefined).
+    let mut preds: Vec<Predictions> = Vec::new();
+    for name in order {
+        let tr = &done[name];
+        let feats = p.features_of(name);
+        let table = derive(&seg.eval, &feats, opts).map_err(feat_err(
+            &seg.label,
+            format!("deriving model `{name}`'s features on the evaluation grid"),
+        ))?;
+        let (x, t) = table
+            .to_matrix(tr.model.feature_names())
+            .map_err(feat_err(&seg.label, "feature matrix"))?;
+        let y = tr
+            .model
+            .predict(x.view())
+            .map_err(model_err(name, format!("predict on {}", seg.label)))?;
+        let mut full = vec![f64::NAN; n];
+        for (k, tk) in t.iter().enumerate() {
+            if let Ok(i) = grid_t.binary_search(tk) {
+                full[i] = y[k];
+            }
+        }
+        preds.push((name.clone(), full, table));
+    }
+    let mask: Vec<bool> = (0..n)
+        .map(|i| {
+            bias[i].is_finite()
+                && preds.iter().all(|(_, v, _)| v[i].is_finite())
+                && truth.as_ref().is_none_or(|t| t[i].is_finite())
+        })
+        .collect();
+    let rows_evaluated = mask.iter().filter(|m| **m).count();
+    if rows_evaluated < 16 {
+        return Err(PipelineError::Data {
+            what: format!(
+                "{}: only {rows_evaluated} evaluation rows where every model is defined",
+                seg.label
+            ),
+            hint: "use a longer run, shorter feature windows, or a looser gap policy".into(),
+        });
+    }
+    let first = mask.iter().position(|m| *m).unwrap_or(0);
+    let last = mask.iter().rposition(|m| *m).unwrap_or(0);
+    let period_ns = p.spec.grid.evaluation.as_ns();
+    let period_s = p.spec.grid.evaluation.as_secs_f64();
+    let t0 = grid_t[first];
+    let len = ((grid_t[last] - t0) / period_ns) as usize + 1;
+    let regular = |vals: &dyn Fn(usize) -> f64| -> Vec<f64> {
+        let mut out = vec![f64::NAN; len];
+        for i in first..=last {
+            if mask[i] {
+                out[((grid_t[i] - t0) / period_ns) as usize] = vals(i);
+            }
+        }
+        out
+    };
+    let allan_opts = AllanOptions {
+        ci: CiOptions {
+            confidence: ev.allan.confidence,
+            ..Default::default()
+        },
+        gaps: GapPolicy::Split,
+        ..Default::default()
+    };
+    let fit_opts = FitOptions {
+        max_tau_fraction: ev.allan.max_tau_fraction,
+        ..Default::default()
+    };
+    struct Raw {
+        name: String,
+        kind: String,
+        series: Vec<f64>,
+        pred: Option<Vec<f64>>,
+        weights: Option<BTreeMap<String, f64>>,
+        outside: BTreeMap<String, f64>,
+    }
+    let mut raws: Vec<Raw> = vec![Raw {
+        name: "raw".into(),
+        kind: "raw".into(),
+        series: regular(&|i| bias[i]),
+        pred: Some(vec![0.0; n]),
+        weights: None,
+        outside: BTreeMap::new(),
+    }];
+    if let Some(tv) = &truth {
+        raws.push(Raw {
+            name: "oracle".into(),
+            kind: "oracle".into(),
+            series: regular(&|i| bias[i] - tv[i]),
+            pred: Some(tv.clone()),
+            weights: None,
+            outside: BTreeMap::new(),
+        });
+    }
+    for (name, pr, table) in &preds {
+        let tr = &done[name];
+        let weights = match &tr.model {
+            FittedModel::Fusion(f) => Some(f.weights().into_iter().collect()),
+            _ => None,
+        };
+        // Share of evaluated rows outside each feature's training range.
+        let mut outside = BTreeMap::new();
+        if pl.segment == "test" {
+            let (xe, te) = table
+                .to_matrix(&tr.names)
+                .map_err(feat_err(&seg.label, "feature matrix"))?;
+            for (j, fname) in tr.names.iter().enumerate() {
+                let col = tr.x.column(j);
+                let lo = col.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = col.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mut tot = 0usize;
+                let mut out = 0usize;
+                for (k, tk) in te.iter().enumerate() {
+                    if let Ok(i) = grid_t.binary_search(tk) {
+                        if mask[i] {
+                            tot += 1;
+                            let v = xe[[k, j]];
+                            if v < lo || v > hi {
+                                out += 1;
+                            }
+                        }
+                    }
+                }
+                outside.insert(
+                    fname.clone(),
+                    if tot > 0 {
+                        out as f64 / tot as f64
+                    } else {
+                        0.0
+                    },
+                );
+            }
+        }
+        raws.push(Raw {
+            name: name.clone(),
+            kind: p.models[name].role().name().into(),
+            series: regular(&|i| bias[i] - pr[i]),
+            pred: Some(pr.clone()),
+            weights,
+            outside,
+        });
+    }
+    let mut rows = Vec::new();
+    let mut curves = Vec::new();
+    let block_rows = (ev.bootstrap.block.as_ns() / period_ns).max(1) as usize;
+    for r in &raws {
+        let curve =
+            analyze(&r.series, DataKind::Rate, 1.0 / period_s, &allan_opts).map_err(|source| {
+                PipelineError::Allan {
+                    row: r.name.clone(),
+                    dataset: seg.label.clone(),
+                    source: Box::new(source),
+                }
+            })?;
+        let (ieee, ieee_error) = match fit_ieee(&curve, RateUnit::DegPerH, &fit_opts) {
+            Ok(c) => (Some(c), None),
+            Err(e) => (None, Some(e.to_string())),
+        };
+        let slope = fit_slope_lines(&curve, RateUnit::DegPerH, &fit_opts);
+        let (rmse, rmse_c, rci, rcci) = match (&truth, &r.pred) {
+            (Some(tv), Some(pr)) => {
+                let err: Vec<f64> = (0..n).filter(|&i| mask[i]).map(|i| pr[i] - tv[i]).collect();
+                let (a, b, c, d) = rmse_with_ci(
+                    &err,
+                    block_rows,
+                    ev.bootstrap.replicates,
+                    ev.bootstrap.seed,
+                    ev.allan.confidence.max(0.9),
+                );
+                (Some(a), Some(b), c, d)
+            }
+            _ => (None, None, None, None),
+        };
+        let mut flags = Vec::new();
+        if slope.b_at_window_edge {
+            flags.push("b_at_window_edge".to_string());
+        }
+        if r.outside
+            .values()
+            .any(|v| *v > ev.extrapolation_flag_fraction)
+        {
+            flags.push("extrapolating".to_string());
+        }
+        rows.push(Row {
+            name: r.name.clone(),
+            kind: r.kind.clone(),
+            dataset: seg.label.clone(),
+            protocol: pl.protocol.into(),
+            segment: pl.segment.into(),
+            b_deg_h: slope.b_deg_h,
+            b_ci_deg_h: slope.b_ci_deg_h,
+            b_tau_s: slope.tau_read_s[2],
+            rmse_dph: rmse,
+            rmse_ci_dph: rci,
+            rmse_centred_dph: rmse_c,
+            rmse_centred_ci_dph: rcci,
+            b_improvement: None,
+            oracle_ratio: None,
+            rank: None,
+            weights: r.weights.clone(),
+            flags,
+            outside_training_range: r.outside.clone(),
+            allan: AllanReadings {
+                ieee,
+                ieee_error,
+                slope,
+            },
+        });
+        curves.push((r.name.clone(), curve));
+    }
+    // Ratios, over-fit flags, ranks.
+    let raw_b = rows[0].b_deg_h;
+    let oracle_b = rows
+        .iter()
+        .find(|r| r.kind == "oracle")
+        .and_then(|r| r.b_deg_h);
+    for r in rows.iter_mut() {
+        r.b_improvement = match (raw_b, r.b_deg_h) {
+            (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+            _ => None,
+        };
+        r.oracle_ratio = match (r.b_deg_h, oracle_b) {
+            (Some(b), Some(o)) if o > 0.0 => Some(b / o),
+            _ => None,
+        };
+        if r.kind != "oracle" && r.kind != "raw" {
+            if let (Some(b), Some(o)) = (r.b_deg_h, oracle_b) {
+                if b < o {
+                    r.flags.push("over_fitted".into());
+                }
+            }
+        }
+    }
+    let metric = |r: &Row| -> Option<(f64, [f64; 2])> {
+        match ev.rank_by {
+            RankBy::B => r.b_deg_h.map(|b| (b, r.b_ci_deg_h.unwrap_or([b, b]))),
+            RankBy::Rmse => r.rmse_dph.map(|v| (v, r.rmse_ci_dph.unwrap_or([v, v]))),
+            RankBy::RmseCentred => r
+                .rmse_centred_dph
+                .map(|v| (v, r.rmse_centred_ci_dph.unwrap_or([v, v]))),
+        }
+    };
+    let ms: Vec<Option<(f64, [f64; 2])>> = rows.iter().map(metric).collect();
+    for (i, r) in rows.iter_mut().enumerate() {
+        // The oracle is a floor, not a competitor; it is ranked like the rest for reference.
+        r.rank =
+            ms[i].map(|(_, ci)| 1 + ms.iter().flatten().filter(|(_, cj)| cj[1] < ci[0]).count());
+    }
+    let mut columns = vec![(
+        "bias_dph".to_string(),
+        (0..n)
+            .filter(|&i| mask[i])
+            .map(|i| bias[i])
+            .collect::<Vec<_>>(),
+    )];
+    if let Some(tv) = &truth {
+        columns.push((
+            "truth_dph".into(),
+            (0..n).filter(|&i| mask[i]).map(|i| tv[i]).collect(),
+        ));
+    }
+    for (name, pr, _) in &preds {
+        columns.push((
+            format!("{name}_dph"),
+            (0..n).filter(|&i| mask[i]).map(|i| pr[i]).collect(),
+        ));
+    }
+    let safe: String = seg
+        .label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let stem = format!("e{:02}-{}-{}", ei + 1, pl.protocol, safe);
+    let e = Evaluation {
+        protocol: pl.protocol.into(),
+        train: pl.train.clone(),
+        dataset: seg.label.clone(),
+        segment: pl.segment.into(),
+        tests: pl.tests.clone(),
+        rows_evaluated,
+        period_s,
+        duration_s: (grid_t[last] - t0) as f64 * 1e-9 + period_s,
+        rows,
+    };
+    let tb = EvalTables {
+        stem,
+        t_ns: (0..n).filter(|&i| mask[i]).map(|i| grid_t[i]).collect(),
+        columns,
+        curves,
+    };
+    Ok((e, tb))
+}

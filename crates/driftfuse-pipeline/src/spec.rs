@@ -1,0 +1,1175 @@
+//! The pipeline file: types, parsing with positioned errors, and validation.
+//!
+//! A pipeline file is TOML. Every table rejects unknown keys (with a did-you-mean); every key
+//! that may be left out has a documented default. Errors name the file, line, column and dotted
+//! key, and say what to do.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use driftfuse_features::{DeriveOptions, FeatureExpr, GapFill, SlopeWindow, TimeSpan};
+use driftfuse_models::{CvSpec, ModelSpec, WeightRuleSpec};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{did_you_mean, Location, PipelineError};
+
+/// The whole pipeline file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineSpec {
+    /// Pipeline name (names the run directory).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Datasets by name.
+    pub datasets: BTreeMap<String, DatasetSource>,
+    /// The gyro channel and its scale.
+    pub gyro: GyroSignal,
+    /// The true drift, where the log has it (simulated files do): enables the oracle row and
+    /// RMSE.
+    #[serde(default)]
+    pub truth: Option<SignalRef>,
+    /// Other signals by name (thermometers, photodiode, dither frequency).
+    pub signals: BTreeMap<String, SignalRef>,
+    /// Grids and gap policy.
+    #[serde(default)]
+    pub grid: GridSpec,
+    /// Named expressions usable in features (`T = "mean(T_a, T_b)"`).
+    #[serde(default)]
+    pub define: BTreeMap<String, FeatureExpr>,
+    /// Derivation settings.
+    #[serde(default)]
+    pub derive: DeriveSettings,
+    /// Models by name. Kept as TOML here; [`PipelineSpec::models`] parses them.
+    pub models: BTreeMap<String, toml::Table>,
+    /// Protocols and readings.
+    pub evaluation: EvaluationSpec,
+}
+
+/// Where a dataset comes from: exactly one of `sim` or `path`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetSource {
+    /// A dataset spec for the simulator (relative to the pipeline file), simulated once into the
+    /// cache.
+    #[serde(default)]
+    pub sim: Option<String>,
+    /// An MCAP file (relative to the pipeline file).
+    #[serde(default)]
+    pub path: Option<String>,
+    /// Noise seed for `sim` (default: the spec's own `seed`).
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Duration override for `sim` (`"6h"`).
+    #[serde(default)]
+    pub duration: Option<TimeSpan>,
+}
+
+/// The gyro: integer pulse counts per sample interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroSignal {
+    /// Topic.
+    pub topic: String,
+    /// Field holding the pulse count.
+    pub field: String,
+    /// Angle per pulse, arcsec. For `sim` datasets taken from the dataset spec when left out
+    /// (and checked against it when given).
+    #[serde(default)]
+    pub pulse_equivalent_arcsec: Option<f64>,
+    /// Declared reference rate, deg/h. Left out: computed from the `sim` dataset spec's site
+    /// (latitude, axis direction), or from `latitude_deg` with a vertical axis.
+    #[serde(default)]
+    pub reference_rate_dph: Option<f64>,
+    /// Site latitude, deg (for the Earth-rate reference of a vertical axis).
+    #[serde(default)]
+    pub latitude_deg: Option<f64>,
+}
+
+/// A numeric field of a topic.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalRef {
+    /// Topic.
+    pub topic: String,
+    /// Field path (`temperature`, `data`, `angular_velocity.z`).
+    pub field: String,
+}
+
+/// The fit and evaluation grids and the gap policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridSpec {
+    /// Fit grid period (training rows), default `"30s"`.
+    pub fit: TimeSpan,
+    /// Evaluation grid period (compensated rate, Allan), default `"1s"`.
+    pub evaluation: TimeSpan,
+    /// Smallest covered fraction of a bin, default 0.5.
+    pub coverage_min_fraction: f64,
+    /// Longest gap filled in slow signals, default `"30s"`.
+    pub max_gap: TimeSpan,
+    /// `"hold"` (causal, default) or `"linear"`.
+    pub fill: GapFill,
+}
+
+impl Default for GridSpec {
+    fn default() -> Self {
+        Self {
+            fit: TimeSpan::from_secs(30),
+            evaluation: TimeSpan::from_secs(1),
+            coverage_min_fraction: 0.5,
+            max_gap: TimeSpan::from_secs(30),
+            fill: GapFill::Hold,
+        }
+    }
+}
+
+/// Derivation settings (see `driftfuse_features::DeriveOptions`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeriveSettings {
+    /// `"causal"` (default) or `"centred"` slope windows.
+    pub slope: SlopeWindow,
+    /// Smallest present fraction of a window, default 0.75.
+    pub min_window_fraction: f64,
+}
+
+impl Default for DeriveSettings {
+    fn default() -> Self {
+        let d = DeriveOptions::default();
+        Self {
+            slope: d.slope,
+            min_window_fraction: d.min_window_fraction,
+        }
+    }
+}
+
+/// What a model row is in the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// A least-squares baseline (the paper's Eq. 1–3).
+    Baseline,
+    /// A sub-module (the paper's SVRs).
+    Submodel,
+    /// A fusion of other models.
+    Fusion,
+}
+
+impl Role {
+    /// As written in TOML and the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Baseline => "baseline",
+            Role::Submodel => "submodel",
+            Role::Fusion => "fusion",
+        }
+    }
+}
+
+/// A model entry, parsed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelEntry {
+    /// A model fitted on its own features.
+    Single {
+        /// Role.
+        role: Role,
+        /// Feature expressions (matrix columns).
+        features: Vec<FeatureExpr>,
+        /// The model spec.
+        spec: ModelSpec,
+    },
+    /// A fusion of other named models.
+    Fusion {
+        /// Role (always fusion).
+        role: Role,
+        /// Member model names.
+        members: Vec<String>,
+        /// Weight rule.
+        rule: WeightRuleSpec,
+        /// Stacker for `rule = "stacking"`.
+        stacker: Option<ModelSpec>,
+        /// Out-of-fold folds.
+        cv: CvSpec,
+    },
+}
+
+impl ModelEntry {
+    /// The entry's role.
+    pub fn role(&self) -> Role {
+        match self {
+            ModelEntry::Single { role, .. } | ModelEntry::Fusion { role, .. } => *role,
+        }
+    }
+}
+
+/// Protocols and readings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluationSpec {
+    /// The protocols to run, in order.
+    pub protocols: Vec<ProtocolSpec>,
+    /// The metric rows are ranked by: `"b"` (slope-line B, default), `"rmse"`,
+    /// `"rmse_centred"`.
+    #[serde(default)]
+    pub rank_by: RankBy,
+    /// Allan settings.
+    #[serde(default)]
+    pub allan: AllanSettings,
+    /// Block bootstrap of RMSE intervals.
+    #[serde(default)]
+    pub bootstrap: BootstrapSpec,
+    /// Share of held-out rows outside a feature's training range above which a row is flagged
+    /// as extrapolating (default 0.05).
+    #[serde(default = "default_extrapolation")]
+    pub extrapolation_flag_fraction: f64,
+}
+
+fn default_extrapolation() -> f64 {
+    0.05
+}
+
+/// What ranks the rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RankBy {
+    /// The slope-line (flat-bottom) bias instability.
+    #[default]
+    B,
+    /// RMSE against the true drift.
+    Rmse,
+    /// RMSE against the true drift with the mean removed.
+    RmseCentred,
+}
+
+/// Allan settings of the evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AllanSettings {
+    /// Longest τ read, as a fraction of the record (default 0.1, the IEEE window).
+    pub max_tau_fraction: f64,
+    /// Confidence level of the intervals (default 0.683).
+    pub confidence: f64,
+}
+
+impl Default for AllanSettings {
+    fn default() -> Self {
+        Self {
+            max_tau_fraction: 0.1,
+            confidence: 0.683,
+        }
+    }
+}
+
+/// Moving-block bootstrap of the RMSE intervals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BootstrapSpec {
+    /// Replicates (default 200; 0 turns the intervals off).
+    pub replicates: usize,
+    /// Block length (default `"30min"`): longer than the errors' correlation time.
+    pub block: TimeSpan,
+    /// Seed (default 1).
+    pub seed: u64,
+}
+
+impl Default for BootstrapSpec {
+    fn default() -> Self {
+        Self {
+            replicates: 200,
+            block: TimeSpan::from_secs(1800),
+            seed: 1,
+        }
+    }
+}
+
+/// One evaluation protocol.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ProtocolSpec {
+    /// Train and evaluate on the same rows (as the paper appears to do).
+    InSample {
+        /// Datasets, each evaluated on itself.
+        datasets: Vec<String>,
+    },
+    /// Train on the first part of a run, test on the rest; windows never read across.
+    Chronological {
+        /// The dataset.
+        dataset: String,
+        /// Fraction of the run's time span used for training, in (0, 1).
+        train_fraction: f64,
+    },
+    /// Train on some datasets, test on others.
+    CrossDataset {
+        /// Training datasets (rows stacked).
+        train: Vec<String>,
+        /// Test datasets, each evaluated on its own.
+        test: Vec<String>,
+    },
+    /// For each dataset: train on the others, test on it.
+    LeaveOneDatasetOut {
+        /// Datasets (at least 2).
+        datasets: Vec<String>,
+    },
+}
+
+impl ProtocolSpec {
+    /// Name as written in TOML and the report.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ProtocolSpec::InSample { .. } => "in_sample",
+            ProtocolSpec::Chronological { .. } => "chronological",
+            ProtocolSpec::CrossDataset { .. } => "cross_dataset",
+            ProtocolSpec::LeaveOneDatasetOut { .. } => "leave_one_dataset_out",
+        }
+    }
+}
+
+/// A parsed and validated pipeline.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Its text (hashed into the manifest).
+    pub text: String,
+    /// The spec.
+    pub spec: PipelineSpec,
+    /// Models by name, parsed.
+    pub models: BTreeMap<String, ModelEntry>,
+}
+
+/// One step of a key path.
+#[derive(Debug, Clone)]
+enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+fn path_string(path: &[Seg]) -> String {
+    let mut s = String::new();
+    for p in path {
+        match p {
+            Seg::Key(k) => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(k);
+            }
+            Seg::Index(i) => s.push_str(&format!("[{i}]")),
+        }
+    }
+    s
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.bytes().filter(|&b| b == b'\n').count() + 1;
+    let col = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
+    (line, col)
+}
+
+/// Byte span of the key (or array element) at `path` in `text`.
+fn locate(text: &str, path: &[Seg]) -> Option<usize> {
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let mut item: &toml_edit::Item = doc.as_item();
+    let mut span = None;
+    for seg in path {
+        match seg {
+            Seg::Key(k) => {
+                let t = item.as_table_like()?;
+                let (key, it) = t.get_key_value(k)?;
+                span = key.span().map(|r| r.start).or(span);
+                item = it;
+            }
+            Seg::Index(i) => {
+                if let Some(arr) = item.as_array() {
+                    let v = arr.get(*i)?;
+                    span = v.span().map(|r| r.start).or(span);
+                    // Descend into an inline table element.
+                    return match v.as_inline_table() {
+                        Some(_) => span,
+                        None => span,
+                    };
+                } else if let Some(aot) = item.as_array_of_tables() {
+                    let t = aot.get(*i)?;
+                    span = t.span().map(|r| r.start).or(span);
+                    return span;
+                } else {
+                    return span;
+                }
+            }
+        }
+    }
+    span
+}
+
+impl Pipeline {
+    fn err(&self, path: &[Seg], message: impl Into<String>, hint: Option<String>) -> PipelineError {
+        spec_error(&self.file, &self.text, path, message, hint)
+    }
+
+    /// Reads and validates a pipeline file (everything checkable without reading datasets).
+    pub fn load(file: &Path) -> Result<Pipeline, PipelineError> {
+        let text = std::fs::read_to_string(file).map_err(|source| PipelineError::Io {
+            what: "reading pipeline",
+            path: file.to_path_buf(),
+            source,
+        })?;
+        Self::parse(file, text)
+    }
+
+    /// Parses and validates pipeline text; `file` names it in errors and anchors relative paths.
+    pub fn parse(file: &Path, text: String) -> Result<Pipeline, PipelineError> {
+        let spec: PipelineSpec = toml::from_str(&text).map_err(|e| toml_error(file, &text, &e))?;
+        let mut p = Pipeline {
+            file: file.to_path_buf(),
+            text,
+            spec,
+            models: BTreeMap::new(),
+        };
+        p.models = p.parse_models()?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// A relative path in the pipeline resolved against the pipeline file's folder.
+    pub fn resolve(&self, rel: &str) -> PathBuf {
+        let p = Path::new(rel);
+        if p.is_absolute() {
+            return p.to_path_buf();
+        }
+        self.file
+            .parent()
+            .map(|d| d.join(p))
+            .unwrap_or_else(|| p.to_path_buf())
+    }
+
+    fn parse_models(&self) -> Result<BTreeMap<String, ModelEntry>, PipelineError> {
+        let mut out = BTreeMap::new();
+        for (name, table) in &self.spec.models {
+            let at = |k: &str| {
+                vec![
+                    Seg::Key("models".into()),
+                    Seg::Key(name.clone()),
+                    Seg::Key(k.into()),
+                ]
+            };
+            let mut t = table.clone();
+            let role_v = t.remove("role").ok_or_else(|| {
+                self.err(
+                    &[Seg::Key("models".into()), Seg::Key(name.clone())],
+                    "missing key `role`",
+                    Some("add role = \"baseline\" | \"submodel\" | \"fusion\"".into()),
+                )
+            })?;
+            let role: Role = role_v.clone().try_into().map_err(|e: toml::de::Error| {
+                self.err(
+                    &at("role"),
+                    format!("bad role: {}", e.message()),
+                    did_you_mean_hint(e.message()),
+                )
+            })?;
+            let kind = t
+                .get("kind")
+                .and_then(|v| v.as_str())
+                .map(str::to_string)
+                .ok_or_else(|| {
+                    self.err(
+                        &[Seg::Key("models".into()), Seg::Key(name.clone())],
+                        "missing string key `kind`",
+                        Some("add kind = \"poly_ls\" | \"svr\" | \"fusion\"".into()),
+                    )
+                })?;
+            if kind == "fusion" {
+                if role != Role::Fusion {
+                    return Err(self.err(
+                        &at("role"),
+                        format!("a fusion has role = \"fusion\", not \"{}\"", role.name()),
+                        None,
+                    ));
+                }
+                t.remove("kind");
+                #[derive(Deserialize)]
+                #[serde(deny_unknown_fields)]
+                struct RawFusion {
+                    members: Vec<String>,
+                    rule: WeightRuleSpec,
+                    #[serde(default)]
+                    stacker: Option<ModelSpec>,
+                    #[serde(default)]
+                    cv: Option<FusionCv>,
+                }
+                let raw: RawFusion =
+                    toml::Value::Table(t)
+                        .try_into()
+                        .map_err(|e: toml::de::Error| {
+                            let path = match offending_key(table, e.message()) {
+                                Some(k) => at(&k),
+                                None => vec![Seg::Key("models".into()), Seg::Key(name.clone())],
+                            };
+                            self.err(
+                                &path,
+                                e.message().to_string(),
+                                did_you_mean_hint(e.message()),
+                            )
+                        })?;
+                let cv = raw.cv.unwrap_or_default().into_cv();
+                out.insert(
+                    name.clone(),
+                    ModelEntry::Fusion {
+                        role,
+                        members: raw.members,
+                        rule: raw.rule,
+                        stacker: raw.stacker,
+                        cv,
+                    },
+                );
+                continue;
+            }
+            if role == Role::Fusion {
+                return Err(self.err(
+                    &at("kind"),
+                    format!("role = \"fusion\" needs kind = \"fusion\", not \"{kind}\""),
+                    None,
+                ));
+            }
+            let features_v = t.remove("features").ok_or_else(|| {
+                self.err(
+                    &[Seg::Key("models".into()), Seg::Key(name.clone())],
+                    "missing key `features`",
+                    Some("list the feature expressions the model reads, e.g. features = [\"T\", \"d/dt(T)@10min\"]".into()),
+                )
+            })?;
+            let features: Vec<FeatureExpr> =
+                features_v.try_into().map_err(|e: toml::de::Error| {
+                    self.err(&at("features"), e.message().to_string(), None)
+                })?;
+            if features.is_empty() {
+                return Err(self.err(
+                    &at("features"),
+                    "no features",
+                    Some("list at least one feature expression".into()),
+                ));
+            }
+            let spec: ModelSpec =
+                toml::Value::Table(t)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| {
+                        let path = match offending_key(table, e.message()) {
+                            Some(k) => at(&k),
+                            None => at("kind"),
+                        };
+                        self.err(
+                            &path,
+                            e.message().to_string(),
+                            did_you_mean_hint(e.message()),
+                        )
+                    })?;
+            out.insert(
+                name.clone(),
+                ModelEntry::Single {
+                    role,
+                    features,
+                    spec,
+                },
+            );
+        }
+        Ok(out)
+    }
+
+    fn validate(&self) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let k = |v: &[&str]| {
+            v.iter()
+                .map(|x| Seg::Key(x.to_string()))
+                .collect::<Vec<_>>()
+        };
+        if s.name.trim().is_empty() || s.name.contains(['/', '\\']) || s.name.starts_with('.') {
+            return Err(self.err(
+                &k(&["name"]),
+                format!("name `{}` cannot name a run directory", s.name),
+                Some("use letters, digits, `-` and `_`".into()),
+            ));
+        }
+        if s.datasets.is_empty() {
+            return Err(self.err(
+                &k(&["datasets"]),
+                "no datasets",
+                Some("add [datasets.NAME] with sim = \"...\" or path = \"...\"".into()),
+            ));
+        }
+        for (name, d) in &s.datasets {
+            let at = k(&["datasets", name]);
+            match (&d.sim, &d.path) {
+                (Some(_), Some(_)) => {
+                    return Err(self.err(
+                        &at,
+                        "both `sim` and `path` given",
+                        Some("a dataset is either simulated (sim) or a file (path)".into()),
+                    ))
+                }
+                (None, None) => {
+                    return Err(self.err(
+                        &at,
+                        "neither `sim` nor `path` given",
+                        Some(
+                            "add sim = \"datasets/paper-default.toml\" or path = \"run.mcap\""
+                                .into(),
+                        ),
+                    ))
+                }
+                (None, Some(p)) => {
+                    if d.seed.is_some() || d.duration.is_some() {
+                        return Err(self.err(
+                            &at,
+                            "`seed` and `duration` apply to simulated datasets only",
+                            Some(format!("remove them, or simulate instead of reading {p}")),
+                        ));
+                    }
+                }
+                (Some(sim), None) => {
+                    let path = self.resolve(sim);
+                    if !path.is_file() {
+                        return Err(self.err(
+                            &k(&["datasets", name, "sim"]),
+                            format!("dataset spec {} not found", path.display()),
+                            Some("paths are relative to the pipeline file".into()),
+                        ));
+                    }
+                }
+            }
+        }
+        if let Some(p) = s.gyro.pulse_equivalent_arcsec {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(self.err(
+                    &k(&["gyro", "pulse_equivalent_arcsec"]),
+                    format!("must be a positive angle per pulse in arcsec, got {p}"),
+                    None,
+                ));
+            }
+        }
+        if let Some(r) = s.gyro.reference_rate_dph {
+            if !r.is_finite() {
+                return Err(self.err(&k(&["gyro", "reference_rate_dph"]), "must be finite", None));
+            }
+        }
+        if let Some(l) = s.gyro.latitude_deg {
+            if !(l.is_finite() && (-90.0..=90.0).contains(&l)) {
+                return Err(self.err(
+                    &k(&["gyro", "latitude_deg"]),
+                    format!("latitude {l} outside [-90, 90]"),
+                    None,
+                ));
+            }
+            if s.gyro.reference_rate_dph.is_some() {
+                return Err(self.err(
+                    &k(&["gyro", "latitude_deg"]),
+                    "both `reference_rate_dph` and `latitude_deg` given",
+                    Some("give one: the rate itself, or the latitude it is computed from".into()),
+                ));
+            }
+        }
+        let g = &s.grid;
+        if g.fit.is_zero() || g.evaluation.is_zero() {
+            return Err(self.err(&k(&["grid"]), "grid periods must be longer than 0s", None));
+        }
+        if g.fit.as_ns() % g.evaluation.as_ns() != 0 {
+            return Err(self.err(
+                &k(&["grid", "fit"]),
+                format!(
+                    "the fit period {} is not a whole multiple of the evaluation period {}",
+                    g.fit, g.evaluation
+                ),
+                Some("pick periods such as fit = \"30s\", evaluation = \"1s\"".into()),
+            ));
+        }
+        if !(g.coverage_min_fraction > 0.0 && g.coverage_min_fraction <= 1.0) {
+            return Err(self.err(
+                &k(&["grid", "coverage_min_fraction"]),
+                format!("must be in (0, 1], got {}", g.coverage_min_fraction),
+                None,
+            ));
+        }
+        if !(s.derive.min_window_fraction > 0.0 && s.derive.min_window_fraction <= 1.0) {
+            return Err(self.err(
+                &k(&["derive", "min_window_fraction"]),
+                format!("must be in (0, 1], got {}", s.derive.min_window_fraction),
+                None,
+            ));
+        }
+        // Signal names: unique, not reserved.
+        let reserved = ["gyro", "truth", "t_ns", "value", "rate_dph", "bias_dph"];
+        for name in s.signals.keys() {
+            if reserved.contains(&name.as_str()) {
+                return Err(self.err(
+                    &k(&["signals", name]),
+                    format!("`{name}` is reserved"),
+                    Some("give the signal another name".into()),
+                ));
+            }
+        }
+        for name in s.define.keys() {
+            if s.signals.contains_key(name) {
+                return Err(self.err(
+                    &k(&["define", name]),
+                    format!("`{name}` is both a signal and a definition"),
+                    Some("rename one of them".into()),
+                ));
+            }
+        }
+        // Features name declared signals (through definitions), never the truth or the gyro.
+        let known: Vec<&str> = s
+            .signals
+            .keys()
+            .chain(s.define.keys())
+            .map(String::as_str)
+            .collect();
+        let check_expr = |path: Vec<Seg>, f: &FeatureExpr| -> Result<(), PipelineError> {
+            for sig in f.signals() {
+                if sig == "truth" || sig == "gyro" {
+                    return Err(self.err(&path, format!("feature `{}` reads `{sig}`", f.name()), Some("models may read only sensor signals, never the gyro output or the true drift".into())));
+                }
+                if !known.contains(&sig.as_str()) {
+                    return Err(self.err(
+                        &path,
+                        format!("feature `{}` reads unknown signal `{sig}`", f.name()),
+                        Some(match did_you_mean(&sig, known.iter().copied()) {
+                            Some(m) => {
+                                format!("did you mean `{m}`? declared: {}", known.join(", "))
+                            }
+                            None => format!(
+                                "declare it under [signals] or [define]; declared: {}",
+                                known.join(", ")
+                            ),
+                        }),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        for (name, d) in &s.define {
+            check_expr(k(&["define", name]), d)?;
+        }
+        // Definition cycles.
+        for name in s.define.keys() {
+            let mut stack = vec![name.clone()];
+            let mut seen = std::collections::BTreeSet::new();
+            while let Some(n) = stack.pop() {
+                if let Some(d) = s.define.get(&n) {
+                    for sig in d.signals() {
+                        if &sig == name {
+                            return Err(self.err(
+                                &k(&["define", name]),
+                                format!("definition `{name}` refers to itself through `{n}`"),
+                                Some("definitions may use each other, but not in a cycle".into()),
+                            ));
+                        }
+                        if seen.insert(sig.clone()) {
+                            stack.push(sig);
+                        }
+                    }
+                }
+            }
+        }
+        if self.models.is_empty() {
+            return Err(self.err(
+                &k(&["models"]),
+                "no models",
+                Some("add [models.NAME] with role, kind and features".into()),
+            ));
+        }
+        let names: Vec<&str> = self.models.keys().map(String::as_str).collect();
+        for (name, m) in &self.models {
+            match m {
+                ModelEntry::Single { features, spec, .. } => {
+                    for (i, f) in features.iter().enumerate() {
+                        let mut p = k(&["models", name, "features"]);
+                        p.push(Seg::Index(i));
+                        check_expr(p, f)?;
+                        if features[..i].iter().any(|g| g.name() == f.name()) {
+                            let mut p = k(&["models", name, "features"]);
+                            p.push(Seg::Index(i));
+                            return Err(self.err(
+                                &p,
+                                format!("feature `{}` is listed twice", f.name()),
+                                None,
+                            ));
+                        }
+                    }
+                    if let ModelSpec::PolyLs(pl) = spec {
+                        let fnames: Vec<String> =
+                            features.iter().map(|f| f.name().to_string()).collect();
+                        for (i, term) in pl.terms.iter().enumerate() {
+                            if let Err(e) = driftfuse_models::poly_ls::parse_term(term, &fnames) {
+                                let mut p = k(&["models", name, "terms"]);
+                                p.push(Seg::Index(i));
+                                return Err(self.err(
+                                    &p,
+                                    e.to_string(),
+                                    Some(format!(
+                                        "terms multiply the model's features: {}",
+                                        fnames.join(", ")
+                                    )),
+                                ));
+                            }
+                        }
+                    }
+                    if matches!(spec, ModelSpec::Fusion(_)) {
+                        return Err(self.err(
+                            &k(&["models", name, "kind"]),
+                            "nested fusion specs are written as separate [models.NAME] entries",
+                            None,
+                        ));
+                    }
+                }
+                ModelEntry::Fusion {
+                    members,
+                    rule,
+                    stacker,
+                    cv,
+                    ..
+                } => {
+                    if members.is_empty() {
+                        return Err(self.err(
+                            &k(&["models", name, "members"]),
+                            "a fusion needs at least one member",
+                            None,
+                        ));
+                    }
+                    for (i, mem) in members.iter().enumerate() {
+                        let mut p = k(&["models", name, "members"]);
+                        p.push(Seg::Index(i));
+                        if !self.models.contains_key(mem) {
+                            return Err(self.err(
+                                &p,
+                                format!("member `{mem}` is not a model"),
+                                Some(match did_you_mean(mem, names.iter().copied()) {
+                                    Some(m) => format!("did you mean `{m}`?"),
+                                    None => format!("models: {}", names.join(", ")),
+                                }),
+                            ));
+                        }
+                        if members[..i].contains(mem) {
+                            return Err(self.err(
+                                &p,
+                                format!("member `{mem}` is listed twice"),
+                                None,
+                            ));
+                        }
+                    }
+                    match (rule, stacker) {
+                        (WeightRuleSpec::Stacking, None) => {
+                            return Err(self.err(
+                                &k(&["models", name, "rule"]),
+                                "rule = \"stacking\" needs a `stacker` model",
+                                Some(format!(
+                                    "add stacker = {{ kind = \"poly_ls\", terms = [\"1\", {}] }}",
+                                    members
+                                        .iter()
+                                        .map(|m| format!("\"{m}\""))
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                )),
+                            ))
+                        }
+                        (r, Some(_)) if *r != WeightRuleSpec::Stacking => {
+                            return Err(self.err(
+                                &k(&["models", name, "stacker"]),
+                                format!(
+                                    "a stacker is only used with rule = \"stacking\", not \"{}\"",
+                                    r.name()
+                                ),
+                                Some("remove it".into()),
+                            ))
+                        }
+                        _ => {}
+                    }
+                    if cv.folds < 2 {
+                        return Err(self.err(
+                            &k(&["models", name, "cv", "folds"]),
+                            format!("need at least 2 folds, got {}", cv.folds),
+                            None,
+                        ));
+                    }
+                }
+            }
+        }
+        // Fusion cycles.
+        for name in self.models.keys() {
+            let mut stack = vec![(name.clone(), vec![name.clone()])];
+            while let Some((n, trail)) = stack.pop() {
+                if let Some(ModelEntry::Fusion { members, .. }) = self.models.get(&n) {
+                    for m in members {
+                        if m == name {
+                            return Err(self.err(
+                                &k(&["models", name, "members"]),
+                                format!("fusion cycle: {} -> {m}", trail.join(" -> ")),
+                                Some("a fusion may contain fusions, but not itself".into()),
+                            ));
+                        }
+                        if !trail.contains(m) {
+                            let mut t = trail.clone();
+                            t.push(m.clone());
+                            stack.push((m.clone(), t));
+                        }
+                    }
+                }
+            }
+        }
+        let ev = &s.evaluation;
+        if ev.protocols.is_empty() {
+            return Err(self.err(
+                &k(&["evaluation", "protocols"]),
+                "no protocols",
+                Some(
+                    "add e.g. protocols = [{ kind = \"in_sample\", datasets = [\"train\"] }]"
+                        .into(),
+                ),
+            ));
+        }
+        let ds: Vec<&str> = s.datasets.keys().map(String::as_str).collect();
+        for (i, p) in ev.protocols.iter().enumerate() {
+            let mut at = k(&["evaluation", "protocols"]);
+            at.push(Seg::Index(i));
+            let check = |list: &[String], what: &str| -> Result<(), PipelineError> {
+                if list.is_empty() {
+                    return Err(self.err(&at, format!("`{what}` lists no datasets"), None));
+                }
+                for d in list {
+                    if !ds.contains(&d.as_str()) {
+                        return Err(self.err(
+                            &at,
+                            format!("`{what}` names unknown dataset `{d}`"),
+                            Some(match did_you_mean(d, ds.iter().copied()) {
+                                Some(m) => format!("did you mean `{m}`?"),
+                                None => format!("datasets: {}", ds.join(", ")),
+                            }),
+                        ));
+                    }
+                }
+                Ok(())
+            };
+            match p {
+                ProtocolSpec::InSample { datasets } => check(datasets, "datasets")?,
+                ProtocolSpec::Chronological {
+                    dataset,
+                    train_fraction,
+                } => {
+                    check(std::slice::from_ref(dataset), "dataset")?;
+                    if !(*train_fraction > 0.0 && *train_fraction < 1.0) {
+                        return Err(self.err(
+                            &at,
+                            format!("train_fraction must be in (0, 1), got {train_fraction}"),
+                            None,
+                        ));
+                    }
+                }
+                ProtocolSpec::CrossDataset { train, test } => {
+                    check(train, "train")?;
+                    check(test, "test")?;
+                    if let Some(d) = test.iter().find(|d| train.contains(d)) {
+                        return Err(self.err(&at, format!("dataset `{d}` is both trained and tested on"), Some("a held-out protocol tests on data it never trained on; use in_sample for that".into())));
+                    }
+                }
+                ProtocolSpec::LeaveOneDatasetOut { datasets } => {
+                    check(datasets, "datasets")?;
+                    if datasets.len() < 2 {
+                        return Err(self.err(
+                            &at,
+                            "leave_one_dataset_out needs at least 2 datasets",
+                            None,
+                        ));
+                    }
+                }
+            }
+        }
+        if !(ev.allan.max_tau_fraction > 0.0 && ev.allan.max_tau_fraction <= 0.5) {
+            return Err(self.err(
+                &k(&["evaluation", "allan", "max_tau_fraction"]),
+                format!("must be in (0, 0.5], got {}", ev.allan.max_tau_fraction),
+                None,
+            ));
+        }
+        if !(ev.allan.confidence > 0.0 && ev.allan.confidence < 1.0) {
+            return Err(self.err(
+                &k(&["evaluation", "allan", "confidence"]),
+                format!("must be in (0, 1), got {}", ev.allan.confidence),
+                None,
+            ));
+        }
+        if !(ev.extrapolation_flag_fraction >= 0.0 && ev.extrapolation_flag_fraction <= 1.0) {
+            return Err(self.err(
+                &k(&["evaluation", "extrapolation_flag_fraction"]),
+                "must be in [0, 1]",
+                None,
+            ));
+        }
+        if ev.bootstrap.block.is_zero() {
+            return Err(self.err(
+                &k(&["evaluation", "bootstrap", "block"]),
+                "block must be longer than 0s",
+                None,
+            ));
+        }
+        if ev.bootstrap.replicates > 100_000 {
+            return Err(self.err(
+                &k(&["evaluation", "bootstrap", "replicates"]),
+                "at most 100000 replicates",
+                None,
+            ));
+        }
+        Ok(())
+    }
+
+    /// Model names in report order: baselines, then sub-models, then fusions, by name within.
+    pub fn model_order(&self) -> Vec<String> {
+        let mut v: Vec<(&String, Role)> = self.models.iter().map(|(n, m)| (n, m.role())).collect();
+        v.sort_by(|a, b| a.1.cmp(&b.1).then(a.0.cmp(b.0)));
+        v.into_iter().map(|(n, _)| n.clone()).collect()
+    }
+
+    /// The derive options of this pipeline.
+    pub fn derive_options(&self) -> DeriveOptions {
+        DeriveOptions {
+            slope: self.spec.derive.slope,
+            min_window_fraction: self.spec.derive.min_window_fraction,
+            define: self.spec.define.clone(),
+        }
+    }
+
+    /// The feature expressions a model reads (a fusion: the union of its members', recursively,
+    /// in first-use order).
+    pub fn features_of(&self, model: &str) -> Vec<FeatureExpr> {
+        let mut out: Vec<FeatureExpr> = Vec::new();
+        let mut visit = vec![model.to_string()];
+        let mut order = Vec::new();
+        while let Some(n) = visit.pop() {
+            order.push(n.clone());
+            if let Some(ModelEntry::Fusion { members, .. }) = self.models.get(&n) {
+                for m in members.iter().rev() {
+                    visit.push(m.clone());
+                }
+            }
+        }
+        for n in order {
+            if let Some(ModelEntry::Single { features, .. }) = self.models.get(&n) {
+                for f in features {
+                    if !out.iter().any(|g| g.name() == f.name()) {
+                        out.push(f.clone());
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Out-of-fold folds of a fusion in TOML: `cv = { folds = 5, guard = "30min" }`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FusionCv {
+    #[serde(default)]
+    folds: Option<usize>,
+    #[serde(default)]
+    guard: Option<TimeSpan>,
+}
+
+impl FusionCv {
+    fn into_cv(self) -> CvSpec {
+        CvSpec {
+            folds: self.folds.unwrap_or(5),
+            guard_rows: 0,
+            guard_ns: Some(self.guard.map_or(1_800_000_000_000, |g| g.as_ns())),
+        }
+    }
+}
+
+/// The key of `table` a serde message is about: the key it names, or the key whose string
+/// value it quotes (for "unknown variant `x`").
+fn offending_key(table: &toml::Table, msg: &str) -> Option<String> {
+    let token = first_backtick(msg)?;
+    if table.contains_key(&token) {
+        return Some(token);
+    }
+    table
+        .iter()
+        .find(|(_, v)| v.as_str() == Some(token.as_str()))
+        .map(|(k, _)| k.clone())
+}
+
+fn first_backtick(msg: &str) -> Option<String> {
+    let a = msg.find('`')?;
+    let rest = &msg[a + 1..];
+    let b = rest.find('`')?;
+    Some(rest[..b].to_string())
+}
+
+/// For serde's "unknown field `x`, expected one of `a`, `b`" / "unknown variant": a did-you-mean.
+fn did_you_mean_hint(msg: &str) -> Option<String> {
+    if !(msg.contains("unknown field") || msg.contains("unknown variant")) {
+        return None;
+    }
+    let ticks: Vec<&str> = msg.split('`').skip(1).step_by(2).collect();
+    let (wrong, cands) = ticks.split_first()?;
+    match did_you_mean(wrong, cands.iter().copied()) {
+        Some(m) => Some(format!("did you mean `{m}`?")),
+        None if !cands.is_empty() => Some(format!("allowed: {}", cands.join(", "))),
+        None => None,
+    }
+}
+
+fn toml_error(file: &Path, text: &str, e: &toml::de::Error) -> PipelineError {
+    let (line, col) = match e.span() {
+        Some(r) => {
+            let (l, c) = line_col(text, r.start);
+            (Some(l), Some(c))
+        }
+        None => (None, None),
+    };
+    PipelineError::Spec {
+        at: Box::new(Location {
+            file: file.to_path_buf(),
+            line,
+            col,
+            key: None,
+        }),
+        message: e.message().trim().to_string(),
+        hint: did_you_mean_hint(e.message()),
+    }
+}
+
+fn spec_error(
+    file: &Path,
+    text: &str,
+    path: &[Seg],
+    message: impl Into<String>,
+    hint: Option<String>,
+) -> PipelineError {
+    // Locate the longest prefix of the path that exists in the document.
+    let mut pos = None;
+    for n in (1..=path.len()).rev() {
+        if let Some(p) = locate(text, &path[..n]) {
+            pos = Some(p);
+            break;
+        }
+    }
+    let (line, col) = match pos {
+        Some(p) => {
+            let (l, c) = line_col(text, p);
+            (Some(l), Some(c))
+        }
+        None => (None, None),
+    };
+    PipelineError::Spec {
+        at: Box::new(Location {
+            file: file.to_path_buf(),
+            line,
+            col,
+            key: Some(path_string(path)),
+        }),
+        message: message.into(),
+        hint,
+    }
+}

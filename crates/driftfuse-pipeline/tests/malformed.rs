@@ -1,0 +1,203 @@
+//! Malformed pipeline files: each must be refused with a positioned error that names the key
+//! and says what to do. Every case is the valid base file with one edit.
+
+use driftfuse_pipeline::{Pipeline, PipelineError};
+
+const BASE: &str = r#"name = "t"
+
+[datasets.a]
+sim = "spec.toml"
+seed = 1
+
+[datasets.b]
+sim = "spec.toml"
+seed = 2
+
+[gyro]
+topic = "/rlg/gyro"
+field = "pulses"
+
+[truth]
+topic = "/truth/drift_dph"
+field = "data"
+
+[signals]
+T_a = { topic = "/a", field = "temperature" }
+T_b = { topic = "/b", field = "temperature" }
+I = { topic = "/i", field = "data" }
+
+[define]
+T = "mean(T_a, T_b)"
+
+[models.eq1]
+role = "baseline"
+kind = "poly_ls"
+features = ["T", "d/dt(T)@10min"]
+terms = ["1", "T", "T^2", "d/dt(T)@10min"]
+
+[models.opt]
+role = "submodel"
+kind = "svr"
+features = ["I", "T"]
+c = 10.0
+
+[models.fused]
+role = "fusion"
+kind = "fusion"
+members = ["eq1", "opt"]
+rule = "correlation"
+
+[evaluation]
+protocols = [
+  { kind = "in_sample", datasets = ["a"] },
+  { kind = "cross_dataset", train = ["a"], test = ["b"] },
+]
+"#;
+
+fn load(text: &str) -> Result<Pipeline, PipelineError> {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(dir.path().join("spec.toml"), "name = \"x\"\n").expect("spec");
+    let file = dir.path().join("p.toml");
+    std::fs::write(&file, text).expect("pipeline");
+    Pipeline::load(&file).map_err(|e| {
+        // Make the message independent of the temp dir.
+        let s = e.to_string().replace(&file.display().to_string(), "p.toml");
+        PipelineError::Data {
+            what: s,
+            hint: String::new(),
+        }
+    })
+}
+
+fn err_of(text: &str) -> String {
+    match load(text) {
+        Ok(_) => panic!("accepted:\n{text}"),
+        Err(PipelineError::Data { what, .. }) => what,
+        Err(e) => e.to_string(),
+    }
+}
+
+fn edit(from: &str, to: &str) -> String {
+    assert!(BASE.contains(from), "base lacks {from:?}");
+    BASE.replacen(from, to, 1)
+}
+
+#[test]
+fn the_base_file_is_valid() {
+    let p = load(BASE).expect("valid");
+    assert_eq!(p.models.len(), 3);
+    assert_eq!(p.model_order(), ["eq1", "opt", "fused"]);
+    let names: Vec<String> = p
+        .features_of("fused")
+        .iter()
+        .map(|f| f.name().to_string())
+        .collect();
+    assert_eq!(names, ["T", "d/dt(T)@10min", "I"]);
+}
+
+#[test]
+fn malformed_files_give_their_exact_errors() {
+    // (edit from, edit to, expected start of the message (location and key), expected part)
+    let cases: Vec<(&str, &str, &str, &str)> = vec![
+        // 1. unknown top-level key with did-you-mean
+        ("name = \"t\"", "name = \"t\"\ndescripton = \"x\"", "p.toml:2:1", "did you mean `description`?"),
+        // 2. missing name
+        ("name = \"t\"\n", "", "p.toml", "missing field `name`"),
+        // 3. wrong type
+        ("seed = 1\n", "seed = \"one\"\n", "p.toml:5:8", "invalid type: string \"one\", expected u64"),
+        // 4. dataset with both sim and path
+        ("sim = \"spec.toml\"\nseed = 1", "sim = \"spec.toml\"\npath = \"x.mcap\"", "p.toml:3:", "both `sim` and `path` given"),
+        // 5. dataset with neither
+        ("[datasets.b]\nsim = \"spec.toml\"\nseed = 2", "[datasets.b]\nseed = 2", "p.toml:7:", "neither `sim` nor `path` given"),
+        // 6. missing spec file
+        ("[datasets.b]\nsim = \"spec.toml\"", "[datasets.b]\nsim = \"nope.toml\"", "p.toml:8:1 (key `datasets.b.sim`)", "not found"),
+        // 7. unknown key in a dataset
+        ("seed = 2", "seed = 2\nsedd = 3", "p.toml:", "did you mean `seed`?"),
+        // 8. bad duration
+        ("seed = 2", "seed = 2\nduration = \"3 hours\"", "p.toml:", "duration"),
+        // 9. path dataset with a seed
+        ("[datasets.b]\nsim = \"spec.toml\"", "[datasets.b]\npath = \"b.mcap\"", "p.toml:7:", "`seed` and `duration` apply to simulated datasets only"),
+        // 10. negative pulse equivalent
+        ("field = \"pulses\"", "field = \"pulses\"\npulse_equivalent_arcsec = -9.0", "p.toml:14:1 (key `gyro.pulse_equivalent_arcsec`)", "must be a positive angle"),
+        // 11. both reference rate and latitude
+        ("field = \"pulses\"", "field = \"pulses\"\nreference_rate_dph = 7.0\nlatitude_deg = 28.2", "(key `gyro.latitude_deg`)", "both `reference_rate_dph` and `latitude_deg` given"),
+        // 12. latitude out of range
+        ("field = \"pulses\"", "field = \"pulses\"\nlatitude_deg = 128.2", "(key `gyro.latitude_deg`)", "outside [-90, 90]"),
+        // 13. unknown key in gyro
+        ("field = \"pulses\"", "field = \"pulses\"\npulse_equivalent = 9.0", "p.toml:14:1", "did you mean `pulse_equivalent_arcsec`?"),
+        // 14. reserved signal name
+        ("I = { topic", "truth = { topic = \"/x\", field = \"y\" }\nI = { topic", "(key `signals.truth`)", "`truth` is reserved"),
+        // 15. definition shadowing a signal
+        ("T = \"mean(T_a, T_b)\"", "T = \"mean(T_a, T_b)\"\nI = \"T_a\"", "(key `define.I`)", "both a signal and a definition"),
+        // 16. definition reading an unknown signal, did-you-mean
+        ("T = \"mean(T_a, T_b)\"", "T = \"mean(T_a, T_c)\"", "(key `define.T`)", "did you mean `T_a`?"),
+        // 17. definition cycle
+        ("T = \"mean(T_a, T_b)\"", "T = \"mean(T_a, U)\"\nU = \"T + 1\"", "(key `define.T`)", "refers to itself"),
+        // 18. feature that does not parse
+        ("features = [\"I\", \"T\"]", "features = [\"I\", \"d/dt(T)@\"]", "p.toml:", "d/dt(T)@"),
+        // 19. feature reading an unknown signal
+        ("features = [\"I\", \"T\"]", "features = [\"I\", \"T_x\"]", "(key `models.opt.features[1]`)", "reads unknown signal `T_x`"),
+        // 20. feature reading the truth
+        ("features = [\"I\", \"T\"]", "features = [\"I\", \"truth\"]", "(key `models.opt.features[1]`)", "never the gyro output or the true drift"),
+        // 21. feature listed twice
+        ("features = [\"I\", \"T\"]", "features = [\"I\", \"T\", \"I\"]", "(key `models.opt.features[2]`)", "listed twice"),
+        // 22. missing role
+        ("role = \"submodel\"\nkind = \"svr\"", "kind = \"svr\"", "(key `models.opt`)", "missing key `role`"),
+        // 23. misspelt role
+        ("role = \"submodel\"", "role = \"submodle\"", "(key `models.opt.role`)", "did you mean `submodel`?"),
+        // 24. unknown kind
+        ("kind = \"svr\"", "kind = \"svm\"", "(key `models.opt.kind`)", "unknown variant `svm`"),
+        // 25. misspelt model parameter
+        ("c = 10.0", "cc = 10.0", "(key `models.opt.cc`)", "did you mean `c`?"),
+        // 26. term on an unknown feature
+        ("terms = [\"1\", \"T\", \"T^2\", \"d/dt(T)@10min\"]", "terms = [\"1\", \"T\", \"I^2\"]", "(key `models.eq1.terms[2]`)", "terms multiply the model's features"),
+        // 27. missing features
+        ("features = [\"I\", \"T\"]\n", "", "(key `models.opt`)", "missing key `features`"),
+        // 28. unknown fusion member with did-you-mean
+        ("members = [\"eq1\", \"opt\"]", "members = [\"eq1\", \"optt\"]", "(key `models.fused.members[1]`)", "did you mean `opt`?"),
+        // 29. fusion member twice
+        ("members = [\"eq1\", \"opt\"]", "members = [\"eq1\", \"eq1\"]", "(key `models.fused.members[1]`)", "listed twice"),
+        // 30. misspelt fusion rule
+        ("rule = \"correlation\"", "rule = \"corelation\"", "(key `models.fused.rule`)", "did you mean `correlation`?"),
+        // 31. stacking without a stacker
+        ("rule = \"correlation\"", "rule = \"stacking\"", "(key `models.fused.rule`)", "needs a `stacker` model"),
+        // 32. stacker with another rule
+        ("rule = \"correlation\"", "rule = \"equal\"\nstacker = { kind = \"poly_ls\", terms = [\"1\"] }", "(key `models.fused.stacker`)", "only used with rule = \"stacking\""),
+        // 33. fusion with the wrong role
+        ("role = \"fusion\"", "role = \"submodel\"", "(key `models.fused.role`)", "a fusion has role = \"fusion\""),
+        // 34. fusion cycle
+        ("members = [\"eq1\", \"opt\"]", "members = [\"eq1\", \"fused\"]", "(key `models.fused.members", "fusion cycle"),
+        // 35. too few folds
+        ("rule = \"correlation\"", "rule = \"correlation\"\ncv = { folds = 1 }", "(key `models.fused.cv.folds`)", "at least 2 folds"),
+        // 36. protocol names an unknown dataset
+        ("test = [\"b\"]", "test = [\"c\"]", "(key `evaluation.protocols[1]`)", "unknown dataset `c`"),
+        // 37. train and test share a dataset
+        ("test = [\"b\"]", "test = [\"a\"]", "(key `evaluation.protocols[1]`)", "both trained and tested on"),
+        // 38. unknown protocol kind
+        ("{ kind = \"in_sample\"", "{ kind = \"insample\"", "p.toml:", "unknown variant `insample`"),
+        // 39. chronological fraction out of range
+        ("{ kind = \"in_sample\", datasets = [\"a\"] }", "{ kind = \"chronological\", dataset = \"a\", train_fraction = 1.5 }", "(key `evaluation.protocols[0]`)", "train_fraction must be in (0, 1)"),
+        // 40. fit period not a multiple of the evaluation period
+        ("[define]", "[grid]\nfit = \"25s\"\nevaluation = \"10s\"\n\n[define]", "(key `grid.fit`)", "not a whole multiple"),
+        // 41. coverage out of range
+        ("[define]", "[grid]\ncoverage_min_fraction = 0.0\n\n[define]", "(key `grid.coverage_min_fraction`)", "must be in (0, 1]"),
+        // 42. unknown rank_by
+        ("[evaluation]", "[evaluation]\nrank_by = \"bias\"", "p.toml:", "unknown variant `bias`"),
+        // 43. no protocols
+        ("protocols = [\n  { kind = \"in_sample\", datasets = [\"a\"] },\n  { kind = \"cross_dataset\", train = [\"a\"], test = [\"b\"] },\n]", "protocols = []", "(key `evaluation.protocols`)", "no protocols"),
+        // 44. TOML syntax error
+        ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
+    ];
+    assert!(cases.len() >= 30);
+    let mut failures = Vec::new();
+    for (i, (from, to, at, part)) in cases.iter().enumerate() {
+        let e = err_of(&edit(from, to));
+        if !(e.contains(at) && e.contains(part)) {
+            failures.push(format!(
+                "case {}: expected `{at}` and `{part}` in\n    {e}",
+                i + 1
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

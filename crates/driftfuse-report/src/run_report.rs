@@ -1,0 +1,331 @@
+//! The run report: `report.json`'s types and `report.md`, the paper's Table 1 per protocol.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
+
+/// `format` of a report.json.
+pub const REPORT_FORMAT: &str = "driftfuse-report";
+/// Format version of report.json written by this build.
+pub const REPORT_FORMAT_VERSION: u32 = 1;
+
+/// Everything `driftfuse run` measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// Always [`REPORT_FORMAT`].
+    pub format: String,
+    /// [`REPORT_FORMAT_VERSION`].
+    pub format_version: u32,
+    /// Pipeline name.
+    pub pipeline: String,
+    /// Pipeline description.
+    pub description: String,
+    /// The metric rows are ranked by (`b`, `rmse`, `rmse_centred`).
+    pub rank_by: String,
+    /// How B is read and ranked, in words (printed under each table).
+    pub method_notes: Vec<String>,
+    /// One evaluation per protocol × test segment.
+    pub evaluations: Vec<Evaluation>,
+    /// Fitted models per training set: training-set label → model name → summary.
+    pub models: BTreeMap<String, BTreeMap<String, ModelSummary>>,
+}
+
+/// One protocol applied to one test segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// `in_sample`, `chronological`, `cross_dataset`, `leave_one_dataset_out`.
+    pub protocol: String,
+    /// Training datasets (segments), as labels.
+    pub train: Vec<String>,
+    /// The evaluated dataset (segment) label.
+    pub dataset: String,
+    /// `train` (in-sample) or `test` (held out).
+    pub segment: String,
+    /// What the protocol tests, in words (same run, same unit other run, other unit).
+    pub tests: String,
+    /// Evaluation-grid rows where every model is defined (the rows every row is judged on).
+    pub rows_evaluated: usize,
+    /// Evaluation grid period, s.
+    pub period_s: f64,
+    /// Time span of the evaluated rows, s.
+    pub duration_s: f64,
+    /// The rows: raw, oracle, baselines, sub-models, fusions.
+    pub rows: Vec<Row>,
+}
+
+/// One row of a Table-1-style table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// `raw`, `oracle`, or the model name.
+    pub name: String,
+    /// `raw` | `oracle` | `baseline` | `submodel` | `fusion`.
+    pub kind: String,
+    /// Evaluated dataset (segment).
+    pub dataset: String,
+    /// Protocol name.
+    pub protocol: String,
+    /// `train` | `test`.
+    pub segment: String,
+    /// The B that ranks: the slope-line (flat-bottom) reading, deg/h.
+    pub b_deg_h: Option<f64>,
+    /// Its confidence interval (the point's χ² interval), deg/h.
+    pub b_ci_deg_h: Option<[f64; 2]>,
+    /// τ the B was read at, s.
+    pub b_tau_s: Option<f64>,
+    /// RMSE of the predicted drift against the true drift, deg/h (null without truth).
+    pub rmse_dph: Option<f64>,
+    /// Its block-bootstrap interval.
+    pub rmse_ci_dph: Option<[f64; 2]>,
+    /// RMSE with the mean error removed (run-to-run offsets no signal predicts), deg/h.
+    pub rmse_centred_dph: Option<f64>,
+    /// Its block-bootstrap interval.
+    pub rmse_centred_ci_dph: Option<[f64; 2]>,
+    /// Raw B / this row's B.
+    pub b_improvement: Option<f64>,
+    /// This row's B / the oracle's B (same reading).
+    pub oracle_ratio: Option<f64>,
+    /// Rank by the evaluation's metric: 1 + the number of rows better beyond both intervals
+    /// (rows whose intervals overlap share ranks).
+    pub rank: Option<usize>,
+    /// Fusion weights by member.
+    pub weights: Option<BTreeMap<String, f64>>,
+    /// Flags: `over_fitted` (B below the oracle's), `extrapolating`, `b_at_window_edge`.
+    pub flags: Vec<String>,
+    /// Per feature: the share of evaluated rows outside the training range (held-out rows).
+    pub outside_training_range: BTreeMap<String, f64>,
+    /// Both Allan readings in full.
+    pub allan: AllanReadings,
+}
+
+/// The two Allan readings of a row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AllanReadings {
+    /// IEEE Std 952 weighted fit (Q, N, B, K, R with uncertainties); null when it failed.
+    pub ieee: Option<driftfuse_allan::Coefficients>,
+    /// Why the IEEE fit failed, if it did.
+    pub ieee_error: Option<String>,
+    /// Slope-line readings (B at the flat bottom inside the fit window).
+    pub slope: driftfuse_allan::SlopeCoefficients,
+}
+
+/// A fitted model, summarized for the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    /// Role (`baseline`, `submodel`, `fusion`).
+    pub role: String,
+    /// Model kind.
+    pub kind: String,
+    /// Features it reads.
+    pub features: Vec<String>,
+    /// Hyperparameters (chosen ones for searched models).
+    pub hyperparameters: BTreeMap<String, serde_json::Value>,
+    /// Fit metrics.
+    pub metrics: BTreeMap<String, f64>,
+    /// Training rows.
+    pub training_rows: usize,
+}
+
+fn f(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => {
+            if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) {
+                format!("{x:.*e}", digits.saturating_sub(1))
+            } else {
+                format!("{x:.*}", digits)
+            }
+        }
+        _ => "–".into(),
+    }
+}
+
+fn sig(v: Option<f64>) -> String {
+    match v {
+        Some(x) if !x.is_finite() => "–".into(),
+        Some(x) if x.abs() > 0.0 => {
+            let mag = x.abs().log10().floor() as i32;
+            let decimals = (2 - mag).max(0) as usize;
+            format!("{x:.decimals$}")
+        }
+        Some(_) => "0".into(),
+        None => "–".into(),
+    }
+}
+
+fn ci(v: Option<[f64; 2]>) -> String {
+    match v {
+        Some([a, b]) => format!("[{}, {}]", sig(Some(a)), sig(Some(b))),
+        None => String::new(),
+    }
+}
+
+/// `report.md`: per evaluation a table of the rows (B that ranks, its CI and τ, RMSE, ratios,
+/// rank, flags), the IEEE coefficients, fusion weights, and the chosen hyperparameters.
+pub fn render_markdown(r: &RunReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# driftfuse run: {}\n", r.pipeline);
+    if !r.description.is_empty() {
+        let _ = writeln!(s, "{}\n", r.description);
+    }
+    let _ = writeln!(s, "Rows are ranked by `{}`.", r.rank_by);
+    for n in &r.method_notes {
+        let _ = writeln!(s, "- {n}");
+    }
+    let _ = writeln!(s);
+    for e in &r.evaluations {
+        let _ = writeln!(
+            s,
+            "## {} · {} on `{}` ({})\n",
+            e.protocol,
+            if e.segment == "train" {
+                "in-sample"
+            } else {
+                "held out"
+            },
+            e.dataset,
+            e.segment
+        );
+        let _ = writeln!(
+            s,
+            "Trained on {}; {}. {} evaluation rows of {} s ({:.2} h).\n",
+            e.train
+                .iter()
+                .map(|t| format!("`{t}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            e.tests,
+            e.rows_evaluated,
+            e.period_s,
+            e.duration_s / 3600.0
+        );
+        let _ = writeln!(
+            s,
+            "| rank | row | kind | B (°/h) | B CI | τ_B (s) | raw/B | B/oracle | RMSE (°/h) | RMSE CI | centred RMSE | centred CI | flags |"
+        );
+        let _ = writeln!(
+            s,
+            "|---:|---|---|---:|---|---:|---:|---:|---:|---|---:|---|---|"
+        );
+        for row in &e.rows {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                row.rank.map_or("–".into(), |r| r.to_string()),
+                row.name,
+                row.kind,
+                sig(row.b_deg_h),
+                ci(row.b_ci_deg_h),
+                sig(row.b_tau_s),
+                f(row.b_improvement, 2),
+                f(row.oracle_ratio, 2),
+                sig(row.rmse_dph),
+                ci(row.rmse_ci_dph),
+                sig(row.rmse_centred_dph),
+                ci(row.rmse_centred_ci_dph),
+                row.flags.join(", ")
+            );
+        }
+        let _ = writeln!(s, "\nIEEE Std 952 fit (τ ≤ T/10):\n");
+        let _ = writeln!(
+            s,
+            "| row | Q (µrad) | N (°/√h) | B (°/h) | K (°/h^1.5) | R (°/h²) | χ²_red |"
+        );
+        let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+        for row in &e.rows {
+            match &row.allan.ieee {
+                Some(c) => {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} ± {} | {} ± {} | {} ± {} | {} ± {} | {} ± {} | {} |",
+                        row.name,
+                        sig(Some(c.q_urad)),
+                        sig(Some(c.q_urad_sigma)),
+                        sig(Some(c.n_deg_rt_h)),
+                        sig(Some(c.n_deg_rt_h_sigma)),
+                        sig(Some(c.b_deg_h)),
+                        sig(Some(c.b_deg_h_sigma)),
+                        sig(Some(c.k_deg_h_rt_h)),
+                        sig(Some(c.k_deg_h_rt_h_sigma)),
+                        sig(Some(c.r_deg_h2)),
+                        sig(Some(c.r_deg_h2_sigma)),
+                        f(Some(c.reduced_chi2), 2)
+                    );
+                }
+                None => {
+                    let _ = writeln!(
+                        s,
+                        "| {} | fit failed: {} | | | | | |",
+                        row.name,
+                        row.allan.ieee_error.as_deref().unwrap_or("")
+                    );
+                }
+            }
+        }
+        let weighted: Vec<&Row> = e.rows.iter().filter(|r| r.weights.is_some()).collect();
+        if !weighted.is_empty() {
+            let _ = writeln!(s, "\nFusion weights:\n");
+            for row in weighted {
+                if let Some(w) = &row.weights {
+                    let list: Vec<String> = w.iter().map(|(k, v)| format!("{k} {v:.3}")).collect();
+                    let _ = writeln!(s, "- {}: {}", row.name, list.join(", "));
+                }
+            }
+        }
+        let extrap: Vec<&Row> = e
+            .rows
+            .iter()
+            .filter(|r| !r.outside_training_range.is_empty())
+            .collect();
+        if !extrap.is_empty() && e.segment == "test" {
+            let _ = writeln!(
+                s,
+                "\nShare of evaluated rows outside each feature's training range:\n"
+            );
+            for row in extrap {
+                let list: Vec<String> = row
+                    .outside_training_range
+                    .iter()
+                    .map(|(k, v)| format!("`{k}` {:.1} %", v * 100.0))
+                    .collect();
+                let _ = writeln!(s, "- {}: {}", row.name, list.join(", "));
+            }
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(s, "## Fitted models\n");
+    for (train, models) in &r.models {
+        let _ = writeln!(s, "### trained on {train}\n");
+        let _ = writeln!(
+            s,
+            "| model | role | kind | rows | hyperparameters | metrics |"
+        );
+        let _ = writeln!(s, "|---|---|---|---:|---|---|");
+        for (name, m) in models {
+            let hp: Vec<String> = m
+                .hyperparameters
+                .iter()
+                .map(|(k, v)| match v.as_f64() {
+                    Some(x) => format!("{k} = {}", sig(Some(x))),
+                    None => format!("{k} = {v}"),
+                })
+                .collect();
+            let mt: Vec<String> = m
+                .metrics
+                .iter()
+                .filter(|(k, _)| !k.starts_with("weight."))
+                .map(|(k, v)| format!("{k} = {}", sig(Some(*v))))
+                .collect();
+            let _ = writeln!(
+                s,
+                "| {name} | {} | {} | {} | {} | {} |",
+                m.role,
+                m.kind,
+                m.training_rows,
+                hp.join("; "),
+                mt.join("; ")
+            );
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
