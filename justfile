@@ -4,8 +4,18 @@
 default:
     @just --list
 
-# The main job on the embedded default (the README's first command): simulate the
-# paper-like chamber run, then the Allan analysis of its raw gyro with a plot.
+# The main job on the embedded default (the README's first command): the paper's study.
+default-run: (run "pipelines/paper.toml")
+
+# Run a pipeline (e.g. `just run pipelines/paper.toml`); writes runs/<name>/.
+run PIPELINE *ARGS:
+    cargo run --release -- run {{PIPELINE}} {{ARGS}}
+
+# Validate a pipeline without running it.
+check PIPELINE:
+    cargo run --release -- check {{PIPELINE}}
+
+# Simulate the paper-like chamber run, then the Allan analysis of its raw gyro with a plot.
 demo:
     cargo run --release -- sim pipelines/datasets/paper-default.toml --out runs/paper-default.mcap
     cargo run --release -- allan --input runs/paper-default.mcap --topic /rlg/gyro --field pulses --rate 100 --scale 9 --plot runs/paper-default-allan.svg
@@ -32,7 +42,7 @@ allan INPUT *ARGS:
     cargo run --release -- allan --input {{INPUT}} {{ARGS}}
 
 # All benchmarks (each prints its throughput; release builds).
-bench: bench-ingest bench-allan bench-sim bench-features bench-models
+bench: bench-ingest bench-allan bench-sim bench-features bench-models bench-pipeline
 
 # Ingest throughput: raw mcap::MessageStream vs read_signals into DataFrames, 10 million zstd messages; peak memory.
 bench-ingest:
@@ -53,3 +63,8 @@ bench-features:
 # SVR fit time, own SMO vs linfa-svm, n = 1000/3000/6000, d = 5 (linfa skipped above 3000: 141 s at 6000).
 bench-models:
     cargo run --release -p driftfuse-models --example bench_models -- --linfa-max 3000 --search 1000
+
+# Pipeline benchmark: `driftfuse run pipelines/paper.toml` end to end (simulation cached after the
+# first run); prints the time per stage.
+bench-pipeline:
+    cargo run --release -- run pipelines/paper.toml --out runs/bench-paper -q

@@ -25,6 +25,10 @@ enum Command {
     Allan(commands::allan::Args),
     /// Simulate a mechanically dithered RLG in a thermal chamber and write the log as MCAP.
     Sim(commands::sim::Args),
+    /// Run a pipeline (TOML): fit, fuse and compare models, write the run directory and report.
+    Run(commands::run::Args),
+    /// Validate a pipeline file without running it.
+    Check(commands::run::CheckArgs),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +37,8 @@ fn main() -> ExitCode {
         Command::Inspect(args) => commands::inspect::run(args),
         Command::Allan(args) => commands::allan::run(args),
         Command::Sim(args) => commands::sim::run(args),
+        Command::Run(args) => commands::run::run_cmd(args),
+        Command::Check(args) => commands::run::check(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

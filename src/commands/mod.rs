@@ -2,6 +2,7 @@
 
 pub mod allan;
 pub mod inspect;
+pub mod run;
 pub mod sim;
 
 use anyhow::Context;

@@ -1,0 +1,168 @@
+//! `driftfuse run PIPELINE.toml [--out DIR] [--dataset NAME=PATH] [--cache DIR]`: run a
+//! declarative pipeline and write its run directory; `driftfuse check PIPELINE.toml` validates
+//! one without running it.
+
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use driftfuse_pipeline::{run, write_run_dir, Pipeline, RunOptions, Stage};
+
+/// Flags of `driftfuse run`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Pipeline file (TOML), e.g. pipelines/paper.toml.
+    pub pipeline: PathBuf,
+    /// Run directory (default runs/<pipeline name>); replaced only once the new run is complete.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Replace a dataset's source with an MCAP file: NAME=PATH (repeatable).
+    #[arg(long = "dataset", value_name = "NAME=PATH")]
+    pub datasets: Vec<String>,
+    /// Folder simulated datasets are cached in.
+    #[arg(long, default_value = ".cache/datasets")]
+    pub cache: PathBuf,
+    /// No progress display and no table on stdout.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Flags of `driftfuse check`.
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// Pipeline file (TOML).
+    pub pipeline: PathBuf,
+}
+
+fn overrides(list: &[String]) -> anyhow::Result<BTreeMap<String, PathBuf>> {
+    let mut out = BTreeMap::new();
+    for d in list {
+        let Some((name, path)) = d.split_once('=') else {
+            anyhow::bail!("--dataset {d}: write NAME=PATH, e.g. --dataset rerun=logs/run2.mcap");
+        };
+        if name.is_empty() || path.is_empty() {
+            anyhow::bail!("--dataset {d}: both NAME and PATH are needed");
+        }
+        out.insert(name.to_string(), PathBuf::from(path));
+    }
+    Ok(out)
+}
+
+/// Runs `driftfuse check`.
+pub fn check(args: CheckArgs) -> anyhow::Result<()> {
+    let p = Pipeline::load(&args.pipeline)?;
+    println!(
+        "{}: ok ({} datasets, {} signals, {} models, {} protocols)",
+        args.pipeline.display(),
+        p.spec.datasets.len(),
+        p.spec.signals.len(),
+        p.models.len(),
+        p.spec.evaluation.protocols.len()
+    );
+    Ok(())
+}
+
+/// Runs `driftfuse run`.
+pub fn run_cmd(args: Args) -> anyhow::Result<()> {
+    let p = Pipeline::load(&args.pipeline)?;
+    let opts = RunOptions {
+        cache_dir: args.cache.clone(),
+        dataset_overrides: overrides(&args.datasets)?,
+    };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&p.spec.name));
+    let tty = !args.quiet && std::io::stderr().is_terminal();
+    let bar = if tty {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {elapsed}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.enable_steady_tick(std::time::Duration::from_millis(200));
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let start = std::time::Instant::now();
+    let outcome = run(&p, &opts, &mut |s| match s {
+        Stage::Simulating { dataset, fraction } => {
+            bar.set_message(format!("simulating {dataset} into the cache"));
+            bar.set_position((fraction * 1000.0) as u64);
+        }
+        Stage::Step(what) => {
+            bar.set_message(what);
+            bar.set_position(0);
+        }
+    })?;
+    bar.set_message("writing the run directory");
+    let files = write_run_dir(&p, &outcome, &out)?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        print!("{}", summary_table(&outcome.report));
+    }
+    eprintln!(
+        "wrote {} ({} files) in {:.1} s: {}",
+        out.display(),
+        files.len(),
+        start.elapsed().as_secs_f64(),
+        outcome
+            .timings_s
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.1} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
+}
+
+fn g(v: Option<f64>) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.4e}"),
+        _ => "-".into(),
+    }
+}
+
+/// The Table-1-style summary printed after a run.
+fn summary_table(r: &driftfuse_report::RunReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    for e in &r.evaluations {
+        let _ = writeln!(
+            s,
+            "\n{} on {} ({}; trained on {}), {} rows:",
+            e.protocol,
+            e.dataset,
+            e.segment,
+            e.train.join(", "),
+            e.rows_evaluated
+        );
+        let _ = writeln!(
+            s,
+            "  {:<4} {:<18} {:<9} {:>11} {:>25} {:>9} {:>11} {:>11}  flags",
+            "rank", "row", "kind", "B deg/h", "B CI", "raw/B", "RMSE", "RMSE ctr"
+        );
+        for row in &e.rows {
+            let ci = row
+                .b_ci_deg_h
+                .map(|[a, b]| format!("[{a:.3e}, {b:.3e}]"))
+                .unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "  {:<4} {:<18} {:<9} {:>11} {:>25} {:>9} {:>11} {:>11}  {}",
+                row.rank.map_or("-".into(), |r| r.to_string()),
+                row.name,
+                row.kind,
+                g(row.b_deg_h),
+                ci,
+                row.b_improvement.map_or("-".into(), |v| format!("{v:.2}")),
+                g(row.rmse_dph),
+                g(row.rmse_centred_dph),
+                row.flags.join(",")
+            );
+        }
+    }
+    s
+}
