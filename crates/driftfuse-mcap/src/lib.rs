@@ -74,3 +74,5 @@ pub use reader::{
 pub use signals::{
     read_signals, read_signals_with, Signal, SignalSet, SignalSpec, SignalStats, TimeBase,
 };
+mod metadata;
+pub use metadata::{read_metadata, MetadataRecord};
