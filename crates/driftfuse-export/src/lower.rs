@@ -1,0 +1,702 @@
+//! From a fitted model and its feature expressions to a small language-neutral form the emitters
+//! print: model functions in dependency order, and the feature derivation as a DAG of per-bin
+//! nodes.
+//!
+//! Every operation keeps driftfuse's own evaluation order (see the comments at each step), so
+//! the emitted code reproduces `FittedModel::predict` and `driftfuse_features::derive` bit for
+//! bit when compiled without floating-point contraction.
+
+use std::collections::{BTreeMap, HashMap};
+
+use driftfuse_features::expr::{BinOp, Node};
+use driftfuse_features::{DeriveOptions, FeatureExpr, SlopeWindow, TimeSpan};
+use driftfuse_models::{FittedModel, WeightRuleSpec};
+
+use crate::ExportError;
+
+/// Widest slope window (bins) the state machine accepts: the exact integer sums of positions
+/// then fit in 64 bits (`count * Σx²` < 2^63).
+pub const MAX_WINDOW_BINS: usize = 50_000;
+
+/// One polynomial term: `coef * Π x[col]^power`.
+#[derive(Debug, Clone)]
+pub struct Term {
+    /// As written in the pipeline (`T^2`).
+    pub text: String,
+    /// Coefficient.
+    pub coef: f64,
+    /// Factors (column, power ≥ 1), in stored order.
+    pub factors: Vec<(usize, u32)>,
+}
+
+/// How a fusion combines its members.
+#[derive(Debug, Clone)]
+pub enum Combine {
+    /// `Σ w_m p_m`, in ndarray's `dot` order.
+    Weights(Vec<f64>),
+    /// A model (function index) over the member outputs.
+    Stacker(usize),
+}
+
+/// One fusion member: its function and which of the fusion's columns it reads.
+#[derive(Debug, Clone)]
+pub struct Member {
+    /// Member name.
+    pub name: String,
+    /// Function index.
+    pub func: usize,
+    /// The fusion's column of each of the member's inputs.
+    pub cols: Vec<usize>,
+}
+
+/// The body of one model function.
+#[derive(Debug, Clone)]
+pub enum Body {
+    /// `poly_ls`.
+    Poly(Vec<Term>),
+    /// `svr` with its standardizer.
+    Svr {
+        /// Column means.
+        mean: Vec<f64>,
+        /// Column standard deviations.
+        std: Vec<f64>,
+        /// Support vectors (standardized).
+        sv: Vec<Vec<f64>>,
+        /// Dual coefficients.
+        dual: Vec<f64>,
+        /// The kernel's `-gamma`.
+        neg_gamma: f64,
+        /// Intercept.
+        bias: f64,
+    },
+    /// A fusion of member functions.
+    Fusion {
+        /// Members in order.
+        members: Vec<Member>,
+        /// Weighted sum or stacker.
+        combine: Combine,
+    },
+}
+
+/// A model function: `n_in` inputs to one output.
+#[derive(Debug, Clone)]
+pub struct Func {
+    /// Where it sits in the model (`fused`, `fused/temperature`, `fused/stacker`).
+    pub path: String,
+    /// What it is, for comments (`svr: 1150 support vectors`).
+    pub summary: String,
+    /// Its input names.
+    pub inputs: Vec<String>,
+    /// The computation.
+    pub body: Body,
+}
+
+/// Floating-point operations per evaluation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Ops {
+    /// Additions and subtractions.
+    pub add: u64,
+    /// Multiplications.
+    pub mul: u64,
+    /// Divisions.
+    pub div: u64,
+    /// Calls of `exp`.
+    pub exp: u64,
+}
+
+impl Ops {
+    /// Sum of all counted operations.
+    pub fn total(&self) -> u64 {
+        self.add + self.mul + self.div + self.exp
+    }
+
+    fn plus(self, o: Ops) -> Ops {
+        Ops {
+            add: self.add + o.add,
+            mul: self.mul + o.mul,
+            div: self.div + o.div,
+            exp: self.exp + o.exp,
+        }
+    }
+}
+
+impl std::fmt::Display for Ops {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} add/sub, {} mul, {} div, {} exp",
+            self.add, self.mul, self.div, self.exp
+        )
+    }
+}
+
+/// Multiplications of `x^p` by repeated squaring (the order `powi` uses).
+pub fn powi_muls(p: u32) -> u64 {
+    if p == 0 {
+        return 0;
+    }
+    u64::from(31 - p.leading_zeros()) + u64::from(p.count_ones()) - 1
+}
+
+/// A model lowered into functions; the last one is the model itself.
+#[derive(Debug, Clone)]
+pub struct ModelIr {
+    /// Functions in dependency order.
+    pub funcs: Vec<Func>,
+}
+
+impl ModelIr {
+    /// The entry function.
+    pub fn entry(&self) -> &Func {
+        self.funcs.last().expect("at least one function")
+    }
+
+    /// Operations of one evaluation of function `i` (members included).
+    pub fn ops_of(&self, i: usize) -> Ops {
+        let f = &self.funcs[i];
+        match &f.body {
+            Body::Poly(terms) => {
+                let mut o = Ops::default();
+                for t in terms {
+                    o.add += 1;
+                    if !t.factors.is_empty() {
+                        o.mul += 1 + t.factors.len() as u64 - 1;
+                        o.mul += t.factors.iter().map(|&(_, p)| powi_muls(p)).sum::<u64>();
+                    }
+                }
+                o
+            }
+            Body::Svr { mean, sv, .. } => {
+                let d = mean.len() as u64;
+                let n = sv.len() as u64;
+                Ops {
+                    add: d + n * (2 * d + 1) + 1,
+                    mul: n * (d + 2),
+                    div: d,
+                    exp: n,
+                }
+            }
+            Body::Fusion { members, combine } => {
+                let mut o = members
+                    .iter()
+                    .fold(Ops::default(), |acc, m| acc.plus(self.ops_of(m.func)));
+                match combine {
+                    Combine::Weights(w) => {
+                        o.add += w.len() as u64;
+                        o.mul += w.len() as u64;
+                    }
+                    Combine::Stacker(s) => o = o.plus(self.ops_of(*s)),
+                }
+                o
+            }
+        }
+    }
+
+    /// A formula for the cost of function `i`, e.g. `n_sv*(3d+3) + 2d + 1 flops, n_sv exp`.
+    pub fn formula_of(&self, i: usize) -> String {
+        let f = &self.funcs[i];
+        match &f.body {
+            Body::Poly(terms) => format!(
+                "poly_ls: per term 1 add + 1 mul per factor (+ repeated squaring for powers): {} terms",
+                terms.len()
+            ),
+            Body::Svr { mean, sv, .. } => format!(
+                "svr: n_sv*(3d+3) + 2d + 1 flops and n_sv exp (n_sv = {}, d = {})",
+                sv.len(),
+                mean.len()
+            ),
+            Body::Fusion { members, combine } => {
+                let parts: Vec<String> = members
+                    .iter()
+                    .map(|m| format!("{} [{}]", m.name, self.ops_of(m.func)))
+                    .collect();
+                let how = match combine {
+                    Combine::Weights(w) => format!("+ {} mul + {} add (weights)", w.len(), w.len()),
+                    Combine::Stacker(s) => format!("+ stacker [{}]", self.ops_of(*s)),
+                };
+                format!("fusion: sum of members {} {how}", parts.join(" + "))
+            }
+        }
+    }
+}
+
+fn finite(row: &str, what: impl Fn() -> String, v: f64) -> Result<f64, ExportError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ExportError::NonFinite {
+            row: row.to_string(),
+            what: what(),
+            value: v,
+        })
+    }
+}
+
+/// Lowers `model` (named `row`) into functions.
+pub fn lower_model(row: &str, model: &FittedModel) -> Result<ModelIr, ExportError> {
+    let mut ir = ModelIr { funcs: Vec::new() };
+    lower_into(row, row, model, &mut ir)?;
+    Ok(ir)
+}
+
+fn lower_into(
+    row: &str,
+    path: &str,
+    model: &FittedModel,
+    ir: &mut ModelIr,
+) -> Result<usize, ExportError> {
+    let inputs = model.feature_names().to_vec();
+    let (summary, body) = match model {
+        FittedModel::PolyLs(m) => {
+            let mut terms = Vec::with_capacity(m.terms.len());
+            for t in &m.terms {
+                let coef = finite(
+                    row,
+                    || format!("the coefficient of `{}`", t.term),
+                    t.coefficient,
+                )?;
+                let mut factors = Vec::with_capacity(t.factors.len());
+                for f in &t.factors {
+                    // `FittedModel::from_json` validated that every factor names a feature.
+                    let col = m
+                        .feature_names
+                        .iter()
+                        .position(|n| *n == f.feature)
+                        .expect("validated factor");
+                    factors.push((col, f.power));
+                }
+                terms.push(Term {
+                    text: t.term.clone(),
+                    coef,
+                    factors,
+                });
+            }
+            (format!("poly_ls: {} terms", terms.len()), Body::Poly(terms))
+        }
+        FittedModel::Svr(m) => {
+            let st = &m.standardizer;
+            for (j, (&mu, &s)) in st.mean.iter().zip(&st.std).enumerate() {
+                finite(
+                    row,
+                    || format!("the standardizer mean of `{}`", inputs[j]),
+                    mu,
+                )?;
+                finite(
+                    row,
+                    || format!("the standardizer std of `{}`", inputs[j]),
+                    s,
+                )?;
+            }
+            for (i, v) in m.support_vectors.iter().enumerate() {
+                for &x in v {
+                    finite(row, || format!("support vector {i}"), x)?;
+                }
+            }
+            for (i, &a) in m.dual_coef.iter().enumerate() {
+                finite(row, || format!("dual coefficient {i}"), a)?;
+            }
+            let gamma = finite(row, || "gamma".into(), m.params.gamma)?;
+            let bias = finite(row, || "the SVR bias".into(), m.bias)?;
+            (
+                format!(
+                    "svr: {} support vectors, gamma {}, C {}, epsilon {}",
+                    m.support_vectors.len(),
+                    gamma,
+                    m.params.c,
+                    m.params.epsilon
+                ),
+                Body::Svr {
+                    mean: st.mean.clone(),
+                    std: st.std.clone(),
+                    sv: m.support_vectors.clone(),
+                    dual: m.dual_coef.clone(),
+                    // driftfuse computes `-g * d2` with `g = gamma`: the negation is exact.
+                    neg_gamma: -gamma,
+                    bias,
+                },
+            )
+        }
+        FittedModel::Fusion(f) => {
+            let mut members = Vec::with_capacity(f.members.len());
+            for m in &f.members {
+                let func = lower_into(row, &format!("{path}/{}", m.name), &m.model, ir)?;
+                let cols = m
+                    .model
+                    .feature_names()
+                    .iter()
+                    .map(|n| {
+                        f.feature_names
+                            .iter()
+                            .position(|h| h == n)
+                            .expect("validated fusion columns")
+                    })
+                    .collect();
+                members.push(Member {
+                    name: m.name.clone(),
+                    func,
+                    cols,
+                });
+            }
+            let combine = match &f.stacker {
+                Some(s) => Combine::Stacker(lower_into(row, &format!("{path}/stacker"), s, ir)?),
+                None => {
+                    let mut w = Vec::with_capacity(f.members.len());
+                    for m in &f.members {
+                        w.push(finite(
+                            row,
+                            || format!("the weight of `{}`", m.name),
+                            m.weight,
+                        )?);
+                    }
+                    Combine::Weights(w)
+                }
+            };
+            let rule = f.rule.name();
+            let what = match f.rule {
+                WeightRuleSpec::Stacking => format!("fusion (rule {rule}) of"),
+                _ => format!("fusion (rule {rule}, weighted sum) of"),
+            };
+            let names: Vec<String> = f
+                .members
+                .iter()
+                .map(|m| match f.rule {
+                    WeightRuleSpec::Stacking => m.name.clone(),
+                    _ => format!("{} × {}", m.name, m.weight),
+                })
+                .collect();
+            (
+                format!("{what} {}", names.join(", ")),
+                Body::Fusion { members, combine },
+            )
+        }
+    };
+    ir.funcs.push(Func {
+        path: path.to_string(),
+        summary,
+        inputs,
+        body,
+    });
+    Ok(ir.funcs.len() - 1)
+}
+
+/// One per-bin node of the feature derivation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FNode {
+    /// Signal `j` of the input (NaN in a hole).
+    Signal(usize),
+    /// A number literal.
+    Const(f64),
+    /// `-a`.
+    Neg(usize),
+    /// `a + b` (`'+'`), `a - b` (`'-'`, also `grad`), `a * b`, `a / b`.
+    Bin(char, usize, usize),
+    /// `a^p`, `powi` order.
+    Powi(usize, i32),
+    /// `mean(args)`: `((0 + a) + b ...) / n`.
+    Mean(Vec<usize>),
+    /// The value `m` bins earlier.
+    Lag {
+        /// Argument node.
+        arg: usize,
+        /// Bins.
+        m: usize,
+    },
+    /// Causal least-squares slope per second over `width` bins.
+    Slope {
+        /// Argument node.
+        arg: usize,
+        /// Window, bins.
+        width: usize,
+        /// Fewest finite bins for a defined slope.
+        need: usize,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Key {
+    Signal(usize),
+    Const(u64),
+    Neg(usize),
+    Bin(char, usize, usize),
+    Powi(usize, i32),
+    Mean(Vec<usize>),
+    Lag(usize, usize),
+    Slope(usize, usize, usize),
+}
+
+/// The feature derivation as a DAG: nodes in evaluation order, one output node per feature.
+#[derive(Debug, Clone)]
+pub struct FeatureDag {
+    /// Input signals, in the order the caller passes them (driftfuse's `signals_of` order).
+    pub signals: Vec<String>,
+    /// Nodes; every argument comes before its user.
+    pub nodes: Vec<FNode>,
+    /// Output node of each feature, in the model's column order.
+    pub outputs: Vec<usize>,
+    /// Grid period.
+    pub period: TimeSpan,
+    /// Grid period in seconds, as driftfuse computes it (`ns as f64 * 1e-9`).
+    pub period_s: f64,
+    /// `define`d names used, with their expressions.
+    pub defines: BTreeMap<String, String>,
+}
+
+impl FeatureDag {
+    /// Operations per bin (a slope counts its sliding update; every `width` bins it instead
+    /// recomputes its sums over the window, about `4 width` operations).
+    pub fn ops_per_bin(&self) -> Ops {
+        let mut o = Ops::default();
+        for n in &self.nodes {
+            match n {
+                FNode::Signal(_) | FNode::Const(_) | FNode::Lag { .. } => {}
+                FNode::Neg(_) => o.add += 1,
+                FNode::Bin(c, ..) => match c {
+                    '*' => o.mul += 1,
+                    '/' => o.div += 1,
+                    _ => o.add += 1,
+                },
+                FNode::Powi(_, p) => {
+                    o.mul += powi_muls(p.unsigned_abs());
+                    if *p < 0 {
+                        o.div += 1;
+                    }
+                }
+                FNode::Mean(args) => {
+                    o.add += args.len() as u64;
+                    o.div += 1;
+                }
+                FNode::Slope { .. } => {
+                    // slide: 2 add (out) + 1 add (sxy) + add (in): 4 add, 1 mul; slope: 2 mul,
+                    // 1 add, 2 div.
+                    o.add += 5;
+                    o.mul += 3;
+                    o.div += 2;
+                }
+            }
+        }
+        o
+    }
+
+    /// Ring-buffer slots the state holds (doubles).
+    pub fn state_doubles(&self) -> usize {
+        self.nodes
+            .iter()
+            .map(|n| match n {
+                FNode::Lag { m, .. } => *m,
+                FNode::Slope { width, .. } => *width + 3,
+                _ => 0,
+            })
+            .sum()
+    }
+}
+
+struct DagBuilder<'a> {
+    options: &'a DeriveOptions,
+    period_ns: i64,
+    signals: Vec<String>,
+    nodes: Vec<FNode>,
+    seen: HashMap<Key, usize>,
+    active: Vec<String>,
+    used_defines: BTreeMap<String, String>,
+}
+
+impl DagBuilder<'_> {
+    fn intern(&mut self, key: Key, node: FNode) -> usize {
+        if let Some(&i) = self.seen.get(&key) {
+            return i;
+        }
+        self.nodes.push(node);
+        self.seen.insert(key, self.nodes.len() - 1);
+        self.nodes.len() - 1
+    }
+
+    fn bins(
+        &self,
+        feature: &str,
+        what: &str,
+        span: TimeSpan,
+        min: i64,
+    ) -> Result<usize, ExportError> {
+        let n = span.as_ns() / self.period_ns;
+        if span.as_ns() % self.period_ns != 0 || n < min {
+            return Err(ExportError::Feature {
+                feature: feature.into(),
+                reason: format!(
+                    "its {what} {span} is not a whole number (at least {min}) of grid periods of {}",
+                    TimeSpan::from_ns(self.period_ns).map_or_else(|| format!("{}ns", self.period_ns), |t| t.to_string())
+                ),
+                hint: "export for the other grid (--grid fit|evaluation), or export the model alone (--model-only)".into(),
+            });
+        }
+        Ok(n as usize)
+    }
+
+    fn node(&mut self, feature: &str, n: &Node) -> Result<usize, ExportError> {
+        Ok(match n {
+            Node::Number(x) => self.intern(Key::Const(x.to_bits()), FNode::Const(*x)),
+            Node::Signal { name, .. } => {
+                if let Some(def) = self.options.define.get(name) {
+                    if self.active.contains(name) {
+                        return Err(ExportError::Feature {
+                            feature: feature.into(),
+                            reason: format!("definition `{name}` refers back to itself"),
+                            hint: "break the cycle in the pipeline's `define`".into(),
+                        });
+                    }
+                    self.used_defines
+                        .insert(name.clone(), def.name().to_string());
+                    self.active.push(name.clone());
+                    let r = self.node(feature, def.root());
+                    self.active.pop();
+                    return r;
+                }
+                if name == driftfuse_features::BIAS_COLUMN
+                    || name == driftfuse_features::RATE_COLUMN
+                {
+                    return Err(ExportError::Feature {
+                        feature: feature.into(),
+                        reason: format!("`{name}` is the gyro output, not an input signal"),
+                        hint: "a feature may not read the target; fix the pipeline".into(),
+                    });
+                }
+                let j = self
+                    .signals
+                    .iter()
+                    .position(|s| s == name)
+                    .expect("signals_of lists every signal");
+                self.intern(Key::Signal(j), FNode::Signal(j))
+            }
+            Node::Neg(a) => {
+                let a = self.node(feature, a)?;
+                self.intern(Key::Neg(a), FNode::Neg(a))
+            }
+            Node::Binary(op, a, b) => {
+                let (a, b) = (self.node(feature, a)?, self.node(feature, b)?);
+                let c = match op {
+                    BinOp::Add => '+',
+                    BinOp::Sub => '-',
+                    BinOp::Mul => '*',
+                    BinOp::Div => '/',
+                };
+                self.intern(Key::Bin(c, a, b), FNode::Bin(c, a, b))
+            }
+            Node::Grad(a, b) => {
+                let (a, b) = (self.node(feature, a)?, self.node(feature, b)?);
+                self.intern(Key::Bin('-', a, b), FNode::Bin('-', a, b))
+            }
+            Node::Pow(a, p) => {
+                // driftfuse: `powi` for an integral exponent within i32, else `powf`.
+                if !(p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX)) {
+                    return Err(ExportError::Feature {
+                        feature: feature.into(),
+                        reason: format!("the exponent {p} is not an integer, and the exported code uses no libm beyond exp"),
+                        hint: "use an integer power in the pipeline, or export the model alone (--model-only)".into(),
+                    });
+                }
+                let a = self.node(feature, a)?;
+                let p = *p as i32;
+                self.intern(Key::Powi(a, p), FNode::Powi(a, p))
+            }
+            Node::Mean(args) => {
+                let mut ids = Vec::with_capacity(args.len());
+                for a in args {
+                    ids.push(self.node(feature, a)?);
+                }
+                self.intern(Key::Mean(ids.clone()), FNode::Mean(ids))
+            }
+            Node::Lag { arg, by, .. } => {
+                let m = self.bins(feature, "lag", *by, 1)?;
+                let a = self.node(feature, arg)?;
+                self.intern(Key::Lag(a, m), FNode::Lag { arg: a, m })
+            }
+            Node::Slope { arg, window, .. } => {
+                if self.options.slope != SlopeWindow::Causal {
+                    return Err(ExportError::Feature {
+                        feature: feature.into(),
+                        reason: "the run's slope windows are centred: they read bins after the current one, which a real-time state machine cannot".into(),
+                        hint: "fit with `slope = \"causal\"` (the default) for firmware, or export the model alone (--model-only)".into(),
+                    });
+                }
+                let width = self.bins(feature, "window", *window, 2)?;
+                if width > MAX_WINDOW_BINS {
+                    return Err(ExportError::Feature {
+                        feature: feature.into(),
+                        reason: format!("its window spans {width} bins, more than the {MAX_WINDOW_BINS} the exported integer sums allow"),
+                        hint: "export for the coarser fit grid (--grid fit), or shorten the window".into(),
+                    });
+                }
+                let need =
+                    ((self.options.min_window_fraction * width as f64).ceil() as usize).max(2);
+                let a = self.node(feature, arg)?;
+                self.intern(
+                    Key::Slope(a, width, need),
+                    FNode::Slope {
+                        arg: a,
+                        width,
+                        need,
+                    },
+                )
+            }
+        })
+    }
+}
+
+/// Lowers the model's feature expressions (with the run's `define`s and derive settings) into a
+/// per-bin DAG on a grid of `period`.
+pub fn lower_features(
+    features: &[String],
+    define: &BTreeMap<String, String>,
+    slope: SlopeWindow,
+    min_window_fraction: f64,
+    period: TimeSpan,
+) -> Result<FeatureDag, ExportError> {
+    let parse = |what: &str, s: &str| {
+        FeatureExpr::parse(s).map_err(|e| ExportError::Feature {
+            feature: what.to_string(),
+            reason: e.to_string(),
+            hint: "the model file is inconsistent; re-run the pipeline".into(),
+        })
+    };
+    let mut defs = BTreeMap::new();
+    for (k, v) in define {
+        defs.insert(k.clone(), parse(k, v)?);
+    }
+    if !(min_window_fraction > 0.0 && min_window_fraction <= 1.0) {
+        return Err(ExportError::Feature {
+            feature: "(derive)".into(),
+            reason: format!("min_window_fraction {min_window_fraction} is not in (0, 1]"),
+            hint: "the model file is inconsistent; re-run the pipeline".into(),
+        });
+    }
+    let options = DeriveOptions {
+        slope,
+        min_window_fraction,
+        define: defs,
+    };
+    let exprs: Vec<FeatureExpr> = features
+        .iter()
+        .map(|f| parse(f, f))
+        .collect::<Result<_, _>>()?;
+    let signals = options.signals_of(&exprs);
+    let mut b = DagBuilder {
+        options: &options,
+        period_ns: period.as_ns(),
+        signals,
+        nodes: Vec::new(),
+        seen: HashMap::new(),
+        active: Vec::new(),
+        used_defines: BTreeMap::new(),
+    };
+    let mut outputs = Vec::with_capacity(exprs.len());
+    for e in &exprs {
+        outputs.push(b.node(e.name(), e.root())?);
+    }
+    Ok(FeatureDag {
+        signals: b.signals,
+        nodes: b.nodes,
+        outputs,
+        period,
+        period_s: period.as_secs_f64(),
+        defines: b.used_defines,
+    })
+}

@@ -1,0 +1,286 @@
+//! Reading a run's `model.json` (`format = "driftfuse-run-models"`) and picking one model in it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use driftfuse_features::{SlopeWindow, TimeSpan};
+use driftfuse_models::{Artifact, FittedModel, ARTIFACT_FORMAT_VERSION};
+use serde::Deserialize;
+use sha2::Digest;
+
+use crate::ExportError;
+
+/// `format` of a run's model file (what `driftfuse run` writes as `model.json`).
+pub const RUN_MODELS_FORMAT: &str = "driftfuse-run-models";
+/// The run-models `format_version` this build reads.
+pub const RUN_MODELS_FORMAT_VERSION: u32 = 1;
+
+/// The grids and gap policy of the run (`grid` in model.json).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct GridInfo {
+    /// Fit grid period (training rows).
+    pub fit: TimeSpan,
+    /// Evaluation grid period (where the run applied its models).
+    pub evaluation: TimeSpan,
+    /// Smallest covered fraction of a bin.
+    pub coverage_min_fraction: f64,
+    /// Longest gap filled in slow signals.
+    pub max_gap: TimeSpan,
+    /// `hold` or `linear`.
+    pub fill: String,
+}
+
+/// Derivation settings of the run (`derive` in model.json).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct DeriveInfo {
+    /// Window placement of every `d/dt`.
+    pub slope: SlopeWindow,
+    /// Smallest present fraction of a slope window.
+    pub min_window_fraction: f64,
+}
+
+/// One model row of a training set, as stored (the artifact not yet loaded).
+#[derive(Debug, Clone, Deserialize)]
+pub struct Entry {
+    /// `baseline`, `submodel`, `fusion`.
+    pub role: String,
+    /// Feature names, in column order.
+    pub features: Vec<String>,
+    /// The artifact (`driftfuse_models::Artifact` JSON).
+    pub artifact: serde_json::Value,
+}
+
+/// A run's model file.
+#[derive(Debug, Clone)]
+pub struct RunModels {
+    /// Where it was read from (for messages).
+    pub path: PathBuf,
+    /// Pipeline name.
+    pub pipeline: String,
+    /// Grids and gap policy.
+    pub grid: GridInfo,
+    /// `define`d names → expressions.
+    pub define: BTreeMap<String, String>,
+    /// Derivation settings.
+    pub derive: DeriveInfo,
+    /// Training-set label → model name → entry.
+    pub training_sets: BTreeMap<String, BTreeMap<String, Entry>>,
+}
+
+#[derive(Deserialize)]
+struct Body {
+    pipeline: String,
+    grid: GridInfo,
+    #[serde(default)]
+    define: BTreeMap<String, String>,
+    derive: DeriveInfo,
+    training_sets: BTreeMap<String, BTreeMap<String, Entry>>,
+}
+
+/// One model picked from a run file, loaded.
+#[derive(Debug, Clone)]
+pub struct Selected {
+    /// Training set label.
+    pub training_set: String,
+    /// Row (model) name.
+    pub row: String,
+    /// Its role in the run.
+    pub role: String,
+    /// The fitted model.
+    pub model: FittedModel,
+    /// `crate_version` recorded in the artifact (the driftfuse-models that wrote it).
+    pub artifact_crate_version: String,
+    /// Artifact format version.
+    pub artifact_format_version: u32,
+    /// SHA-256 (hex) of the artifact's compact JSON (serde_json, struct field order).
+    pub sha256: String,
+}
+
+impl RunModels {
+    /// Reads and parses `path`.
+    ///
+    /// # Errors
+    /// [`ExportError::Io`], or those of [`RunModels::from_json`].
+    pub fn load(path: &Path) -> Result<Self, ExportError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ExportError::Io {
+            what: "reading",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Parses a model file's text; `path` is only used in messages.
+    ///
+    /// # Errors
+    /// [`ExportError::NotRunModels`] when it is not JSON or not a run model file,
+    /// [`ExportError::FormatVersion`] for a file of another format version.
+    pub fn from_json(text: &str, path: &Path) -> Result<Self, ExportError> {
+        let not = |reason: String| ExportError::NotRunModels {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| not(format!("invalid JSON: {e}")))?;
+        match v.get("format").and_then(|f| f.as_str()) {
+            Some(RUN_MODELS_FORMAT) => {}
+            Some(other) => {
+                let hint = if other == driftfuse_models::ARTIFACT_FORMAT {
+                    " (this is a single model artifact)"
+                } else {
+                    ""
+                };
+                return Err(not(format!(
+                    "format is `{other}`{hint}, expected `{RUN_MODELS_FORMAT}`"
+                )));
+            }
+            None => return Err(not("no `format` key".into())),
+        }
+        let version = v
+            .get("format_version")
+            .and_then(|f| f.as_u64())
+            .ok_or_else(|| not("no integer `format_version`".into()))?;
+        if version != u64::from(RUN_MODELS_FORMAT_VERSION) {
+            return Err(ExportError::FormatVersion {
+                path: path.to_path_buf(),
+                found: version,
+                supported: RUN_MODELS_FORMAT_VERSION,
+            });
+        }
+        let body: Body = serde_json::from_value(v).map_err(|e| not(e.to_string()))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            pipeline: body.pipeline,
+            grid: body.grid,
+            define: body.define,
+            derive: body.derive,
+            training_sets: body.training_sets,
+        })
+    }
+
+    /// Picks a model: `training_set` defaults to the only one, `row` to the only fusion.
+    ///
+    /// # Errors
+    /// [`ExportError::TrainingSet`] / [`ExportError::Row`] listing the choices,
+    /// [`ExportError::ArtifactVersion`] for an artifact of another format version,
+    /// [`ExportError::Artifact`] for one that does not load, [`ExportError::FeatureList`] when
+    /// the entry's feature list disagrees with the artifact.
+    pub fn select(
+        &self,
+        training_set: Option<&str>,
+        row: Option<&str>,
+    ) -> Result<Selected, ExportError> {
+        let sets: Vec<String> = self.training_sets.keys().cloned().collect();
+        let ts_err = |problem: String| ExportError::TrainingSet {
+            path: self.path.clone(),
+            problem,
+            available: sets.clone(),
+        };
+        let (ts, rows) = match training_set {
+            Some(name) => self
+                .training_sets
+                .get_key_value(name)
+                .ok_or_else(|| ts_err(format!("it has no training set `{name}`")))?,
+            None if self.training_sets.len() == 1 => {
+                self.training_sets.iter().next().expect("one training set")
+            }
+            None if self.training_sets.is_empty() => {
+                return Err(ts_err("it holds no training set".into()))
+            }
+            None => {
+                return Err(ts_err(format!(
+                    "it holds {} training sets",
+                    self.training_sets.len()
+                )))
+            }
+        };
+        let kind = |e: &Entry| {
+            e.artifact
+                .get("model")
+                .and_then(|m| m.get("kind"))
+                .and_then(|k| k.as_str())
+                .unwrap_or("?")
+                .to_string()
+        };
+        let listing: Vec<String> = rows
+            .iter()
+            .map(|(n, e)| format!("{n} ({})", kind(e)))
+            .collect();
+        let row_err = |problem: String| ExportError::Row {
+            path: self.path.clone(),
+            problem,
+            available: listing.clone(),
+        };
+        let (name, entry) = match row {
+            Some(r) => rows
+                .get_key_value(r)
+                .ok_or_else(|| row_err(format!("training set `{ts}` has no model `{r}`")))?,
+            None => {
+                let fusions: Vec<(&String, &Entry)> =
+                    rows.iter().filter(|(_, e)| kind(e) == "fusion").collect();
+                match fusions.as_slice() {
+                    [one] => *one,
+                    [] => {
+                        return Err(row_err(format!(
+                            "training set `{ts}` has no fusion to default to"
+                        )))
+                    }
+                    many => {
+                        return Err(row_err(format!(
+                            "training set `{ts}` has {} fusions",
+                            many.len()
+                        )))
+                    }
+                }
+            }
+        };
+        let found = entry
+            .artifact
+            .get("format_version")
+            .and_then(|v| v.as_u64());
+        if let Some(found) = found {
+            if found != u64::from(ARTIFACT_FORMAT_VERSION) {
+                return Err(ExportError::ArtifactVersion {
+                    path: self.path.clone(),
+                    training_set: ts.clone(),
+                    row: name.clone(),
+                    found,
+                    supported: ARTIFACT_FORMAT_VERSION,
+                });
+            }
+        }
+        let art_err = |source| ExportError::Artifact {
+            path: self.path.clone(),
+            training_set: ts.clone(),
+            row: name.clone(),
+            source: Box::new(source),
+        };
+        let text = entry.artifact.to_string();
+        let model = FittedModel::from_json(&text).map_err(art_err)?;
+        let artifact: Artifact = serde_json::from_str(&text)
+            .map_err(|e| art_err(driftfuse_models::ModelError::Artifact(e.to_string())))?;
+        let compact = serde_json::to_vec(&artifact)
+            .map_err(|e| art_err(driftfuse_models::ModelError::Artifact(e.to_string())))?;
+        let sha256 = sha2::Sha256::digest(&compact)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        if entry.features != model.feature_names() {
+            return Err(ExportError::FeatureList {
+                path: self.path.clone(),
+                row: name.clone(),
+                listed: entry.features.join(", "),
+                artifact: model.feature_names().join(", "),
+            });
+        }
+        Ok(Selected {
+            training_set: ts.clone(),
+            row: name.clone(),
+            role: entry.role.clone(),
+            model,
+            artifact_crate_version: artifact.crate_version,
+            artifact_format_version: artifact.format_version,
+            sha256,
+        })
+    }
+}
