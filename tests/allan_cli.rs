@@ -265,7 +265,9 @@ fn csv_header_and_column_choice() {
 
 #[test]
 fn parquet_input() {
-    use polars::prelude::*;
+    // polars-io's writer: the same crate the CLI reads Parquet with.
+    use polars::prelude::{Column, DataFrame};
+    use polars_io::parquet::write::ParquetWriter;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("rate.parquet");
     let freq: Vec<f64> =
@@ -288,6 +290,81 @@ fn parquet_input() {
         "--json",
     ]));
     assert!(rel(point(&v, 1)["dev"].as_f64().unwrap(), 2.922319e-1) < 1e-4);
+}
+
+/// A (time, value) Parquet file: the value column is picked without `--column`, only it is
+/// read, a null is a gap (an error by default, a segment boundary with `--gaps split`), and an
+/// integer column is read as f64.
+#[test]
+fn parquet_time_value_columns_nulls_and_integers() {
+    use polars::prelude::{Column, DataFrame};
+    use polars_io::parquet::write::ParquetWriter;
+    let dir = tempfile::tempdir().unwrap();
+    let n = 2000usize;
+    let y = driftfuse_allan::synth::rate_dph(
+        &driftfuse_allan::synth::NoiseSpec {
+            n_deg_rt_h: 0.01,
+            ..Default::default()
+        },
+        10.0,
+        n,
+        3,
+    );
+    let t_ns: Vec<i64> = (0..n as i64).map(|i| i * 100_000_000).collect();
+    let mut value: Vec<Option<f64>> = y.iter().copied().map(Some).collect();
+    value[1000] = None;
+    let path = dir.path().join("tv.parquet");
+    let mut df = DataFrame::new(
+        n,
+        vec![
+            Column::new("t_ns".into(), t_ns),
+            Column::new("value".into(), value),
+        ],
+    )
+    .unwrap();
+    ParquetWriter::new(std::fs::File::create(&path).unwrap())
+        .finish(&mut df)
+        .unwrap();
+    let p = path.to_str().unwrap();
+    let out = driftfuse(&["--input", p, "--rate", "10", "--json"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("sample 1000") && err.contains("split"),
+        "{err}"
+    );
+    let v = json_of(&driftfuse(&[
+        "--input", p, "--rate", "10", "--gaps", "split", "--json",
+    ]));
+    assert_eq!(v["segments"], 2);
+    assert_eq!(v["n_used"], n - 1);
+
+    // Integer pulse counts in a column of their own are cast to f64.
+    let counts: Vec<i64> = (0..n as i64).map(|i| 1000 + (i * 7919) % 13).collect();
+    let path = dir.path().join("counts.parquet");
+    let mut df = DataFrame::new(n, vec![Column::new("pulses".into(), counts.clone())]).unwrap();
+    ParquetWriter::new(std::fs::File::create(&path).unwrap())
+        .finish(&mut df)
+        .unwrap();
+    let csv = dir.path().join("counts.csv");
+    let text: String = counts.iter().map(|c| format!("{c}\n")).collect();
+    std::fs::write(&csv, text).unwrap();
+    let from_pq = json_of(&driftfuse(&[
+        "--input",
+        path.to_str().unwrap(),
+        "--rate",
+        "10",
+        "--json",
+    ]));
+    let from_csv = json_of(&driftfuse(&[
+        "--input",
+        csv.to_str().unwrap(),
+        "--rate",
+        "10",
+        "--json",
+    ]));
+    assert_eq!(from_pq["n_samples"], n);
+    assert_eq!(from_pq["points"], from_csv["points"]);
 }
 
 #[test]

@@ -4,9 +4,10 @@
 //! [--plot allan.svg]`: Allan analysis of one series.
 //!
 //! Inputs: CSV (own small reader: `#` comments, optional header, `,` `;` tab or space
-//! delimited, empty/`nan`/`NA` cells are gaps), Parquet (polars) and MCAP (through
-//! `driftfuse_mcap::read_signals`, `--topic` + `--field`; missing samples, seen as steps in
-//! `t_ns` longer than 1.5 sample intervals, become gaps). Gaps then follow `--gaps`.
+//! delimited, empty/`nan`/`NA` cells are gaps), Parquet (polars-io's reader; nulls are gaps)
+//! and MCAP (through `driftfuse_mcap::read_signals`, `--topic` + `--field`; missing samples,
+//! seen as steps in `t_ns` longer than 1.5 sample intervals, become gaps). Gaps then follow
+//! `--gaps`.
 //!
 //! The B that ranks is the slope-line reading at the curve's flat bottom (the minimum inside
 //! the IEEE fit's window, tau <= T/10 by default, / 0.6643), printed first with its tau and
@@ -486,24 +487,41 @@ fn max_filled_len(n: usize) -> usize {
         .max(n)
 }
 
+/// Parquet through polars-io's reader (no lazy engine, no cloud/HTTP stack): the schema
+/// picks the column, then only that column's chunks are read and decoded.
 fn load_parquet(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
-    use polars::prelude::{DataType, ParquetReader, SerReader};
+    use polars::prelude::DataType;
+    use polars_io::parquet::read::ParquetReader;
+    use polars_io::SerReader;
+    let unreadable = || format!("{} is not a readable Parquet file", path.display());
     let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let df = ParquetReader::new(file)
-        .finish()
-        .with_context(|| format!("{} is not a readable Parquet file", path.display()))?;
-    let names: Vec<String> = df
-        .get_column_names()
-        .iter()
+    let mut reader = ParquetReader::new(file);
+    let names: Vec<String> = reader
+        .schema()
+        .with_context(unreadable)?
+        .iter_names()
         .map(|s| s.to_string())
         .collect();
     let name = pick_column(&names, column, path)?;
+    let df = reader
+        .with_columns(Some(vec![name.clone()]))
+        .finish()
+        .with_context(unreadable)?;
     let s = df
         .column(&name)?
         .as_materialized_series()
         .cast(&DataType::Float64)
         .with_context(|| format!("{}: column `{name}` is not numeric", path.display()))?;
-    Ok(s.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+    let ca = s.f64()?;
+    if ca.null_count() > 0 {
+        return Ok(ca.iter().map(|v| v.unwrap_or(f64::NAN)).collect());
+    }
+    // No nulls: copy the values chunk by chunk, without an Option per sample.
+    let mut out = Vec::with_capacity(ca.len());
+    for chunk in ca.downcast_iter() {
+        out.extend_from_slice(chunk.values());
+    }
+    Ok(out)
 }
 
 /// Which column: by name, by 0-based index, `value`, the only column, or the second of
