@@ -114,11 +114,11 @@ fn ingested() -> &'static Ingested {
                 .iter()
                 .map(|s| (s.spec.name.clone(), s.frame.clone()))
                 .collect(),
-            gyro: GyroSpec {
-                signal: "gyro".into(),
-                pulse_equivalent_deg: spec.noise.pulse_equivalent_arcsec / 3600.0,
-                reference_rate_dph: driftfuse_sim::reference_rate_dph(&spec.site),
-            },
+            gyro: GyroSpec::pulses(
+                "gyro",
+                spec.noise.pulse_equivalent_arcsec / 3600.0,
+                driftfuse_sim::reference_rate_dph(&spec.site),
+            ),
         }
     })
 }

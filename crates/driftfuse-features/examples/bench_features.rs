@@ -2,12 +2,15 @@
 //! resampled to 1 s means, then 10 features derived and turned into a matrix. Prints wall time per
 //! stage and peak resident memory (VmHWM, Linux).
 //!
-//! Run: `cargo run --release -p driftfuse-features --example bench_features [ROWS]` (default 10 000 000).
+//! Run: `cargo run --release -p driftfuse-features --example bench_features [ROWS] [pulses|rate]`
+//! (default 10 000 000 rows, the gyro as pulse counts; `rate` gives it as rad/s samples instead, the
+//! `sensor_msgs/msg/Imu` form, resampled as a time-weighted mean).
 
 use std::time::Instant;
 
 use driftfuse_features::{
-    derive, resample, DeriveOptions, FeatureExpr, GapFill, GyroSpec, ResampleSpec, TimeSpan,
+    derive, resample, DeriveOptions, FeatureExpr, GapFill, GyroSpec, RateUnit, ResampleSpec,
+    TimeSpan,
 };
 use polars::prelude::{Column, DataFrame, NamedFrom, Series};
 
@@ -40,6 +43,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rows: usize = match std::env::args().nth(1) {
         Some(a) => a.parse()?,
         None => 10_000_000,
+    };
+    let as_rate = match std::env::args().nth(2).as_deref() {
+        None | Some("pulses") => false,
+        Some("rate") => true,
+        Some(other) => return Err(format!("gyro form `{other}`: use pulses or rate").into()),
     };
     // Deterministic synthetic data: 100 Hz, one shared time column (polars columns are shared, not
     // copied, between the four frames).
@@ -75,6 +83,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let df = DataFrame::new(rows, vec![time.clone(), Column::new("value".into(), v)])?;
             Ok((name.to_string(), df))
         };
+    let pe_deg = 1e-4;
+    let gyro = if as_rate {
+        // pulses × pulse equivalent (rad) / 10 ms.
+        let k = pe_deg * std::f64::consts::PI / 180.0 / 0.01;
+        pulses.iter_mut().for_each(|p| *p *= k);
+        GyroSpec::rate("gyro_pulses", RateUnit::RadPerS, 10.0)
+    } else {
+        GyroSpec::pulses("gyro_pulses", pe_deg, 10.0)
+    };
     let signals = vec![
         signal("gyro_pulses", pulses)?,
         signal("T_a", t_a)?,
@@ -91,11 +108,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         coverage_min_fraction: 0.9,
         max_gap: TimeSpan::parse("5s")?,
         fill: GapFill::Hold,
-        gyro: GyroSpec {
-            signal: "gyro_pulses".into(),
-            pulse_equivalent_deg: 1e-4,
-            reference_rate_dph: 10.0,
-        },
+        gyro,
     };
     let features: Vec<FeatureExpr> = FEATURES
         .iter()
@@ -115,8 +128,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let total = resample_s + derive_s + matrix_s;
 
     println!(
-        "bench_features: {rows} rows x 4 signals at 100 Hz -> 1 s grid, {} features",
-        FEATURES.len()
+        "bench_features: {rows} rows x 4 signals at 100 Hz -> 1 s grid, {} features, gyro as {}",
+        FEATURES.len(),
+        if as_rate { "rad/s" } else { "pulses" }
     );
     println!(
         "  input build (not timed below): {build_s:.3} s, VmHWM {}",

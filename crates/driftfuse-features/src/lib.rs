@@ -6,11 +6,16 @@
 //! 1. [`resample()`] → [`Aligned`]: every signal on one regular grid of a chosen period
 //!    ([`TimeSpan::parse`]`("10s")` for the fit grid, `"1s"` for the evaluation grid). Each bin is
 //!    `[t_ns, t_ns + period)`, aggregated by polars' `group_by_dynamic`. A signal's value is the mean of
-//!    its samples in the bin. The gyro signal carries integer pulse counts per sample interval, so its
-//!    rate is `Σ pulses × pulse_equivalent_deg / covered duration × 3600` deg/h, where the covered
-//!    duration is the sum of the intervals of the bin's samples (each sample covers the time since the
-//!    previous one, or one nominal interval after a gap): a bin half-covered by data gets the rate of
-//!    the data it has, not half of it. `bias_dph = rate_dph − reference_rate_dph` is the model target.
+//!    its samples in the bin. The gyro signal ([`GyroSpec`]) is either integer pulse counts per sample
+//!    interval ([`GyroScale::Pulses`]), whose bin rate is
+//!    `Σ pulses × pulse_equivalent_deg / covered duration × 3600` deg/h, or a rate per sample in
+//!    `rad/s`, `deg/s` or `deg/h` ([`GyroScale::Rate`], e.g. `sensor_msgs/msg/Imu`
+//!    `angular_velocity.z`), whose bin rate is the time-weighted mean
+//!    `Σ rate × sample duration / covered duration`, converted to deg/h. The covered duration is the
+//!    sum of the durations of the bin's samples (each sample covers the time since the previous one,
+//!    or one nominal interval after a gap): a bin half-covered by data gets the rate of the data it
+//!    has, not half of it. Both forms of the same counts give the same bin rates. `bias_dph =
+//!    rate_dph − reference_rate_dph` is the model target.
 //! 2. The gap policy, reported in a [`GapReport`]: a bin where any signal covers less than
 //!    `coverage_min_fraction` of it is dropped (the gyro with no samples counts as uncovered); an empty
 //!    bin of another signal is filled per [`GapFill`] within `max_gap`, else dropped. The default,
@@ -63,7 +68,7 @@
 //!     coverage_min_fraction: 0.9,
 //!     max_gap: TimeSpan::parse("5s")?,
 //!     fill: GapFill::Hold,
-//!     gyro: GyroSpec { signal: "gyro_pulses".into(), pulse_equivalent_deg: 1e-4, reference_rate_dph: 0.0 },
+//!     gyro: GyroSpec::pulses("gyro_pulses", 1e-4, 0.0),
 //! };
 //! let aligned = resample(&signals, &spec)?;
 //! let features = [FeatureExpr::parse("T_a")?, FeatureExpr::parse("d/dt(T_a)@10s")?];
@@ -88,6 +93,7 @@
 //!     coverage_min_fraction = 0.9
 //!     max_gap = "1min"
 //!     gyro = { signal = "gyro_pulses", pulse_equivalent_deg = 1e-4, reference_rate_dph = 9.7 }
+//!     ## or, for a gyro logged as a rate: gyro = { signal = "gyro", unit = "rad/s", reference_rate_dph = 9.7 }
 //!     [derive]
 //!     slope = "causal"
 //!     define = { T = "mean(T_a,T_b)" }
@@ -107,7 +113,7 @@ pub use derive::{derive, DeriveOptions, DeriveReport, FeatureTable, SlopeWindow}
 pub use error::FeatureError;
 pub use expr::FeatureExpr;
 pub use resample::{
-    resample, Aligned, GapFill, GapReport, GyroSpec, ResampleSpec, SignalGaps, BIAS_COLUMN,
-    RATE_COLUMN, TIME_COLUMN, VALUE_COLUMN,
+    resample, Aligned, GapFill, GapReport, GyroScale, GyroSpec, RateUnit, ResampleSpec, SignalGaps,
+    BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN, VALUE_COLUMN,
 };
 pub use timespan::TimeSpan;

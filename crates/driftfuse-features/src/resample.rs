@@ -1,4 +1,5 @@
-//! Put every signal on one regular time grid, with the gyro rate formed from summed pulses.
+//! Put every signal on one regular time grid, with the gyro rate formed from summed pulses or from
+//! the time-weighted mean of rate samples.
 
 use std::collections::BTreeMap;
 
@@ -25,16 +26,181 @@ pub const BIAS_COLUMN: &str = "bias_dph";
 /// timestamps from different epochs allocating without bound.
 const MAX_BINS: usize = 50_000_000;
 
-/// How the gyro's pulse counts become a rate.
+/// The unit of a gyro signal logged as a rate. In TOML `"rad/s"`, `"deg/s"` or `"deg/h"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum RateUnit {
+    /// Radians per second (ROS `sensor_msgs/msg/Imu` `angular_velocity`).
+    #[serde(rename = "rad/s")]
+    RadPerS,
+    /// Degrees per second.
+    #[serde(rename = "deg/s")]
+    DegPerS,
+    /// Degrees per hour (the unit of every rate driftfuse computes).
+    #[serde(rename = "deg/h")]
+    DegPerH,
+}
+
+impl RateUnit {
+    /// Every unit, in the order the error messages list them.
+    pub const ALL: [RateUnit; 3] = [Self::RadPerS, Self::DegPerS, Self::DegPerH];
+
+    /// `rad/s`, `deg/s` or `deg/h`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::RadPerS => "rad/s",
+            Self::DegPerS => "deg/s",
+            Self::DegPerH => "deg/h",
+        }
+    }
+
+    /// Degrees per hour in one of this unit: 180/π · 3600 for rad/s, 3600 for deg/s, 1 for deg/h.
+    pub fn dph_per_unit(self) -> f64 {
+        match self {
+            Self::RadPerS => 3600.0 * 180.0 / std::f64::consts::PI,
+            Self::DegPerS => 3600.0,
+            Self::DegPerH => 1.0,
+        }
+    }
+}
+
+impl std::fmt::Display for RateUnit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for RateUnit {
+    type Err = String;
+    /// `rad/s`, `deg/s` or `deg/h` (exactly as written here).
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|u| u.as_str() == s)
+            .ok_or_else(|| {
+                format!("unknown rate unit `{s}`; use \"rad/s\", \"deg/s\" or \"deg/h\"")
+            })
+    }
+}
+
+/// What the gyro signal's values are, and so how a bin's rate is formed from them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GyroScale {
+    /// Integer pulse counts per sample interval: a bin's rate is
+    /// `Σ pulses × pulse_equivalent_deg / covered duration` (× 3600 for deg/h).
+    Pulses {
+        /// Angle per pulse, degrees (finite, > 0).
+        pulse_equivalent_deg: f64,
+    },
+    /// A rate per sample (the mean rate over the sample's interval), in `unit`: a bin's rate is
+    /// the time-weighted mean `Σ rate × sample duration / covered duration`, converted to deg/h.
+    Rate {
+        /// The unit of the signal's values.
+        unit: RateUnit,
+    },
+}
+
+/// How the gyro signal becomes a rate in deg/h, and the declared reference rate.
+///
+/// In TOML, one of the two scale keys (never both):
+/// `gyro = { signal = "gyro", pulse_equivalent_deg = 2.5e-5, reference_rate_dph = 7.1 }` (pulse
+/// counts; the form this type always had) or
+/// `gyro = { signal = "gyro", unit = "rad/s", reference_rate_dph = 7.1 }` (a rate). Unknown keys
+/// are rejected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "GyroSpecToml", into = "GyroSpecToml")]
 pub struct GyroSpec {
-    /// Name of the signal holding the pulse count per sample interval.
+    /// Name of the gyro signal (pulse counts or rate samples, per `scale`).
     pub signal: String,
-    /// Angle per pulse, degrees.
-    pub pulse_equivalent_deg: f64,
+    /// What the signal's values are.
+    pub scale: GyroScale,
     /// Declared reference rate (e.g. the Earth-rate component for a static test), deg/h.
     pub reference_rate_dph: f64,
+}
+
+impl GyroSpec {
+    /// A gyro logged as pulse counts, `pulse_equivalent_deg` degrees per pulse.
+    pub fn pulses(
+        signal: impl Into<String>,
+        pulse_equivalent_deg: f64,
+        reference_rate_dph: f64,
+    ) -> Self {
+        GyroSpec {
+            signal: signal.into(),
+            scale: GyroScale::Pulses {
+                pulse_equivalent_deg,
+            },
+            reference_rate_dph,
+        }
+    }
+
+    /// A gyro logged as a rate in `unit`.
+    pub fn rate(signal: impl Into<String>, unit: RateUnit, reference_rate_dph: f64) -> Self {
+        GyroSpec {
+            signal: signal.into(),
+            scale: GyroScale::Rate { unit },
+            reference_rate_dph,
+        }
+    }
+}
+
+/// The TOML/serde form of [`GyroSpec`]: the scale as one of two optional keys.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GyroSpecToml {
+    signal: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pulse_equivalent_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    unit: Option<RateUnit>,
+    reference_rate_dph: f64,
+}
+
+impl TryFrom<GyroSpecToml> for GyroSpec {
+    type Error = String;
+    fn try_from(g: GyroSpecToml) -> Result<Self, String> {
+        let scale = match (g.pulse_equivalent_deg, g.unit) {
+            (Some(pulse_equivalent_deg), None) => GyroScale::Pulses {
+                pulse_equivalent_deg,
+            },
+            (None, Some(unit)) => GyroScale::Rate { unit },
+            (Some(_), Some(_)) => {
+                return Err(format!(
+                    "gyro `{}`: give either `pulse_equivalent_deg` (the signal is pulse counts) \
+                     or `unit` (the signal is a rate), not both",
+                    g.signal
+                ))
+            }
+            (None, None) => {
+                return Err(format!(
+                    "gyro `{}`: say what the signal is: `pulse_equivalent_deg = ...` (degrees per \
+                     pulse, for pulse counts) or `unit = \"rad/s\" | \"deg/s\" | \"deg/h\"` (for a rate)",
+                    g.signal
+                ))
+            }
+        };
+        Ok(GyroSpec {
+            signal: g.signal,
+            scale,
+            reference_rate_dph: g.reference_rate_dph,
+        })
+    }
+}
+
+impl From<GyroSpec> for GyroSpecToml {
+    fn from(g: GyroSpec) -> Self {
+        let (pulse_equivalent_deg, unit) = match g.scale {
+            GyroScale::Pulses {
+                pulse_equivalent_deg,
+            } => (Some(pulse_equivalent_deg), None),
+            GyroScale::Rate { unit } => (None, Some(unit)),
+        };
+        GyroSpecToml {
+            signal: g.signal,
+            pulse_equivalent_deg,
+            unit,
+            reference_rate_dph: g.reference_rate_dph,
+        }
+    }
 }
 
 /// How an empty bin of a non-gyro signal is filled across a short gap (at most
@@ -132,9 +298,22 @@ pub struct Aligned {
 /// Per-bin aggregates of one signal, as group_by_dynamic returns them.
 struct Bins {
     k: Vec<i64>,
-    sum: Vec<f64>,
-    mean: Vec<f64>,
+    /// Per [`Agg`]: the mean of the values, the sum of the values, or the sum of value × sample
+    /// duration (ns).
+    value: Vec<f64>,
     covered_ns: Vec<i64>,
+}
+
+/// What a signal's bin value aggregates.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Agg {
+    /// The mean of the samples (slow signals).
+    Mean,
+    /// The sum of the samples (pulse counts).
+    Sum,
+    /// The sum of sample × its duration in ns (rates: divided by the covered ns, the time-weighted
+    /// mean).
+    DurationWeightedSum,
 }
 
 impl ResampleSpec {
@@ -158,14 +337,18 @@ impl ResampleSpec {
                 &format!("must be in (0, 1], got {}", self.coverage_min_fraction),
             );
         }
-        if !(self.gyro.pulse_equivalent_deg.is_finite() && self.gyro.pulse_equivalent_deg > 0.0) {
-            return bad(
-                "gyro.pulse_equivalent_deg",
-                &format!(
-                    "must be a positive number, got {}",
-                    self.gyro.pulse_equivalent_deg
-                ),
-            );
+        if let GyroScale::Pulses {
+            pulse_equivalent_deg,
+        } = self.gyro.scale
+        {
+            if !(pulse_equivalent_deg.is_finite() && pulse_equivalent_deg > 0.0) {
+                return bad(
+                    "gyro.pulse_equivalent_deg",
+                    &format!(
+                        "must be a positive number of degrees per pulse, got {pulse_equivalent_deg}"
+                    ),
+                );
+            }
         }
         if !self.gyro.reference_rate_dph.is_finite() {
             return bad("gyro.reference_rate_dph", "must be a finite number");
@@ -211,8 +394,13 @@ pub fn resample(
 
     let mut bins = Vec::with_capacity(signals.len());
     let mut report = GapReport::default();
-    for (name, frame) in signals {
-        let (b, interval_ns) = bin_signal(name, frame, period_ns)?;
+    for (j, (name, frame)) in signals.iter().enumerate() {
+        let agg = match (j == gyro_index, spec.gyro.scale) {
+            (false, _) => Agg::Mean,
+            (true, GyroScale::Pulses { .. }) => Agg::Sum,
+            (true, GyroScale::Rate { .. }) => Agg::DurationWeightedSum,
+        };
+        let (b, interval_ns) = bin_signal(name, frame, period_ns, agg)?;
         report.per_signal.insert(
             name.clone(),
             SignalGaps {
@@ -280,11 +468,20 @@ pub fn resample(
             if coverage < min_cov {
                 low_j[i] = true;
             }
-            value[i] = if is_gyro {
-                let secs = b.covered_ns[idx] as f64 * 1e-9;
-                b.sum[idx] * spec.gyro.pulse_equivalent_deg / secs * 3600.0
-            } else {
-                b.mean[idx]
+            value[i] = match (is_gyro, spec.gyro.scale) {
+                (
+                    true,
+                    GyroScale::Pulses {
+                        pulse_equivalent_deg,
+                    },
+                ) => {
+                    let secs = b.covered_ns[idx] as f64 * 1e-9;
+                    b.value[idx] * pulse_equivalent_deg / secs * 3600.0
+                }
+                (true, GyroScale::Rate { unit }) => {
+                    b.value[idx] / b.covered_ns[idx] as f64 * unit.dph_per_unit()
+                }
+                (false, _) => b.value[idx],
             };
         }
         let mut gap_j = vec![false; len];
@@ -439,9 +636,14 @@ fn fill_gaps(
     }
 }
 
-/// Validate one signal frame and aggregate it per bin with polars' `group_by_dynamic`.
-/// Returns the bins and the nominal sample interval.
-fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i64), FeatureError> {
+/// Validate one signal frame and aggregate it per bin with polars' `group_by_dynamic`, the value
+/// per `agg`. Returns the bins and the nominal sample interval.
+fn bin_signal(
+    name: &str,
+    frame: &DataFrame,
+    period_ns: i64,
+    agg: Agg,
+) -> Result<(Bins, i64), FeatureError> {
     let column = |c: &'static str| {
         frame.column(c).map_err(|_| FeatureError::BadColumn {
             signal: name.to_string(),
@@ -534,6 +736,14 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
     }));
 
     let height = t.len();
+    // A rate sample counts for the time it covers: aggregate rate × duration, as the pulse path
+    // sums pulses (each the integral of the rate over its sample's interval).
+    let v_col = if agg == Agg::DurationWeightedSum {
+        let w: Vec<f64> = v.iter().zip(&dur).map(|(v, d)| v * *d as f64).collect();
+        Column::new(VALUE_COLUMN.into(), w)
+    } else {
+        v_col
+    };
     t_col.set_sorted_flag(IsSorted::Ascending);
     let dur = Column::from(Int64Chunked::from_vec("dur_ns".into(), dur).into_series());
     let df = DataFrame::new(height, vec![t_col, v_col, dur]).map_err(FeatureError::polars(
@@ -553,8 +763,10 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
         .lazy()
         .group_by_dynamic(col(TIME_COLUMN), [] as [Expr; 0], options)
         .agg([
-            col(VALUE_COLUMN).sum().alias("sum"),
-            col(VALUE_COLUMN).mean().alias("mean"),
+            match agg {
+                Agg::Mean => col(VALUE_COLUMN).mean().alias("value"),
+                Agg::Sum | Agg::DurationWeightedSum => col(VALUE_COLUMN).sum().alias("value"),
+            },
             col("dur_ns").sum().alias("covered_ns"),
         ])
         .collect()
@@ -582,8 +794,7 @@ fn bin_signal(name: &str, frame: &DataFrame, period_ns: i64) -> Result<(Bins, i6
     let labels = get_i64(TIME_COLUMN)?;
     let bins = Bins {
         k: labels.iter().map(|l| l.div_euclid(period_ns)).collect(),
-        sum: get_f64("sum")?,
-        mean: get_f64("mean")?,
+        value: get_f64("value")?,
         covered_ns: get_i64("covered_ns")?,
     };
     Ok((bins, interval_ns))

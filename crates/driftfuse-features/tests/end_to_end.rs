@@ -85,11 +85,7 @@ fn least_squares_on_the_features_recovers_the_drift_law() {
         coverage_min_fraction: 0.95,
         max_gap: TimeSpan::parse("30s").expect("gap"),
         fill: GapFill::Hold,
-        gyro: GyroSpec {
-            signal: "gyro_pulses".into(),
-            pulse_equivalent_deg: PE_DEG,
-            reference_rate_dph: REF_DPH,
-        },
+        gyro: GyroSpec::pulses("gyro_pulses", PE_DEG, REF_DPH),
     };
     let aligned = resample(&signals, &spec).expect("resample");
     assert_eq!(aligned.gap_report.kept_bins, 720);

@@ -28,11 +28,7 @@ fn spec(period: &str, coverage: f64, max_gap: &str) -> ResampleSpec {
         coverage_min_fraction: coverage,
         max_gap: TimeSpan::parse(max_gap).expect("max_gap"),
         fill,
-        gyro: GyroSpec {
-            signal: "gyro_pulses".into(),
-            pulse_equivalent_deg: PE,
-            reference_rate_dph: 10.0,
-        },
+        gyro: GyroSpec::pulses("gyro_pulses", PE, 10.0),
     }
 }
 

@@ -499,11 +499,11 @@ pub fn run(
                 })?;
             }
         }
-        let gyro = GyroSpec {
-            signal: "gyro".into(),
-            pulse_equivalent_deg: info.pulse_equivalent_arcsec / 3600.0,
-            reference_rate_dph: info.reference_rate_dph,
-        };
+        let gyro = GyroSpec::pulses(
+            "gyro",
+            info.pulse_equivalent_arcsec / 3600.0,
+            info.reference_rate_dph,
+        );
         let rs = |period: TimeSpan| ResampleSpec {
             period,
             coverage_min_fraction: grid.coverage_min_fraction,
