@@ -29,6 +29,8 @@ enum Command {
     Run(commands::run::Args),
     /// Validate a pipeline file without running it.
     Check(commands::run::CheckArgs),
+    /// Write a fitted model (and its feature derivation) as one C or Rust source file.
+    Export(commands::export::Args),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => commands::sim::run(args),
         Command::Run(args) => commands::run::run_cmd(args),
         Command::Check(args) => commands::run::check(args),
+        Command::Export(args) => commands::export::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -318,6 +318,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
         .tempfile_in(dir)
         .map_err(io("creating a temporary file beside"))?;
     tmp.write_all(bytes).map_err(io("writing"))?;
+    // A temporary file is created private (0600); the export is an ordinary source file.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(io("setting the permissions of"))?;
+    }
     tmp.as_file().sync_all().map_err(io("syncing"))?;
     tmp.persist(path)
         .map_err(|e| io("renaming the temporary file to")(e.error))?;

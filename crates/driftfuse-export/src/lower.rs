@@ -197,7 +197,7 @@ impl ModelIr {
         let f = &self.funcs[i];
         match &f.body {
             Body::Poly(terms) => format!(
-                "poly_ls: per term 1 add + 1 mul per factor (+ repeated squaring for powers): {} terms",
+                "poly_ls: per term 1 add, 1 mul per factor and floor(log2 p) + popcount(p) - 1 mul per power p ({} terms)",
                 terms.len()
             ),
             Body::Svr { mean, sv, .. } => format!(

@@ -1,0 +1,618 @@
+//! `driftfuse export` end to end: a short simulated campaign through `driftfuse run` (LS, SVR, a
+//! weighted fusion and a stacking fusion), every row exported as C and as Rust, compiled with the
+//! system C compiler (`-std=c99 -Wall -Wextra -pedantic -Werror -O2`, only `exp` from libm) and
+//! rustc, and run on the recorded sequence: the features derived from the run's own log on its
+//! evaluation grid (predict mode) and the raw grid bins (streaming mode). Both must reproduce
+//! driftfuse's predictions (the run's predictions CSV and `FittedModel::predict`) and its
+//! derived features bit for bit. The C half is skipped, with a message, only without a C compiler.
+//! Also: the defaults and errors of `--training-set`/`--row`, and model files of another format
+//! version.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use driftfuse_features::{
+    derive, resample, Aligned, DeriveOptions, FeatureExpr, GapFill, GyroSpec, ResampleSpec,
+    TimeSpan,
+};
+use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
+
+const SPEC: &str = r#"name = "short"
+seed = 3
+duration = "4h"
+[rates]
+gyro_hz = 10.0
+[[chamber.segment]]
+hold = "20min"
+[[chamber.segment]]
+ramp_to_celsius = 60.0
+rate_celsius_per_min = 1.0
+[[chamber.segment]]
+hold = "40min"
+[[chamber.segment]]
+ramp_to_celsius = -10.0
+rate_celsius_per_min = 1.0
+[[chamber.segment]]
+hold = "20min"
+"#;
+
+/// tests/run_cli.rs's pipeline, with a stacking fusion beside the weighted one.
+const PIPELINE: &str = r#"name = "short"
+[datasets.train]
+sim = "short.toml"
+seed = 1
+[datasets.rerun]
+sim = "short.toml"
+seed = 2
+
+[gyro]
+topic = "/rlg/gyro"
+field = "pulses"
+
+[truth]
+topic = "/truth/drift_dph"
+field = "data"
+
+[signals]
+T_a = { topic = "/rlg/temperature/cavity_a", field = "temperature" }
+T_b = { topic = "/rlg/temperature/cavity_b", field = "temperature" }
+I = { topic = "/rlg/photodiode", field = "data" }
+
+[grid]
+fit = "60s"
+evaluation = "10s"
+
+[define]
+T = "mean(T_a, T_b)"
+
+[models.eq1]
+role = "baseline"
+kind = "poly_ls"
+features = ["T", "d/dt(T)@10min"]
+terms = ["1", "T", "T^2", "d/dt(T)@10min"]
+
+[models.optical]
+role = "submodel"
+kind = "svr"
+features = ["I", "d/dt(I)@10min", "T"]
+c = 10.0
+gamma = 0.3
+solver = "smo"
+
+[models.fused]
+role = "fusion"
+kind = "fusion"
+members = ["eq1", "optical"]
+rule = "inverse_variance"
+cv = { folds = 4, guard = "20min" }
+
+[models.stacked]
+role = "fusion"
+kind = "fusion"
+members = ["eq1", "optical"]
+rule = "stacking"
+stacker = { kind = "poly_ls", terms = ["1", "eq1", "optical"] }
+cv = { folds = 4, guard = "20min" }
+
+[evaluation]
+bootstrap = { replicates = 20, block = "20min", seed = 7 }
+protocols = [
+  { kind = "in_sample", datasets = ["train"] },
+]
+"#;
+
+fn driftfuse(args: &[&str], cwd: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_driftfuse"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run driftfuse")
+}
+
+fn ok(out: &std::process::Output, what: &str) -> String {
+    assert!(
+        out.status.success(),
+        "{what}:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails(out: &std::process::Output, what: &str) -> String {
+    assert_eq!(out.status.code(), Some(1), "{what} should fail");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn c_compiler() -> Option<String> {
+    [
+        std::env::var("CC").ok(),
+        Some("cc".into()),
+        Some("gcc".into()),
+        Some("clang".into()),
+    ]
+    .into_iter()
+    .flatten()
+    .find(|cc| {
+        Command::new(cc)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+fn check(cmd: &mut Command, what: &str) {
+    let out = cmd.output().unwrap_or_else(|e| panic!("{what}: {e}"));
+    ok(&out, what);
+}
+
+fn run_with_input(prog: &Path, args: &[&str], input: &str) -> String {
+    use std::io::Write;
+    let mut child = Command::new(prog)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let mut stdin = child.stdin.take().expect("stdin");
+    let input = input.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
+    let out = child.wait_with_output().expect("wait");
+    writer.join().expect("writer").expect("write");
+    assert!(out.status.success(), "{} failed", prog.display());
+    String::from_utf8(out.stdout).expect("utf8")
+}
+
+fn parse(tok: &str) -> f64 {
+    match tok.trim_start_matches('-') {
+        "nan" | "NaN" => f64::NAN,
+        _ => tok
+            .parse()
+            .unwrap_or_else(|_| panic!("not a number: `{tok}`")),
+    }
+}
+
+/// The run's evaluation grid of dataset `train`, rebuilt from its log exactly as the runner
+/// does (same signals, truth included, same gap policy).
+fn evaluation_grid(run_dir: &Path, cwd: &Path) -> Aligned {
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("manifest.json")).expect("manifest"))
+            .expect("manifest json");
+    let ds = manifest["datasets"]
+        .as_array()
+        .expect("datasets")
+        .iter()
+        .find(|d| d["name"] == "train")
+        .expect("train");
+    let file = cwd.join(ds["file"].as_str().expect("file"));
+    let specs = [
+        SignalSpec::new("gyro", "/rlg/gyro", "pulses"),
+        SignalSpec::new("I", "/rlg/photodiode", "data"),
+        SignalSpec::new("T_a", "/rlg/temperature/cavity_a", "temperature"),
+        SignalSpec::new("T_b", "/rlg/temperature/cavity_b", "temperature"),
+        SignalSpec::new("truth", "/truth/drift_dph", "data"),
+    ];
+    let set = read_signals(&file, &specs, &ReadOptions::default()).expect("read the log");
+    let frames: Vec<(String, polars::prelude::DataFrame)> = set
+        .signals
+        .iter()
+        .map(|s| (s.spec.name.clone(), s.frame.clone()))
+        .collect();
+    let spec = ResampleSpec {
+        period: TimeSpan::parse("10s").expect("period"),
+        coverage_min_fraction: 0.5,
+        max_gap: TimeSpan::parse("30s").expect("gap"),
+        fill: GapFill::Hold,
+        gyro: GyroSpec::pulses(
+            "gyro",
+            ds["pulse_equivalent_arcsec"].as_f64().expect("pe") / 3600.0,
+            ds["reference_rate_dph"].as_f64().expect("ref"),
+        ),
+    };
+    resample(&frames, &spec).expect("resample")
+}
+
+fn derive_options() -> DeriveOptions {
+    let mut define = BTreeMap::new();
+    define.insert(
+        "T".to_string(),
+        FeatureExpr::parse("mean(T_a, T_b)").expect("define"),
+    );
+    DeriveOptions {
+        define,
+        ..DeriveOptions::default()
+    }
+}
+
+/// The run's predictions CSV: t_ns → column → value.
+fn predictions_csv(path: &Path) -> BTreeMap<i64, BTreeMap<String, f64>> {
+    let text = std::fs::read_to_string(path).expect("predictions csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let mut out = BTreeMap::new();
+    for l in lines {
+        let v: Vec<&str> = l.split(',').collect();
+        let t: i64 = v[0].parse().expect("t_ns");
+        let row = header[1..]
+            .iter()
+            .zip(&v[1..])
+            .filter(|(_, s)| !s.is_empty())
+            .map(|(h, s)| (h.to_string(), s.parse::<f64>().expect("value")))
+            .collect();
+        out.insert(t, row);
+    }
+    out
+}
+
+/// Every grid position from the first aligned row to the last, holes all-NaN, as driver input.
+fn grid_lines(a: &Aligned, signals: &[String]) -> (String, Vec<i64>) {
+    let col_f64 = |name: &str| -> Vec<f64> {
+        a.frame
+            .column(name)
+            .expect("column")
+            .f64()
+            .expect("f64")
+            .into_no_null_iter()
+            .collect()
+    };
+    let t: Vec<i64> = a
+        .frame
+        .column("t_ns")
+        .expect("t")
+        .i64()
+        .expect("i64")
+        .into_no_null_iter()
+        .collect();
+    let cols: Vec<Vec<f64>> = signals.iter().map(|s| col_f64(s)).collect();
+    let p = a.period.as_ns();
+    let (mut lines, mut grid_t, mut row) = (String::new(), Vec::new(), 0);
+    let mut tk = t[0];
+    while tk <= t[t.len() - 1] {
+        let vals: Vec<String> = if t[row] == tk {
+            row += 1;
+            cols.iter().map(|c| format!("{:e}", c[row - 1])).collect()
+        } else {
+            vec!["nan".into(); signals.len()]
+        };
+        lines.push_str(&vals.join(" "));
+        lines.push('\n');
+        grid_t.push(tk);
+        tk += p;
+    }
+    (lines, grid_t)
+}
+
+/// Exports `row` as C and Rust with the CLI and builds both with the driver; returns the
+/// programs (C only when a compiler is there) and the loaded selection.
+fn build_row(dir: &Path, row: &str, cc: Option<&str>) -> Vec<(&'static str, PathBuf)> {
+    let d = dir.join(format!("build-{row}"));
+    std::fs::create_dir_all(&d).expect("dir");
+    let mut progs = Vec::new();
+    let id = driftfuse_export::ident(row);
+    let model = dir.join("out/model.json");
+    let m = model.to_str().expect("utf8 path");
+    let rs = d.join("model.rs");
+    let say = ok(
+        &driftfuse(
+            &[
+                "export",
+                "--model",
+                m,
+                "--row",
+                row,
+                "--lang",
+                "rust",
+                "--out",
+                rs.to_str().expect("path"),
+            ],
+            dir,
+        ),
+        "export rust",
+    );
+    assert!(say.contains("per prediction:"), "{say}");
+    std::fs::write(
+        d.join("main.rs"),
+        driftfuse_export::driver::rust_driver(true),
+    )
+    .expect("main");
+    check(
+        Command::new(std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into()))
+            .args([
+                "--edition",
+                "2021",
+                "-O",
+                "-D",
+                "warnings",
+                "main.rs",
+                "-o",
+                "rust-prog",
+            ])
+            .current_dir(&d),
+        &format!("rustc build-{row}/main.rs"),
+    );
+    progs.push(("rust", d.join("rust-prog")));
+    if let Some(cc) = cc {
+        let c = d.join("model.c");
+        ok(
+            &driftfuse(
+                &[
+                    "export",
+                    "--model",
+                    m,
+                    "--row",
+                    row,
+                    "--lang",
+                    "c",
+                    "--out",
+                    c.to_str().expect("path"),
+                ],
+                dir,
+            ),
+            "export c",
+        );
+        let flags = [
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-pedantic",
+            "-Werror",
+            "-O2",
+        ];
+        check(
+            Command::new(cc)
+                .args(flags)
+                .args(["-c", "model.c", "-o", "model.o"])
+                .current_dir(&d),
+            &format!("{cc} -c build-{row}/model.c"),
+        );
+        if let Ok(nm) = Command::new("nm")
+            .args(["-u", "model.o"])
+            .current_dir(&d)
+            .output()
+        {
+            let syms = String::from_utf8_lossy(&nm.stdout);
+            for s in syms.split_whitespace().filter(|s| *s != "U") {
+                assert_eq!(s, "exp", "{row}: the C file needs `{s}` ({syms})");
+            }
+        }
+        std::fs::write(
+            d.join("main.c"),
+            driftfuse_export::driver::c_driver(&id, true),
+        )
+        .expect("main");
+        check(
+            Command::new(cc)
+                .args(flags)
+                .args(["main.c", "-o", "c-prog", "-lm"])
+                .current_dir(&d),
+            &format!("{cc} build-{row}/main.c"),
+        );
+        progs.push(("c", d.join("c-prog")));
+    }
+    progs
+}
+
+#[test]
+fn exported_models_reproduce_the_run_bit_for_bit() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    std::fs::write(dir.join("short.toml"), SPEC).expect("spec");
+    std::fs::write(dir.join("p.toml"), PIPELINE).expect("pipeline");
+    ok(
+        &driftfuse(
+            &["run", "p.toml", "--out", "out", "--cache", "cache", "-q"],
+            dir,
+        ),
+        "driftfuse run",
+    );
+    let cc = c_compiler();
+    if cc.is_none() {
+        eprintln!("SKIPPED the C half: no C compiler found (cc, gcc, clang; or set CC)");
+    }
+    let run = driftfuse_export::RunModels::load(&dir.join("out/model.json")).expect("load");
+    let grid = evaluation_grid(&dir.join("out"), dir);
+    let csv = predictions_csv(&dir.join("out/e01-in_sample-train-predictions.csv"));
+    for row in ["eq1", "optical", "fused", "stacked"] {
+        let sel = run.select(None, Some(row)).expect("select");
+        let names = sel.model.feature_names().to_vec();
+        let exprs: Vec<FeatureExpr> = names
+            .iter()
+            .map(|n| FeatureExpr::parse(n).expect("feature"))
+            .collect();
+        let table = derive(&grid, &exprs, &derive_options()).expect("derive");
+        let (x, t) = table.to_matrix(&names).expect("matrix");
+        let want = sel.model.predict(x.view()).expect("predict");
+        // The rebuilt features give the run's own predictions.
+        let mut in_csv = 0;
+        for (k, tk) in t.iter().enumerate() {
+            if let Some(v) = csv.get(tk).and_then(|r| r.get(&format!("{row}_dph"))) {
+                assert_eq!(v.to_bits(), want[k].to_bits(), "{row} at t = {tk}");
+                in_csv += 1;
+            }
+        }
+        assert!(
+            in_csv > 1000,
+            "{row}: only {in_csv} rows matched the run's CSV"
+        );
+        let progs = build_row(dir, row, cc.as_deref());
+        let input: String = x
+            .outer_iter()
+            .map(|r| {
+                let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
+                v.join(" ") + "\n"
+            })
+            .collect();
+        let dag = driftfuse_export::export(&run, &sel, &Default::default())
+            .expect("export")
+            .features
+            .expect("features");
+        let (lines, grid_t) = grid_lines(&grid, &dag.signals);
+        let at: BTreeMap<i64, usize> = t.iter().enumerate().map(|(i, &tk)| (tk, i)).collect();
+        for (lang, prog) in &progs {
+            let got: Vec<f64> = run_with_input(prog, &[], &input)
+                .lines()
+                .map(parse)
+                .collect();
+            assert_eq!(got.len(), want.len(), "{row} {lang}");
+            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "{row} {lang} row {k}: {g:e} vs {w:e}"
+                );
+            }
+            let streamed = run_with_input(prog, &["stream"], &lines);
+            let mut n_def = 0;
+            for (line, tk) in streamed.lines().zip(&grid_t) {
+                match at.get(tk) {
+                    None => assert_eq!(line, "undef", "{row} {lang} at t = {tk}"),
+                    Some(&i) => {
+                        n_def += 1;
+                        let (f, p) = line
+                            .split_once(" | ")
+                            .unwrap_or_else(|| panic!("{row} {lang} at t = {tk}: `{line}`"));
+                        for (j, v) in f.split_whitespace().map(parse).enumerate() {
+                            assert_eq!(
+                                v.to_bits(),
+                                x[[i, j]].to_bits(),
+                                "{row} {lang} t = {tk}: {} = {v:e}, driftfuse {:e}",
+                                names[j],
+                                x[[i, j]]
+                            );
+                        }
+                        assert_eq!(parse(p).to_bits(), want[i].to_bits(), "{row} {lang} {tk}");
+                    }
+                }
+            }
+            assert_eq!(streamed.lines().count(), grid_t.len(), "{row} {lang}");
+            assert_eq!(n_def, t.len(), "{row} {lang}");
+            eprintln!(
+                "{row} ({lang}): {} feature rows and {} streamed bins ({n_def} defined) bit-identical",
+                want.len(),
+                grid_t.len()
+            );
+        }
+    }
+
+    // Defaults and choices: two fusions, so --row is needed, and the message lists the rows.
+    let m = dir.join("out/model.json");
+    let m = m.to_str().expect("path");
+    let err = fails(
+        &driftfuse(
+            &["export", "--model", m, "--lang", "c", "--out", "x.c"],
+            dir,
+        ),
+        "export without --row",
+    );
+    assert!(err.contains("has 2 fusions"), "{err}");
+    assert!(
+        err.contains("pass --row with one of: eq1 (poly_ls), fused (fusion), optical (svr), stacked (fusion)"),
+        "{err}"
+    );
+    let err = fails(
+        &driftfuse(
+            &[
+                "export", "--model", m, "--row", "fuse", "--lang", "c", "--out", "x.c",
+            ],
+            dir,
+        ),
+        "export of an unknown row",
+    );
+    assert!(err.contains("has no model `fuse`"), "{err}");
+    let err = fails(
+        &driftfuse(
+            &[
+                "export",
+                "--model",
+                m,
+                "--training-set",
+                "rerun",
+                "--row",
+                "eq1",
+                "--lang",
+                "c",
+                "--out",
+                "x.c",
+            ],
+            dir,
+        ),
+        "export of an unknown training set",
+    );
+    assert!(
+        err.contains("no training set `rerun`; pass --training-set with one of: train"),
+        "{err}"
+    );
+    assert!(!dir.join("x.c").exists(), "nothing written on errors");
+
+    // Another format version of the file, or of one artifact, is refused with what to do.
+    let text = std::fs::read_to_string(dir.join("out/model.json")).expect("model.json");
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    v["format_version"] = 2.into();
+    std::fs::write(dir.join("v2.json"), v.to_string()).expect("write");
+    let err = fails(
+        &driftfuse(
+            &[
+                "export", "--model", "v2.json", "--row", "eq1", "--lang", "c", "--out", "x.c",
+            ],
+            dir,
+        ),
+        "export of a format_version 2 file",
+    );
+    assert!(
+        err.contains("model file format_version 2, this driftfuse reads version 1"),
+        "{err}"
+    );
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    v["training_sets"]["train"]["optical"]["artifact"]["format_version"] = 7.into();
+    std::fs::write(dir.join("art7.json"), v.to_string()).expect("write");
+    let err = fails(
+        &driftfuse(
+            &[
+                "export",
+                "--model",
+                "art7.json",
+                "--row",
+                "optical",
+                "--lang",
+                "rust",
+                "--out",
+                "x.rs",
+            ],
+            dir,
+        ),
+        "export of an artifact of format_version 7",
+    );
+    assert!(
+        err.contains("model `optical` of training set `train` is an artifact of format_version 7, this driftfuse reads version 1"),
+        "{err}"
+    );
+    // The other rows of that file still export.
+    ok(
+        &driftfuse(
+            &[
+                "export",
+                "--model",
+                "art7.json",
+                "--row",
+                "eq1",
+                "--lang",
+                "c",
+                "--out",
+                "eq1.c",
+            ],
+            dir,
+        ),
+        "export eq1 beside a bad artifact",
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .expect("list")
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(".driftfuse-export")
+        })
+        .collect();
+    assert!(leftovers.is_empty(), "temp files left: {leftovers:?}");
+}
