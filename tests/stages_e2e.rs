@@ -27,6 +27,7 @@ fn simulated_run(dir: &std::path::Path) -> (DatasetSpec, std::path::PathBuf) {
     let options = SimOptions {
         duration_s: None,
         encoding: Encoding::Json,
+        ..SimOptions::default()
     };
     simulate(&spec, SEED, &options, &out, &mut |_| {}).expect("simulate the default spec");
     (spec, out)

@@ -240,6 +240,7 @@ fn resolve_dataset(
                 let options = driftfuse_sim::SimOptions {
                     duration_s: src.duration.map(|d| d.as_secs_f64()),
                     encoding: Default::default(),
+                    ..Default::default()
                 };
                 let ds = name.to_string();
                 let file = driftfuse_sim::ensure_cached(

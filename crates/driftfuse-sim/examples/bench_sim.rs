@@ -21,6 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let options = SimOptions {
         duration_s: Some(hours * 3600.0),
         encoding,
+        ..SimOptions::default()
     };
     let start = Instant::now();
     let summary = simulate(&spec, 1, &options, &out, &mut |_| {})?;

@@ -27,6 +27,7 @@
 //! | topic | JSON fields | ROS 2 type (cdr) | default rate |
 //! | --- | --- | --- | --- |
 //! | `/rlg/gyro` | `pulses` (i64, counts in the interval), `interval_ns` (u64) | `driftfuse_msgs/msg/GyroPulses` | 100 Hz |
+//! | `/rlg/imu` (instead of `/rlg/gyro` with [`GyroFormat::Imu`]) | `sensor_msgs/msg/Imu` fields; `angular_velocity.z` in rad/s | `sensor_msgs/msg/Imu` | 100 Hz |
 //! | `/rlg/temperature/cavity_a`, `/rlg/temperature/cavity_b`, `/rlg/temperature/housing` | `temperature` (°C), `variance` (°C²) | `sensor_msgs/msg/Temperature` | 1 Hz |
 //! | `/rlg/photodiode` | `data` (V) | `std_msgs/msg/Float64` | 10 Hz |
 //! | `/rlg/dither` | `data` (Hz) | `std_msgs/msg/Float64` | 1 Hz |
@@ -39,6 +40,14 @@
 //! `pulse_equivalent_deg` and `reference_rate_dph` (the Earth-rate component the pipeline
 //! subtracts: `15.041067 · (cos φ cos e cos a + sin φ sin e)` °/h for latitude φ, axis azimuth a
 //! and elevation e).
+//!
+//! With [`SimOptions::gyro_format`] = [`GyroFormat::Imu`] the gyro is written as
+//! `sensor_msgs/msg/Imu` on `/rlg/imu` instead: `angular_velocity.z` in rad/s =
+//! `pulses · pulse_equivalent_rad / (interval_ns · 1e-9)`, the same counts (same seed, same noise,
+//! same quantization) as a rate, so both forms resample to the same bin rates. The metadata record
+//! then adds `gyro_format = imu`, `gyro_field = angular_velocity.z`, `gyro_unit = rad/s` and
+//! `gyro_interval_ns`, and `gyro_topic` is `/rlg/imu`; without `gyro_format` (the default, whose
+//! bytes are unchanged) the gyro is pulses in field `pulses` of `gyro_topic`.
 //!
 //! # Example
 //! ```
@@ -76,7 +85,7 @@ pub use model::{
     reference_rate_dph, run_model, GyroSample, MemoryRecorder, RunSummary, SampleSink, Thermometer,
     TruthSample, EARTH_RATE_DPH,
 };
-pub use output::{schemas, topics, Encoding};
+pub use output::{schemas, topics, Encoding, GyroFormat};
 pub use spec::{DatasetSpec, DEFAULT_SPEC_TOML};
 
 /// Options of one simulation run.
@@ -87,6 +96,9 @@ pub struct SimOptions {
     pub duration_s: Option<f64>,
     /// Message encoding.
     pub encoding: Encoding,
+    /// How the gyro is written: pulse counts on `/rlg/gyro` (default) or `sensor_msgs/msg/Imu`
+    /// in rad/s on `/rlg/imu`. The default writes the same bytes as before the option existed.
+    pub gyro_format: GyroFormat,
 }
 
 /// What [`simulate`] wrote.
@@ -149,12 +161,31 @@ pub fn metadata_entries(
         "pulse_equivalent_deg",
         fmt_f64(spec.noise.pulse_equivalent_arcsec / 3600.0),
     );
-    put("gyro_topic", topics::GYRO.into());
+    put("gyro_topic", options.gyro_format.topic().into());
     put("gyro_rate_hz", fmt_f64(spec.rates.gyro_hz));
-    put(
-        "gyro_rate_formula",
-        "rate_dph = pulses * pulse_equivalent_arcsec / (interval_ns * 1e-9)".into(),
-    );
+    match options.gyro_format {
+        // Unchanged keys: the default file keeps its bytes.
+        GyroFormat::Pulses => put(
+            "gyro_rate_formula",
+            "rate_dph = pulses * pulse_equivalent_arcsec / (interval_ns * 1e-9)".into(),
+        ),
+        GyroFormat::Imu => {
+            put("gyro_format", GyroFormat::Imu.as_str().into());
+            put("gyro_field", GyroFormat::Imu.field().into());
+            put("gyro_unit", GyroFormat::Imu.unit().into());
+            put(
+                "gyro_interval_ns",
+                model::period_ns(spec.rates.gyro_hz).to_string(),
+            );
+            put(
+                "gyro_rate_formula",
+                "angular_velocity.z [rad/s] = pulses * pulse_equivalent_rad / (interval_ns * 1e-9) \
+                 over the interval (stamp - gyro_interval_ns, stamp]; rate_dph = angular_velocity.z \
+                 * 180/pi * 3600"
+                    .into(),
+            );
+        }
+    }
     put("truth_drift_topic", topics::TRUTH_DRIFT.into());
     put("expected_q_urad", fmt_f64(quantization_q_rad(spec) * 1e6));
     m
@@ -175,7 +206,12 @@ pub fn simulate(
     progress: &mut dyn FnMut(f64),
 ) -> Result<SimSummary, SimError> {
     spec.validate()?;
-    let mut sink = output::McapSink::create(out, options.encoding)?;
+    let mut sink = output::McapSink::create(
+        out,
+        options.encoding,
+        options.gyro_format,
+        spec.noise.pulse_equivalent_arcsec,
+    )?;
     let run = run_model(spec, seed, options.duration_s, &mut sink, progress)?;
     sink.write_metadata(&metadata_entries(spec, seed, options, run.duration_s))?;
     let messages = sink.finish()?;
@@ -183,16 +219,21 @@ pub fn simulate(
 }
 
 /// The file name a cached dataset gets in a cache folder: `<name>-<hash>.mcap`, the hash
-/// (FNV-1a 64) covering the simulator version, the full spec, the seed, duration and encoding, so a
-/// changed spec never reuses a stale file.
+/// (FNV-1a 64) covering the simulator version, the full spec, the seed, duration, encoding and a
+/// non-default gyro format, so a changed spec never reuses a stale file (and the default's name is
+/// the one it had before the gyro format existed).
 pub fn cached_file_name(spec: &DatasetSpec, seed: u64, options: &SimOptions) -> String {
-    let key = format!(
+    let mut key = format!(
         "{}\n{}\n{seed}\n{:?}\n{}",
         env!("CARGO_PKG_VERSION"),
         spec.to_toml_string(),
         options.duration_s,
         options.encoding.as_str()
     );
+    if options.gyro_format != GyroFormat::Pulses {
+        key.push_str("\ngyro=");
+        key.push_str(options.gyro_format.as_str());
+    }
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in key.bytes() {
         h ^= b as u64;
