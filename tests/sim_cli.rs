@@ -168,3 +168,105 @@ fn sim_refuses_non_finite_and_non_physical_specs_naming_the_key() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// `driftfuse sim --gyro imu` writes the same run as the default pulses, as a rate: ingested with
+/// what the metadata record says (topic, field, unit) and resampled with the rate form of
+/// `GyroSpec`, it gives the bin rates the pulse form gives on the default file.
+#[test]
+fn sim_gyro_imu_resamples_to_the_same_rates_as_pulses() {
+    use driftfuse_features::{resample, GyroSpec, RateUnit, ResampleSpec, TimeSpan};
+    use driftfuse_mcap::{read_metadata, read_signals, ReadOptions, SignalSpec, TimeBase};
+
+    let dir = tempfile::tempdir().unwrap();
+    for encoding in ["json", "cdr"] {
+        let mut files = Vec::new();
+        for gyro in ["pulses", "imu"] {
+            let out = dir.path().join(format!("{encoding}-{gyro}.mcap"));
+            let o = driftfuse(&[
+                "sim",
+                "default",
+                "--out",
+                out.to_str().unwrap(),
+                "--seed",
+                "9",
+                "--duration",
+                "5min",
+                "--encoding",
+                encoding,
+                "--gyro",
+                gyro,
+                "--quiet",
+            ]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            files.push(out);
+        }
+        let md = |p: &std::path::Path| {
+            let records = read_metadata(p).unwrap();
+            records
+                .into_iter()
+                .find(|r| r.name == "driftfuse.sim")
+                .expect("the simulator's metadata record")
+                .entries
+        };
+        let (mp, mi) = (md(&files[0]), md(&files[1]));
+        assert_eq!(mp["gyro_topic"], "/rlg/gyro");
+        assert!(
+            !mp.contains_key("gyro_field"),
+            "the default's record is unchanged"
+        );
+        assert_eq!(mi["gyro_topic"], "/rlg/imu");
+        assert_eq!(mi["gyro_field"], "angular_velocity.z");
+        assert_eq!(mi["gyro_unit"], "rad/s");
+        let pe_deg: f64 = mp["pulse_equivalent_deg"].parse().unwrap();
+        let reference: f64 = mp["reference_rate_dph"].parse().unwrap();
+        let unit: RateUnit = mi["gyro_unit"].parse().unwrap();
+
+        let read = |p: &std::path::Path, spec: SignalSpec| {
+            let set = read_signals(p, &[spec], &ReadOptions::default()).unwrap();
+            set.get("gyro").unwrap().frame.clone()
+        };
+        let pulses = read(&files[0], SignalSpec::new("gyro", "/rlg/gyro", "pulses"));
+        let imu = read(
+            &files[1],
+            SignalSpec::new("gyro", &mi["gyro_topic"], &mi["gyro_field"]),
+        );
+        // The Imu header stamp is the log time.
+        let stamped = read(
+            &files[1],
+            SignalSpec {
+                time_base: TimeBase::Field("header.stamp".into()),
+                ..SignalSpec::new("gyro", &mi["gyro_topic"], &mi["gyro_field"])
+            },
+        );
+        assert!(stamped.equals(&imu), "{encoding}: header.stamp = log_time");
+        assert_eq!(pulses.height(), 30_000);
+
+        let bins = |frame: polars::prelude::DataFrame, gyro: GyroSpec| {
+            let spec = ResampleSpec {
+                period: TimeSpan::parse("10s").unwrap(),
+                coverage_min_fraction: 0.9,
+                max_gap: TimeSpan::parse("0s").unwrap(),
+                fill: Default::default(),
+                gyro,
+            };
+            let a = resample(&[("gyro".to_string(), frame)], &spec).unwrap();
+            let col = |c: &str| -> Vec<f64> {
+                let s = a
+                    .frame
+                    .column(c)
+                    .unwrap()
+                    .cast(&polars::prelude::DataType::Float64);
+                s.unwrap().f64().unwrap().into_no_null_iter().collect()
+            };
+            (col("t_ns"), col("rate_dph"))
+        };
+        let (tp, rp) = bins(pulses, GyroSpec::pulses("gyro", pe_deg, reference));
+        let (ti, ri) = bins(imu, GyroSpec::rate("gyro", unit, reference));
+        assert_eq!(tp, ti, "{encoding}: the same bins");
+        assert_eq!(rp.len(), 30);
+        for (a, b) in rp.iter().zip(&ri) {
+            assert!(((a - b) / a).abs() < 1e-12, "{encoding}: {a} vs {b} deg/h");
+            assert!((a - reference).abs() < 1.0, "{encoding}: {a} deg/h");
+        }
+    }
+}

@@ -1,12 +1,12 @@
-//! `driftfuse sim SPEC.toml --out FILE.mcap [--seed N] [--duration 2h] [--encoding json|cdr]`:
-//! simulate an MDRLG chamber test and write it as MCAP.
+//! `driftfuse sim SPEC.toml --out FILE.mcap [--seed N] [--duration 2h] [--encoding json|cdr]
+//! [--gyro pulses|imu]`: simulate an MDRLG chamber test and write it as MCAP.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use anyhow::Context;
 use driftfuse_sim::spec::parse_duration_s;
-use driftfuse_sim::{simulate, DatasetSpec, Encoding, SimOptions};
+use driftfuse_sim::{simulate, DatasetSpec, Encoding, GyroFormat, SimOptions};
 
 /// Flags of `driftfuse sim`.
 #[derive(Debug, clap::Args)]
@@ -28,6 +28,12 @@ pub struct Args {
     /// Message encoding: `json` (jsonschema) or `cdr` (ROS 2).
     #[arg(long, default_value = "json", value_parser = ["json", "cdr"])]
     pub encoding: String,
+    /// How the gyro is written: `pulses` (integer counts per interval on /rlg/gyro, the default)
+    /// or `imu` (sensor_msgs/msg/Imu on /rlg/imu, angular_velocity.z in rad/s = the same counts
+    /// times the pulse equivalent over the interval). The metadata record `driftfuse.sim` names
+    /// the topic, field and unit (`gyro_topic`, `gyro_field`, `gyro_unit`).
+    #[arg(long, default_value = "pulses", value_parser = ["pulses", "imu"])]
+    pub gyro: String,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -48,10 +54,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "cdr" => Encoding::Cdr,
         _ => Encoding::Json,
     };
+    let gyro_format = match args.gyro.as_str() {
+        "imu" => GyroFormat::Imu,
+        _ => GyroFormat::Pulses,
+    };
     let seed = args.seed.unwrap_or(spec.seed);
     let options = SimOptions {
         duration_s,
         encoding,
+        gyro_format,
     };
 
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
@@ -76,10 +87,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     .with_context(|| format!("simulating {} into {}", spec.name, args.out.display()))?;
     bar.finish_and_clear();
     eprintln!(
-        "wrote {}: {} ({}), seed {seed}, unit {}, {:.2} h, {} messages ({} gyro), {} mode hops, reference rate {:.4} deg/h, {:.1} s",
+        "wrote {}: {} ({}, gyro as {} on {}), seed {seed}, unit {}, {:.2} h, {} messages ({} gyro), {} mode hops, reference rate {:.4} deg/h, {:.1} s",
         args.out.display(),
         spec.name,
         encoding.as_str(),
+        gyro_format.as_str(),
+        gyro_format.topic(),
         spec.unit.seed,
         summary.run.duration_s / 3600.0,
         summary.messages,
