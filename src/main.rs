@@ -31,6 +31,8 @@ enum Command {
     Check(commands::run::CheckArgs),
     /// Write a fitted model (and its feature derivation) as one C or Rust source file.
     Export(commands::export::Args),
+    /// Print the JSON Schema of the pipeline file or of report.json.
+    Schema(commands::run::SchemaArgs),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Run(args) => commands::run::run_cmd(args),
         Command::Check(args) => commands::run::check(args),
         Command::Export(args) => commands::export::run(args),
+        Command::Schema(args) => commands::run::schema(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -166,3 +166,21 @@ fn summary_table(r: &driftfuse_report::RunReport) -> String {
     }
     s
 }
+
+/// Flags of `driftfuse schema`.
+#[derive(Debug, clap::Args)]
+pub struct SchemaArgs {
+    /// Which schema: `pipeline` (the pipeline TOML) or `report` (report.json).
+    #[arg(value_parser = ["pipeline", "report"])]
+    pub which: String,
+}
+
+/// Runs `driftfuse schema`: prints the JSON Schema (the files in `schemas/` are its output).
+pub fn schema(args: SchemaArgs) -> anyhow::Result<()> {
+    let text = match args.which.as_str() {
+        "report" => driftfuse_report::report_schema(),
+        _ => driftfuse_pipeline::pipeline_schema(),
+    };
+    print!("{text}");
+    Ok(())
+}

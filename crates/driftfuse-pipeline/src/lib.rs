@@ -24,4 +24,4 @@ pub mod spec;
 pub use error::{did_you_mean, Location, PipelineError};
 pub use output::{write_run_dir, MODELS_FORMAT};
 pub use run::{hex, run, DatasetInfo, EvalTables, RunOptions, RunOutcome, Stage};
-pub use spec::{Pipeline, PipelineSpec};
+pub use spec::{pipeline_schema, Pipeline, PipelineSpec};

@@ -169,6 +169,24 @@ pub fn write_run_dir(
         let name = format!("{}-allan.csv", t.stem);
         write(dir, &name, a.as_bytes())?;
         files.push(name);
+        let series: Vec<driftfuse_report::AllanSeries> = t
+            .curves
+            .iter()
+            .map(|(row, c)| driftfuse_report::AllanSeries {
+                label: row,
+                curve: c,
+                unit: driftfuse_allan::RateUnit::DegPerH,
+            })
+            .collect();
+        let opts = driftfuse_report::AllanPlotOptions {
+            title: format!("Overlapping Allan deviation: {}", t.title),
+            show_terms: false,
+            ..Default::default()
+        };
+        let svg = driftfuse_report::allan_svg(&series, None, &opts).map_err(Box::new)?;
+        let name = format!("{}-allan.svg", t.stem);
+        write(dir, &name, svg.as_bytes())?;
+        files.push(name);
     }
 
     use sha2::Digest;

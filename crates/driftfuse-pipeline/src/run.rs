@@ -74,6 +74,37 @@ pub struct DatasetInfo {
     pub reference_rate_dph: f64,
     /// Damage found while reading, if any.
     pub damage: Option<String>,
+    /// Which gyro the run is of, where known: for simulated datasets the spec's unit seed and
+    /// spread (`sim unit 1 (spread 0.15)`).
+    pub unit: Option<String>,
+}
+
+/// In words, how a held-out segment relates to the training segments: another run of the same
+/// unit, another unit, or not known.
+fn unit_relation(
+    infos: &[DatasetInfo],
+    sources: &BTreeMap<String, SegmentSource>,
+    train: &[String],
+    test: &str,
+) -> String {
+    let unit_of = |label: &str| {
+        sources
+            .get(label)
+            .and_then(|(d, _)| infos.iter().find(|i| &i.name == d))
+            .and_then(|i| i.unit.clone())
+    };
+    let test_unit = unit_of(test);
+    let train_units: Vec<Option<String>> = train.iter().map(|t| unit_of(t)).collect();
+    match test_unit {
+        Some(u) if train_units.iter().all(|t| t.as_deref() == Some(u.as_str())) => format!(
+            "another run of the same unit ({u}): a new turn-on, with run-to-run offsets no signal predicts"
+        ),
+        Some(u) if train_units.iter().all(|t| t.is_some()) => format!(
+            "another unit ({u}; trained on {}): unit-to-unit transfer",
+            train_units.iter().flatten().cloned().collect::<Vec<_>>().join(", ")
+        ),
+        _ => "another run (whether of the same unit is not known: the logs do not say)".into(),
+    }
 }
 
 /// Everything a run produced, ready to be written.
@@ -94,6 +125,8 @@ pub struct RunOutcome {
 pub struct EvalTables {
     /// File stem (`e01-cross_dataset-rerun`).
     pub stem: String,
+    /// What the evaluation is, for titles (`cross_dataset on rerun, trained on train`).
+    pub title: String,
     /// Evaluation grid times of the evaluated rows.
     pub t_ns: Vec<i64>,
     /// Columns: `bias_dph`, `truth_dph` (if any), `<model>_dph`...
@@ -318,6 +351,9 @@ fn resolve_dataset(
         pulse_equivalent_arcsec,
         reference_rate_dph,
         damage: None,
+        unit: sim_spec
+            .as_ref()
+            .map(|s| format!("sim unit {} (spread {})", s.unit.seed, s.unit.spread)),
     })
 }
 
@@ -350,6 +386,8 @@ fn frame_span(frames: &[(String, DataFrame)]) -> Option<(i64, i64)> {
 
 /// One evaluation before it runs.
 struct Plan {
+    /// Index of the protocol in the pipeline (evaluations of one protocol are pooled).
+    group: usize,
     protocol: &'static str,
     train: Vec<String>,
     test: String,
@@ -428,12 +466,12 @@ pub fn run(
         s.entry(d.clone()).or_insert((d.clone(), None));
         d.clone()
     };
-    for pr in &p.spec.evaluation.protocols {
+    for (group, pr) in p.spec.evaluation.protocols.iter().enumerate() {
         match pr {
             ProtocolSpec::InSample { datasets } => {
                 for d in datasets {
                     let l = whole(d, &mut seg_sources);
-                    plans.push(Plan { protocol: pr.name(), train: vec![l.clone()], test: l, segment: "train", tests: "the training rows themselves (in-sample: flatters, as the fit absorbs noise)".into() });
+                    plans.push(Plan { group, protocol: pr.name(), train: vec![l.clone()], test: l, segment: "train", tests: "the training rows themselves (in-sample: flatters, as the fit absorbs noise)".into() });
                 }
             }
             ProtocolSpec::Chronological {
@@ -450,13 +488,21 @@ pub fn run(
                 let b = format!("{dataset}[{pct}-100%]");
                 seg_sources.insert(a.clone(), (dataset.clone(), Some((at, true))));
                 seg_sources.insert(b.clone(), (dataset.clone(), Some((at, false))));
-                plans.push(Plan { protocol: pr.name(), train: vec![a], test: b, segment: "test", tests: "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into() });
+                plans.push(Plan { group, protocol: pr.name(), train: vec![a], test: b, segment: "test", tests: "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into() });
             }
             ProtocolSpec::CrossDataset { train, test } => {
                 let tr: Vec<String> = train.iter().map(|d| whole(d, &mut seg_sources)).collect();
                 for d in test {
                     let l = whole(d, &mut seg_sources);
-                    plans.push(Plan { protocol: pr.name(), train: tr.clone(), test: l, segment: "test", tests: "another run (a new turn-on: other offsets; another unit if the dataset is one)".into() });
+                    let tests = unit_relation(&infos, &seg_sources, &tr, &l);
+                    plans.push(Plan {
+                        group,
+                        protocol: pr.name(),
+                        train: tr.clone(),
+                        test: l,
+                        segment: "test",
+                        tests,
+                    });
                 }
             }
             ProtocolSpec::LeaveOneDatasetOut { datasets } => {
@@ -467,12 +513,14 @@ pub fn run(
                         .filter(|x| *x != d)
                         .map(|x| whole(x, &mut seg_sources))
                         .collect();
+                    let tests = unit_relation(&infos, &seg_sources, &tr, &l);
                     plans.push(Plan {
+                        group,
                         protocol: pr.name(),
                         train: tr,
                         test: l,
                         segment: "test",
-                        tests: "a run left out of training".into(),
+                        tests,
                     });
                 }
             }
@@ -709,6 +757,7 @@ pub fn run(
         description: p.spec.description.clone(),
         rank_by: rank_by.into(),
         method_notes: method_notes(p),
+        pooled: pooled(p, &plans, &evaluations, &tables)?,
         evaluations,
         models: models_report,
     };
@@ -719,6 +768,98 @@ pub fn run(
         datasets: infos,
         timings_s: timings,
     })
+}
+
+/// Tie-aware ranks: 1 + the number of entries whose interval lies wholly below this one's.
+fn tie_ranks(ms: &[Option<(f64, [f64; 2])>]) -> Vec<Option<usize>> {
+    ms.iter()
+        .map(|m| m.map(|(_, ci)| 1 + ms.iter().flatten().filter(|(_, cj)| cj[1] < ci[0]).count()))
+        .collect()
+}
+
+/// Pools, per protocol with several held-out segments, each row's Allan curves over them.
+fn pooled(
+    p: &Pipeline,
+    plans: &[Plan],
+    evaluations: &[Evaluation],
+    tables: &[EvalTables],
+) -> Result<Vec<driftfuse_report::Pooled>, PipelineError> {
+    let ev = &p.spec.evaluation;
+    let fit_opts = FitOptions {
+        max_tau_fraction: ev.allan.max_tau_fraction,
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    for group in 0..ev.protocols.len() {
+        let idx: Vec<usize> = (0..plans.len())
+            .filter(|&i| plans[i].group == group && plans[i].segment == "test")
+            .collect();
+        if idx.len() < 2 {
+            continue;
+        }
+        let first = &evaluations[idx[0]];
+        let mut rows = Vec::new();
+        for (k, row) in first.rows.iter().enumerate() {
+            let curves: Vec<AllanCurve> = idx
+                .iter()
+                .filter_map(|&i| tables[i].curves.get(k).map(|(_, c)| c.clone()))
+                .collect();
+            let pooled = driftfuse_allan::pool_curves_at(&curves, ev.allan.confidence).map_err(
+                |source| PipelineError::Allan {
+                    row: row.name.clone(),
+                    dataset: format!("pooled {}", first.protocol),
+                    source: Box::new(source),
+                },
+            )?;
+            let slope = fit_slope_lines(&pooled, RateUnit::DegPerH, &fit_opts);
+            rows.push(driftfuse_report::PooledRow {
+                name: row.name.clone(),
+                kind: row.kind.clone(),
+                b_deg_h: slope.b_deg_h,
+                b_ci_deg_h: slope.b_ci_deg_h,
+                b_tau_s: slope.tau_read_s[2],
+                b_edf: slope.b_edf,
+                b_improvement: None,
+                oracle_ratio: None,
+                rank: None,
+                flags: if slope.b_at_window_edge {
+                    vec!["b_at_window_edge".into()]
+                } else {
+                    Vec::new()
+                },
+            });
+        }
+        let raw_b = rows.first().and_then(|r| r.b_deg_h);
+        let oracle_b = rows
+            .iter()
+            .find(|r| r.kind == "oracle")
+            .and_then(|r| r.b_deg_h);
+        let ms: Vec<Option<(f64, [f64; 2])>> = rows
+            .iter()
+            .map(|r| r.b_deg_h.map(|b| (b, r.b_ci_deg_h.unwrap_or([b, b]))))
+            .collect();
+        let ranks = tie_ranks(&ms);
+        for (r, rank) in rows.iter_mut().zip(ranks) {
+            r.rank = rank;
+            r.b_improvement = match (raw_b, r.b_deg_h) {
+                (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+                _ => None,
+            };
+            r.oracle_ratio = match (r.b_deg_h, oracle_b) {
+                (Some(b), Some(o)) if o > 0.0 => Some(b / o),
+                _ => None,
+            };
+        }
+        out.push(driftfuse_report::Pooled {
+            protocol: first.protocol.clone(),
+            datasets: idx
+                .iter()
+                .map(|&i| evaluations[i].dataset.clone())
+                .collect(),
+            rows,
+        });
+    }
+    Ok(out)
 }
 
 fn method_notes(p: &Pipeline) -> Vec<String> {
@@ -1118,10 +1259,9 @@ fn evaluate(
         }
     };
     let ms: Vec<Option<(f64, [f64; 2])>> = rows.iter().map(metric).collect();
-    for (i, r) in rows.iter_mut().enumerate() {
-        // The oracle is a floor, not a competitor; it is ranked like the rest for reference.
-        r.rank =
-            ms[i].map(|(_, ci)| 1 + ms.iter().flatten().filter(|(_, cj)| cj[1] < ci[0]).count());
+    // The oracle is a floor, not a competitor; it is ranked like the rest for reference.
+    for (r, rank) in rows.iter_mut().zip(tie_ranks(&ms)) {
+        r.rank = rank;
     }
     let mut columns = vec![(
         "bias_dph".to_string(),
@@ -1167,6 +1307,12 @@ fn evaluate(
     };
     let tb = EvalTables {
         stem,
+        title: format!(
+            "{} on {} (trained on {})",
+            pl.protocol,
+            seg.label,
+            pl.train.join(", ")
+        ),
         t_ns: (0..n).filter(|&i| mask[i]).map(|i| grid_t[i]).collect(),
         columns,
         curves,

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{did_you_mean, Location, PipelineError};
 
 /// The whole pipeline file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PipelineSpec {
     /// Pipeline name (names the run directory).
@@ -37,18 +37,20 @@ pub struct PipelineSpec {
     pub grid: GridSpec,
     /// Named expressions usable in features (`T = "mean(T_a, T_b)"`).
     #[serde(default)]
+    #[schemars(with = "BTreeMap<String, String>")]
     pub define: BTreeMap<String, FeatureExpr>,
     /// Derivation settings.
     #[serde(default)]
     pub derive: DeriveSettings,
-    /// Models by name. Kept as TOML here; [`PipelineSpec::models`] parses them.
+    /// Models by name. Kept as TOML here; [`Pipeline::models`] holds them parsed.
+    #[schemars(with = "BTreeMap<String, ModelTableDoc>")]
     pub models: BTreeMap<String, toml::Table>,
     /// Protocols and readings.
     pub evaluation: EvaluationSpec,
 }
 
 /// Where a dataset comes from: exactly one of `sim` or `path`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetSource {
     /// A dataset spec for the simulator (relative to the pipeline file), simulated once into the
@@ -63,11 +65,12 @@ pub struct DatasetSource {
     pub seed: Option<u64>,
     /// Duration override for `sim` (`"6h"`).
     #[serde(default)]
+    #[schemars(with = "Option<String>")]
     pub duration: Option<TimeSpan>,
 }
 
 /// The gyro: integer pulse counts per sample interval.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GyroSignal {
     /// Topic.
@@ -88,7 +91,7 @@ pub struct GyroSignal {
 }
 
 /// A numeric field of a topic.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SignalRef {
     /// Topic.
@@ -98,18 +101,22 @@ pub struct SignalRef {
 }
 
 /// The fit and evaluation grids and the gap policy.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GridSpec {
     /// Fit grid period (training rows), default `"30s"`.
+    #[schemars(with = "String")]
     pub fit: TimeSpan,
     /// Evaluation grid period (compensated rate, Allan), default `"1s"`.
+    #[schemars(with = "String")]
     pub evaluation: TimeSpan,
     /// Smallest covered fraction of a bin, default 0.5.
     pub coverage_min_fraction: f64,
     /// Longest gap filled in slow signals, default `"30s"`.
+    #[schemars(with = "String")]
     pub max_gap: TimeSpan,
     /// `"hold"` (causal, default) or `"linear"`.
+    #[schemars(with = "FillDoc")]
     pub fill: GapFill,
 }
 
@@ -126,10 +133,11 @@ impl Default for GridSpec {
 }
 
 /// Derivation settings (see `driftfuse_features::DeriveOptions`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DeriveSettings {
     /// `"causal"` (default) or `"centred"` slope windows.
+    #[schemars(with = "SlopeDoc")]
     pub slope: SlopeWindow,
     /// Smallest present fraction of a window, default 0.75.
     pub min_window_fraction: f64,
@@ -145,8 +153,102 @@ impl Default for DeriveSettings {
     }
 }
 
+/// Schema of `grid.fill` (mirrors `driftfuse_features::GapFill`).
+#[derive(schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+#[allow(dead_code)]
+enum FillDoc {
+    /// Carry the last value forward (causal).
+    Hold,
+    /// Interpolate between the bins either side (reads the future).
+    Linear,
+}
+
+/// Schema of `derive.slope` (mirrors `driftfuse_features::SlopeWindow`).
+#[derive(schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+#[allow(dead_code)]
+enum SlopeDoc {
+    /// The row and earlier bins only.
+    Causal,
+    /// Bins either side of the row.
+    Centred,
+}
+
+/// Schema of a `[models.NAME]` table. The keys after `features` depend on `kind`: `poly_ls`
+/// takes `terms`; `svr` takes `c`, `gamma`, `epsilon` (or `search`), `tol`, `solver`,
+/// `cache_mib`; `fusion` takes `members`, `rule`, `stacker`, `cv` and no `features`.
+#[derive(schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
+struct ModelTableDoc {
+    /// `baseline`, `submodel` or `fusion`.
+    role: Role,
+    /// `poly_ls`, `svr` or `fusion`.
+    kind: KindDoc,
+    /// Feature expressions (matrix columns) of a `poly_ls` or `svr` model.
+    features: Option<Vec<String>>,
+    /// `poly_ls`: terms over the features (`"1"`, `"T"`, `"T^2"`, `"T*d/dt(T)@10min"`).
+    terms: Option<Vec<String>>,
+    /// `svr`: C (left out: data-driven default).
+    c: Option<f64>,
+    /// `svr`: γ on standardized features.
+    gamma: Option<f64>,
+    /// `svr`: ε, deg/h.
+    epsilon: Option<f64>,
+    /// `svr`: solver tolerance (default 1e-3).
+    tol: Option<f64>,
+    /// `svr`: `auto` (default), `smo` or `linfa`.
+    solver: Option<String>,
+    /// `svr`: kernel cache of the own SMO, MiB.
+    cache_mib: Option<usize>,
+    /// `svr`: hyperparameter search (`method = "grid" | "random"`, `c`, `gamma`, `epsilon`
+    /// lists or ranges, `candidates`, `seed`, `cv = { folds, guard_rows, guard_ns }`).
+    search: Option<BTreeMap<String, serde_json::Value>>,
+    /// `fusion`: member model names.
+    members: Option<Vec<String>>,
+    /// `fusion`: weight rule.
+    rule: Option<RuleDoc>,
+    /// `fusion` with `rule = "stacking"`: the model over the members' outputs.
+    stacker: Option<BTreeMap<String, serde_json::Value>>,
+    /// `fusion`: out-of-fold folds, `{ folds = 5, guard = "30min" }`.
+    cv: Option<BTreeMap<String, serde_json::Value>>,
+}
+
+#[derive(schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+#[allow(dead_code)]
+enum KindDoc {
+    PolyLs,
+    Svr,
+    Fusion,
+}
+
+#[derive(schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+#[allow(dead_code)]
+enum RuleDoc {
+    Correlation,
+    CorrelationSquared,
+    InverseVariance,
+    SimplexLs,
+    Equal,
+    BestSingle,
+    Stacking,
+}
+
+/// The JSON Schema of the pipeline file (for editors: `#:schema` in the TOML).
+pub fn pipeline_schema() -> String {
+    let schema = schemars::schema_for!(PipelineSpec);
+    let mut s = serde_json::to_string_pretty(&schema).unwrap_or_default();
+    s.push('\n');
+    s
+}
+
 /// What a model row is in the report.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Role {
     /// A least-squares baseline (the paper's Eq. 1–3).
@@ -205,7 +307,7 @@ impl ModelEntry {
 }
 
 /// Protocols and readings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EvaluationSpec {
     /// The protocols to run, in order.
@@ -231,7 +333,9 @@ fn default_extrapolation() -> f64 {
 }
 
 /// What ranks the rows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum RankBy {
     /// The slope-line (flat-bottom) bias instability.
@@ -244,7 +348,7 @@ pub enum RankBy {
 }
 
 /// Allan settings of the evaluation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AllanSettings {
     /// Longest τ read, as a fraction of the record (default 0.1, the IEEE window).
@@ -263,12 +367,13 @@ impl Default for AllanSettings {
 }
 
 /// Moving-block bootstrap of the RMSE intervals.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BootstrapSpec {
     /// Replicates (default 200; 0 turns the intervals off).
     pub replicates: usize,
     /// Block length (default `"30min"`): longer than the errors' correlation time.
+    #[schemars(with = "String")]
     pub block: TimeSpan,
     /// Seed (default 1).
     pub seed: u64,
@@ -285,7 +390,7 @@ impl Default for BootstrapSpec {
 }
 
 /// One evaluation protocol.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ProtocolSpec {
     /// Train and evaluate on the same rows (as the paper appears to do).

@@ -40,11 +40,17 @@ impl Default for AllanPlotOptions {
     }
 }
 
-const PALETTE: [RGBColor; 4] = [
+/// Ten distinguishable colours (Tableau 10 without the term colours' orange and cyan); from
+/// the sixth series on, lines are also dashed, so curves stay apart in greyscale.
+const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
+    RGBColor(0, 0, 0),
+    RGBColor(140, 86, 75),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
 ];
 const TERM_NAMES: [&str; 5] = ["Q", "N", "B", "K", "R"];
 const TERM_COLORS: [RGBColor; 5] = [
@@ -198,13 +204,28 @@ pub fn allan_svg(
                 .filter(|p| p.dev > 0.0)
                 .map(|p| (p.tau_s, p.dev * u))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-                .map_err(|e| err(e.to_string()))?
-                .label(s.label)
-                .legend(move |(x, y)| {
+            let dashed = k >= 5;
+            let anno = if dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        pts.iter().copied(),
+                        8,
+                        4,
+                        color.stroke_width(2),
+                    ))
+                    .map_err(|e| err(e.to_string()))?
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+                    .map_err(|e| err(e.to_string()))?
+            };
+            anno.label(s.label).legend(move |(x, y)| {
+                if dashed {
+                    PathElement::new(vec![(x, y), (x + 8, y)], color.stroke_width(2))
+                } else {
                     PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                }
+            });
             chart
                 .draw_series(
                     pts.iter()
@@ -277,7 +298,7 @@ pub fn allan_svg(
             .label_font(("sans-serif", 15))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
+            .position(SeriesLabelPosition::LowerLeft)
             .draw()
             .map_err(|e| err(e.to_string()))?;
         root.present().map_err(|e| err(e.to_string()))?;

@@ -26,8 +26,8 @@ pub mod run_report;
 pub use allan_plot::{allan_svg, AllanPlotOptions, AllanSeries};
 pub use output::write_atomic;
 pub use run_report::{
-    render_markdown, AllanReadings, Evaluation, ModelSummary, Row, RunReport, REPORT_FORMAT,
-    REPORT_FORMAT_VERSION,
+    render_markdown, report_schema, AllanReadings, Evaluation, ModelSummary, Pooled, PooledRow,
+    Row, RunReport, REPORT_FORMAT, REPORT_FORMAT_VERSION,
 };
 
 /// What went wrong while producing a report file.

@@ -11,7 +11,7 @@ pub const REPORT_FORMAT: &str = "driftfuse-report";
 pub const REPORT_FORMAT_VERSION: u32 = 1;
 
 /// Everything `driftfuse run` measured.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RunReport {
     /// Always [`REPORT_FORMAT`].
     pub format: String,
@@ -27,12 +27,14 @@ pub struct RunReport {
     pub method_notes: Vec<String>,
     /// One evaluation per protocol × test segment.
     pub evaluations: Vec<Evaluation>,
+    /// Per protocol with several held-out segments: Allan variance pooled over them.
+    pub pooled: Vec<Pooled>,
     /// Fitted models per training set: training-set label → model name → summary.
     pub models: BTreeMap<String, BTreeMap<String, ModelSummary>>,
 }
 
 /// One protocol applied to one test segment.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Evaluation {
     /// `in_sample`, `chronological`, `cross_dataset`, `leave_one_dataset_out`.
     pub protocol: String,
@@ -54,8 +56,45 @@ pub struct Evaluation {
     pub rows: Vec<Row>,
 }
 
+/// A protocol's held-out segments pooled: per τ the Allan variances averaged with EDF weights
+/// (EDFs added), so several runs of a unit resolve B better than any one of them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Pooled {
+    /// Protocol name.
+    pub protocol: String,
+    /// The pooled segments.
+    pub datasets: Vec<String>,
+    /// One row per model (and raw, oracle).
+    pub rows: Vec<PooledRow>,
+}
+
+/// One pooled row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct PooledRow {
+    /// Row name.
+    pub name: String,
+    /// Row kind.
+    pub kind: String,
+    /// Slope-line B of the pooled curve, deg/h.
+    pub b_deg_h: Option<f64>,
+    /// Its interval (pooled EDF), deg/h.
+    pub b_ci_deg_h: Option<[f64; 2]>,
+    /// τ it was read at, s.
+    pub b_tau_s: Option<f64>,
+    /// EDF of that point.
+    pub b_edf: Option<f64>,
+    /// Raw B / this B.
+    pub b_improvement: Option<f64>,
+    /// This B / oracle B.
+    pub oracle_ratio: Option<f64>,
+    /// Tie-aware rank by B.
+    pub rank: Option<usize>,
+    /// `b_at_window_edge` where the pooled curve still falls at the window's end.
+    pub flags: Vec<String>,
+}
+
 /// One row of a Table-1-style table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Row {
     /// `raw`, `oracle`, or the model name.
     pub name: String,
@@ -99,18 +138,20 @@ pub struct Row {
 }
 
 /// The two Allan readings of a row.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AllanReadings {
     /// IEEE Std 952 weighted fit (Q, N, B, K, R with uncertainties); null when it failed.
+    #[schemars(with = "Option<BTreeMap<String, serde_json::Value>>")]
     pub ieee: Option<driftfuse_allan::Coefficients>,
     /// Why the IEEE fit failed, if it did.
     pub ieee_error: Option<String>,
     /// Slope-line readings (B at the flat bottom inside the fit window).
+    #[schemars(with = "BTreeMap<String, serde_json::Value>")]
     pub slope: driftfuse_allan::SlopeCoefficients,
 }
 
 /// A fitted model, summarized for the report.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ModelSummary {
     /// Role (`baseline`, `submodel`, `fusion`).
     pub role: String,
@@ -124,6 +165,14 @@ pub struct ModelSummary {
     pub metrics: BTreeMap<String, f64>,
     /// Training rows.
     pub training_rows: usize,
+}
+
+/// The JSON Schema of report.json.
+pub fn report_schema() -> String {
+    let schema = schemars::schema_for!(RunReport);
+    let mut s = serde_json::to_string_pretty(&schema).unwrap_or_default();
+    s.push('\n');
+    s
 }
 
 fn f(v: Option<f64>, digits: usize) -> String {
@@ -289,6 +338,41 @@ pub fn render_markdown(r: &RunReport) -> String {
                     .collect();
                 let _ = writeln!(s, "- {}: {}", row.name, list.join(", "));
             }
+        }
+        let _ = writeln!(s);
+    }
+    for pl in &r.pooled {
+        let _ = writeln!(
+            s,
+            "## {} · pooled over {} held-out runs ({})\n",
+            pl.protocol,
+            pl.datasets.len(),
+            pl.datasets
+                .iter()
+                .map(|d| format!("`{d}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let _ = writeln!(
+            s,
+            "| rank | row | kind | B (°/h) | B CI | τ_B (s) | EDF | raw/B | B/oracle | flags |"
+        );
+        let _ = writeln!(s, "|---:|---|---|---:|---|---:|---:|---:|---:|---|");
+        for row in &pl.rows {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                row.rank.map_or("–".into(), |r| r.to_string()),
+                row.name,
+                row.kind,
+                sig(row.b_deg_h),
+                ci(row.b_ci_deg_h),
+                sig(row.b_tau_s),
+                f(row.b_edf, 1),
+                f(row.b_improvement, 2),
+                f(row.oracle_ratio, 2),
+                row.flags.join(", ")
+            );
         }
         let _ = writeln!(s);
     }
