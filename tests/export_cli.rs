@@ -616,3 +616,229 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
         .collect();
     assert!(leftovers.is_empty(), "temp files left: {leftovers:?}");
 }
+
+const BENCH_C: &str = r#"#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "model.c"
+
+static double now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e9 + (double)t.tv_nsec;
+}
+
+/* stdin: `predict` rows of features, or `stream` rows of signal bins. Prints the best ns per
+ * call over 5 passes. */
+int main(int argc, char **argv)
+{
+    static char line[1 << 16];
+    size_t cap = 1 << 20, n = 0, rows = 0, width = 0, i;
+    double *v = malloc(cap * sizeof *v), best = 1e300, sink = 0.0;
+    int stream = argc > 1 && strcmp(argv[1], "stream") == 0, rep;
+    while (fgets(line, sizeof line, stdin)) {
+        char *p = line, *end;
+        size_t w = 0;
+        for (;;) {
+            double d = strtod(p, &end);
+            if (end == p)
+                break;
+            if (n == cap)
+                v = realloc(v, (cap *= 2) * sizeof *v);
+            v[n++] = d;
+            w++;
+            p = end;
+        }
+        width = w;
+        rows++;
+    }
+    for (rep = 0; rep < 5; rep++) {
+        double t0 = now(), t1;
+        if (stream) {
+            static BENCH_STATE st;
+            double x[BENCH_NF];
+            BENCH_INIT(&st);
+            for (i = 0; i < rows; i++)
+                if (BENCH_UPDATE(&st, v + i * width, x))
+                    sink += x[0];
+        } else {
+            for (i = 0; i < rows; i++)
+                sink += BENCH_PREDICT(v + i * width);
+        }
+        t1 = now();
+        if ((t1 - t0) / (double)rows < best)
+            best = (t1 - t0) / (double)rows;
+    }
+    printf("%.1f %g\n", best, sink);
+    free(v);
+    return 0;
+}
+"#;
+
+/// The report's numbers for `pipelines/paper.toml`: run `driftfuse run pipelines/paper.toml`
+/// first, then `cargo test --release --test export_cli -- --ignored --nocapture`. For each model:
+/// source size, object size (`cc -O2`), operations and measured ns per prediction (on the first
+/// 2000 recorded feature rows of the in-sample evaluation grid) and per streamed bin.
+#[test]
+#[ignore = "benchmark; needs runs/paper from `driftfuse run pipelines/paper.toml`"]
+fn paper_model_costs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run_dir = root.join("runs/paper");
+    let Ok(run) = driftfuse_export::RunModels::load(&run_dir.join("model.json")) else {
+        eprintln!("SKIPPED: no runs/paper/model.json; run `driftfuse run pipelines/paper.toml`");
+        return;
+    };
+    let Some(cc) = c_compiler() else {
+        eprintln!("SKIPPED: no C compiler");
+        return;
+    };
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("manifest.json")).expect("manifest"))
+            .expect("json");
+    let ds = &manifest["datasets"][0];
+    let specs = [
+        SignalSpec::new("gyro", "/rlg/gyro", "pulses"),
+        SignalSpec::new("I", "/rlg/photodiode", "data"),
+        SignalSpec::new("T_a", "/rlg/temperature/cavity_a", "temperature"),
+        SignalSpec::new("T_b", "/rlg/temperature/cavity_b", "temperature"),
+        SignalSpec::new("T_h", "/rlg/temperature/housing", "temperature"),
+        SignalSpec::new("v", "/rlg/dither", "data"),
+        SignalSpec::new("truth", "/truth/drift_dph", "data"),
+    ];
+    let set = read_signals(
+        &root.join(ds["file"].as_str().expect("file")),
+        &specs,
+        &ReadOptions::default(),
+    )
+    .expect("read the paper log");
+    let frames: Vec<(String, polars::prelude::DataFrame)> = set
+        .signals
+        .iter()
+        .map(|s| (s.spec.name.clone(), s.frame.clone()))
+        .collect();
+    let grid = resample(
+        &frames,
+        &ResampleSpec {
+            period: run.grid.evaluation,
+            coverage_min_fraction: run.grid.coverage_min_fraction,
+            max_gap: run.grid.max_gap,
+            fill: GapFill::Hold,
+            gyro: GyroSpec::pulses(
+                "gyro",
+                ds["pulse_equivalent_arcsec"].as_f64().expect("pe") / 3600.0,
+                ds["reference_rate_dph"].as_f64().expect("ref"),
+            ),
+        },
+    )
+    .expect("resample");
+    let tmp = tempfile::tempdir().expect("tmp");
+    let csv = predictions_csv(&run_dir.join("e01-in_sample-train-predictions.csv"));
+    println!("| model | kind | features | source lines | source bytes (C / Rust) | .o text+data bytes | ops per prediction | ns/prediction | ns/bin (derivation) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let rows: Vec<String> = run.training_sets["train"].keys().cloned().collect();
+    for row in rows {
+        let sel = run.select(Some("train"), Some(&row)).expect("select");
+        let c = driftfuse_export::export(&run, &sel, &Default::default()).expect("export c");
+        let rs = driftfuse_export::export(
+            &run,
+            &sel,
+            &driftfuse_export::ExportOptions {
+                lang: driftfuse_export::Lang::Rust,
+                ..Default::default()
+            },
+        )
+        .expect("export rust");
+        let d = tmp.path().join(&row);
+        std::fs::create_dir_all(&d).expect("dir");
+        std::fs::write(d.join("model.c"), &c.source).expect("write");
+        let id = &c.ident;
+        let up = id.to_ascii_uppercase();
+        let bench = format!(
+            "#define BENCH_STATE driftfuse_{id}_state\n#define BENCH_NF DRIFTFUSE_{up}_N_FEATURES\n\
+             #define BENCH_INIT driftfuse_{id}_init\n#define BENCH_UPDATE driftfuse_{id}_update\n\
+             #define BENCH_PREDICT driftfuse_predict_{id}\n{BENCH_C}"
+        );
+        std::fs::write(d.join("bench.c"), bench).expect("write");
+        check(
+            Command::new(&cc)
+                .args(["-std=c99", "-O2", "-c", "model.c", "-o", "model.o"])
+                .current_dir(&d),
+            "cc -c",
+        );
+        let size = Command::new("size").arg("model.o").current_dir(&d).output();
+        let obj = size
+            .ok()
+            .and_then(|o| {
+                let s = String::from_utf8_lossy(&o.stdout).into_owned();
+                let v: Vec<u64> = s
+                    .lines()
+                    .nth(1)?
+                    .split_whitespace()
+                    .take(2)
+                    .filter_map(|x| x.parse().ok())
+                    .collect();
+                Some((v.first()? + v.get(1)?).to_string())
+            })
+            .unwrap_or_else(|| "?".into());
+        check(
+            Command::new(&cc)
+                .args(["-std=c99", "-O2", "bench.c", "-o", "bench", "-lm"])
+                .current_dir(&d),
+            "cc bench",
+        );
+        let names = sel.model.feature_names().to_vec();
+        let exprs: Vec<FeatureExpr> = names
+            .iter()
+            .map(|n| FeatureExpr::parse(n).expect("feature"))
+            .collect();
+        let mut opts = derive_options();
+        opts.min_window_fraction = run.derive.min_window_fraction;
+        let table = derive(&grid, &exprs, &opts).expect("derive");
+        let (x, t) = table.to_matrix(&names).expect("matrix");
+        // The recorded rows are the run's: their predictions are in its CSV.
+        let want = sel.model.predict(x.view()).expect("predict");
+        let matched = t
+            .iter()
+            .zip(&want)
+            .filter(|(tk, w)| {
+                csv.get(tk)
+                    .and_then(|r| r.get(&format!("{row}_dph")))
+                    .is_some_and(|v| v.to_bits() == w.to_bits())
+            })
+            .count();
+        assert!(
+            matched > x.nrows() / 2,
+            "{row}: {matched} of {} rows match the CSV",
+            x.nrows()
+        );
+        let input: String = x
+            .outer_iter()
+            .take(2000)
+            .map(|r| {
+                let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
+                v.join(" ") + "\n"
+            })
+            .collect();
+        let ns = run_with_input(&d.join("bench"), &[], &input);
+        let dag = c.features.as_ref().expect("features");
+        let (lines, _) = grid_lines(&grid, &dag.signals);
+        let ns_bin = run_with_input(&d.join("bench"), &["stream"], &lines);
+        let first = |s: &str| s.split_whitespace().next().unwrap_or("?").to_string();
+        println!(
+            "| {row} | {} | {} | {} / {} | {} / {} | {obj} | {} = {} | {} | {} |",
+            sel.model.describe().kind,
+            names.len(),
+            c.lines(),
+            rs.lines(),
+            c.source.len(),
+            rs.source.len(),
+            c.predict_ops.total(),
+            c.predict_ops,
+            first(&ns),
+            first(&ns_bin)
+        );
+    }
+}
