@@ -291,7 +291,7 @@ fn the_sim_metadata_record_reads_back_and_a_cut_file_is_an_error() {
     let md = driftfuse_mcap::read_metadata(&path).unwrap();
     assert_eq!(md.len(), 1);
     // The duration the run reports: 3000 gyro periods of 10 ms, in ns, times 1e-9.
-    let duration_s = 30_000_000_000u64 as f64 * 1e-9;
+    let duration_s = 30_000_000_000_f64 * 1e-9;
     let want = driftfuse_sim::metadata_entries(&spec, 3, &SimOptions::default(), duration_s);
     assert_eq!(md[0].name, "driftfuse.sim");
     assert_eq!(md[0].entries, want);
