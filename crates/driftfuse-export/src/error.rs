@@ -7,12 +7,14 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     /// Reading or writing a file failed.
-    #[error("{what} {}: {source}", path.display())]
+    #[error("{what} {}{hint}", path.display())]
     Io {
         /// What was being done (`reading`, `writing`).
         what: &'static str,
         /// The file.
         path: PathBuf,
+        /// What to do (may be empty), starting with `; `.
+        hint: &'static str,
         /// The OS error.
         source: std::io::Error,
     },

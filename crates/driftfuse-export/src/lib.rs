@@ -306,6 +306,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
         move |source| ExportError::Io {
             what,
             path: path.to_path_buf(),
+            hint: "; check that the folder exists and is writable",
             source,
         }
     };

@@ -103,8 +103,9 @@ impl RunModels {
     /// [`ExportError::Io`], or those of [`RunModels::from_json`].
     pub fn load(path: &Path) -> Result<Self, ExportError> {
         let text = std::fs::read_to_string(path).map_err(|source| ExportError::Io {
-            what: "reading",
+            what: "cannot read",
             path: path.to_path_buf(),
+            hint: "; pass the model.json of a run directory (`driftfuse run PIPELINE.toml` writes runs/NAME/model.json)",
             source,
         })?;
         Self::from_json(&text, path)
