@@ -245,3 +245,133 @@ fn run_refuses_an_unknown_dataset_override_and_a_bad_pipeline() {
     );
     assert!(err.contains("did you mean `inverse_variance`?"), "{err}");
 }
+
+fn rows_b(report: &[u8]) -> Vec<(String, f64)> {
+    let r: serde_json::Value = serde_json::from_slice(report).expect("json");
+    let mut out = Vec::new();
+    for e in r["evaluations"].as_array().expect("evaluations") {
+        for row in e["rows"].as_array().expect("rows") {
+            out.push((
+                format!("{}/{}", e["dataset"], row["name"]),
+                row["b_deg_h"].as_f64().expect("B"),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn a_simulator_file_given_on_the_command_line_is_read_with_its_metadata() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(dir.path().join("short.toml"), SPEC).expect("spec");
+    std::fs::write(dir.path().join("p.toml"), PIPELINE).expect("pipeline");
+    let a = driftfuse(
+        &["run", "p.toml", "--out", "a", "--cache", "cache", "-q"],
+        dir.path(),
+    );
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    // The same run written by `driftfuse sim` and passed as a file: the pulse equivalent and the
+    // reference rate come from its driftfuse.sim metadata, so the report is the same bytes.
+    let sim = driftfuse(
+        &[
+            "sim",
+            "short.toml",
+            "--seed",
+            "2",
+            "--out",
+            "rerun.mcap",
+            "-q",
+        ],
+        dir.path(),
+    );
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let b = driftfuse(
+        &[
+            "run",
+            "p.toml",
+            "--out",
+            "b",
+            "--cache",
+            "cache",
+            "-q",
+            "--dataset",
+            "rerun=rerun.mcap",
+        ],
+        dir.path(),
+    );
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    let ra = std::fs::read(dir.path().join("a/report.json")).expect("a");
+    let rb = std::fs::read(dir.path().join("b/report.json")).expect("b");
+    assert!(
+        ra == rb,
+        "a file from `driftfuse sim` must give the cached run's report"
+    );
+
+    // A contradicting pulse equivalent is refused with what differs.
+    std::fs::write(
+        dir.path().join("q.toml"),
+        PIPELINE.replace(
+            "field = \"pulses\"",
+            "field = \"pulses\"\npulse_equivalent_arcsec = 1.0",
+        ),
+    )
+    .expect("q");
+    let c = driftfuse(
+        &["run", "q.toml", "--out", "c", "--cache", "cache", "-q"],
+        dir.path(),
+    );
+    assert_eq!(c.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&c.stderr);
+    assert!(err.contains("contradicts dataset `train`"), "{err}");
+}
+
+#[test]
+fn the_gyro_as_a_ros2_imu_rate_gives_the_same_verdict_as_pulse_counts() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(dir.path().join("short.toml"), SPEC).expect("spec");
+    std::fs::write(dir.path().join("p.toml"), PIPELINE).expect("pipeline");
+    let imu = PIPELINE
+        .replace(
+            "seed = 1\n",
+            "seed = 1\nencoding = \"cdr\"\ngyro = \"imu\"\n",
+        )
+        .replace(
+            "seed = 2\n",
+            "seed = 2\nencoding = \"cdr\"\ngyro = \"imu\"\n",
+        )
+        .replace(
+            "topic = \"/rlg/gyro\"\nfield = \"pulses\"",
+            "topic = \"/rlg/imu\"\nfield = \"angular_velocity.z\"\nunit = \"rad/s\"",
+        );
+    std::fs::write(dir.path().join("imu.toml"), imu).expect("imu");
+    let a = driftfuse(
+        &["run", "p.toml", "--out", "a", "--cache", "cache", "-q"],
+        dir.path(),
+    );
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    let b = driftfuse(
+        &["run", "imu.toml", "--out", "b", "--cache", "cache", "-q"],
+        dir.path(),
+    );
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    let pa = rows_b(&std::fs::read(dir.path().join("a/report.json")).expect("a"));
+    let pb = rows_b(&std::fs::read(dir.path().join("b/report.json")).expect("b"));
+    assert_eq!(pa.len(), pb.len());
+    for ((na, ba), (nb, bb)) in pa.iter().zip(&pb) {
+        assert_eq!(na, nb);
+        // The bias is the same to rounding (1e-12); least squares keeps that, while an SVR's
+        // SMO path can take another step on a 1e-12 change, so its B agrees to a percent.
+        let exact = ["raw", "oracle", "eq1"]
+            .iter()
+            .any(|r| na.ends_with(&format!("\"{r}\"")));
+        let tol = if exact { 1e-6 } else { 1e-2 };
+        assert!(
+            (ba - bb).abs() <= tol * ba.abs(),
+            "{na}: B {ba} from pulses, {bb} from the Imu rate"
+        );
+    }
+}

@@ -68,8 +68,11 @@ pub struct DatasetInfo {
     pub sha256: String,
     /// `sim` spec (path) and seed, when simulated.
     pub simulated_from: Option<(PathBuf, u64)>,
-    /// Pulse equivalent used, arcsec.
-    pub pulse_equivalent_arcsec: f64,
+    /// How the gyro signal was scaled to deg/h.
+    #[serde(skip)]
+    pub scale: driftfuse_features::GyroScale,
+    /// Pulse equivalent used, arcsec (null for a gyro logged as a rate).
+    pub pulse_equivalent_arcsec: Option<f64>,
     /// Reference rate used, deg/h.
     pub reference_rate_dph: f64,
     /// Damage found while reading, if any.
@@ -272,8 +275,14 @@ fn resolve_dataset(
                 let seed = src.seed.unwrap_or(spec.seed);
                 let options = driftfuse_sim::SimOptions {
                     duration_s: src.duration.map(|d| d.as_secs_f64()),
-                    encoding: Default::default(),
-                    ..Default::default()
+                    encoding: match src.encoding {
+                        Some(crate::spec::SimEncoding::Cdr) => driftfuse_sim::Encoding::Cdr,
+                        _ => driftfuse_sim::Encoding::Json,
+                    },
+                    gyro_format: match src.gyro {
+                        Some(crate::spec::SimGyro::Imu) => driftfuse_sim::GyroFormat::Imu,
+                        _ => driftfuse_sim::GyroFormat::Pulses,
+                    },
                 };
                 let ds = name.to_string();
                 let file = driftfuse_sim::ensure_cached(
@@ -303,21 +312,75 @@ fn resolve_dataset(
                 })
             }
         };
-    let spec_q = sim_spec.as_ref().map(|s| s.noise.pulse_equivalent_arcsec);
-    let pulse_equivalent_arcsec = match (g.pulse_equivalent_arcsec, spec_q) {
-        (Some(q), Some(sq)) if (q - sq).abs() > 1e-9 * sq.abs() => {
-            return Err(PipelineError::Data {
-                what: format!("gyro.pulse_equivalent_arcsec = {q} contradicts dataset `{name}`'s simulator spec ({sq} arcsec)"),
-                hint: "remove the key (it is read from the spec) or fix it".into(),
-            })
+    // A file written by `driftfuse sim` carries its spec in a `driftfuse.sim` metadata record:
+    // values the pipeline leaves out are read from it, and a value contradicting it is an error.
+    let meta = driftfuse_mcap::read_metadata(&file).map_err(|source| PipelineError::Ingest {
+        dataset: name.into(),
+        path: file.clone(),
+        source: Box::new(source),
+    })?;
+    // The record name `driftfuse sim` writes (driftfuse-sim's output.rs).
+    let sim_meta = meta.iter().find(|m| m.name == "driftfuse.sim");
+    let sim_spec = match (sim_spec, sim_meta.and_then(|m| m.entries.get("spec_toml"))) {
+        (Some(s), _) => Some(s),
+        (None, Some(text)) => driftfuse_sim::DatasetSpec::from_toml_str(text).ok(),
+        (None, None) => None,
+    };
+    let meta_unit = sim_meta
+        .and_then(|m| m.entries.get("gyro_unit"))
+        .map(String::as_str);
+    let source = if sim_meta.is_some() && simulated_from.is_none() {
+        "the file's driftfuse.sim metadata"
+    } else {
+        "the simulator spec"
+    };
+    let (scale, pulse_equivalent_arcsec) = match g.unit {
+        Some(unit) => {
+            if let Some(mu) = meta_unit {
+                if mu != unit.as_str() {
+                    return Err(PipelineError::Data {
+                        what: format!("gyro.unit = \"{}\" but dataset `{name}` logs the gyro in {mu} ({source})", unit.as_str()),
+                        hint: format!("set gyro.unit = \"{mu}\""),
+                    });
+                }
+            } else if sim_spec.is_some() {
+                return Err(PipelineError::Data {
+                    what: format!("gyro.unit = \"{}\" but dataset `{name}` logs the gyro as pulse counts ({source})", unit.as_str()),
+                    hint: "remove gyro.unit (pulses are scaled by the pulse equivalent), or simulate with gyro = \"imu\"".into(),
+                });
+            }
+            (driftfuse_features::GyroScale::Rate { unit }, None)
         }
-        (Some(q), _) => q,
-        (None, Some(sq)) => sq,
-        (None, None) => {
-            return Err(PipelineError::Data {
-                what: format!("dataset `{name}` is a file and [gyro] gives no pulse_equivalent_arcsec"),
-                hint: "add gyro.pulse_equivalent_arcsec (the angle of one pulse, arcsec)".into(),
-            })
+        None => {
+            if let Some(mu) = meta_unit {
+                return Err(PipelineError::Data {
+                    what: format!("dataset `{name}` logs the gyro as a rate in {mu} ({source}), but [gyro] has no unit"),
+                    hint: format!("add gyro.unit = \"{mu}\" and the rate's topic and field"),
+                });
+            }
+            let spec_q = sim_spec.as_ref().map(|s| s.noise.pulse_equivalent_arcsec);
+            let q = match (g.pulse_equivalent_arcsec, spec_q) {
+                (Some(q), Some(sq)) if (q - sq).abs() > 1e-9 * sq.abs() => {
+                    return Err(PipelineError::Data {
+                        what: format!("gyro.pulse_equivalent_arcsec = {q} contradicts dataset `{name}`'s {source} ({sq} arcsec)"),
+                        hint: "remove the key (it is read from there) or fix it".into(),
+                    })
+                }
+                (Some(q), _) => q,
+                (None, Some(sq)) => sq,
+                (None, None) => {
+                    return Err(PipelineError::Data {
+                        what: format!("dataset `{name}` is a file without driftfuse.sim metadata and [gyro] gives no pulse_equivalent_arcsec"),
+                        hint: "add gyro.pulse_equivalent_arcsec (the angle of one pulse, arcsec), or gyro.unit for a gyro logged as a rate".into(),
+                    })
+                }
+            };
+            (
+                driftfuse_features::GyroScale::Pulses {
+                    pulse_equivalent_deg: q / 3600.0,
+                },
+                Some(q),
+            )
         }
     };
     let spec_ref = sim_spec
@@ -329,15 +392,15 @@ fn resolve_dataset(
     let reference_rate_dph = match (g.reference_rate_dph.or(from_lat), spec_ref) {
         (Some(r), Some(sr)) if (r - sr).abs() > 1e-6 * sr.abs().max(1e-3) => {
             return Err(PipelineError::Data {
-                what: format!("the gyro reference rate {r} deg/h contradicts dataset `{name}`'s simulated site ({sr} deg/h)"),
-                hint: "remove gyro.reference_rate_dph / latitude_deg (they are read from the spec) or fix them".into(),
+                what: format!("the gyro reference rate {r} deg/h contradicts dataset `{name}`'s simulated site ({sr} deg/h, {source})"),
+                hint: "remove gyro.reference_rate_dph / latitude_deg (they are read from there) or fix them".into(),
             })
         }
         (Some(r), _) => r,
         (None, Some(sr)) => sr,
         (None, None) => {
             return Err(PipelineError::Data {
-                what: format!("dataset `{name}` is a file and [gyro] gives no reference rate"),
+                what: format!("dataset `{name}` is a file without driftfuse.sim metadata and [gyro] gives no reference rate"),
                 hint: "add gyro.reference_rate_dph, or gyro.latitude_deg for a vertical sensitive axis".into(),
             })
         }
@@ -348,6 +411,7 @@ fn resolve_dataset(
         file,
         sha256,
         simulated_from,
+        scale,
         pulse_equivalent_arcsec,
         reference_rate_dph,
         damage: None,
@@ -548,11 +612,11 @@ pub fn run(
                 })?;
             }
         }
-        let gyro = GyroSpec::pulses(
-            "gyro",
-            info.pulse_equivalent_arcsec / 3600.0,
-            info.reference_rate_dph,
-        );
+        let gyro = GyroSpec {
+            signal: "gyro".into(),
+            scale: info.scale,
+            reference_rate_dph: info.reference_rate_dph,
+        };
         let rs = |period: TimeSpan| ResampleSpec {
             period,
             coverage_min_fraction: grid.coverage_min_fraction,

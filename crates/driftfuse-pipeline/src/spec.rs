@@ -67,16 +67,49 @@ pub struct DatasetSource {
     #[serde(default)]
     #[schemars(with = "Option<String>")]
     pub duration: Option<TimeSpan>,
+    /// Message encoding for `sim`: `"json"` (default) or `"cdr"` (ROS 2).
+    #[serde(default)]
+    pub encoding: Option<SimEncoding>,
+    /// How `sim` writes the gyro: `"pulses"` (default, `/rlg/gyro` `pulses`) or `"imu"`
+    /// (`sensor_msgs/msg/Imu` on `/rlg/imu`, `angular_velocity.z` in rad/s; then [gyro] needs
+    /// `unit = "rad/s"`).
+    #[serde(default)]
+    pub gyro: Option<SimGyro>,
 }
 
-/// The gyro: integer pulse counts per sample interval.
+/// Message encoding of a simulated dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SimEncoding {
+    /// JSON with jsonschema.
+    Json,
+    /// ROS 2 CDR with ros2msg.
+    Cdr,
+}
+
+/// Gyro format of a simulated dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SimGyro {
+    /// Integer pulse counts.
+    Pulses,
+    /// `sensor_msgs/msg/Imu` in rad/s.
+    Imu,
+}
+
+/// The gyro: integer pulse counts per sample interval, or a rate (`unit`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GyroSignal {
     /// Topic.
     pub topic: String,
-    /// Field holding the pulse count.
+    /// Field holding the pulse count (or the rate, with `unit`).
     pub field: String,
+    /// The gyro is logged as a rate in this unit (`"rad/s"`, `"deg/s"`, `"deg/h"`), e.g.
+    /// `sensor_msgs/msg/Imu` `angular_velocity.z` in rad/s; left out: pulse counts.
+    #[serde(default)]
+    #[schemars(with = "Option<String>")]
+    pub unit: Option<driftfuse_features::RateUnit>,
     /// Angle per pulse, arcsec. For `sim` datasets taken from the dataset spec when left out
     /// (and checked against it when given).
     #[serde(default)]
@@ -726,10 +759,14 @@ impl Pipeline {
                     ))
                 }
                 (None, Some(p)) => {
-                    if d.seed.is_some() || d.duration.is_some() {
+                    if d.seed.is_some()
+                        || d.duration.is_some()
+                        || d.encoding.is_some()
+                        || d.gyro.is_some()
+                    {
                         return Err(self.err(
                             &at,
-                            "`seed` and `duration` apply to simulated datasets only",
+                            "`seed`, `duration`, `encoding` and `gyro` apply to simulated datasets only",
                             Some(format!("remove them, or simulate instead of reading {p}")),
                         ));
                     }
@@ -744,6 +781,30 @@ impl Pipeline {
                         ));
                     }
                 }
+            }
+        }
+        if s.gyro.unit.is_some() && s.gyro.pulse_equivalent_arcsec.is_some() {
+            return Err(self.err(
+                &k(&["gyro", "unit"]),
+                "both `unit` (a rate) and `pulse_equivalent_arcsec` (pulse counts) given",
+                Some("a gyro is logged either as pulse counts or as a rate: keep one".into()),
+            ));
+        }
+        for (name, d) in &s.datasets {
+            let imu = d.gyro == Some(SimGyro::Imu);
+            if imu && s.gyro.unit.is_none() {
+                return Err(self.err(&k(&["datasets", name, "gyro"]), "this dataset writes the gyro as sensor_msgs/Imu in rad/s, but [gyro] reads pulse counts", Some("set [gyro] topic = \"/rlg/imu\", field = \"angular_velocity.z\", unit = \"rad/s\"".into())));
+            }
+            if !imu && d.sim.is_some() && s.gyro.unit.is_some() {
+                return Err(self.err(
+                    &k(&["gyro", "unit"]),
+                    format!(
+                        "[gyro] reads a rate, but simulated dataset `{name}` writes pulse counts"
+                    ),
+                    Some(format!(
+                        "add gyro = \"imu\" to [datasets.{name}], or remove gyro.unit"
+                    )),
+                ));
             }
         }
         if let Some(p) = s.gyro.pulse_equivalent_arcsec {

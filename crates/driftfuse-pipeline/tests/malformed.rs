@@ -116,7 +116,7 @@ fn malformed_files_give_their_exact_errors() {
         // 8. bad duration
         ("seed = 2", "seed = 2\nduration = \"3 hours\"", "p.toml:", "duration"),
         // 9. path dataset with a seed
-        ("[datasets.b]\nsim = \"spec.toml\"", "[datasets.b]\npath = \"b.mcap\"", "p.toml:7:", "`seed` and `duration` apply to simulated datasets only"),
+        ("[datasets.b]\nsim = \"spec.toml\"", "[datasets.b]\npath = \"b.mcap\"", "p.toml:7:", "`seed`, `duration`, `encoding` and `gyro` apply to simulated datasets only"),
         // 10. negative pulse equivalent
         ("field = \"pulses\"", "field = \"pulses\"\npulse_equivalent_arcsec = -9.0", "p.toml:14:1 (key `gyro.pulse_equivalent_arcsec`)", "must be a positive angle"),
         // 11. both reference rate and latitude
@@ -185,6 +185,14 @@ fn malformed_files_give_their_exact_errors() {
         ("[evaluation]", "[evaluation]\nrank_by = \"bias\"", "p.toml:", "unknown variant `bias`"),
         // 43. no protocols
         ("protocols = [\n  { kind = \"in_sample\", datasets = [\"a\"] },\n  { kind = \"cross_dataset\", train = [\"a\"], test = [\"b\"] },\n]", "protocols = []", "(key `evaluation.protocols`)", "no protocols"),
+        // 45. both a rate unit and a pulse equivalent
+        ("field = \"pulses\"", "field = \"pulses\"\nunit = \"rad/s\"\npulse_equivalent_arcsec = 9.0", "(key `gyro.unit`)", "both `unit` (a rate) and `pulse_equivalent_arcsec`"),
+        // 46. unknown rate unit
+        ("field = \"pulses\"", "field = \"pulses\"\nunit = \"rad/h\"", "p.toml:", "rad/h"),
+        // 47. an Imu dataset read as pulses
+        ("seed = 2", "seed = 2\ngyro = \"imu\"", "(key `datasets.b.gyro`)", "reads pulse counts"),
+        // 48. a rate gyro over pulse datasets
+        ("field = \"pulses\"", "field = \"pulses\"\nunit = \"rad/s\"", "(key `gyro.unit`)", "writes pulse counts"),
         // 44. TOML syntax error
         ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
     ];
