@@ -11,6 +11,15 @@ default-run: (run "pipelines/paper.toml")
 run PIPELINE *ARGS:
     cargo run --release -- run {{PIPELINE}} {{ARGS}}
 
+# Export a fitted model as C or Rust (e.g. `just export runs/paper/model.json c fused.c`).
+export MODEL LANG OUT *ARGS:
+    cargo run --release -- export --model {{MODEL}} --lang {{LANG}} --out {{OUT}} {{ARGS}}
+
+# Regenerate the committed JSON Schemas from the types.
+schemas:
+    cargo run --release -- schema pipeline > schemas/pipeline.schema.json
+    cargo run --release -- schema report > schemas/report.schema.json
+
 # Validate a pipeline without running it.
 check PIPELINE:
     cargo run --release -- check {{PIPELINE}}
