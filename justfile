@@ -73,7 +73,13 @@ bench-features:
 bench-models:
     cargo run --release -p driftfuse-models --example bench_models -- --linfa-max 3000 --search 1000
 
-# Pipeline benchmark: `driftfuse run pipelines/paper.toml` end to end (simulation cached after the
-# first run); prints the time per stage.
+# Pipeline benchmark, time per stage printed: `pipelines/paper.toml` on the default (11.8 h,
+# 5.7 M messages) and `pipelines/ros2-imu.toml` (10 h ROS 2 CDR logs, Imu at 10 Hz, three SVR
+# searches + fusion, train on one run, test on another). Each is run twice: the first run
+# simulates its datasets into the cache, the second shows the pipeline alone.
 bench-pipeline:
-    cargo run --release -- run pipelines/paper.toml --out runs/bench-paper -q
+    rm -rf .cache/bench-datasets
+    cargo run --release -- run pipelines/paper.toml --out runs/bench-paper --cache .cache/bench-datasets -q
+    cargo run --release -- run pipelines/paper.toml --out runs/bench-paper --cache .cache/bench-datasets -q
+    cargo run --release -- run pipelines/ros2-imu.toml --out runs/bench-ros2 --cache .cache/bench-datasets -q
+    cargo run --release -- run pipelines/ros2-imu.toml --out runs/bench-ros2 --cache .cache/bench-datasets -q
