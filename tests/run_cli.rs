@@ -375,3 +375,77 @@ fn the_gyro_as_a_ros2_imu_rate_gives_the_same_verdict_as_pulse_counts() {
         );
     }
 }
+
+#[test]
+fn leave_one_dataset_out_stacks_runs_and_pools_the_held_out_curves() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(dir.path().join("short.toml"), SPEC).expect("spec");
+    let lodo = PIPELINE
+        .replace(
+            "[gyro]",
+            "[datasets.third]\nsim = \"short.toml\"\nseed = 3\n\n[gyro]",
+        )
+        .replace(
+            "protocols = [\n  { kind = \"in_sample\", datasets = [\"train\"] },\n  { kind = \"cross_dataset\", train = [\"train\"], test = [\"rerun\"] },\n]",
+            "protocols = [\n  { kind = \"leave_one_dataset_out\", datasets = [\"train\", \"rerun\", \"third\"] },\n]",
+        );
+    assert!(lodo.contains("leave_one_dataset_out"));
+    std::fs::write(dir.path().join("lodo.toml"), lodo).expect("pipeline");
+    let out = driftfuse(
+        &["run", "lodo.toml", "--out", "o", "--cache", "cache", "-q"],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("o/report.json")).expect("report"))
+            .expect("json");
+    let evals = r["evaluations"].as_array().expect("evaluations");
+    assert_eq!(evals.len(), 3);
+    for e in evals {
+        assert_eq!(
+            e["train"].as_array().map(Vec::len),
+            Some(2),
+            "{}",
+            e["train"]
+        );
+        assert!(
+            e["tests"].as_str().is_some_and(|t| t.contains("same unit")),
+            "{}",
+            e["tests"]
+        );
+    }
+    // Two training runs stacked: each model was fitted on both runs' rows, and the fusion's
+    // weights on the rows where both members are defined in both runs.
+    let set = &r["models"]["rerun+third"];
+    let eq1 = set["eq1"]["training_rows"].as_u64().expect("rows");
+    let fused_oof = set["fused"]["metrics"]["n_rows"]
+        .as_f64()
+        .expect("oof rows") as u64;
+    assert!(
+        eq1 > 400 && fused_oof <= eq1 && fused_oof > eq1 * 9 / 10,
+        "{eq1} {fused_oof}"
+    );
+    let pooled = r["pooled"].as_array().expect("pooled");
+    assert_eq!(pooled.len(), 1);
+    assert_eq!(pooled[0]["datasets"].as_array().map(Vec::len), Some(3));
+    let rows = pooled[0]["rows"].as_array().expect("rows");
+    let raw = rows.iter().find(|x| x["name"] == "raw").expect("raw");
+    let single = evals[0]["rows"]
+        .as_array()
+        .and_then(|rs| rs.iter().find(|x| x["name"] == "raw"))
+        .expect("raw row");
+    let width = |v: &serde_json::Value| {
+        let ci = v["b_ci_deg_h"].as_array().expect("ci");
+        ci[1].as_f64().unwrap_or(0.0) - ci[0].as_f64().unwrap_or(0.0)
+    };
+    assert!(
+        width(raw) < width(single),
+        "pooling three runs narrows B's interval: {} vs {}",
+        width(raw),
+        width(single)
+    );
+}

@@ -92,7 +92,7 @@ pub fn blocked_folds(n: usize, cv: &CvSpec, t_ns: Option<&[i64]>) -> Result<Vec<
             why: "a time guard needs the row timestamps; pass t_ns or use guard_rows".into(),
         });
     }
-    let need = cv.folds * 3;
+    let need = cv.folds.saturating_mul(3);
     if n < need {
         return Err(ModelError::TooFewRows {
             got: n,

@@ -49,7 +49,7 @@ pub enum PipelineError {
         hint: Option<String>,
     },
     /// A file could not be read or written.
-    #[error("{what} {}: {source}", .path.display())]
+    #[error("{what} {}; check the path and its permissions", .path.display())]
     Io {
         /// What was being done.
         what: &'static str,
@@ -59,7 +59,7 @@ pub enum PipelineError {
         source: std::io::Error,
     },
     /// A dataset could not be simulated.
-    #[error("dataset `{dataset}`: simulating {}: {source}", .spec.display())]
+    #[error("dataset `{dataset}`: simulating {}", .spec.display())]
     Sim {
         /// Dataset name.
         dataset: String,
@@ -69,7 +69,7 @@ pub enum PipelineError {
         source: Box<driftfuse_sim::SimError>,
     },
     /// A dataset could not be read.
-    #[error("dataset `{dataset}` ({}): {source}", .path.display())]
+    #[error("dataset `{dataset}`: reading {}", .path.display())]
     Ingest {
         /// Dataset name.
         dataset: String,
@@ -79,7 +79,7 @@ pub enum PipelineError {
         source: Box<driftfuse_mcap::IngestError>,
     },
     /// Resampling or feature derivation failed.
-    #[error("dataset `{dataset}`, {stage}: {source}")]
+    #[error("dataset `{dataset}`, {stage}")]
     Features {
         /// Dataset (and segment) name.
         dataset: String,
@@ -89,7 +89,7 @@ pub enum PipelineError {
         source: Box<driftfuse_features::FeatureError>,
     },
     /// A model could not be fitted or applied.
-    #[error("model `{model}` ({stage}): {source}")]
+    #[error("model `{model}` ({stage})")]
     Model {
         /// Model name.
         model: String,
@@ -99,7 +99,7 @@ pub enum PipelineError {
         source: Box<driftfuse_models::ModelError>,
     },
     /// The Allan analysis of a row failed.
-    #[error("Allan analysis of row `{row}` on `{dataset}`: {source}")]
+    #[error("Allan analysis of row `{row}` on `{dataset}`")]
     Allan {
         /// Row name.
         row: String,

@@ -83,6 +83,22 @@ pub fn write_run_dir(
         _ => PathBuf::from("."),
     };
     std::fs::create_dir_all(&parent).map_err(io("creating", &parent))?;
+    // Replace only an earlier run (or an empty folder): never a folder of other things.
+    if out.exists() {
+        let is_run = out.join("manifest.json").is_file() && out.join("report.json").is_file();
+        let empty = std::fs::read_dir(out)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
+        if !(is_run || empty) {
+            return Err(PipelineError::Data {
+                what: format!(
+                    "{} exists and is not a driftfuse run directory (no manifest.json and report.json)",
+                    out.display()
+                ),
+                hint: "pick another --out, or remove that folder yourself".into(),
+            });
+        }
+    }
     let tmp = tempfile::Builder::new()
         .prefix(".driftfuse-run-")
         .tempdir_in(&parent)

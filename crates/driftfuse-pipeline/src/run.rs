@@ -165,7 +165,12 @@ struct Trained {
     t: Vec<i64>,
     names: Vec<String>,
     model: FittedModel,
-    oof: Option<Array1<f64>>,
+    /// Out-of-fold predictions by the folds they were made with.
+    oof: BTreeMap<String, Array1<f64>>,
+}
+
+fn cv_key(cv: &driftfuse_models::CvSpec) -> String {
+    format!("{}|{}|{:?}", cv.folds, cv.guard_rows, cv.guard_ns)
 }
 
 fn feat_err(
@@ -547,9 +552,8 @@ pub fn run(
                     hint: "check the topics in [gyro] and [signals]".into(),
                 })?;
                 let at = lo + ((hi - lo) as f64 * train_fraction) as i64;
-                let pct = (train_fraction * 100.0).round();
-                let a = format!("{dataset}[0-{pct}%]");
-                let b = format!("{dataset}[{pct}-100%]");
+                let a = format!("{dataset}[..{train_fraction}]");
+                let b = format!("{dataset}[{train_fraction}..]");
                 seg_sources.insert(a.clone(), (dataset.clone(), Some((at, true))));
                 seg_sources.insert(b.clone(), (dataset.clone(), Some((at, false))));
                 plans.push(Plan { group, protocol: pr.name(), train: vec![a], test: b, segment: "test", tests: "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into() });
@@ -679,7 +683,7 @@ pub fn run(
                             t,
                             names,
                             model,
-                            oof: None,
+                            oof: BTreeMap::new(),
                         },
                     );
                 }
@@ -695,7 +699,8 @@ pub fn run(
                         continue;
                     }
                     for m in members {
-                        let need = done.get(m).is_some_and(|d| d.oof.is_none());
+                        let ck = cv_key(cv);
+                        let need = done.get(m).is_some_and(|d| !d.oof.contains_key(&ck));
                         if need {
                             if let Some(d) = done.get_mut(m) {
                                 let o =
@@ -704,7 +709,7 @@ pub fn run(
                                         m,
                                         format!("out-of-fold predictions on {key}"),
                                     ))?;
-                                d.oof = Some(o);
+                                d.oof.insert(ck.clone(), o);
                             }
                         }
                     }
@@ -718,7 +723,7 @@ pub fn run(
                     let mut y = Array1::zeros(common.len());
                     for (j, m) in members.iter().enumerate() {
                         let d = &done[m];
-                        let o = d.oof.as_ref().ok_or_else(|| PipelineError::Data {
+                        let o = d.oof.get(&cv_key(cv)).ok_or_else(|| PipelineError::Data {
                             what: format!("no out-of-fold predictions for `{m}`"),
                             hint: "this is a bug in the runner".into(),
                         })?;
@@ -760,7 +765,7 @@ pub fn run(
                             t: t2,
                             names,
                             model,
-                            oof: None,
+                            oof: BTreeMap::new(),
                         },
                     );
                 }
@@ -931,7 +936,7 @@ fn method_notes(p: &Pipeline) -> Vec<String> {
     vec![
         format!("B is the slope-line reading: the minimum of the overlapping Allan deviation over τ ≤ {} T (the IEEE fit's window), divided by 0.6643; its interval is that point's χ² interval at {:.1} % confidence. It ranks because it reads the curve where bias instability shows; the IEEE fit's B is listed below the table, but on drifting curves its R and K terms absorb the drift, so it is not comparable across compensations.", a.max_tau_fraction, a.confidence * 100.0),
         "Every row of an evaluation is judged on the same evaluation-grid rows: those where every model's features (and the truth) are defined; holes are gaps in the Allan analysis, never filled.".into(),
-        format!("RMSE is against the true drift where the log has it; `centred` removes the mean error, i.e. the turn-on and mode-hop offsets of a new run that no signal predicts. Intervals: moving-block bootstrap ({} replicates, blocks of {}, seed {}).", p.spec.evaluation.bootstrap.replicates, p.spec.evaluation.bootstrap.block, p.spec.evaluation.bootstrap.seed),
+        format!("RMSE is against the true drift where the log has it; `centred` removes the mean error, i.e. the turn-on and mode-hop offsets of a new run that no signal predicts. Intervals: moving-block bootstrap at {:.1} % ({} replicates, blocks of {}, seed {}); none when the record holds fewer than two blocks.", p.spec.evaluation.allan.confidence * 100.0, p.spec.evaluation.bootstrap.replicates, p.spec.evaluation.bootstrap.block, p.spec.evaluation.bootstrap.seed),
         "rank = 1 + the number of rows better beyond both intervals; rows whose intervals overlap share ranks (ties).".into(),
         format!("Flags: `over_fitted` = B below the oracle's (the fit absorbed noise; in-sample only), `extrapolating` = more than {:.0} % of the rows outside some feature's training range, `b_at_window_edge` = the curve still falls at the window's end (B is an upper bound).", p.spec.evaluation.extrapolation_flag_fraction * 100.0),
     ]
@@ -950,8 +955,17 @@ fn stacked(
     let mut xs = Vec::new();
     let mut ys = Vec::new();
     let mut t_all: Vec<i64> = Vec::new();
+    // Each segment's shift depends on its grid only (never on which rows a model keeps), so a
+    // row has the same shifted time in every model and fusions pair the right rows.
+    let mut next_start: Option<i64> = None;
     for label in ts {
         let seg = &segments[label];
+        let (g0, g1) = grid_span(&seg.fit);
+        let shift = match next_start {
+            Some(start) => start.saturating_sub(g0),
+            None => 0,
+        };
+        next_start = Some(g1.saturating_add(shift).saturating_add(86_400_000_000_000));
         let table = derive(&seg.fit, features, opts).map_err(feat_err(
             label,
             format!("deriving model `{model}`'s features on the fit grid"),
@@ -960,12 +974,6 @@ fn stacked(
             .to_matrix(&names)
             .map_err(feat_err(label, "feature matrix"))?;
         let y = table.target_dph().map_err(feat_err(label, "target"))?;
-        let shift = match (t_all.last(), t.first()) {
-            (Some(&last), Some(&first)) => last
-                .saturating_add(86_400_000_000_000)
-                .saturating_sub(first),
-            _ => 0,
-        };
         t_all.extend(t.iter().map(|v| v.saturating_add(shift)));
         xs.push(x);
         ys.push(y);
@@ -981,6 +989,19 @@ fn stacked(
         hint: "this is a bug in the runner".into(),
     })?;
     Ok((x, y, t_all, names))
+}
+
+/// First and last bin time of an aligned grid (0, 0 when empty).
+fn grid_span(a: &Aligned) -> (i64, i64) {
+    let t = a
+        .frame
+        .column(TIME_COLUMN)
+        .ok()
+        .and_then(|c| c.i64().ok().cloned());
+    match t {
+        Some(t) => (t.first().unwrap_or(0), t.last().unwrap_or(0)),
+        None => (0, 0),
+    }
 }
 
 fn column(frame: &DataFrame, name: &str) -> Option<Vec<f64>> {
@@ -1019,7 +1040,11 @@ fn rmse_with_ci(err: &[f64], block: usize, reps: usize, seed: u64, conf: f64) ->
     if reps == 0 || n < 2 {
         return (r, rc, None, None);
     }
-    let block = block.clamp(1, n);
+    // Fewer than two blocks: resampling blocks says nothing about the spread.
+    if n < 2 * block.max(1) {
+        return (r, rc, None, None);
+    }
+    let block = block.max(1);
     // Prefix sums for O(1) block sums.
     let mut p1 = vec![0.0; n + 1];
     let mut p2 = vec![0.0; n + 1];
@@ -1247,7 +1272,7 @@ fn evaluate(
                     block_rows,
                     ev.bootstrap.replicates,
                     ev.bootstrap.seed,
-                    ev.allan.confidence.max(0.9),
+                    ev.allan.confidence,
                 );
                 (Some(a), Some(b), c, d)
             }
@@ -1305,7 +1330,7 @@ fn evaluate(
             (Some(b), Some(o)) if o > 0.0 => Some(b / o),
             _ => None,
         };
-        if r.kind != "oracle" && r.kind != "raw" {
+        if r.kind != "oracle" && r.kind != "raw" && pl.segment == "train" {
             if let (Some(b), Some(o)) = (r.b_deg_h, oracle_b) {
                 if b < o {
                     r.flags.push("over_fitted".into());

@@ -13,6 +13,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{did_you_mean, Location, PipelineError};
 
+/// Most folds a cross-validation may have.
+pub const MAX_FOLDS: usize = 1000;
+
 /// The whole pipeline file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -738,6 +741,29 @@ impl Pipeline {
                 Some("add [datasets.NAME] with sim = \"...\" or path = \"...\"".into()),
             ));
         }
+        let plain = |n: &str| {
+            !n.is_empty()
+                && n.len() <= 64
+                && n.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        };
+        for name in s.datasets.keys() {
+            if !plain(name) {
+                return Err(self.err(&k(&["datasets", name]), format!("dataset name `{name}` has characters other than letters, digits, `_` and `-`"), Some("rename it: dataset names become file and folder names".into())));
+            }
+        }
+        for name in self.models.keys() {
+            if !plain(name) {
+                return Err(self.err(&k(&["models", name]), format!("model name `{name}` has characters other than letters, digits, `_` and `-`"), Some("rename it: model names become CSV columns and table rows".into())));
+            }
+            if ["raw", "oracle", "bias", "truth", "t_ns"].contains(&name.as_str()) {
+                return Err(self.err(
+                    &k(&["models", name]),
+                    format!("model name `{name}` is reserved for a report row or column"),
+                    Some("rename the model".into()),
+                ));
+            }
+        }
         for (name, d) in &s.datasets {
             let at = k(&["datasets", name]);
             match (&d.sim, &d.path) {
@@ -982,6 +1008,17 @@ impl Pipeline {
                             }
                         }
                     }
+                    if let ModelSpec::Svr(svr) = spec {
+                        if let Some(search) = &svr.search {
+                            if !(2..=MAX_FOLDS).contains(&search.cv.folds) {
+                                return Err(self.err(
+                                    &k(&["models", name, "search", "cv", "folds"]),
+                                    format!("{} folds; use 2 to {MAX_FOLDS}", search.cv.folds),
+                                    None,
+                                ));
+                            }
+                        }
+                    }
                     if matches!(spec, ModelSpec::Fusion(_)) {
                         return Err(self.err(
                             &k(&["models", name, "kind"]),
@@ -1052,6 +1089,36 @@ impl Pipeline {
                         }
                         _ => {}
                     }
+                    if let Some(ModelSpec::PolyLs(pl)) = stacker {
+                        for (i, term) in pl.terms.iter().enumerate() {
+                            if let Err(e) = driftfuse_models::poly_ls::parse_term(term, members) {
+                                let mut p = k(&["models", name, "stacker", "terms"]);
+                                p.push(Seg::Index(i));
+                                return Err(self.err(
+                                    &p,
+                                    e.to_string(),
+                                    Some(format!(
+                                        "a stacker's terms multiply the member outputs: {}",
+                                        members.join(", ")
+                                    )),
+                                ));
+                            }
+                        }
+                    }
+                    if matches!(stacker, Some(ModelSpec::Fusion(_))) {
+                        return Err(self.err(
+                            &k(&["models", name, "stacker"]),
+                            "a stacker cannot be a fusion",
+                            Some("use poly_ls or svr over the member outputs".into()),
+                        ));
+                    }
+                    if cv.folds > MAX_FOLDS {
+                        return Err(self.err(
+                            &k(&["models", name, "cv", "folds"]),
+                            format!("{} folds; at most {MAX_FOLDS}", cv.folds),
+                            None,
+                        ));
+                    }
                     if cv.folds < 2 {
                         return Err(self.err(
                             &k(&["models", name, "cv", "folds"]),
@@ -1103,6 +1170,15 @@ impl Pipeline {
                 if list.is_empty() {
                     return Err(self.err(&at, format!("`{what}` lists no datasets"), None));
                 }
+                for (j, d) in list.iter().enumerate() {
+                    if list[..j].contains(d) {
+                        return Err(self.err(
+                            &at,
+                            format!("`{what}` lists dataset `{d}` twice"),
+                            Some("list each dataset once".into()),
+                        ));
+                    }
+                }
                 for d in list {
                     if !ds.contains(&d.as_str()) {
                         return Err(self.err(
@@ -1150,6 +1226,23 @@ impl Pipeline {
                     }
                 }
             }
+        }
+        if ev.rank_by != RankBy::B && s.truth.is_none() {
+            return Err(self.err(
+                &k(&["evaluation", "rank_by"]),
+                "ranking by RMSE needs the true drift",
+                Some("add a [truth] signal, or use rank_by = \"b\"".into()),
+            ));
+        }
+        if ev.bootstrap.block < s.grid.evaluation {
+            return Err(self.err(
+                &k(&["evaluation", "bootstrap", "block"]),
+                format!(
+                    "the block {} is shorter than the evaluation period {}",
+                    ev.bootstrap.block, s.grid.evaluation
+                ),
+                Some("use a block longer than the errors' correlation time, e.g. \"30min\"".into()),
+            ));
         }
         if !(ev.allan.max_tau_fraction > 0.0 && ev.allan.max_tau_fraction <= 0.5) {
             return Err(self.err(

@@ -193,6 +193,18 @@ fn malformed_files_give_their_exact_errors() {
         ("seed = 2", "seed = 2\ngyro = \"imu\"", "(key `datasets.b.gyro`)", "reads pulse counts"),
         // 48. a rate gyro over pulse datasets
         ("field = \"pulses\"", "field = \"pulses\"\nunit = \"rad/s\"", "(key `gyro.unit`)", "writes pulse counts"),
+        // 49. a dataset listed twice in a protocol
+        ("test = [\"b\"]", "test = [\"b\", \"b\"]", "(key `evaluation.protocols[1]`)", "lists dataset `b` twice"),
+        // 50. a model named like a report row
+        ("[models.opt]", "[models.raw]", "(key `models.raw`)", "reserved for a report row"),
+        // 51. a dataset name that cannot name a file
+        ("[datasets.b]", "[datasets.\"b/c\"]", "p.toml:", "letters, digits"),
+        // 52. absurd fold count
+        ("rule = \"correlation\"", "rule = \"correlation\"\ncv = { folds = 6148914691236517206 }", "(key `models.fused.cv.folds`)", "at most 1000"),
+        // 53. bootstrap block shorter than the evaluation period
+        ("[evaluation]", "[evaluation]\nbootstrap = { block = \"100ms\" }", "(key `evaluation.bootstrap.block`)", "shorter than the evaluation period"),
+        // 54. stacker term on a non-member
+        ("rule = \"correlation\"", "rule = \"stacking\"\nstacker = { kind = \"poly_ls\", terms = [\"1\", \"eq2\"] }", "(key `models.fused.stacker.terms[1]`)", "multiply the member outputs"),
         // 44. TOML syntax error
         ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
     ];
