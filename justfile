@@ -19,6 +19,12 @@ export MODEL LANG OUT *ARGS:
 schemas:
     cargo run --release -- schema pipeline > schemas/pipeline.schema.json
     cargo run --release -- schema report > schemas/report.schema.json
+    cargo run --release -- schema compare > schemas/compare.schema.json
+
+# Every shipped pipeline, then their held-out rows gathered into one matrix (runs/compare/).
+compare:
+    for p in pipelines/*.toml; do cargo run --release -- run "$p" -q || exit 1; done
+    cargo run --release -- compare runs/paper runs/fusion-rules runs/temperature-only runs/cross-run runs/unit-transfer runs/ros2-imu --out runs/compare
 
 # Validate a pipeline without running it.
 check PIPELINE:

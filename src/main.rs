@@ -31,6 +31,8 @@ enum Command {
     Check(commands::run::CheckArgs),
     /// Write a fitted model (and its feature derivation) as one C or Rust source file.
     Export(commands::export::Args),
+    /// Gather the held-out rows of several runs into one rank matrix with a summary.
+    Compare(commands::compare::Args),
     /// Print the JSON Schema of the pipeline file or of report.json.
     Schema(commands::run::SchemaArgs),
 }
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
         Command::Check(args) => commands::run::check(args),
         Command::Export(args) => commands::export::run(args),
         Command::Schema(args) => commands::run::schema(args),
+        Command::Compare(args) => commands::compare::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -200,6 +200,32 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
         }
     }
 
+    // The two runs gathered: one held-out dataset (same name, same bytes), strategies ranked.
+    let cmp = driftfuse(&["compare", "out1", "out2", "--out", "cmp"], dir.path());
+    assert!(
+        cmp.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cmp.stderr)
+    );
+    let c: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("cmp/compare.json")).expect("compare"),
+    )
+    .expect("json");
+    assert_eq!(
+        c["datasets"].as_array().map(Vec::len),
+        Some(1),
+        "{}",
+        c["datasets"]
+    );
+    assert!(
+        c["summary"].as_array().is_some_and(|s| s.len() == 5),
+        "{}",
+        c["summary"]
+    );
+    assert!(
+        dir.path().join("cmp/compare.md").is_file() && dir.path().join("cmp/compare.csv").is_file()
+    );
+
     // Every fitted model in model.json loads on its own and predicts.
     let models: serde_json::Value = serde_json::from_slice(&m1).expect("json");
     let set = &models["training_sets"]["train"];

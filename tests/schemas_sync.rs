@@ -19,7 +19,7 @@ fn generated(which: &str) -> String {
 #[test]
 fn committed_schemas_match_the_types() {
     let root = env!("CARGO_MANIFEST_DIR");
-    for which in ["pipeline", "report"] {
+    for which in ["pipeline", "report", "compare"] {
         let path = format!("{root}/schemas/{which}.schema.json");
         let committed = std::fs::read_to_string(&path).unwrap_or_default();
         let now = generated(which);

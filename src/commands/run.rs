@@ -170,8 +170,9 @@ fn summary_table(r: &driftfuse_report::RunReport) -> String {
 /// Flags of `driftfuse schema`.
 #[derive(Debug, clap::Args)]
 pub struct SchemaArgs {
-    /// Which schema: `pipeline` (the pipeline TOML) or `report` (report.json).
-    #[arg(value_parser = ["pipeline", "report"])]
+    /// Which schema: `pipeline` (the pipeline TOML), `report` (report.json) or `compare`
+    /// (compare.json).
+    #[arg(value_parser = ["pipeline", "report", "compare"])]
     pub which: String,
 }
 
@@ -179,6 +180,7 @@ pub struct SchemaArgs {
 pub fn schema(args: SchemaArgs) -> anyhow::Result<()> {
     let text = match args.which.as_str() {
         "report" => driftfuse_report::report_schema(),
+        "compare" => driftfuse_report::compare_schema(),
         _ => driftfuse_pipeline::pipeline_schema(),
     };
     print!("{text}");

@@ -20,10 +20,14 @@
 #![deny(missing_docs)]
 
 mod allan_plot;
+pub mod compare;
 mod output;
 pub mod run_report;
 
 pub use allan_plot::{allan_svg, AllanPlotOptions, AllanSeries};
+pub use compare::{
+    compare, compare_schema, render_compare_csv, render_compare_markdown, CompareReport,
+};
 pub use output::write_atomic;
 pub use run_report::{
     render_markdown, report_schema, AllanReadings, Evaluation, ModelSummary, Pooled, PooledRow,

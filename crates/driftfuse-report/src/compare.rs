@@ -1,0 +1,421 @@
+//! Comparing strategies across datasets: many runs' held-out rows gathered into one matrix, a
+//! tie-aware rank per dataset, and a summary across datasets that keeps the worst case visible
+//! (a strategy that wins on one dataset and loses on another shows as such, not as one mean).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
+
+use crate::RunReport;
+
+/// `format` of a compare.json.
+pub const COMPARE_FORMAT: &str = "driftfuse-compare";
+
+/// One strategy on one held-out dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Cell {
+    /// `pipeline/row` (`raw` and `oracle` without a pipeline).
+    pub strategy: String,
+    /// Row kind.
+    pub kind: String,
+    /// `protocol:dataset` of the held-out evaluation.
+    pub dataset: String,
+    /// Slope-line B, deg/h.
+    pub b_deg_h: Option<f64>,
+    /// Its interval.
+    pub b_ci_deg_h: Option<[f64; 2]>,
+    /// Centred RMSE against truth, deg/h.
+    pub rmse_centred_dph: Option<f64>,
+    /// Tie-aware rank by B among the strategies on this dataset.
+    pub rank: Option<usize>,
+}
+
+/// A strategy across datasets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct StrategySummary {
+    /// `pipeline/row`.
+    pub strategy: String,
+    /// Row kind.
+    pub kind: String,
+    /// Datasets it was evaluated on.
+    pub datasets: usize,
+    /// Mean rank over those datasets.
+    pub mean_rank: f64,
+    /// Worst rank.
+    pub worst_rank: usize,
+    /// Datasets where it ranks 1 (ties included).
+    pub wins: usize,
+}
+
+/// The comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct CompareReport {
+    /// Always [`COMPARE_FORMAT`].
+    pub format: String,
+    /// Format version (1).
+    pub format_version: u32,
+    /// The pipelines gathered, in order.
+    pub pipelines: Vec<String>,
+    /// Held-out datasets (`protocol:dataset`), in first-seen order.
+    pub datasets: Vec<String>,
+    /// Every cell.
+    pub cells: Vec<Cell>,
+    /// Per strategy, sorted by mean rank then worst rank.
+    pub summary: Vec<StrategySummary>,
+}
+
+/// Gathers the held-out rows of `reports` (in-sample rows never enter a comparison).
+///
+/// `content_ids[i]` maps run i's dataset names to an identity of their bytes (e.g. the first
+/// 12 hex digits of the file's SHA-256 from its manifest.json): datasets of different runs are
+/// the same column only when name *and* content agree, so two pipelines that call different
+/// files `rerun` are never ranked against each other. Missing entries fall back to the name.
+pub fn compare(reports: &[RunReport], content_ids: &[BTreeMap<String, String>]) -> CompareReport {
+    let mut datasets: Vec<String> = Vec::new();
+    let mut cells: Vec<Cell> = Vec::new();
+    for (ri, r) in reports.iter().enumerate() {
+        for e in r.evaluations.iter().filter(|e| e.segment == "test") {
+            // A chronological segment `name[0.5..]` belongs to dataset `name`.
+            let base = e.dataset.split('[').next().unwrap_or(&e.dataset);
+            let ds = match content_ids.get(ri).and_then(|m| m.get(base)) {
+                Some(id) => format!("{}:{}@{id}", e.protocol, e.dataset),
+                None => format!("{}:{}", e.protocol, e.dataset),
+            };
+            if !datasets.contains(&ds) {
+                datasets.push(ds.clone());
+            }
+            for row in &e.rows {
+                let strategy = if row.kind == "raw" || row.kind == "oracle" {
+                    row.name.clone()
+                } else {
+                    format!("{}/{}", r.pipeline, row.name)
+                };
+                // raw and oracle once per dataset (from the first run that has it).
+                if cells
+                    .iter()
+                    .any(|c| c.strategy == strategy && c.dataset == ds)
+                {
+                    continue;
+                }
+                cells.push(Cell {
+                    strategy,
+                    kind: row.kind.clone(),
+                    dataset: ds.clone(),
+                    b_deg_h: row.b_deg_h,
+                    b_ci_deg_h: row.b_ci_deg_h,
+                    rmse_centred_dph: row.rmse_centred_dph,
+                    rank: None,
+                });
+            }
+        }
+    }
+    for ds in &datasets {
+        let idx: Vec<usize> = (0..cells.len())
+            .filter(|&i| &cells[i].dataset == ds)
+            .collect();
+        let ms: Vec<Option<[f64; 2]>> = idx
+            .iter()
+            .map(|&i| {
+                cells[i]
+                    .b_deg_h
+                    .map(|b| cells[i].b_ci_deg_h.unwrap_or([b, b]))
+            })
+            .collect();
+        for (k, &i) in idx.iter().enumerate() {
+            cells[i].rank =
+                ms[k].map(|ci| 1 + ms.iter().flatten().filter(|cj| cj[1] < ci[0]).count());
+        }
+    }
+    let mut order: Vec<(String, String)> = Vec::new();
+    for c in &cells {
+        if !order.iter().any(|(s, _)| s == &c.strategy) {
+            order.push((c.strategy.clone(), c.kind.clone()));
+        }
+    }
+    let mut summary: Vec<StrategySummary> = order
+        .into_iter()
+        .filter_map(|(strategy, kind)| {
+            let ranks: Vec<usize> = cells
+                .iter()
+                .filter(|c| c.strategy == strategy)
+                .filter_map(|c| c.rank)
+                .collect();
+            if ranks.is_empty() {
+                return None;
+            }
+            Some(StrategySummary {
+                mean_rank: ranks.iter().sum::<usize>() as f64 / ranks.len() as f64,
+                worst_rank: ranks.iter().copied().max().unwrap_or(0),
+                wins: ranks.iter().filter(|&&r| r == 1).count(),
+                datasets: ranks.len(),
+                strategy,
+                kind,
+            })
+        })
+        .collect();
+    summary.sort_by(|a, b| {
+        a.mean_rank
+            .total_cmp(&b.mean_rank)
+            .then(a.worst_rank.cmp(&b.worst_rank))
+            .then(a.strategy.cmp(&b.strategy))
+    });
+    CompareReport {
+        format: COMPARE_FORMAT.into(),
+        format_version: 1,
+        pipelines: reports.iter().map(|r| r.pipeline.clone()).collect(),
+        datasets,
+        cells,
+        summary,
+    }
+}
+
+fn sig(v: Option<f64>) -> String {
+    match v {
+        Some(x) if x.is_finite() && x.abs() > 0.0 => {
+            let mag = x.abs().log10().floor() as i32;
+            let decimals = (2 - mag).max(0) as usize;
+            format!("{x:.decimals$}")
+        }
+        Some(x) if x.is_finite() => "0".into(),
+        _ => "–".into(),
+    }
+}
+
+/// `compare.md`: the rank matrix (strategies × held-out datasets, B and rank in each cell) and
+/// the summary across datasets.
+pub fn render_compare_markdown(c: &CompareReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# driftfuse compare: {}\n", c.pipelines.join(", "));
+    let _ = writeln!(
+        s,
+        "Held-out rows only. Each cell: slope-line B (°/h) and its tie-aware rank on that dataset (1 + the strategies better beyond both intervals). The summary keeps the worst rank beside the mean, so a strategy that wins on one dataset and loses on another shows as such.\n"
+    );
+    let _ = write!(s, "| strategy | kind |");
+    for d in &c.datasets {
+        let _ = write!(s, " {d} |");
+    }
+    let _ = writeln!(s);
+    let _ = write!(s, "|---|---|");
+    for _ in &c.datasets {
+        let _ = write!(s, "---:|");
+    }
+    let _ = writeln!(s);
+    let by: BTreeMap<(&str, &str), &Cell> = c
+        .cells
+        .iter()
+        .map(|x| ((x.strategy.as_str(), x.dataset.as_str()), x))
+        .collect();
+    for st in &c.summary {
+        let _ = write!(s, "| {} | {} |", st.strategy, st.kind);
+        for d in &c.datasets {
+            match by.get(&(st.strategy.as_str(), d.as_str())) {
+                Some(x) => {
+                    let _ = write!(
+                        s,
+                        " {} (#{}) |",
+                        sig(x.b_deg_h),
+                        x.rank.map_or("–".into(), |r| r.to_string())
+                    );
+                }
+                None => {
+                    let _ = write!(s, " |");
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(s, "\n## Summary across datasets\n");
+    let _ = writeln!(
+        s,
+        "| strategy | kind | datasets | mean rank | worst rank | wins |"
+    );
+    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|");
+    for st in &c.summary {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.2} | {} | {} |",
+            st.strategy, st.kind, st.datasets, st.mean_rank, st.worst_rank, st.wins
+        );
+    }
+    s
+}
+
+/// `compare.csv`: one line per cell.
+pub fn render_compare_csv(c: &CompareReport) -> String {
+    let num = |v: Option<f64>| {
+        v.filter(|x| x.is_finite())
+            .map_or(String::new(), |x| x.to_string())
+    };
+    let mut s = String::from(
+        "strategy,kind,dataset,b_deg_h,b_ci_low_deg_h,b_ci_high_deg_h,rmse_centred_dph,rank\n",
+    );
+    for x in &c.cells {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{}",
+            x.strategy,
+            x.kind,
+            x.dataset,
+            num(x.b_deg_h),
+            num(x.b_ci_deg_h.map(|c| c[0])),
+            num(x.b_ci_deg_h.map(|c| c[1])),
+            num(x.rmse_centred_dph),
+            x.rank.map_or(String::new(), |r| r.to_string())
+        );
+    }
+    s
+}
+
+/// The JSON Schema of compare.json.
+pub fn compare_schema() -> String {
+    let schema = schemars::schema_for!(CompareReport);
+    let mut s = serde_json::to_string_pretty(&schema).unwrap_or_default();
+    s.push('\n');
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{AllanReadings, Evaluation, Row};
+
+    fn row(name: &str, kind: &str, b: f64, half: f64) -> Row {
+        Row {
+            name: name.into(),
+            kind: kind.into(),
+            dataset: String::new(),
+            protocol: "cross_dataset".into(),
+            segment: "test".into(),
+            b_deg_h: Some(b),
+            b_ci_deg_h: Some([b - half, b + half]),
+            b_tau_s: None,
+            rmse_dph: None,
+            rmse_ci_dph: None,
+            rmse_centred_dph: None,
+            rmse_centred_ci_dph: None,
+            b_improvement: None,
+            oracle_ratio: None,
+            rank: None,
+            weights: None,
+            flags: vec![],
+            outside_training_range: BTreeMap::new(),
+            allan: AllanReadings {
+                ieee: None,
+                ieee_error: None,
+                slope: driftfuse_allan::SlopeCoefficients {
+                    method: driftfuse_allan::FitMethod::SlopeLine,
+                    q_urad: None,
+                    n_deg_rt_h: None,
+                    b_deg_h: Some(b),
+                    k_deg_h_rt_h: None,
+                    r_deg_h2: None,
+                    tau_read_s: [None; 5],
+                    b_ci_deg_h: None,
+                    b_edf: None,
+                    b_at_window_edge: false,
+                    window_tau_max_s: 0.0,
+                },
+            },
+        }
+    }
+
+    fn report(pipeline: &str, evals: Vec<(&str, &str, Vec<Row>)>) -> RunReport {
+        RunReport {
+            format: crate::REPORT_FORMAT.into(),
+            format_version: 1,
+            pipeline: pipeline.into(),
+            description: String::new(),
+            rank_by: "b".into(),
+            method_notes: vec![],
+            evaluations: evals
+                .into_iter()
+                .map(|(ds, seg, rows)| Evaluation {
+                    protocol: "cross_dataset".into(),
+                    train: vec!["train".into()],
+                    dataset: ds.into(),
+                    segment: seg.into(),
+                    tests: String::new(),
+                    rows_evaluated: 100,
+                    period_s: 1.0,
+                    duration_s: 100.0,
+                    rows,
+                })
+                .collect(),
+            pooled: vec![],
+            models: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn a_strategy_that_wins_once_and_loses_once_shows_its_worst_rank() {
+        let a = report(
+            "p",
+            vec![
+                (
+                    "d1",
+                    "test",
+                    vec![
+                        row("raw", "raw", 0.03, 0.001),
+                        row("x", "fusion", 0.01, 0.001),
+                        row("y", "submodel", 0.02, 0.001),
+                    ],
+                ),
+                (
+                    "d2",
+                    "test",
+                    vec![
+                        row("raw", "raw", 0.03, 0.001),
+                        row("x", "fusion", 0.025, 0.001),
+                        row("y", "submodel", 0.012, 0.001),
+                    ],
+                ),
+                ("d0", "train", vec![row("x", "fusion", 0.001, 0.0001)]),
+            ],
+        );
+        let c = compare(&[a], &[]);
+        assert_eq!(
+            c.datasets,
+            ["cross_dataset:d1", "cross_dataset:d2"],
+            "in-sample rows never enter"
+        );
+        let x = c.summary.iter().find(|s| s.strategy == "p/x").expect("x");
+        assert_eq!((x.wins, x.worst_rank), (1, 2));
+        let raw = c.summary.iter().find(|s| s.strategy == "raw").expect("raw");
+        assert_eq!(raw.worst_rank, 3);
+        let md = render_compare_markdown(&c);
+        assert!(
+            md.contains("| p/x | fusion | 0.0100 (#1) | 0.0250 (#2) |"),
+            "{md}"
+        );
+        assert_eq!(render_compare_csv(&c).lines().count(), 1 + 6);
+    }
+
+    #[test]
+    fn overlapping_intervals_tie() {
+        let a = report(
+            "p",
+            vec![(
+                "d",
+                "test",
+                vec![
+                    row("x", "fusion", 0.010, 0.002),
+                    row("y", "fusion", 0.011, 0.002),
+                ],
+            )],
+        );
+        let c = compare(
+            &[a.clone(), a],
+            &[
+                BTreeMap::from([("d".to_string(), "aaaa".to_string())]),
+                BTreeMap::from([("d".to_string(), "bbbb".to_string())]),
+            ],
+        );
+        assert!(c.cells.iter().all(|c| c.rank == Some(1)));
+        assert_eq!(
+            c.datasets,
+            ["cross_dataset:d@aaaa", "cross_dataset:d@bbbb"],
+            "same name, other bytes: two columns"
+        );
+    }
+}
