@@ -805,7 +805,13 @@ pub fn run(
                     kind: d.kind,
                     features: tr.names.clone(),
                     hyperparameters: d.hyperparameters,
-                    metrics: d.metrics,
+                    // JSON has no NaN: a metric that is not finite (r2 of a constant target) is
+                    // left out rather than written as null where a number is promised.
+                    metrics: d
+                        .metrics
+                        .into_iter()
+                        .filter(|(_, v)| v.is_finite())
+                        .collect(),
                     training_rows: tr.y.len(),
                 },
             );
@@ -989,6 +995,14 @@ fn stacked(
         hint: "this is a bug in the runner".into(),
     })?;
     Ok((x, y, t_all, names))
+}
+
+/// Whether every number of an IEEE fit is finite (JSON cannot hold the others).
+fn ieee_finite(c: &driftfuse_allan::Coefficients) -> bool {
+    serde_json::to_value(c)
+        .ok()
+        .and_then(|v| v.as_object().cloned())
+        .is_some_and(|o| o.values().all(|v| !v.is_null()))
 }
 
 /// First and last bin time of an aligned grid (0, 0 when empty).
@@ -1260,7 +1274,11 @@ fn evaluate(
                 }
             })?;
         let (ieee, ieee_error) = match fit_ieee(&curve, RateUnit::DegPerH, &fit_opts) {
-            Ok(c) => (Some(c), None),
+            Ok(c) if ieee_finite(&c) => (Some(c), None),
+            Ok(_) => (
+                None,
+                Some("the fit gave a non-finite coefficient or uncertainty".to_string()),
+            ),
             Err(e) => (None, Some(e.to_string())),
         };
         let slope = fit_slope_lines(&curve, RateUnit::DegPerH, &fit_opts);

@@ -274,7 +274,7 @@ pub fn render_markdown(r: &RunReport) -> String {
                 row.flags.join(", ")
             );
         }
-        let _ = writeln!(s, "\nIEEE Std 952 fit (τ ≤ T/10):\n");
+        let _ = writeln!(s, "\nIEEE Std 952 fit (over the same τ window as B):\n");
         let _ = writeln!(
             s,
             "| row | Q (µrad) | N (°/√h) | B (°/h) | K (°/h^1.5) | R (°/h²) | χ²_red |"
