@@ -72,6 +72,14 @@ pub enum IngestError {
         /// What was damaged and what was lost.
         damage: Box<Damage>,
     },
+    /// The metadata records cannot be read: the file is damaged before or inside them.
+    #[error("{path}: cannot read its metadata records: {damage}; the file is damaged where they would be, so rewrite or re-record it (its messages may still read with `inspect`)")]
+    MetadataUnreadable {
+        /// The file.
+        path: Box<Path>,
+        /// What was damaged.
+        damage: Box<Damage>,
+    },
     /// Indexed reading was forced but the file has no usable index.
     #[error("{path}: indexed reading is not possible: {reason}; use the streamed or automatic read mode")]
     IndexUnavailable {

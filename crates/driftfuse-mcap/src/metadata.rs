@@ -43,7 +43,7 @@ pub struct MetadataRecord {
 /// # Errors
 /// [`IngestError::Io`] when the file cannot be read, [`IngestError::BadMagic`] when it is not
 /// MCAP, [`IngestError::RecordTooLong`] for a metadata record over
-/// [`DEFAULT_RECORD_LENGTH_LIMIT`], and [`IngestError::Damaged`] (offset and reason) when the
+/// [`DEFAULT_RECORD_LENGTH_LIMIT`], and [`IngestError::MetadataUnreadable`] (offset and reason) when the
 /// data section is cut off or a metadata record is malformed (a length past its record, a string
 /// that is not UTF-8, a key listed twice).
 pub fn read_metadata(path: &Path) -> Result<Vec<MetadataRecord>, IngestError> {
@@ -102,7 +102,7 @@ pub(crate) fn from_bytes(
         limit,
     };
     let damaged = |b: Bad| {
-        IngestError::Damaged {
+        IngestError::MetadataUnreadable {
         path: path.into(),
         damage: Box::new(Damage {
             offset: b.offset as u64,
@@ -424,7 +424,7 @@ mod tests {
             (not_utf8, "not UTF-8"),
         ] {
             let e = read(&file(&[record(op::METADATA, &body)])).unwrap_err();
-            assert!(matches!(e, IngestError::Damaged { .. }), "{e}");
+            assert!(matches!(e, IngestError::MetadataUnreadable { .. }), "{e}");
             assert!(e.to_string().contains(says), "{e}");
         }
         // A record length past the end of the file.

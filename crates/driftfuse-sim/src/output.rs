@@ -34,32 +34,32 @@ pub mod topics {
 /// Embedded schema texts (from the workspace `schemas/` folder).
 pub mod schemas {
     /// JSON Schema of `/rlg/gyro`.
-    pub const GYRO_PULSES_JSON: &str = include_str!("../../../schemas/gyro_pulses.schema.json");
+    pub const GYRO_PULSES_JSON: &str = include_str!("../data/schemas/gyro_pulses.schema.json");
     /// JSON Schema of the thermometer topics and `/truth/optical_path_celsius`.
-    pub const TEMPERATURE_JSON: &str = include_str!("../../../schemas/temperature.schema.json");
+    pub const TEMPERATURE_JSON: &str = include_str!("../data/schemas/temperature.schema.json");
     /// JSON Schema of `/rlg/photodiode`.
     pub const PHOTODIODE_JSON: &str =
-        include_str!("../../../schemas/photodiode_intensity.schema.json");
+        include_str!("../data/schemas/photodiode_intensity.schema.json");
     /// JSON Schema of `/rlg/dither`.
-    pub const DITHER_JSON: &str = include_str!("../../../schemas/dither_frequency.schema.json");
+    pub const DITHER_JSON: &str = include_str!("../data/schemas/dither_frequency.schema.json");
     /// JSON Schema of `/truth/drift_dph`.
-    pub const TRUTH_DRIFT_JSON: &str = include_str!("../../../schemas/truth_drift.schema.json");
+    pub const TRUTH_DRIFT_JSON: &str = include_str!("../data/schemas/truth_drift.schema.json");
     /// JSON Schema of `/rlg/imu` (`sensor_msgs/msg/Imu` as JSON).
-    pub const IMU_JSON: &str = include_str!("../../../schemas/imu.schema.json");
+    pub const IMU_JSON: &str = include_str!("../data/schemas/imu.schema.json");
     /// JSON Schema of a compensated-rate message (written by `apply`).
     pub const COMPENSATED_RATE_JSON: &str =
-        include_str!("../../../schemas/compensated_rate.schema.json");
+        include_str!("../data/schemas/compensated_rate.schema.json");
     /// ros2msg of `driftfuse_msgs/msg/GyroPulses`.
-    pub const GYRO_PULSES_MSG: &str = include_str!("../../../schemas/ros2msg/GyroPulses.msg");
+    pub const GYRO_PULSES_MSG: &str = include_str!("../data/schemas/ros2msg/GyroPulses.msg");
     /// ros2msg of `sensor_msgs/msg/Imu` (with its dependencies), for `/rlg/imu`.
-    pub const IMU_MSG: &str = include_str!("../../../schemas/ros2msg/Imu.msg");
+    pub const IMU_MSG: &str = include_str!("../data/schemas/ros2msg/Imu.msg");
     /// ros2msg of `sensor_msgs/msg/Temperature` (with its dependencies).
-    pub const TEMPERATURE_MSG: &str = include_str!("../../../schemas/ros2msg/Temperature.msg");
+    pub const TEMPERATURE_MSG: &str = include_str!("../data/schemas/ros2msg/Temperature.msg");
     /// ros2msg of `std_msgs/msg/Float64`.
-    pub const FLOAT64_MSG: &str = include_str!("../../../schemas/ros2msg/Float64.msg");
+    pub const FLOAT64_MSG: &str = include_str!("../data/schemas/ros2msg/Float64.msg");
     /// ros2msg of `driftfuse_msgs/msg/CompensatedRate`.
     pub const COMPENSATED_RATE_MSG: &str =
-        include_str!("../../../schemas/ros2msg/CompensatedRate.msg");
+        include_str!("../data/schemas/ros2msg/CompensatedRate.msg");
 }
 
 /// Message encoding of the written file.

@@ -35,7 +35,7 @@ pub const MAX_FLICKER_COMPONENTS: usize = 1000;
 pub const CELSIUS_RANGE: std::ops::RangeInclusive<f64> = -273.15..=1000.0;
 
 /// The paper-like default spec, shipped as `pipelines/datasets/paper-default.toml`.
-pub const DEFAULT_SPEC_TOML: &str = include_str!("../../../pipelines/datasets/paper-default.toml");
+pub const DEFAULT_SPEC_TOML: &str = include_str!("../data/paper-default.toml");
 
 /// A whole simulated test campaign run: chamber profile, rig physics, sensors and noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

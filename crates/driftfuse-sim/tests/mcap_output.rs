@@ -310,7 +310,7 @@ fn the_sim_metadata_record_reads_back_and_a_cut_file_is_an_error() {
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     let e = driftfuse_mcap::read_metadata(&path).unwrap_err();
     assert!(
-        matches!(e, driftfuse_mcap::IngestError::Damaged { .. }),
+        matches!(e, driftfuse_mcap::IngestError::MetadataUnreadable { .. }),
         "{e}"
     );
     assert!(e.to_string().contains("cut off"), "{e}");
