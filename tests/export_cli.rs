@@ -18,24 +18,8 @@ use driftfuse_features::{
 };
 use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
 
-const SPEC: &str = r#"name = "short"
-seed = 3
-duration = "4h"
-[rates]
-gyro_hz = 10.0
-[[chamber.segment]]
-hold = "20min"
-[[chamber.segment]]
-ramp_to_celsius = 60.0
-rate_celsius_per_min = 1.0
-[[chamber.segment]]
-hold = "40min"
-[[chamber.segment]]
-ramp_to_celsius = -10.0
-rate_celsius_per_min = 1.0
-[[chamber.segment]]
-hold = "20min"
-"#;
+mod common;
+use common::{driftfuse, SPEC};
 
 /// tests/run_cli.rs's pipeline, with a stacking fusion beside the weighted one.
 const PIPELINE: &str = r#"name = "short"
@@ -101,14 +85,6 @@ protocols = [
   { kind = "in_sample", datasets = ["train"] },
 ]
 "#;
-
-fn driftfuse(args: &[&str], cwd: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_driftfuse"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run driftfuse")
-}
 
 fn ok(out: &std::process::Output, what: &str) -> String {
     assert!(

@@ -2,27 +2,8 @@
 //! 60 to -10 degC, gyro at 10 Hz so the dev-profile test stays quick) through LS, SVR and a
 //! fusion, twice.
 
-use std::path::Path;
-use std::process::Command;
-
-const SPEC: &str = r#"name = "short"
-seed = 3
-duration = "4h"
-[rates]
-gyro_hz = 10.0
-[[chamber.segment]]
-hold = "20min"
-[[chamber.segment]]
-ramp_to_celsius = 60.0
-rate_celsius_per_min = 1.0
-[[chamber.segment]]
-hold = "40min"
-[[chamber.segment]]
-ramp_to_celsius = -10.0
-rate_celsius_per_min = 1.0
-[[chamber.segment]]
-hold = "20min"
-"#;
+mod common;
+use common::{driftfuse, SPEC};
 
 const PIPELINE: &str = r#"name = "short"
 [datasets.train]
@@ -80,14 +61,6 @@ protocols = [
   { kind = "cross_dataset", train = ["train"], test = ["rerun"] },
 ]
 "#;
-
-fn driftfuse(args: &[&str], cwd: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_driftfuse"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run driftfuse")
-}
 
 #[test]
 fn run_writes_a_reproducible_report_and_loadable_models() {

@@ -27,7 +27,7 @@ use driftfuse_features::{
 };
 use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
 use driftfuse_models::{fuse, out_of_fold, FittedModel, Model};
-use driftfuse_report::{AllanReadings, Evaluation, ModelSummary, Row, RunReport};
+use driftfuse_report::{tie_ranks, AllanReadings, Evaluation, ModelSummary, Row, RunReport};
 use ndarray::{Array1, Array2, Axis};
 use polars::prelude::DataFrame;
 
@@ -845,11 +845,12 @@ pub fn run(
     })
 }
 
-/// Tie-aware ranks: 1 + the number of entries whose interval lies wholly below this one's.
-fn tie_ranks(ms: &[Option<(f64, [f64; 2])>]) -> Vec<Option<usize>> {
-    ms.iter()
-        .map(|m| m.map(|(_, ci)| 1 + ms.iter().flatten().filter(|(_, cj)| cj[1] < ci[0]).count()))
-        .collect()
+/// `num / den` where both are known and `den > 0` (B ratios to raw and to the oracle).
+fn ratio(num: Option<f64>, den: Option<f64>) -> Option<f64> {
+    match (num, den) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    }
 }
 
 /// Pools, per protocol with several held-out segments, each row's Allan curves over them.
@@ -909,21 +910,14 @@ fn pooled(
             .iter()
             .find(|r| r.kind == "oracle")
             .and_then(|r| r.b_deg_h);
-        let ms: Vec<Option<(f64, [f64; 2])>> = rows
+        let ms: Vec<Option<[f64; 2]>> = rows
             .iter()
-            .map(|r| r.b_deg_h.map(|b| (b, r.b_ci_deg_h.unwrap_or([b, b]))))
+            .map(|r| r.b_deg_h.map(|b| r.b_ci_deg_h.unwrap_or([b, b])))
             .collect();
-        let ranks = tie_ranks(&ms);
-        for (r, rank) in rows.iter_mut().zip(ranks) {
+        for (r, rank) in rows.iter_mut().zip(tie_ranks(&ms)) {
             r.rank = rank;
-            r.b_improvement = match (raw_b, r.b_deg_h) {
-                (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-                _ => None,
-            };
-            r.oracle_ratio = match (r.b_deg_h, oracle_b) {
-                (Some(b), Some(o)) if o > 0.0 => Some(b / o),
-                _ => None,
-            };
+            r.b_improvement = ratio(raw_b, r.b_deg_h);
+            r.oracle_ratio = ratio(r.b_deg_h, oracle_b);
         }
         out.push(driftfuse_report::Pooled {
             protocol: first.protocol.clone(),
@@ -1340,14 +1334,8 @@ fn evaluate(
         .find(|r| r.kind == "oracle")
         .and_then(|r| r.b_deg_h);
     for r in rows.iter_mut() {
-        r.b_improvement = match (raw_b, r.b_deg_h) {
-            (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-            _ => None,
-        };
-        r.oracle_ratio = match (r.b_deg_h, oracle_b) {
-            (Some(b), Some(o)) if o > 0.0 => Some(b / o),
-            _ => None,
-        };
+        r.b_improvement = ratio(raw_b, r.b_deg_h);
+        r.oracle_ratio = ratio(r.b_deg_h, oracle_b);
         if r.kind != "oracle" && r.kind != "raw" && pl.segment == "train" {
             if let (Some(b), Some(o)) = (r.b_deg_h, oracle_b) {
                 if b < o {
@@ -1356,16 +1344,16 @@ fn evaluate(
             }
         }
     }
-    let metric = |r: &Row| -> Option<(f64, [f64; 2])> {
-        match ev.rank_by {
-            RankBy::B => r.b_deg_h.map(|b| (b, r.b_ci_deg_h.unwrap_or([b, b]))),
-            RankBy::Rmse => r.rmse_dph.map(|v| (v, r.rmse_ci_dph.unwrap_or([v, v]))),
-            RankBy::RmseCentred => r
-                .rmse_centred_dph
-                .map(|v| (v, r.rmse_centred_ci_dph.unwrap_or([v, v]))),
-        }
-    };
-    let ms: Vec<Option<(f64, [f64; 2])>> = rows.iter().map(metric).collect();
+    // A metric without an interval ranks as the point [v, v].
+    let interval = |v: Option<f64>, ci: Option<[f64; 2]>| v.map(|v| ci.unwrap_or([v, v]));
+    let ms: Vec<Option<[f64; 2]>> = rows
+        .iter()
+        .map(|r| match ev.rank_by {
+            RankBy::B => interval(r.b_deg_h, r.b_ci_deg_h),
+            RankBy::Rmse => interval(r.rmse_dph, r.rmse_ci_dph),
+            RankBy::RmseCentred => interval(r.rmse_centred_dph, r.rmse_centred_ci_dph),
+        })
+        .collect();
     // The oracle is a floor, not a competitor; it is ranked like the rest for reference.
     for (r, rank) in rows.iter_mut().zip(tie_ranks(&ms)) {
         r.rank = rank;

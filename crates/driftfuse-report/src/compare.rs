@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
+use crate::run_report::{sig, tie_ranks};
 use crate::RunReport;
 
 /// `format` of a compare.json.
@@ -122,9 +123,8 @@ pub fn compare(reports: &[RunReport], content_ids: &[BTreeMap<String, String>]) 
                     .map(|b| cells[i].b_ci_deg_h.unwrap_or([b, b]))
             })
             .collect();
-        for (k, &i) in idx.iter().enumerate() {
-            cells[i].rank =
-                ms[k].map(|ci| 1 + ms.iter().flatten().filter(|cj| cj[1] < ci[0]).count());
+        for (&i, rank) in idx.iter().zip(tie_ranks(&ms)) {
+            cells[i].rank = rank;
         }
     }
     let mut order: Vec<(String, String)> = Vec::new();
@@ -167,18 +167,6 @@ pub fn compare(reports: &[RunReport], content_ids: &[BTreeMap<String, String>]) 
         datasets,
         cells,
         summary,
-    }
-}
-
-fn sig(v: Option<f64>) -> String {
-    match v {
-        Some(x) if x.is_finite() && x.abs() > 0.0 => {
-            let mag = x.abs().log10().floor() as i32;
-            let decimals = (2 - mag).max(0) as usize;
-            format!("{x:.decimals$}")
-        }
-        Some(x) if x.is_finite() => "0".into(),
-        _ => "–".into(),
     }
 }
 

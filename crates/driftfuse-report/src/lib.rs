@@ -30,8 +30,8 @@ pub use compare::{
 };
 pub use output::write_atomic;
 pub use run_report::{
-    render_markdown, report_schema, AllanReadings, Evaluation, ModelSummary, Pooled, PooledRow,
-    Row, RunReport, REPORT_FORMAT, REPORT_FORMAT_VERSION,
+    render_markdown, report_schema, tie_ranks, AllanReadings, Evaluation, ModelSummary, Pooled,
+    PooledRow, Row, RunReport, REPORT_FORMAT, REPORT_FORMAT_VERSION,
 };
 
 /// What went wrong while producing a report file.

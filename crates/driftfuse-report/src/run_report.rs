@@ -188,7 +188,26 @@ fn f(v: Option<f64>, digits: usize) -> String {
     }
 }
 
-fn sig(v: Option<f64>) -> String {
+/// Tie-aware ranks from intervals: 1 + the number of entries whose interval lies wholly below
+/// this one's, so entries whose intervals overlap share ranks; `None` stays unranked. Used for
+/// the rows of a run and the cells of a comparison alike.
+pub fn tie_ranks(intervals: &[Option<[f64; 2]>]) -> Vec<Option<usize>> {
+    intervals
+        .iter()
+        .map(|m| {
+            m.map(|ci| {
+                1 + intervals
+                    .iter()
+                    .flatten()
+                    .filter(|cj| cj[1] < ci[0])
+                    .count()
+            })
+        })
+        .collect()
+}
+
+/// Three significant digits, `–` for a missing or non-finite value.
+pub(crate) fn sig(v: Option<f64>) -> String {
     match v {
         Some(x) if !x.is_finite() => "–".into(),
         Some(x) if x.abs() > 0.0 => {
