@@ -6,6 +6,8 @@
 use driftfuse_allan::synth::Rng;
 use driftfuse_allan::{analyze, AllanCurve, AllanOptions, DataKind};
 use proptest::prelude::*;
+// A fixed seed: CI runs the same cases every time (a property that fails, fails reproducibly).
+use proptest::test_runner::RngSeed;
 
 /// White noise plus a random walk, from `seed`.
 fn white_plus_walk(n: usize, seed: u64, white: f64, walk: f64) -> Vec<f64> {
@@ -28,7 +30,7 @@ fn rel(a: f64, b: f64) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: RngSeed::Fixed(0x5eed_d1f7), failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn oadev_scales_linearly(

@@ -7,6 +7,8 @@ use driftfuse_features::{
 };
 use polars::prelude::{Column, DataFrame};
 use proptest::prelude::*;
+// A fixed seed: CI runs the same cases every time (a property that fails, fails reproducibly).
+use proptest::test_runner::RngSeed;
 
 const MS: i64 = 1_000_000;
 /// Degrees per pulse.
@@ -57,7 +59,13 @@ fn pulse_log() -> impl Strategy<Value = (i64, Vec<i64>, Vec<f64>, i64)> {
         .prop_map(|(dt_ms, period_s, pulses, gap, at, len)| {
             let n = pulses.len();
             let start = at.index(n);
-            let stop = if gap { (start + len).min(n - 1) } else { start };
+            // At most a third of the samples go, so the median interval (the nominal one the
+            // resampler assumes after a gap) stays the logging interval.
+            let stop = if gap {
+                (start + len.min(n / 3)).min(n - 1)
+            } else {
+                start
+            };
             let (mut t, mut v) = (Vec::new(), Vec::new());
             for (i, p) in pulses.into_iter().enumerate() {
                 // Keep the first and last samples so the log never vanishes.
@@ -71,7 +79,7 @@ fn pulse_log() -> impl Strategy<Value = (i64, Vec<i64>, Vec<f64>, i64)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: RngSeed::Fixed(0x5eed_d1f7), failure_persistence: None, ..ProptestConfig::default() })]
 
     /// Σ over bins of rate × covered duration is Σ pulses × pulse equivalent (in deg·h/h).
     #[test]
@@ -165,7 +173,7 @@ fn canon(n: &Node) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 64, rng_seed: RngSeed::Fixed(0x5eed_d1f7), failure_persistence: None, ..ProptestConfig::default() })]
 
     /// Any grammar string parses; printing it and parsing again gives the same expression; the
     /// tree printed canonically parses to the same tree; spacing does not change the tree.

@@ -13,6 +13,8 @@ use driftfuse_mcap::{
     read_messages, ChannelInfo, IngestError, MessageSink, RawMessage, ReadMode, ReadOptions,
 };
 use proptest::prelude::*;
+// A fixed seed: CI runs the same cases every time (a property that fails, fails reproducibly).
+use proptest::test_runner::RngSeed;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 struct Msg {
@@ -94,7 +96,7 @@ fn write_file(path: &Path, compression: ChunkCompression, chunk: u64, plan: &Pla
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 32, rng_seed: RngSeed::Fixed(0x5eed_d1f7), failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn truncation_reads_a_prefix(
