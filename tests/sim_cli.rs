@@ -136,8 +136,8 @@ fn sim_refuses_non_finite_and_non_physical_specs_naming_the_key() {
     for (text, key) in [
         ("[chamber]\nstart_celsius = inf\n", "chamber.start_celsius"),
         (
-            "[thermal]\nself_heating_block_a_celsius = nan\n",
-            "thermal.self_heating_block_a_celsius",
+            "[thermal]\nself_heating_celsius = nan\n",
+            "thermal.self_heating_celsius",
         ),
         ("[drift]\noffset_dph = nan\n", "drift.offset_dph"),
         (

@@ -5,18 +5,21 @@
 //! # What it models
 //! * **Chamber**: a set-point profile of holds and ramps ([`spec::ChamberSpec`]); the air follows
 //!   it through a lag plus a Gauss–Markov control error.
-//! * **Heat flow**: first-order nodes air → case → cavity block (node A on the discharge side, B
-//!   on the far side, coupled) → optical path and dither wheel; the discharge heats the block and
-//!   the optical path from power-on. The optical-path temperature drives the bias and is not
-//!   observed (only on `/truth/...`).
+//! * **Heat flow**: air → case (first-order) → cavity block, a distributed body (a diffusion
+//!   chain between its two face mounts, heated by the discharge off-centre) → optical path (the
+//!   gain bores inside the block) and dither wheel (its centre). The optical-path temperature
+//!   drives the bias and is not observed (only on `/truth/...`); the surface thermometers see it
+//!   through diffusion, which no finite set of derivatives inverts.
 //! * **Thermometers**: three (cavity A, cavity B, housing), each with its own lag, offset, noise
 //!   and resolution: they lag the drift driver (the paper's §3 point 1).
-//! * **Photodiode**: a nonlinear function of the optical-path temperature and of the PZT
-//!   displacement under path-length control, with mode hops; no lag, so it tracks the drift
-//!   driver (point 2).
+//! * **Photodiode**: a nonlinear function of the optical-path temperature, of the PZT
+//!   displacement under path-length control (with mode hops) and of the mirrors' misalignment;
+//!   no lag, so it tracks the drift driver (point 2). Mirror tilt (bent by the block's internal
+//!   gradient, plus mount creep no thermometer sees) also moves the bias through backscatter.
 //! * **Dither frequency**: falls with wheel temperature; its drive jitter scales with f/Q and Q
 //!   falls as the wheel warms, so the scatter grows when hot (point 3).
-//! * **Drift**: offset, T, T², dT/dt, gradient, hysteresis, PZT, mode-hop and dither-jitter terms
+//! * **Drift**: offset, T, T², dT/dt, internal gradient, hysteresis, PZT, mode-hop, dither-jitter
+//!   and backscatter (mirror-tilt) terms
 //!   ([`spec::DriftSpec`] documents each form and its physics).
 //! * **Gyro**: input = reference (Earth) rate + drift + five-term noise ([`spec::NoiseSpec`]),
 //!   integrated to an angle and read by a pulse counter at a pulse equivalent, so quantization is
@@ -76,6 +79,7 @@ mod model;
 mod output;
 mod rng;
 pub mod spec;
+mod thermal;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -4,6 +4,7 @@
 use crate::error::SimError;
 use crate::rng::{keyed_normal, Rng};
 use crate::spec::{parse_duration_s, segment_kind, DatasetSpec, Segment, MAX_DURATION_S};
+use crate::thermal::Block;
 
 /// Earth's rotation rate, °/h (7.2921150e-5 rad/s).
 pub const EARTH_RATE_DPH: f64 = 15.041_067_178_669_1;
@@ -76,10 +77,14 @@ pub struct TruthSample {
     pub air_celsius: f64,
     /// Case node, °C.
     pub case_celsius: f64,
-    /// Block node A, °C.
+    /// Block face A, °C.
     pub block_a_celsius: f64,
-    /// Block node B, °C.
+    /// Block face B, °C.
     pub block_b_celsius: f64,
+    /// Gradient along the gain bores (block at ¼ minus block at ¾ from face A), °C.
+    pub block_gradient_celsius: f64,
+    /// Mirror tilt from alignment, µrad.
+    pub mirror_tilt_urad: f64,
     /// Dither wheel, °C.
     pub wheel_celsius: f64,
     /// PZT displacement, modes.
@@ -346,9 +351,12 @@ impl Coeffs {
             rel(&mut th.block_b_tau_s, 0.5);
             rel(&mut th.optical_path_tau_s, 0.5);
             rel(&mut th.wheel_tau_s, 0.5);
-            rel(&mut th.self_heating_block_a_celsius, 0.5);
-            rel(&mut th.self_heating_block_b_celsius, 0.5);
+            rel(&mut th.self_heating_celsius, 0.5);
+            rel(&mut th.self_heating_optical_path_celsius, 0.5);
             rel(&mut s.pzt.modes_per_celsius, 0.5);
+            rel(&mut s.drift.backscatter_dph_per_urad, 1.0);
+            rel(&mut s.mirrors.offset_urad, 1.0);
+            rel(&mut s.mirrors.tilt_per_gradient_urad_per_celsius, 1.0);
         }
         Self { spec: s }
     }
@@ -378,13 +386,13 @@ struct Physics {
     k_op: f64,
     k_wheel: f64,
     k_jit: f64,
+    k_creep: f64,
     k_sensor: [f64; 3],
     // state
     ctrl_err: f64,
     air: f64,
     case: f64,
-    block_a: f64,
-    block_b: f64,
+    block: Block,
     op: f64,
     op_rate_per_s: f64,
     wheel: f64,
@@ -394,6 +402,7 @@ struct Physics {
     pzt: f64,
     hyst_z: f64,
     jitter: f64,
+    creep_urad: f64,
     drift_dph: f64,
     hops: u64,
 }
@@ -410,6 +419,7 @@ impl Physics {
             k_op: decay(dt, s.thermal.optical_path_tau_s),
             k_wheel: decay(dt, s.thermal.wheel_tau_s),
             k_jit: decay(dt, s.dither.jitter_tau_s),
+            k_creep: decay(dt, s.mirrors.creep_tau_s),
             k_sensor: [
                 decay(dt, th.cavity_a.tau_s),
                 decay(dt, th.cavity_b.tau_s),
@@ -418,8 +428,7 @@ impl Physics {
             ctrl_err: s.chamber.control_noise_celsius * rng.normal(),
             air: t0,
             case: t0,
-            block_a: t0,
-            block_b: t0,
+            block: Block::new(&s.thermal, t0),
             op: t0,
             op_rate_per_s: 0.0,
             wheel: t0,
@@ -429,6 +438,7 @@ impl Physics {
             pzt: 0.0,
             hyst_z: t0,
             jitter: 0.0,
+            creep_urad: 0.0,
             drift_dph: 0.0,
             hops: 0,
             unit_seed: s.unit.seed,
@@ -438,6 +448,8 @@ impl Physics {
             t: 0.0,
         };
         p.jitter = p.jitter_sigma_hz() * rng.normal();
+        // The mounts' creep state at power-on: a draw from its stationary distribution.
+        p.creep_urad = p.c.spec.mirrors.creep_urad * rng.normal();
         p.update_drift();
         p
     }
@@ -488,23 +500,14 @@ impl Physics {
             + s.chamber.control_noise_celsius * libm::sqrt(1.0 - kc * kc) * rng.normal();
         relax(&mut self.air, setpoint + self.ctrl_err, self.k_air);
         relax(&mut self.case, self.air, self.k_case);
-        // Block nodes: each follows the case (plus its discharge heating) and the other node.
-        let (ta, tb, tab) = (th.block_a_tau_s, th.block_b_tau_s, th.block_coupling_tau_s);
-        let eff_a = 1.0 / (1.0 / ta + 1.0 / tab);
-        let drv_a =
-            eff_a * ((self.case + th.self_heating_block_a_celsius) / ta + self.block_b / tab);
-        let eff_b = 1.0 / (1.0 / tb + 1.0 / tab);
-        let drv_b =
-            eff_b * ((self.case + th.self_heating_block_b_celsius) / tb + self.block_a / tab);
-        relax(&mut self.block_a, drv_a, decay(self.dt, eff_a));
-        relax(&mut self.block_b, drv_b, decay(self.dt, eff_b));
-        let mean = 0.5 * (self.block_a + self.block_b);
-        let op_target = mean + th.self_heating_optical_path_celsius;
+        // The block: a diffusion chain between its two face mounts, heated by the discharge.
+        self.block.step(self.case, self.dt);
+        let op_target = self.block.interior_mean() + th.self_heating_optical_path_celsius;
         self.op_rate_per_s = (op_target - self.op) / th.optical_path_tau_s;
         relax(&mut self.op, op_target, self.k_op);
-        relax(&mut self.wheel, mean, self.k_wheel);
+        relax(&mut self.wheel, self.block.at(0.5), self.k_wheel);
         // Sensor lags.
-        let nodes = [self.block_a, self.block_b, self.case];
+        let nodes = [self.block.face_a(), self.block.face_b(), self.case];
         for ((sensor, node), k) in self.sensor.iter_mut().zip(nodes).zip(self.k_sensor) {
             relax(sensor, node, k);
         }
@@ -537,6 +540,10 @@ impl Physics {
         let kj = self.k_jit;
         let sig = self.jitter_sigma_hz();
         self.jitter = kj * self.jitter + sig * libm::sqrt(1.0 - kj * kj) * rng.normal();
+        // Mirror-mount creep.
+        let kr = self.k_creep;
+        self.creep_urad =
+            kr * self.creep_urad + s.mirrors.creep_urad * libm::sqrt(1.0 - kr * kr) * rng.normal();
         self.update_drift();
     }
 
@@ -548,19 +555,29 @@ impl Physics {
             + d.linear_dph_per_celsius * dt
             + d.quadratic_dph_per_celsius2 * dt * dt
             + d.rate_dph_per_celsius_per_min * self.op_rate_per_s * 60.0
-            + d.gradient_dph_per_celsius * (self.block_a - self.block_b)
+            + d.gradient_dph_per_celsius * self.block.internal_gradient()
             + hyst
             + d.pzt_dph_per_mode2 * self.pzt * self.pzt
             + self.mode_bias_dph()
-            + d.dither_dph_per_hz * self.jitter;
+            + d.dither_dph_per_hz * self.jitter
+            + d.backscatter_dph_per_urad * self.tilt_urad();
+    }
+
+    /// Mirror tilt from alignment, µrad: bending by the internal gradient plus mount creep.
+    fn tilt_urad(&self) -> f64 {
+        self.c.spec.mirrors.tilt_per_gradient_urad_per_celsius * self.block.internal_gradient()
+            + self.creep_urad
     }
 
     fn photodiode_volts(&self, rng: &mut Rng) -> f64 {
         let p = &self.c.spec.photodiode;
+        let m = &self.c.spec.mirrors;
+        let misalign = m.offset_urad + self.tilt_urad();
         let dt = self.op - self.c.spec.drift.reference_celsius;
         p.reference_volts
             * (1.0 + p.linear_per_celsius * dt + p.quadratic_per_celsius2 * dt * dt)
             * (1.0 - p.pzt_loss_per_mode2 * self.pzt * self.pzt)
+            * (1.0 - m.intensity_loss_per_urad2 * misalign * misalign)
             * (1.0 + self.mode_gain())
             + p.noise_volts * rng.normal()
     }
@@ -589,8 +606,10 @@ impl Physics {
             setpoint_celsius: self.profile.at(self.t),
             air_celsius: self.air,
             case_celsius: self.case,
-            block_a_celsius: self.block_a,
-            block_b_celsius: self.block_b,
+            block_a_celsius: self.block.face_a(),
+            block_b_celsius: self.block.face_b(),
+            block_gradient_celsius: self.block.internal_gradient(),
+            mirror_tilt_urad: self.tilt_urad(),
             wheel_celsius: self.wheel,
             pzt_modes: self.pzt,
             mode_index: self.mode,

@@ -66,6 +66,8 @@ pub struct DatasetSpec {
     pub pzt: PztSpec,
     /// Photodiode (laser intensity) readout.
     pub photodiode: PhotodiodeSpec,
+    /// Mirror alignment: tilt, its creep, and what it does to intensity and bias.
+    pub mirrors: MirrorSpec,
     /// Mechanical dither wheel and its frequency readout.
     pub dither: DitherSpec,
     /// Deterministic (environment-driven) bias drift.
@@ -89,6 +91,7 @@ impl Default for DatasetSpec {
             thermometers: ThermometersSpec::default(),
             pzt: PztSpec::default(),
             photodiode: PhotodiodeSpec::default(),
+            mirrors: MirrorSpec::default(),
             dither: DitherSpec::default(),
             drift: DriftSpec::default(),
             noise: NoiseSpec::default(),
@@ -108,12 +111,13 @@ pub struct UnitSpec {
     /// (either sign), the other `drift.*` coefficients except `reference_celsius`,
     /// `hysteresis_width_celsius` and `mode_hop_step_dph`, `photodiode.linear_per_celsius`,
     /// `quadratic_per_celsius2` and `pzt_loss_per_mode2`, `dither.tempco_ppm_per_celsius` and
-    /// `q_factor_ref`; half of it to the thermal time constants `thermal.case_tau_s`,
-    /// `block_a_tau_s`, `block_b_tau_s`, `optical_path_tau_s`, `wheel_tau_s`, to the three
-    /// `thermal.self_heating_*` and to `pzt.modes_per_celsius`; 2 % of it to `dither.nominal_hz`.
-    /// `thermal.block_coupling_tau_s` (conduction inside the one monolithic block, set by its
-    /// geometry) and everything else (sensors, noise, rates) are not perturbed. Each factor is
-    /// `1 + k · spread · g` with g a normal draw clipped to ±3, floored at 0.05.
+    /// `q_factor_ref`, `mirrors.offset_urad` and `tilt_per_gradient_urad_per_celsius`; half of it
+    /// to the thermal time constants `thermal.case_tau_s`, `block_a_tau_s`, `block_b_tau_s`,
+    /// `optical_path_tau_s`, `wheel_tau_s`, to the two `thermal.self_heating_*` and to
+    /// `pzt.modes_per_celsius`; 2 % of it to `dither.nominal_hz`. The block's
+    /// `block_diffusion_tau_s`, `block_layers` and `heat_source_position` (geometry and material
+    /// of one design) and everything else (sensors, noise, rates) are not perturbed. Each factor
+    /// is `1 + k · spread · g` with g a normal draw clipped to ±3, floored at 0.05.
     pub spread: f64,
 }
 
@@ -235,31 +239,39 @@ pub struct SegmentSpec {
     pub rate_celsius_per_min: Option<f64>,
 }
 
-/// Heat flow, as first-order nodes: chamber air → case (housing) → cavity block (two nodes, A near
-/// the discharge, B far from it, coupled to each other) → optical path and dither wheel. The
-/// discharge heats the block and the optical path from power-on (self-heating). Each `*_tau_s` is
-/// the time constant of a node following its driver; each `self_heating_*` is the steady rise it
-/// adds to that node's driver, °C.
+/// Heat flow: chamber air → case (housing, first-order) → cavity block, a distributed body
+/// (a diffusion chain of `block_layers` layers from face A, the discharge side, to face B, each
+/// face coupled to the case through its mount) → optical path (the gas in the gain bores, inside
+/// the block) and dither wheel (in the block's centre hole). The discharge heats the block near
+/// `heat_source_position` and the optical path from power-on (self-heating).
+///
+/// Physics: the block is a glass-ceramic monolith (Zerodur, diffusivity ≈ 7.2e-7 m²/s); heat
+/// takes `L²/α` ≈ 1 h to cross 5 cm of it, so the surface thermometers see the beam through
+/// diffusion, not through one lag, and the gradient along the bores differs from the difference
+/// of the two surface readings (the paper's §3, point 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ThermalSpec {
     /// Case (housing) following the chamber air, s.
     pub case_tau_s: f64,
-    /// Block node A (discharge side) following the case, s.
+    /// Layers of the block's diffusion chain, face A to face B (2 to 64).
+    pub block_layers: u32,
+    /// Diffusion time across the block, face A to face B: `L²/α`, s.
+    pub block_diffusion_tau_s: f64,
+    /// Mount of face A: the time constant with which the whole block would follow the case
+    /// through face A alone, s.
     pub block_a_tau_s: f64,
-    /// Block node B (far side) following the case, s.
+    /// Mount of face B, the same for face B, s.
     pub block_b_tau_s: f64,
-    /// Conduction between block nodes A and B, s.
-    pub block_coupling_tau_s: f64,
-    /// Optical path (gain gas and mirrors) following the block mean, s.
+    /// Where the discharge heat enters the block: 0 = face A, 1 = face B.
+    pub heat_source_position: f64,
+    /// Discharge self-heating: the steady rise of the block's mean over the case, °C.
+    pub self_heating_celsius: f64,
+    /// Optical path (gain gas and mirrors) following the block's interior mean, s.
     pub optical_path_tau_s: f64,
-    /// Dither wheel (in the block's centre hole) following the block mean, s.
+    /// Dither wheel (in the block's centre hole) following the block's centre, s.
     pub wheel_tau_s: f64,
-    /// Discharge self-heating of block A at steady state, °C.
-    pub self_heating_block_a_celsius: f64,
-    /// Discharge self-heating of block B at steady state, °C.
-    pub self_heating_block_b_celsius: f64,
-    /// Extra self-heating of the optical path over the block mean, °C.
+    /// Extra self-heating of the optical path over the block's interior mean, °C.
     pub self_heating_optical_path_celsius: f64,
 }
 
@@ -267,19 +279,59 @@ impl Default for ThermalSpec {
     fn default() -> Self {
         Self {
             case_tau_s: 1500.0,
+            block_layers: 8,
+            block_diffusion_tau_s: 3600.0,
             block_a_tau_s: 1200.0,
             block_b_tau_s: 1400.0,
-            block_coupling_tau_s: 2400.0,
+            heat_source_position: 0.3,
+            self_heating_celsius: 4.0,
             optical_path_tau_s: 30.0,
             wheel_tau_s: 600.0,
-            self_heating_block_a_celsius: 5.0,
-            self_heating_block_b_celsius: 2.5,
             self_heating_optical_path_celsius: 1.5,
         }
     }
 }
 
-/// The three thermometers: `cavity_a` on block node A, `cavity_b` on block node B, `housing` on
+/// Mirror alignment, which the photodiode sees and which moves the bias through backscatter.
+///
+/// The tilt θ (µrad) of the cavity mirrors is `tilt_per_gradient_urad_per_celsius` times the
+/// block's internal gradient (uneven expansion bends the mounts) plus a Gauss–Markov creep of the
+/// mounts (`creep_urad` 1-σ, `creep_tau_s`), drawn anew at each power-on. The beam loses intensity
+/// as `1 - intensity_loss_per_urad2 (offset + θ)²` (offset: the residual misalignment left at
+/// alignment), and the backscatter that sets a dithered gyro's residual lock-in bias moves with the
+/// spot on the mirrors: `drift.backscatter_dph_per_urad · θ`. Thermometers see only the
+/// gradient-driven part, the photodiode sees it all (the paper's §3, point 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MirrorSpec {
+    /// Residual misalignment at alignment, µrad (per unit).
+    pub offset_urad: f64,
+    /// Tilt per °C of internal gradient, µrad/°C.
+    pub tilt_per_gradient_urad_per_celsius: f64,
+    /// 1-σ mount creep, µrad.
+    pub creep_urad: f64,
+    /// Correlation time of the creep, s.
+    pub creep_tau_s: f64,
+    /// Relative intensity loss per µrad² of misalignment, 1/µrad².
+    pub intensity_loss_per_urad2: f64,
+}
+
+impl Default for MirrorSpec {
+    fn default() -> Self {
+        Self {
+            offset_urad: 5.0,
+            tilt_per_gradient_urad_per_celsius: 0.5,
+            creep_urad: 1.0,
+            creep_tau_s: 5400.0,
+            intensity_loss_per_urad2: 2.0e-4,
+        }
+    }
+}
+
+/// Most layers of the block's diffusion chain (more adds cost, not physics, at 10 Hz).
+pub const MAX_BLOCK_LAYERS: u32 = 64;
+
+/// The three thermometers: `cavity_a` on the block's face A, `cavity_b` on face B, `housing` on
 /// the case inner wall.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -447,11 +499,14 @@ impl Default for DitherSpec {
 /// True bias drift, °/h, summed from physical terms (ΔT = T_op − `reference_celsius`):
 /// `offset + k1 ΔT + k2 ΔT²` (thermal expansion and backscatter of the optical path),
 /// `+ k_rate · dT_op/dt` (°C/min; transient Langmuir-flow asymmetry from gas temperature change),
-/// `+ k_grad · (T_A − T_B)` (thermal-stress birefringence from the block gradient),
+/// `+ k_grad · (T(¼) − T(¾))` (thermal-stress birefringence and Langmuir-flow asymmetry from the
+/// gradient along the gain bores, inside the block: see [`ThermalSpec`]),
 /// `+ h · (T_op − z)/w` with z the play operator of width w on T_op (heating/cooling hysteresis of
 /// the mirror mounts: the heating branch sits `2h` above the cooling branch),
 /// `+ k_pzt · p²` (backscatter phase as the PZT mirror moves), `+ s_n` (per-mode bias, a step at
-/// every mode hop), `+ k_dither · δf` (dither amplitude error from the drive-loop jitter).
+/// every mode hop), `+ k_dither · δf` (dither amplitude error from the drive-loop jitter),
+/// `+ k_bs · θ` (backscatter as the mirror tilt θ moves the spot on the mirrors: see
+/// [`MirrorSpec`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriftSpec {
@@ -477,6 +532,8 @@ pub struct DriftSpec {
     pub mode_hop_step_dph: f64,
     /// k_dither, °/h per Hz of dither jitter.
     pub dither_dph_per_hz: f64,
+    /// k_bs, °/h per µrad of mirror tilt.
+    pub backscatter_dph_per_urad: f64,
 }
 
 impl Default for DriftSpec {
@@ -493,6 +550,7 @@ impl Default for DriftSpec {
             pzt_dph_per_mode2: 0.015,
             mode_hop_step_dph: 0.008,
             dither_dph_per_hz: 0.2,
+            backscatter_dph_per_urad: 0.004,
         }
     }
 }
@@ -510,6 +568,7 @@ impl DriftSpec {
             pzt_dph_per_mode2: 0.0,
             mode_hop_step_dph: 0.0,
             dither_dph_per_hz: 0.0,
+            backscatter_dph_per_urad: 0.0,
             ..Self::default()
         }
     }
@@ -641,9 +700,10 @@ impl DatasetSpec {
             ("thermal.block_a_tau_s", self.thermal.block_a_tau_s),
             ("thermal.block_b_tau_s", self.thermal.block_b_tau_s),
             (
-                "thermal.block_coupling_tau_s",
-                self.thermal.block_coupling_tau_s,
+                "thermal.block_diffusion_tau_s",
+                self.thermal.block_diffusion_tau_s,
             ),
+            ("mirrors.creep_tau_s", self.mirrors.creep_tau_s),
             (
                 "thermal.optical_path_tau_s",
                 self.thermal.optical_path_tau_s,
@@ -704,6 +764,15 @@ impl DatasetSpec {
                 self.chamber.control_noise_celsius,
             ),
             ("photodiode.noise_volts", self.photodiode.noise_volts),
+            ("mirrors.creep_urad", self.mirrors.creep_urad),
+            (
+                "mirrors.intensity_loss_per_urad2",
+                self.mirrors.intensity_loss_per_urad2,
+            ),
+            (
+                "thermal.self_heating_celsius",
+                self.thermal.self_heating_celsius,
+            ),
             (
                 "photodiode.mode_gain_sigma",
                 self.photodiode.mode_gain_sigma,
@@ -795,6 +864,22 @@ impl DatasetSpec {
                      0.03), got {}",
                     num(self.pzt.modes_per_celsius)
                 ),
+            });
+        }
+        if !(2..=MAX_BLOCK_LAYERS).contains(&self.thermal.block_layers) {
+            return Err(SimError::Invalid {
+                key: "thermal.block_layers".into(),
+                message: format!(
+                    "must be from 2 to {MAX_BLOCK_LAYERS} layers, got {}",
+                    self.thermal.block_layers
+                ),
+            });
+        }
+        let pos = self.thermal.heat_source_position;
+        if !(0.0..=1.0).contains(&pos) {
+            return Err(SimError::Invalid {
+                key: "thermal.heat_source_position".into(),
+                message: format!("must be from 0 (face A) to 1 (face B), got {}", num(pos)),
             });
         }
         if self.unit.spread > MAX_UNIT_SPREAD {
@@ -1154,8 +1239,8 @@ mod tests {
             "chamber.start_celsius"
         );
         assert_eq!(
-            invalid_key("[thermal]\nself_heating_block_a_celsius = nan\n"),
-            "thermal.self_heating_block_a_celsius"
+            invalid_key("[thermal]\nself_heating_celsius = nan\n"),
+            "thermal.self_heating_celsius"
         );
         assert_eq!(
             invalid_key("[drift]\noffset_dph = nan\n"),

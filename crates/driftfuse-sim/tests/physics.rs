@@ -29,10 +29,8 @@ fn step_spec() -> DatasetSpec {
             ..SegmentSpec::default()
         },
     ];
-    s.thermal.self_heating_block_a_celsius = 0.0;
-    s.thermal.self_heating_block_b_celsius = 0.0;
+    s.thermal.self_heating_celsius = 0.0;
     s.thermal.self_heating_optical_path_celsius = 0.0;
-    s.thermal.block_coupling_tau_s = 1e12;
     let exact = ThermometerSpec {
         tau_s: 180.0,
         noise_celsius: 0.0,
@@ -65,8 +63,8 @@ fn thermal_nodes_follow_their_time_constants() {
     let spec = step_spec();
     let (rec, _) = simulate_in_memory(&spec, 1, Some(3.0 * 3600.0), false).unwrap();
     let tau_case = spec.thermal.case_tau_s;
-    let tau_a = spec.thermal.block_a_tau_s;
-    for t in [0.5 * tau_case, tau_case, 2.0 * tau_case] {
+    let mut last = (0.0, 0.0);
+    for t in [0.5 * tau_case, tau_case, 2.0 * tau_case, 4.0 * tau_case] {
         let s = at(&rec.truth, t);
         let case_frac = (s.case_celsius - 20.0) / 10.0;
         let want = 1.0 - (-t / tau_case).exp();
@@ -74,13 +72,27 @@ fn thermal_nodes_follow_their_time_constants() {
             (case_frac - want).abs() < 0.01,
             "case at {t} s: {case_frac} vs {want}"
         );
-        let a_frac = (s.block_a_celsius - 20.0) / 10.0;
-        let want_a = two_lags(t, tau_case, tau_a);
+        // Heat reaches the block through its faces and the inside last: case > face > optical
+        // path, each still rising.
+        let face = (s.block_a_celsius - 20.0) / 10.0;
+        let op = (s.optical_path_celsius - 20.0) / 10.0;
         assert!(
-            (a_frac - want_a).abs() < 0.01,
-            "block A at {t} s: {a_frac} vs {want_a}"
+            case_frac > face && face > op && op > 0.0,
+            "at {t} s: case {case_frac}, face A {face}, optical path {op}"
         );
+        assert!(
+            face > last.0 && op > last.1,
+            "at {t} s the block should still warm"
+        );
+        last = (face, op);
     }
+    // After 3 h the whole block has followed the step to within a few percent.
+    let end = rec.truth.last().unwrap();
+    assert!(
+        (end.optical_path_celsius - 30.0).abs() < 0.5,
+        "{}",
+        end.optical_path_celsius
+    );
     // The housing thermometer is one more lag (120 s) on the case.
     let (t_ns, v) = rec.thermometers[2][1800];
     let t = t_ns as f64 * 1e-9;
@@ -93,19 +105,53 @@ fn thermal_nodes_follow_their_time_constants() {
 }
 
 #[test]
-fn thermometers_lag_the_optical_path() {
+fn no_thermometer_reads_the_optical_path() {
+    // Through diffusion, the optical path (inside the block) trails even the lagged surface
+    // thermometer after an outside step, by more than a degree while the block warms.
     let spec = step_spec();
     let (rec, _) = simulate_in_memory(&spec, 1, Some(2.0 * 3600.0), false).unwrap();
-    // Compare the thermometer on block A with the (unobserved) optical path at several times.
-    for i in [300usize, 900, 1800, 3600] {
+    for i in [600usize, 1200, 1800, 3600] {
         let (t_ns, v) = rec.thermometers[0][i];
         let s = at(&rec.truth, t_ns as f64 * 1e-9);
         assert!(
-            s.optical_path_celsius > v,
-            "at {i} s the thermometer ({v}) should lag the optical path ({})",
+            v - s.optical_path_celsius > 0.2,
+            "at {i} s the optical path ({}) should trail the face-A thermometer ({v})",
             s.optical_path_celsius
         );
     }
+}
+
+#[test]
+fn the_internal_gradient_is_not_the_surface_gradient() {
+    // On the paper's profile, the gradient along the gain bores (which drives the gradient
+    // bias and bends the mirror mounts) and the difference of the two face thermometers are
+    // different signals: correlated, but far from one another's copy.
+    let mut spec = DatasetSpec::paper_default();
+    spec.rates.gyro_hz = 10.0;
+    let (rec, _) = simulate_in_memory(&spec, 1, None, false).unwrap();
+    let inner: Vec<f64> = rec.truth.iter().map(|s| s.block_gradient_celsius).collect();
+    let surface: Vec<f64> = rec
+        .truth
+        .iter()
+        .map(|s| s.block_a_celsius - s.block_b_celsius)
+        .collect();
+    let (mi, ms) = (mean(&inner), mean(&surface));
+    let cov: f64 = inner
+        .iter()
+        .zip(&surface)
+        .map(|(a, b)| (a - mi) * (b - ms))
+        .sum();
+    let vi: f64 = inner.iter().map(|a| (a - mi) * (a - mi)).sum();
+    let vs: f64 = surface.iter().map(|b| (b - ms) * (b - ms)).sum();
+    let r = cov / (vi * vs).sqrt();
+    assert!(r < 0.98, "internal and surface gradients correlate at {r}");
+    let tilt: Vec<f64> = rec.truth.iter().map(|s| s.mirror_tilt_urad).collect();
+    let spread = tilt.iter().fold(f64::NEG_INFINITY, |m, x| m.max(*x))
+        - tilt.iter().fold(f64::INFINITY, |m, x| m.min(*x));
+    assert!(
+        spread > 0.5,
+        "mirror tilt moves by {spread} urad over the run"
+    );
 }
 
 fn mean(v: &[f64]) -> f64 {
