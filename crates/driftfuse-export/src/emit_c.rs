@@ -329,6 +329,12 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
                 FNode::Lag { m, .. } => {
                     let _ = writeln!(o, "    double lag{i}[{m}];");
                 }
+                FNode::FromStart(_) => {
+                    let _ = writeln!(
+                        o,
+                        "    double ref{i}; /* first defined value, NaN before */"
+                    );
+                }
                 _ => {}
             }
         }
@@ -394,6 +400,7 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
 fn emit_state(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
     let has_slope = d.nodes.iter().any(|n| matches!(n, FNode::Slope { .. }));
     let has_lag = d.nodes.iter().any(|n| matches!(n, FNode::Lag { .. }));
+    let has_from_start = d.nodes.iter().any(|n| matches!(n, FNode::FromStart(_)));
     let big_pow = d
         .nodes
         .iter()
@@ -495,6 +502,19 @@ static double df_{id}_lag(double *ring, int64_t m, int64_t k, double a)
 "
         );
     }
+    if has_from_start {
+        let _ = writeln!(
+            o,
+            "/* a minus its first defined value (NaN before it). */
+static double df_{id}_from_start(double *ref, double a)
+{{
+    if (isnan(*ref) && isfinite(a))
+        *ref = a;
+    return a - *ref;
+}}
+"
+        );
+    }
     // init
     let _ = writeln!(o, "void driftfuse_{id}_init(driftfuse_{id}_state *st)\n{{");
     let rings: Vec<(String, usize)> = d
@@ -512,8 +532,14 @@ static double df_{id}_lag(double *ring, int64_t m, int64_t k, double a)
     }
     o.push_str("    st->k = -1;\n");
     for (i, n) in d.nodes.iter().enumerate() {
-        if let FNode::Slope { .. } = n {
-            let _ = writeln!(o, "    st->sums{i} = df_{id}_sums0;");
+        match n {
+            FNode::Slope { .. } => {
+                let _ = writeln!(o, "    st->sums{i} = df_{id}_sums0;");
+            }
+            FNode::FromStart(_) => {
+                let _ = writeln!(o, "    st->ref{i} = NAN;");
+            }
+            _ => {}
         }
     }
     for (r, w) in &rings {
@@ -566,6 +592,7 @@ static double df_{id}_lag(double *ring, int64_t m, int64_t k, double a)
                 format!("{acc} / {};", c_hex(args.len() as f64))
             }
             FNode::Lag { arg, m } => format!("df_{id}_lag(st->lag{i}, {m}, st->k, {});", v(arg)),
+            FNode::FromStart(a) => format!("df_{id}_from_start(&st->ref{i}, {});", v(a)),
             FNode::Slope { arg, width, need } => format!(
                 "df_{id}_slope(&st->sums{i}, st->ring{i}, {width}, {need}, {}, st->k, {}); /* period {} */",
                 c_hex(d.period_s),

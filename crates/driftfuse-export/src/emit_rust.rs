@@ -270,6 +270,19 @@ fn slope(s: &mut Sums, ring: &mut [f64], need: i64, period_s: f64, k: i64, a: f6
 ",
         );
     }
+    if d.nodes.iter().any(|n| matches!(n, FNode::FromStart(_))) {
+        o.push_str(
+            "/// `a` minus its first defined value (NaN before it).
+fn from_start(r: &mut f64, a: f64) -> f64 {
+    if r.is_nan() && a.is_finite() {
+        *r = a;
+    }
+    a - *r
+}
+
+",
+        );
+    }
     if has_lag {
         o.push_str(
             "/// The value `ring.len()` bins earlier (NaN for the first bins).
@@ -297,6 +310,9 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
             FNode::Lag { m, .. } => {
                 let _ = writeln!(o, "    lag{i}: [f64; {m}],");
             }
+            FNode::FromStart(_) => {
+                let _ = writeln!(o, "    ref{i}: f64,");
+            }
             _ => {}
         }
     }
@@ -311,6 +327,9 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
             }
             FNode::Lag { m, .. } => {
                 let _ = writeln!(o, "            lag{i}: [f64::NAN; {m}],");
+            }
+            FNode::FromStart(_) => {
+                let _ = writeln!(o, "            ref{i}: f64::NAN,");
             }
             _ => {}
         }
@@ -344,6 +363,7 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
                 format!("{acc} / {};", rust_lit(args.len() as f64))
             }
             FNode::Lag { arg, .. } => format!("lag(&mut self.lag{i}, k, {});", v(arg)),
+            FNode::FromStart(a) => format!("from_start(&mut self.ref{i}, {});", v(a)),
             FNode::Slope { arg, need, .. } => format!(
                 "slope(&mut self.sums{i}, &mut self.ring{i}, {need}, {}, k, {}); // period {}",
                 rust_lit(d.period_s),

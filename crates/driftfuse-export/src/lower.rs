@@ -401,6 +401,8 @@ pub enum FNode {
         /// Bins.
         m: usize,
     },
+    /// `a` minus its first defined value.
+    FromStart(usize),
     /// Causal least-squares slope per second over `width` bins.
     Slope {
         /// Argument node.
@@ -421,6 +423,7 @@ enum Key {
     Powi(usize, i32),
     Mean(Vec<usize>),
     Lag(usize, usize),
+    FromStart(usize),
     Slope(usize, usize, usize),
 }
 
@@ -449,7 +452,7 @@ impl FeatureDag {
         for n in &self.nodes {
             match n {
                 FNode::Signal(_) | FNode::Const(_) | FNode::Lag { .. } => {}
-                FNode::Neg(_) => o.add += 1,
+                FNode::Neg(_) | FNode::FromStart(_) => o.add += 1,
                 FNode::Bin(c, ..) => match c {
                     '*' => o.mul += 1,
                     '/' => o.div += 1,
@@ -484,6 +487,7 @@ impl FeatureDag {
             .map(|n| match n {
                 FNode::Lag { m, .. } => *m,
                 FNode::Slope { width, .. } => *width + 3,
+                FNode::FromStart(_) => 1,
                 _ => 0,
             })
             .sum()
@@ -608,6 +612,10 @@ impl DagBuilder<'_> {
                 let m = self.bins(feature, "lag", *by, 1)?;
                 let a = self.node(feature, arg)?;
                 self.intern(Key::Lag(a, m), FNode::Lag { arg: a, m })
+            }
+            Node::FromStart(arg) => {
+                let a = self.node(feature, arg)?;
+                self.intern(Key::FromStart(a), FNode::FromStart(a))
             }
             Node::Slope { arg, window, .. } => {
                 if self.options.slope != SlopeWindow::Causal {

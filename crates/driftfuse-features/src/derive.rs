@@ -480,6 +480,14 @@ impl Ctx<'_> {
                     .map(|k| if k >= m { a[k - m] } else { f64::NAN })
                     .collect()
             }
+            Node::FromStart(arg) => {
+                let a = self.eval(f, arg)?;
+                // Rows before the first finite one are not finite themselves.
+                match a.iter().copied().find(|x| x.is_finite()) {
+                    Some(first) => a.into_iter().map(|x| x - first).collect(),
+                    None => vec![f64::NAN; self.len],
+                }
+            }
             Node::Slope { arg, window, .. } => {
                 let n = self.periods(f, "window", *window, 2)?;
                 let a = self.eval(f, arg)?;

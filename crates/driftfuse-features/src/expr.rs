@@ -12,6 +12,7 @@
 //!          | 'pow(' expr ',' number ')'             same as expr ^ number
 //!          | 'grad(' expr ',' expr ')'              difference a - b (a thermal gradient)
 //!          | 'lag(' expr ',' duration ')'           the value D earlier
+//!          | 'from_start(' expr ')'                 minus its value at its first defined row
 //! name    := [A-Za-z_][A-Za-z0-9_.]*               a signal of the aligned table
 //! number  := digits ['.' digits] [('e'|'E') ['+'|'-'] digits]
 //! duration:= number unit                            e.g. 10s, 10min, 2h (see TimeSpan)
@@ -33,7 +34,7 @@ use crate::{FeatureError, TimeSpan};
 pub const MAX_DEPTH: usize = 64;
 
 /// Function names the parser knows (for suggestions).
-const FUNCTIONS: &[&str] = &["mean", "pow", "grad", "lag"];
+const FUNCTIONS: &[&str] = &["mean", "pow", "grad", "lag", "from_start"];
 
 /// A node of a parsed feature expression.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,6 +67,11 @@ pub enum Node {
         /// Character offset of the lag, for error messages.
         pos: usize,
     },
+    /// `from_start(x)`: `x` minus its value at the first row where it is defined (the run's
+    /// power-on reference, for signals whose absolute level differs from unit to unit, like a
+    /// dither frequency's nominal value). Causal: it reads only that first row and the current
+    /// one; NaN before the reference exists.
+    FromStart(Box<Node>),
     /// `d/dt(x)@W`: least-squares slope of `x` per second over window `W`.
     Slope {
         /// The differentiated expression.
@@ -156,7 +162,7 @@ impl FeatureExpr {
                         out.push(name.clone());
                     }
                 }
-                Node::Neg(a) | Node::Pow(a, _) => walk(a, out),
+                Node::Neg(a) | Node::Pow(a, _) | Node::FromStart(a) => walk(a, out),
                 Node::Lag { arg, .. } | Node::Slope { arg, .. } => walk(arg, out),
                 Node::Binary(_, a, b) | Node::Grad(a, b) => {
                     walk(a, out);
@@ -486,6 +492,7 @@ impl Parser<'_> {
                 let b = self.expr()?;
                 Node::Grad(Box::new(a), Box::new(b))
             }
+            "from_start" => Node::FromStart(Box::new(self.expr()?)),
             "lag" => {
                 let arg = self.expr()?;
                 self.expect(',', "between the arguments of lag(x, D)")?;

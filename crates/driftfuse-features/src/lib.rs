@@ -25,7 +25,8 @@
 //! 3. [`FeatureExpr::parse`] → [`derive()`] → [`FeatureTable`]: named derivations written as strings
 //!    (so the pipeline TOML can list them), parsed into an AST with errors that point at the column
 //!    and suggest names. Grammar in [`expr`]: signals by name, `+ - * /`, `x^2` / `pow(x,2)`,
-//!    `mean(a,b,..)`, `grad(a,b)` = a − b, `lag(x, D)`, and `d/dt(x)@W`, the least-squares slope per
+//!    `mean(a,b,..)`, `grad(a,b)` = a − b, `lag(x, D)`, `from_start(x)` (x minus its first defined
+//!    value: a power-on reference), and `d/dt(x)@W`, the least-squares slope per
 //!    second over a window `W` that is causal by default (only the row and earlier bins, so a fitted
 //!    model can run in real time) or centred ([`DeriveOptions`]). Causal end to end only with
 //!    `fill = "hold"`: with `"linear"` a filled bin inside a causal window already reads a later

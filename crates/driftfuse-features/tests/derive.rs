@@ -84,6 +84,8 @@ fn each_derivation_matches_a_hand_computed_value() {
         "-T_a/I + 1",
         "d/dt(T_b)@5s",
         "d/dt(2*T_a)@3s",
+        "from_start(T_a)",
+        "from_start(lag(T_a, 2s))",
     ];
     let table = derive(&a, &exprs(&list), &DeriveOptions::default()).expect("derive");
     // lag 2 s drops bins 0-1; the 5 s causal window drops bins 0-3.
@@ -119,6 +121,10 @@ fn each_derivation_matches_a_hand_computed_value() {
     // LS slope of 0.1 k^2 over k-4..=k: 0.1 * 2 * (k - 2) per bin, bins are 1 s.
     close("d/dt(T_b)@5s", 0.2 * (k - 2) as f64);
     close("d/dt(2*T_a)@3s", 1.0);
+    // Relative to the first defined row: bin 0 for T_a, bin 2 for its 2 s lag (whose value
+    // there is T_a at bin 0).
+    close("from_start(T_a)", t_a(k) - t_a(0));
+    close("from_start(lag(T_a, 2s))", t_a(k - 2) - t_a(0));
     let target = table.target_dph().expect("target");
     assert_eq!(target.to_vec(), vec![4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
 }

@@ -140,6 +140,7 @@ fn expr_source() -> impl Strategy<Value = String> {
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("grad({a},{b})")),
             (inner.clone(), dur.clone(), sp()).prop_map(|(a, d, s)| format!("lag({a},{s}{d})")),
             (inner.clone(), dur.clone(), sp()).prop_map(|(a, d, s)| format!("d/dt({a}){s}@{s}{d}")),
+            (inner.clone(), sp()).prop_map(|(a, s)| format!("from_start({s}{a}{s})")),
             (inner, 1u32..4).prop_map(|(a, k)| format!("pow({a}, {k})")),
         ]
     })
@@ -168,6 +169,7 @@ fn canon(n: &Node) -> String {
         ),
         Node::Grad(a, b) => format!("grad({},{})", canon(a), canon(b)),
         Node::Lag { arg, by, .. } => format!("lag({},{}ns)", canon(arg), by.as_ns()),
+        Node::FromStart(a) => format!("from_start({})", canon(a)),
         Node::Slope { arg, window, .. } => format!("d/dt({})@{}ns", canon(arg), window.as_ns()),
     }
 }
