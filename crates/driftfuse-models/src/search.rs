@@ -143,14 +143,23 @@ pub enum SearchMethod {
     Random,
 }
 
+/// Most steps a default grid axis (C, gamma, epsilon) grows past each of its two edges. C
+/// grows one decade at most: past it the solver's time grows faster than the fit improves.
+pub const MAX_EDGE_STEPS: [usize; 3] = [1, 2, 2];
+
 /// Search settings.
 ///
 /// Grid: `c`, `gamma`, `epsilon` are value lists; an omitted list means the data-driven
-/// default × {0.1, 1, 10} (C), × {0.25, 1, 4} (gamma), × {0.5, 1, 2} (epsilon).
+/// default × {0.1, 1, 10} (C), × {0.25, 1, 4} (gamma), × {0.5, 1, 2} (epsilon), and such a
+/// default axis grows past its edge while the best candidate sits on that edge: one more step
+/// of the same ratio, at most [`MAX_EDGE_STEPS`] steps per side and axis (the data-driven centre is a rule
+/// of thumb, and a best value on the grid's edge says the optimum lies beyond it). A list you
+/// give is searched exactly as given.
 /// Random: they are `[low, high]` ranges; an omitted range is the default ×/÷ 100 (C),
 /// ×/÷ 10 (gamma, epsilon); `candidates` and `seed` are required.
 ///
-/// `SearchSpec::default()` is the 27-candidate grid around the data-driven defaults with
+/// `SearchSpec::default()` is the 27-candidate grid around the data-driven defaults (grown at
+/// its edges as above) with
 /// 5 blocked folds and no guard.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -319,30 +328,11 @@ pub fn candidates(spec: &SearchSpec, d: &SvrDefaults) -> Result<Vec<Candidate>, 
     };
     let out = match spec.method {
         SearchMethod::Grid => {
-            let cs = spec
-                .c
-                .clone()
-                .unwrap_or_else(|| [0.1, 1.0, 10.0].iter().map(|m| m * d.c).collect());
-            let gs = spec
-                .gamma
-                .clone()
-                .unwrap_or_else(|| [0.25, 1.0, 4.0].iter().map(|m| m * d.gamma).collect());
-            let es = spec
-                .epsilon
-                .clone()
-                .unwrap_or_else(|| [0.5, 1.0, 2.0].iter().map(|m| m * d.epsilon).collect());
-            check("c", &cs, false)?;
-            check("gamma", &gs, false)?;
-            check("epsilon", &es, true)?;
-            let mut v = Vec::new();
-            for &c in &cs {
-                for &gamma in &gs {
-                    for &epsilon in &es {
-                        v.push(Candidate { c, gamma, epsilon });
-                    }
-                }
-            }
-            v
+            let axes = grid_axes(spec, d);
+            check("c", &axes[0].values, false)?;
+            check("gamma", &axes[1].values, false)?;
+            check("epsilon", &axes[2].values, true)?;
+            cross(&axes)
         }
         SearchMethod::Random => {
             let missing = |name: &str| ModelError::InvalidParam {
@@ -402,6 +392,81 @@ pub fn candidates(spec: &SearchSpec, d: &SvrDefaults) -> Result<Vec<Candidate>, 
         }
     };
     Ok(out)
+}
+
+/// One axis of a grid: its values and whether it may grow past its edges.
+#[derive(Debug, Clone)]
+struct Axis3 {
+    values: Vec<f64>,
+    /// Built from the data-driven default (not given by the user): may grow.
+    grows: bool,
+    /// Ratio between neighbouring default values.
+    ratio: f64,
+    /// Steps grown below and above.
+    grown: [usize; 2],
+    /// Most steps per side.
+    max_steps: usize,
+}
+
+/// The grid's three axes: C, gamma, epsilon.
+fn grid_axes(spec: &SearchSpec, d: &SvrDefaults) -> [Axis3; 3] {
+    let axis = |given: &Option<Vec<f64>>, centre: f64, ratio: f64, max_steps: usize| match given {
+        Some(v) => Axis3 {
+            values: v.clone(),
+            grows: false,
+            ratio,
+            grown: [0, 0],
+            max_steps,
+        },
+        None => Axis3 {
+            values: vec![centre / ratio, centre, centre * ratio],
+            grows: true,
+            ratio,
+            grown: [0, 0],
+            max_steps,
+        },
+    };
+    [
+        axis(&spec.c, d.c, 10.0, MAX_EDGE_STEPS[0]),
+        axis(&spec.gamma, d.gamma, 4.0, MAX_EDGE_STEPS[1]),
+        axis(&spec.epsilon, d.epsilon, 2.0, MAX_EDGE_STEPS[2]),
+    ]
+}
+
+/// Every combination of the axes' values, C outermost.
+fn cross(axes: &[Axis3; 3]) -> Vec<Candidate> {
+    let mut v = Vec::new();
+    for &c in &axes[0].values {
+        for &gamma in &axes[1].values {
+            for &epsilon in &axes[2].values {
+                v.push(Candidate { c, gamma, epsilon });
+            }
+        }
+    }
+    v
+}
+
+/// Grows every growable axis on whose edge `best` sits by one step (of at most
+/// its own maximum per side); true when some axis grew.
+fn grow_at_edges(axes: &mut [Axis3; 3], best: &Candidate) -> bool {
+    let mut grew = false;
+    for (a, v) in axes.iter_mut().zip([best.c, best.gamma, best.epsilon]) {
+        if !a.grows || a.values.len() < 2 {
+            continue;
+        }
+        let lo = a.values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = a.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if v == lo && a.grown[0] < a.max_steps && lo / a.ratio > 0.0 {
+            a.values.insert(0, lo / a.ratio);
+            a.grown[0] += 1;
+            grew = true;
+        } else if v == hi && a.grown[1] < a.max_steps && (hi * a.ratio).is_finite() {
+            a.values.push(hi * a.ratio);
+            a.grown[1] += 1;
+            grew = true;
+        }
+    }
+    grew
 }
 
 /// One row of the CV table.
@@ -476,60 +541,82 @@ pub(crate) fn run_search(
             Ok((zt, yt, zv, st))
         })
         .collect::<Result<_, ModelError>>()?;
-    let jobs: Vec<(usize, usize)> = (0..cands.len())
-        .flat_map(|c| (0..folds.len()).map(move |f| (c, f)))
-        .collect();
-    let results: Vec<Result<f64, ModelError>> = jobs
-        .par_iter()
-        .map(|&(ci, fi)| {
-            let cand = cands[ci];
-            let params = SvrParams {
-                c: cand.c,
-                gamma: cand.gamma,
-                epsilon: cand.epsilon,
-                ..base.clone()
-            };
-            params.check()?;
-            let (zt, yt, zv, st) = &prepared[fi];
-            let model = params.fit_standardized(
-                zt.view(),
-                ArrayView1::from(yt.as_slice()),
-                st.clone(),
-                false,
-            )?;
-            let pred = model.predict_standardized(zv.view());
-            let valid = folds[fi].valid.clone();
-            Ok(pred
-                .iter()
-                .zip(valid)
-                .map(|(p, i)| (p - y[i]) * (p - y[i]))
-                .sum::<f64>())
-        })
-        .collect();
-    let mut table = Vec::with_capacity(cands.len());
-    let mut it = results.into_iter();
-    for cand in &cands {
-        let mut fold_rmse = Vec::with_capacity(folds.len());
-        let (mut sse, mut cnt) = (0.0, 0usize);
-        for f in &folds {
-            let s = it.next().unwrap_or(Ok(f64::NAN))?;
-            let len = f.valid.len();
-            fold_rmse.push((s / len as f64).sqrt());
-            sse += s;
-            cnt += len;
+    let evaluate = |cands: &[Candidate]| -> Result<Vec<CvRow>, ModelError> {
+        let jobs: Vec<(usize, usize)> = (0..cands.len())
+            .flat_map(|c| (0..folds.len()).map(move |f| (c, f)))
+            .collect();
+        let results: Vec<Result<f64, ModelError>> = jobs
+            .par_iter()
+            .map(|&(ci, fi)| {
+                let cand = cands[ci];
+                let params = SvrParams {
+                    c: cand.c,
+                    gamma: cand.gamma,
+                    epsilon: cand.epsilon,
+                    ..base.clone()
+                };
+                params.check()?;
+                let (zt, yt, zv, st) = &prepared[fi];
+                let model = params.fit_standardized(
+                    zt.view(),
+                    ArrayView1::from(yt.as_slice()),
+                    st.clone(),
+                    false,
+                )?;
+                let pred = model.predict_standardized(zv.view());
+                let valid = folds[fi].valid.clone();
+                Ok(pred
+                    .iter()
+                    .zip(valid)
+                    .map(|(p, i)| (p - y[i]) * (p - y[i]))
+                    .sum::<f64>())
+            })
+            .collect();
+        let mut table = Vec::with_capacity(cands.len());
+        let mut it = results.into_iter();
+        for cand in cands {
+            let mut fold_rmse = Vec::with_capacity(folds.len());
+            let (mut sse, mut cnt) = (0.0, 0usize);
+            for f in &folds {
+                let s = it.next().unwrap_or(Ok(f64::NAN))?;
+                let len = f.valid.len();
+                fold_rmse.push((s / len as f64).sqrt());
+                sse += s;
+                cnt += len;
+            }
+            table.push(CvRow {
+                candidate: *cand,
+                fold_rmse,
+                rmse: (sse / cnt as f64).sqrt(),
+            });
         }
-        table.push(CvRow {
-            candidate: *cand,
-            fold_rmse,
-            rmse: (sse / cnt as f64).sqrt(),
-        });
+        Ok(table)
+    };
+    let best = |table: &[CvRow]| {
+        table
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.rmse.total_cmp(&b.1.rmse).then(a.0.cmp(&b.0)))
+            .map(|(i, _)| i)
+            .unwrap_or(0)
+    };
+    let mut table = evaluate(&cands)?;
+    if spec.method == SearchMethod::Grid {
+        // Default axes grow while the best candidate sits on their edge; each round scores
+        // only the combinations not scored yet, appended in generation order.
+        let mut axes = grid_axes(spec, &defaults);
+        while let Some(b) = table.get(best(&table)).map(|r| r.candidate) {
+            if !grow_at_edges(&mut axes, &b) {
+                break;
+            }
+            let new: Vec<Candidate> = cross(&axes)
+                .into_iter()
+                .filter(|c| !table.iter().any(|r| r.candidate == *c))
+                .collect();
+            table.extend(evaluate(&new)?);
+        }
     }
-    let chosen = table
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.rmse.total_cmp(&b.1.rmse).then(a.0.cmp(&b.0)))
-        .map(|(i, _)| i)
-        .unwrap_or(0);
+    let chosen = best(&table);
     Ok(SearchReport {
         spec: spec.clone(),
         defaults,
