@@ -26,6 +26,11 @@ compare:
     for p in pipelines/*.toml; do cargo run --release -- run "$p" -q || exit 1; done
     cargo run --release -- compare runs/paper runs/fusion-rules runs/temperature-only runs/cross-run runs/unit-transfer runs/ros2-imu --out runs/compare
 
+# How stable is the ordering? Six unseen runs of the default unit, each strategy's rank per run.
+seed-study:
+    cargo run --release -- run pipelines/seed-study.toml
+    cargo run --release -- compare runs/seed-study --out runs/seed-study-compare
+
 # Validate a pipeline without running it.
 check PIPELINE:
     cargo run --release -- check {{PIPELINE}}
