@@ -13,7 +13,7 @@ use driftfuse_pipeline::{run, write_run_dir, Pipeline, RunOptions, Stage};
 pub struct Args {
     /// Pipeline file (TOML), e.g. pipelines/paper.toml.
     pub pipeline: PathBuf,
-    /// Run directory (default runs/<pipeline name>); replaced only once the new run is complete.
+    /// Run directory (default `runs/<pipeline name>`); replaced only once the new run is complete.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Replace a dataset's source with an MCAP file: NAME=PATH (repeatable).

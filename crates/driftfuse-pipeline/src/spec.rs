@@ -74,7 +74,7 @@ pub struct DatasetSource {
     #[serde(default)]
     pub encoding: Option<SimEncoding>,
     /// How `sim` writes the gyro: `"pulses"` (default, `/rlg/gyro` `pulses`) or `"imu"`
-    /// (`sensor_msgs/msg/Imu` on `/rlg/imu`, `angular_velocity.z` in rad/s; then [gyro] needs
+    /// (`sensor_msgs/msg/Imu` on `/rlg/imu`, `angular_velocity.z` in rad/s; then `[gyro]` needs
     /// `unit = "rad/s"`).
     #[serde(default)]
     pub gyro: Option<SimGyro>,
