@@ -649,6 +649,60 @@ mod tests {
     }
 
     #[test]
+    fn a_default_axis_grows_at_the_edge_the_best_sits_on_and_a_given_one_never() {
+        let d = SvrDefaults {
+            c: 1.0,
+            gamma: 1.0,
+            epsilon: 0.1,
+        };
+        let spec = SearchSpec {
+            epsilon: Some(vec![0.05, 0.1]),
+            ..SearchSpec::default()
+        };
+        let mut axes = grid_axes(&spec, &d);
+        // Best at the lowest C, the highest gamma, and an edge of the given epsilon list.
+        let best = Candidate {
+            c: 0.1,
+            gamma: 4.0,
+            epsilon: 0.05,
+        };
+        assert!(grow_at_edges(&mut axes, &best));
+        assert_eq!(axes[0].values, vec![0.1 / 10.0, 0.1, 1.0, 10.0]);
+        assert_eq!(axes[1].values, vec![0.25, 1.0, 4.0, 16.0]);
+        assert_eq!(
+            axes[2].values,
+            vec![0.05, 0.1],
+            "a list the user gave is kept"
+        );
+        // C may grow one decade per side: a best still on its low edge no longer grows it.
+        let again = Candidate { c: 0.01, ..best };
+        grow_at_edges(&mut axes, &again);
+        assert_eq!(axes[0].values.len(), 4);
+        // Gamma grows twice per side at most.
+        for _ in 0..3 {
+            let top = *axes[1].values.last().unwrap();
+            grow_at_edges(
+                &mut axes,
+                &Candidate {
+                    gamma: top,
+                    c: 1.0,
+                    epsilon: 0.1,
+                },
+            );
+        }
+        assert_eq!(axes[1].values.len(), 3 + MAX_EDGE_STEPS[1]);
+        // A best inside every axis grows nothing.
+        let inside = Candidate {
+            c: 1.0,
+            gamma: 1.0,
+            epsilon: 0.1,
+        };
+        assert!(!grow_at_edges(&mut axes, &inside));
+        // The grid is the cross product of the grown axes.
+        assert_eq!(cross(&axes).len(), 4 * 5 * 2);
+    }
+
+    #[test]
     fn median_even_odd() {
         assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(&mut [4.0, 1.0, 2.0, 3.0]), 2.5);
