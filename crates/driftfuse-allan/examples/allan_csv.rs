@@ -69,7 +69,10 @@ fn run() -> Result<(), String> {
     let curve = analyze(&samples, DataKind::Rate, rate_hz, &AllanOptions::default())
         .map_err(|e| e.to_string())?;
     println!("{} samples at {rate_hz} Hz from {path}", samples.len());
-    println!("{:>12} {:>14} {:>14} {:>14}", "tau (s)", "oadev", "ci low", "ci high");
+    println!(
+        "{:>12} {:>14} {:>14} {:>14}",
+        "tau (s)", "oadev", "ci low", "ci high"
+    );
     for p in &curve.points {
         println!(
             "{:>12.4e} {:>14.6e} {:>14.6e} {:>14.6e}",

@@ -69,8 +69,8 @@ fn run() -> Result<(), String> {
             })
             .collect()
     };
-    let set = read_signals(path.as_ref(), &specs, &ReadOptions::default())
-        .map_err(|e| e.to_string())?;
+    let set =
+        read_signals(path.as_ref(), &specs, &ReadOptions::default()).map_err(|e| e.to_string())?;
     for s in &set.signals {
         let v: Vec<f64> = s
             .frame
@@ -82,7 +82,9 @@ fn run() -> Result<(), String> {
             .collect();
         let (lo, hi) = v
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(*x), hi.max(*x)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(*x), hi.max(*x))
+            });
         let mean = v.iter().sum::<f64>() / v.len() as f64;
         println!(
             "  {:<40} {:>8} rows  min {lo:>12.6}  max {hi:>12.6}  mean {mean:>12.6}",
