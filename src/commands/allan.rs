@@ -23,7 +23,6 @@
 //! always come from OADEV.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
@@ -382,7 +381,12 @@ fn load(args: &Args) -> anyhow::Result<Vec<f64>> {
                     path.display()
                 );
             };
-            load_mcap(path, topic, field, args.rate)
+            driftfuse_mcap::read_series(path, topic, field, args.rate).with_context(|| {
+                format!(
+                    "reading {topic} {field} as a series at --rate {} Hz",
+                    args.rate
+                )
+            })
         }
         "parquet" | "pq" => {
             if args.topic.is_some() {
@@ -394,97 +398,12 @@ fn load(args: &Args) -> anyhow::Result<Vec<f64>> {
             if args.topic.is_some() {
                 bail!("--topic/--field are for MCAP input; use --column for CSV");
             }
-            load_csv(path, args.column.as_deref())
+            Ok(driftfuse_allan::text::read_column(
+                path,
+                args.column.as_deref(),
+            )?)
         }
     }
-}
-
-fn load_mcap(path: &Path, topic: &str, field: &str, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
-    use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
-    let spec = SignalSpec::new("signal", topic, field);
-    let set = read_signals(path, &[spec], &ReadOptions::default())
-        .with_context(|| format!("reading {topic} {field} from {}", path.display()))?;
-    let sig = set
-        .get("signal")
-        .with_context(|| format!("{}: no signal {topic} {field}", path.display()))?;
-    let t = sig
-        .frame
-        .column("t_ns")?
-        .as_materialized_series()
-        .i64()?
-        .clone();
-    let v = sig
-        .frame
-        .column("value")?
-        .as_materialized_series()
-        .f64()?
-        .clone();
-    if v.is_empty() {
-        bail!(
-            "{}: topic {topic} field {field} has no messages",
-            path.display()
-        );
-    }
-    // Fill missing samples (time steps longer than 1.5 intervals) with NaN gaps. First count
-    // what the fill would make: a few messages far apart would otherwise ask for an absurd
-    // allocation (6 messages 9e8 s apart at 1 Hz = 4.5e9 samples).
-    let dt_ns = 1e9 / rate_hz;
-    let stamps: Vec<i64> = t
-        .iter()
-        .map(|ti| ti.context("null timestamp"))
-        .collect::<anyhow::Result<_>>()?;
-    let missing_after = |p: i64, ti: i64| -> f64 {
-        let step = ti as f64 - p as f64;
-        let missing = (step / dt_ns).round() - 1.0;
-        if missing > 0.0 && step > 1.5 * dt_ns {
-            missing
-        } else {
-            0.0
-        }
-    };
-    let n = stamps.len();
-    let filled: f64 = stamps
-        .windows(2)
-        .map(|w| missing_after(w[0], w[1]))
-        .sum::<f64>()
-        + n as f64;
-    let limit = max_filled_len(n);
-    if filled > limit as f64 {
-        bail!(
-            "{}: the timestamps of {topic} have huge gaps: filling them with NaN at --rate {rate_hz} Hz \
-             would make {filled:.0} samples from {n} messages (at most {limit}, {GAP_FILL_FACTOR}x the \
-             message count or {GAP_FILL_FLOOR}); check that --rate is the topic's real rate, or \
-             cut the recording into its gap-free parts",
-            path.display()
-        );
-    }
-    let mut out = Vec::with_capacity(filled as usize);
-    let mut prev: Option<i64> = None;
-    for (&ti, vi) in stamps.iter().zip(v.iter()) {
-        if let Some(p) = prev {
-            let missing = missing_after(p, ti);
-            if missing > 0.0 {
-                out.extend(std::iter::repeat_n(f64::NAN, missing as usize));
-            }
-        }
-        prev = Some(ti);
-        out.push(vi.unwrap_or(f64::NAN));
-    }
-    Ok(out)
-}
-
-/// The NaN gap fill of MCAP input may make at most this many times the message count...
-const GAP_FILL_FACTOR: usize = 10;
-/// ...or this many samples, whichever is larger (80 MB of f64)...
-const GAP_FILL_FLOOR: usize = 10_000_000;
-/// ...and never more than this (8 GB of f64).
-const GAP_FILL_CEILING: usize = 1_000_000_000;
-
-/// Longest series the gap fill may make from `n` messages.
-fn max_filled_len(n: usize) -> usize {
-    n.saturating_mul(GAP_FILL_FACTOR)
-        .clamp(GAP_FILL_FLOOR, GAP_FILL_CEILING)
-        .max(n)
 }
 
 /// Parquet through polars-io's reader (no lazy engine, no cloud/HTTP stack): the schema
@@ -502,7 +421,9 @@ fn load_parquet(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
         .iter_names()
         .map(|s| s.to_string())
         .collect();
-    let name = pick_column(&names, column, path)?;
+    let name = driftfuse_allan::text::pick_column(&names, column)
+        .map(|i| names[i].clone())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let df = reader
         .with_columns(Some(vec![name.clone()]))
         .finish()
@@ -520,141 +441,6 @@ fn load_parquet(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
     let mut out = Vec::with_capacity(ca.len());
     for chunk in ca.downcast_iter() {
         out.extend_from_slice(chunk.values());
-    }
-    Ok(out)
-}
-
-/// Which column: by name, by 0-based index, `value`, the only column, or the second of
-/// (time, value).
-fn pick_column(names: &[String], column: Option<&str>, path: &Path) -> anyhow::Result<String> {
-    if let Some(c) = column {
-        if let Some(n) = names.iter().find(|n| n.as_str() == c) {
-            return Ok(n.clone());
-        }
-        if let Some(n) = names.iter().find(|n| n.eq_ignore_ascii_case(c)) {
-            return Ok(n.clone());
-        }
-        if let Ok(i) = c.parse::<usize>() {
-            if let Some(n) = names.get(i) {
-                return Ok(n.clone());
-            }
-        }
-        bail!(
-            "{}: no column `{c}`; columns are: {}",
-            path.display(),
-            names.join(", ")
-        );
-    }
-    if names.len() == 1 {
-        return Ok(names[0].clone());
-    }
-    if let Some(n) = names.iter().find(|n| n.eq_ignore_ascii_case("value")) {
-        return Ok(n.clone());
-    }
-    const TIME: [&str; 6] = ["t", "t_s", "t_ns", "time", "time_s", "timestamp"];
-    if names.len() == 2 && TIME.iter().any(|t| names[0].eq_ignore_ascii_case(t)) {
-        return Ok(names[1].clone());
-    }
-    bail!(
-        "{}: several columns ({}); choose one with --column",
-        path.display(),
-        names.join(", ")
-    )
-}
-
-fn parse_cell(s: &str) -> Option<f64> {
-    let s = s.trim().trim_matches('"');
-    if let Ok(v) = s.parse::<f64>() {
-        return Some(v);
-    }
-    let gap = s.is_empty()
-        || ["nan", "na", "null", "none"]
-            .iter()
-            .any(|g| s.eq_ignore_ascii_case(g));
-    gap.then_some(f64::NAN)
-}
-
-fn load_csv(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
-    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let mut reader = BufReader::with_capacity(1 << 20, file);
-    let mut delim: Option<char> = None;
-    let mut names: Vec<String> = Vec::new();
-    let mut col: Option<usize> = None;
-    let mut out = Vec::new();
-    let mut buf = String::new();
-    let mut lineno = 0usize;
-    loop {
-        buf.clear();
-        let read = reader.read_line(&mut buf).with_context(|| {
-            format!("{}: line {} is not UTF-8 text", path.display(), lineno + 1)
-        })?;
-        if read == 0 {
-            break;
-        }
-        lineno += 1;
-        let line = buf.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let d = *delim.get_or_insert_with(|| {
-            if line.contains(',') {
-                ','
-            } else if line.contains(';') {
-                ';'
-            } else if line.contains('\t') {
-                '\t'
-            } else {
-                ' '
-            }
-        });
-        let cells = |line: &str| -> Vec<String> {
-            if d == ' ' {
-                line.split_whitespace().map(str::to_string).collect()
-            } else {
-                line.split(d).map(|s| s.trim().to_string()).collect()
-            }
-        };
-        let c = match col {
-            Some(c) => c,
-            None => {
-                // First row: a header when any cell is not a number.
-                let first = cells(line);
-                let header = first.iter().any(|c| parse_cell(c).is_none());
-                names = if header {
-                    first
-                        .iter()
-                        .map(|c| c.trim_matches('"').to_string())
-                        .collect()
-                } else {
-                    (0..first.len()).map(|i| i.to_string()).collect()
-                };
-                let name = pick_column(&names, column, path)?;
-                let c = names.iter().position(|n| *n == name).unwrap_or(0);
-                col = Some(c);
-                if header {
-                    continue;
-                }
-                c
-            }
-        };
-        let cell = if d == ' ' {
-            line.split_whitespace().nth(c)
-        } else {
-            line.split(d).nth(c).map(str::trim)
-        };
-        let cell =
-            cell.with_context(|| format!("{}: line {lineno} has no column {c}", path.display()))?;
-        let v = parse_cell(cell).with_context(|| {
-            let cname = names.get(c).cloned().unwrap_or_default();
-            format!(
-                "{}: line {lineno}, column `{cname}`: `{cell}` is not a number",
-                path.display()
-            )
-        })?;
-        out.push(v);
-    }
-    if out.is_empty() {
-        bail!("{}: no data rows", path.display());
     }
     Ok(out)
 }

@@ -8,8 +8,9 @@
 //!     tests/data/allan/pink_frequency/pink_frequency.txt 1 0 deg/h
 //! ```
 //!
-//! COLUMN is 0-based (default 0); UNIT is `deg/h` (default), `deg/s` or `rad/s`. Lines starting
-//! with `#` and a first line that does not parse as numbers (a header) are skipped.
+//! COLUMN is a 0-based index or a header name (default 0); UNIT is `deg/h` (default), `deg/s` or
+//! `rad/s`. The file is read by [`driftfuse_allan::text`]: `#` comments and a header row are
+//! skipped, the delimiter is detected.
 
 use std::process::ExitCode;
 
@@ -36,36 +37,15 @@ fn run() -> Result<(), String> {
         .ok_or(usage)?
         .parse()
         .map_err(|_| format!("RATE_HZ must be a number, got {:?}", args[1]))?;
-    let column: usize = match args.get(2) {
-        Some(c) => c
-            .parse()
-            .map_err(|_| format!("COLUMN must be a 0-based index, got {c:?}"))?,
-        None => 0,
-    };
+    let column = args.get(2).map_or("0", String::as_str);
     let unit = match args.get(3).map(String::as_str) {
         None | Some("deg/h") => RateUnit::DegPerH,
         Some("deg/s") => RateUnit::DegPerS,
         Some("rad/s") => RateUnit::RadPerS,
         Some(u) => return Err(format!("unknown unit {u:?}: deg/h, deg/s or rad/s")),
     };
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
-    let mut samples = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let field = line
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|f| !f.is_empty())
-            .nth(column);
-        match field.map(str::parse::<f64>) {
-            Some(Ok(v)) => samples.push(v),
-            // A header line before the first sample.
-            _ if samples.is_empty() && i == 0 => continue,
-            _ => return Err(format!("{path}:{}: no number in column {column}", i + 1)),
-        }
-    }
+    let samples = driftfuse_allan::text::read_column(path.as_ref(), Some(column))
+        .map_err(|e| e.to_string())?;
     let curve = analyze(&samples, DataKind::Rate, rate_hz, &AllanOptions::default())
         .map_err(|e| e.to_string())?;
     println!("{} samples at {rate_hz} Hz from {path}", samples.len());

@@ -43,6 +43,14 @@ pub enum AllanError {
         /// What differs between the curves, or what is missing.
         reason: String,
     },
+    /// An input table that cannot be read as a series ([`crate::text`]).
+    #[error("{source_name}: {message}")]
+    Input {
+        /// The file (or stream) name.
+        source_name: String,
+        /// What is wrong, where (line, column) and what to do.
+        message: String,
+    },
     /// An option value out of range.
     #[error("invalid option `{name}`: {reason}")]
     BadOption {

@@ -52,6 +52,7 @@
 //!   variances, EDFs added, the shortest run's T/10 window), so a campaign resolves B better
 //!   than one run.
 //! * [`synth`]: seeded generators of the five noise terms, for tests and calibration.
+//! * [`text`]: one numeric column of a CSV or whitespace table as a series (no CSV dependency).
 //!
 //! Units: deviations come out in the input's rate unit (phase unit for TDEV); the fit takes
 //! the unit ([`RateUnit`]) and reports the paper's units.
@@ -66,6 +67,7 @@ mod phase;
 pub mod pool;
 pub mod synth;
 mod taus;
+pub mod text;
 
 pub use analyze::{
     analyze, analyze_phase, oadev_angle, oadev_rate, AllanCurve, AllanOptions, CiOptions, DataKind,

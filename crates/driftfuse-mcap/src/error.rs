@@ -184,6 +184,18 @@ pub enum IngestError {
         /// The decoder's complaint.
         reason: String,
     },
+    /// A topic that cannot be read as an evenly sampled series ([`crate::read_series`]).
+    #[error("{path}: topic {topic} field {field}: {reason}")]
+    Series {
+        /// The file.
+        path: Box<Path>,
+        /// The topic.
+        topic: String,
+        /// The field.
+        field: String,
+        /// What is wrong and what to do.
+        reason: String,
+    },
     /// The signal specifications are inconsistent.
     #[error("invalid signal selection: {0}")]
     InvalidSpec(String),

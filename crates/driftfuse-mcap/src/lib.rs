@@ -61,6 +61,7 @@ pub mod decode;
 mod error;
 mod inspect;
 mod reader;
+mod series;
 mod signals;
 mod wire;
 pub mod write;
@@ -76,3 +77,4 @@ pub use signals::{
 };
 mod metadata;
 pub use metadata::{read_metadata, MetadataRecord};
+pub use series::{read_series, GAP_FILL_CEILING, GAP_FILL_FACTOR, GAP_FILL_FLOOR};
