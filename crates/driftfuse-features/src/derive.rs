@@ -511,11 +511,11 @@ fn slope(a: &[f64], n: usize, options: &DeriveOptions, period_s: f64) -> Vec<f64
     let mut sums = WindowSums::default();
     for start in 0..=len - width {
         if start % width == 0 {
-            sums = WindowSums::over(&a[start..start + width], y0);
+            sums = WindowSums::over(a[start..start + width].iter().copied(), y0);
         } else {
             sums.slide(a[start - 1], a[start + width - 1], width, y0);
         }
-        if sums.count >= need as i64 {
+        if sums.count() >= need as i64 {
             out[start + before] = sums.slope() / period_s;
         }
     }
@@ -523,8 +523,8 @@ fn slope(a: &[f64], n: usize, options: &DeriveOptions, period_s: f64) -> Vec<f64
 }
 
 /// Sums over the finite values of a window, positions `x` counted from the window's first bin.
-#[derive(Default)]
-struct WindowSums {
+#[derive(Debug, Clone, Default)]
+pub(crate) struct WindowSums {
     count: i64,
     sx: i64,
     sxx: i128,
@@ -533,10 +533,10 @@ struct WindowSums {
 }
 
 impl WindowSums {
-    fn over(w: &[f64], y0: f64) -> Self {
+    pub(crate) fn over(w: impl IntoIterator<Item = f64>, y0: f64) -> Self {
         let mut s = Self::default();
-        for (x, y) in w.iter().enumerate() {
-            s.add(x as i64, *y, y0);
+        for (x, y) in w.into_iter().enumerate() {
+            s.add(x as i64, y, y0);
         }
         s
     }
@@ -553,7 +553,7 @@ impl WindowSums {
     }
 
     /// Drop the value at position 0, move every position down by one, add `incoming` at the end.
-    fn slide(&mut self, outgoing: f64, incoming: f64, width: usize, y0: f64) {
+    pub(crate) fn slide(&mut self, outgoing: f64, incoming: f64, width: usize, y0: f64) {
         if outgoing.is_finite() {
             self.count -= 1;
             self.sy -= outgoing - y0;
@@ -565,8 +565,13 @@ impl WindowSums {
         self.add(width as i64 - 1, incoming, y0);
     }
 
+    /// Finite values in the window.
+    pub(crate) fn count(&self) -> i64 {
+        self.count
+    }
+
     /// Slope per bin: (nΣxy − ΣxΣy) / (nΣx² − (Σx)²), the denominator exact.
-    fn slope(&self) -> f64 {
+    pub(crate) fn slope(&self) -> f64 {
         let n = self.count as f64;
         let den = i128::from(self.count) * self.sxx - i128::from(self.sx) * i128::from(self.sx);
         (n * self.sxy - self.sx as f64 * self.sy) / den as f64

@@ -107,6 +107,7 @@ mod derive;
 mod error;
 pub mod expr;
 mod resample;
+mod stream;
 mod timespan;
 
 pub use derive::{derive, DeriveOptions, DeriveReport, FeatureTable, SlopeWindow};
@@ -116,4 +117,5 @@ pub use resample::{
     resample, Aligned, GapFill, GapReport, GyroScale, GyroSpec, RateUnit, ResampleSpec, SignalGaps,
     BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN, VALUE_COLUMN,
 };
+pub use stream::FeatureStream;
 pub use timespan::TimeSpan;

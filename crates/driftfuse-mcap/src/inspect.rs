@@ -145,6 +145,7 @@ pub fn inspect(path: &Path, options: &InspectOptions) -> Result<InspectReport, I
                 topic: format!("(channel {id}: no channel record)"),
                 message_encoding: String::new(),
                 schema: None,
+                metadata: Default::default(),
             })
         });
         let (fields, fields_note) = match registry.decoder_for(&info) {

@@ -57,6 +57,7 @@
 
 #![deny(missing_docs)]
 
+mod attachments;
 pub mod decode;
 mod error;
 mod inspect;
@@ -68,11 +69,13 @@ pub mod write;
 pub use error::IngestError;
 pub use inspect::{inspect, ChannelReport, InspectOptions, InspectReport};
 pub use reader::{
-    read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode, ReadOptions, ReadPath,
-    ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
+    read_channels, read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode,
+    ReadOptions, ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
 };
 pub use signals::{
-    read_signals, read_signals_with, Signal, SignalSet, SignalSpec, SignalStats, TimeBase,
+    read_signals, read_signals_with, Signal, SignalDecoder, SignalSet, SignalSpec, SignalStats,
+    TimeBase,
 };
 mod metadata;
+pub use attachments::{for_each_attachment, AttachmentRef};
 pub use metadata::{read_metadata, MetadataRecord};

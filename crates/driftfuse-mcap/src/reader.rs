@@ -147,6 +147,8 @@ pub struct ChannelInfo {
     pub message_encoding: String,
     /// The schema, `None` for schema id 0.
     pub schema: Option<Arc<SchemaInfo>>,
+    /// The channel's metadata map (e.g. `unit`), as stored.
+    pub metadata: BTreeMap<String, String>,
 }
 
 impl ChannelInfo {
@@ -252,6 +254,31 @@ pub fn read_messages(
     sink: &mut dyn MessageSink,
 ) -> Result<ReadReport, IngestError> {
     McapFile::open(path)?.read(options, Order::LogTime, sink)
+}
+
+/// The channels of `path`, without reading messages: from the summary on an indexed file (no
+/// chunk is decompressed), else from every Channel record met walking the file.
+pub fn read_channels(path: &Path) -> Result<Vec<Arc<ChannelInfo>>, IngestError> {
+    struct Channels(Vec<Arc<ChannelInfo>>);
+    impl MessageSink for Channels {
+        fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+            self.0.push(channel.clone());
+            Ok(())
+        }
+        fn message(
+            &mut self,
+            _channel: Option<&Arc<ChannelInfo>>,
+            _message: &RawMessage<'_>,
+        ) -> Result<(), IngestError> {
+            Ok(())
+        }
+        fn wants(&self, _channel: &ChannelInfo) -> bool {
+            false
+        }
+    }
+    let mut sink = Channels(Vec::new());
+    McapFile::open(path)?.read(&ReadOptions::default(), Order::File, &mut sink)?;
+    Ok(sink.0)
 }
 
 impl McapFile {
@@ -899,6 +926,7 @@ impl<'f> State<'f> {
                             topic: ch.topic.to_string(),
                             message_encoding: ch.message_encoding.to_string(),
                             schema,
+                            metadata: ch.metadata,
                         });
                         sink.channel(&info)?;
                         self.set_channel(info);

@@ -112,39 +112,13 @@ pub fn read_signals_with(
     options: &ReadOptions,
     registry: &DecoderRegistry,
 ) -> Result<SignalSet, IngestError> {
-    let mut names = BTreeSet::new();
-    for s in signals {
-        if !names.insert(s.name.as_str()) {
-            return Err(IngestError::InvalidSpec(format!(
-                "two signals are named `{}`; give each a unique name",
-                s.name
-            )));
-        }
-    }
     let file = McapFile::open(path)?;
     let mut sink = SignalSink {
-        path,
-        signals,
-        registry,
-        topics: signals.iter().map(|s| s.topic.as_str()).collect(),
-        seen_topics: BTreeSet::new(),
-        plans: HashMap::new(),
+        dec: SignalDecoder::new(path, signals, registry)?,
         columns: vec![Columns::default(); signals.len()],
     };
     let report = file.read(options, Order::File, &mut sink)?;
-    for s in signals {
-        if !sink.seen_topics.contains(&s.topic) {
-            return Err(IngestError::TopicNotFound {
-                path: path.into(),
-                signal: s.name.clone(),
-                topic: s.topic.clone(),
-                available: join(&sink.seen_topics.iter().cloned().collect::<Vec<_>>()),
-                damage_note: report.damage.as_ref().map_or(String::new(), |d| {
-                    format!("; the file is damaged ({d}), the topic may be in the lost part")
-                }),
-            });
-        }
-    }
+    sink.dec.check_topics(report.damage.as_ref())?;
     let mut out = Vec::with_capacity(signals.len());
     for (spec, cols) in signals.iter().zip(sink.columns) {
         let (frame, stats) = cols.into_frame(&spec.name)?;
@@ -228,13 +202,23 @@ struct ChannelPlan {
     schema: String,
 }
 
-struct SignalSink<'a> {
+/// Decodes the requested signals message by message: the decoding [`read_signals`] does, for a
+/// caller that walks a file through its own [`MessageSink`] (`driftfuse apply` copies every
+/// message and decodes the model's signals in the same pass, in bounded memory).
+///
+/// Feed it every channel ([`SignalDecoder::channel`]) and message ([`SignalDecoder::decode`]);
+/// each decoded sample comes out as (signal index in the request, `t_ns`, value).
+pub struct SignalDecoder<'a> {
     path: &'a Path,
     signals: &'a [SignalSpec],
     registry: &'a DecoderRegistry,
     topics: BTreeSet<&'a str>,
     seen_topics: BTreeSet<String>,
     plans: HashMap<u16, ChannelPlan>,
+}
+
+struct SignalSink<'a> {
+    dec: SignalDecoder<'a>,
     columns: Vec<Columns>,
 }
 
@@ -263,7 +247,114 @@ fn join(v: &[String]) -> String {
 /// How many field paths an error message lists.
 const ERROR_FIELDS_SHOWN: usize = 40;
 
-impl SignalSink<'_> {
+impl<'a> SignalDecoder<'a> {
+    /// A decoder of `signals` (unique names) in the file at `path` (for messages).
+    ///
+    /// # Errors
+    /// [`IngestError::InvalidSpec`] when two signals share a name.
+    pub fn new(
+        path: &'a Path,
+        signals: &'a [SignalSpec],
+        registry: &'a DecoderRegistry,
+    ) -> Result<Self, IngestError> {
+        let mut names = BTreeSet::new();
+        for s in signals {
+            if !names.insert(s.name.as_str()) {
+                return Err(IngestError::InvalidSpec(format!(
+                    "two signals are named `{}`; give each a unique name",
+                    s.name
+                )));
+            }
+        }
+        Ok(SignalDecoder {
+            path,
+            signals,
+            registry,
+            topics: signals.iter().map(|s| s.topic.as_str()).collect(),
+            seen_topics: BTreeSet::new(),
+            plans: HashMap::new(),
+        })
+    }
+
+    /// Registers a channel: compiles its plan when it carries a requested topic.
+    ///
+    /// # Errors
+    /// The channel's encoding has no decoder, or a requested field is missing or not numeric.
+    pub fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+        self.seen_topics.insert(channel.topic.clone());
+        if self.topics.contains(channel.topic.as_str()) && !self.plans.contains_key(&channel.id) {
+            let plan = self.plan(channel)?;
+            self.plans.insert(channel.id, plan);
+        }
+        Ok(())
+    }
+
+    /// Whether the channel carries a requested topic.
+    pub fn wants(&self, channel: &ChannelInfo) -> bool {
+        self.topics.contains(channel.topic.as_str())
+    }
+
+    /// Decodes one message, handing each requested sample in it to `out` as
+    /// `(signal index, t_ns, value)`. Messages of other channels are ignored.
+    ///
+    /// # Errors
+    /// [`IngestError::Decode`] for a message that does not decode.
+    pub fn decode(
+        &mut self,
+        m: &RawMessage<'_>,
+        out: &mut dyn FnMut(usize, i64, f64),
+    ) -> Result<(), IngestError> {
+        let Some(plan) = self.plans.get_mut(&m.channel_id) else {
+            return Ok(());
+        };
+        if let Err(e) = plan.extractor.extract(m.data, &mut plan.slots) {
+            return Err(IngestError::Decode {
+                path: self.path.into(),
+                topic: plan.topic.clone(),
+                schema: plan.schema.clone(),
+                sequence: m.sequence,
+                log_time_ns: m.log_time,
+                offset: m.record_offset,
+                reason: e.to_string(),
+            });
+        }
+        for (sig, vslot, time) in &plan.targets {
+            let t = match time {
+                TimeSlot::Log => i64::try_from(m.log_time).unwrap_or(i64::MAX),
+                TimeSlot::Publish => i64::try_from(m.publish_time).unwrap_or(i64::MAX),
+                TimeSlot::Ns(s) => plan.slots[*s].as_i64(),
+                TimeSlot::SecNsec(s, n) => plan.slots[*s]
+                    .as_i64()
+                    .saturating_mul(1_000_000_000)
+                    .saturating_add(plan.slots[*n].as_i64()),
+            };
+            out(*sig, t, plan.slots[*vslot].as_f64());
+        }
+        Ok(())
+    }
+
+    /// After the read: every requested topic must have been seen.
+    ///
+    /// # Errors
+    /// [`IngestError::TopicNotFound`] for the first signal whose topic the file lacks, listing
+    /// the topics it has (and the damage, which may have hidden it).
+    pub fn check_topics(&self, damage: Option<&Damage>) -> Result<(), IngestError> {
+        for s in self.signals {
+            if !self.seen_topics.contains(&s.topic) {
+                return Err(IngestError::TopicNotFound {
+                    path: self.path.into(),
+                    signal: s.name.clone(),
+                    topic: s.topic.clone(),
+                    available: join(&self.seen_topics.iter().cloned().collect::<Vec<_>>()),
+                    damage_note: damage.map_or(String::new(), |d| {
+                        format!("; the file is damaged ({d}), the topic may be in the lost part")
+                    }),
+                });
+            }
+        }
+        Ok(())
+    }
+
     fn decode_error(&self, ch: &ChannelInfo, err: DecodeError) -> IngestError {
         let path: Box<Path> = self.path.into();
         let topic = ch.topic.clone();
@@ -380,16 +471,11 @@ impl SignalSink<'_> {
 
 impl MessageSink for SignalSink<'_> {
     fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-        self.seen_topics.insert(channel.topic.clone());
-        if self.topics.contains(channel.topic.as_str()) && !self.plans.contains_key(&channel.id) {
-            let plan = self.plan(channel)?;
-            self.plans.insert(channel.id, plan);
-        }
-        Ok(())
+        self.dec.channel(channel)
     }
 
     fn expect_messages(&mut self, channel_id: u16, count: u64) {
-        if let Some(plan) = self.plans.get(&channel_id) {
+        if let Some(plan) = self.dec.plans.get(&channel_id) {
             // A hint from the file's summary: bounded again here, the columns grow past it.
             let n = usize::try_from(count.min(crate::reader::EXPECT_MAX)).unwrap_or(0);
             for (sig, _, _) in &plan.targets {
@@ -401,7 +487,7 @@ impl MessageSink for SignalSink<'_> {
     }
 
     fn wants(&self, channel: &ChannelInfo) -> bool {
-        self.topics.contains(channel.topic.as_str())
+        self.dec.wants(channel)
     }
 
     fn message(
@@ -409,32 +495,7 @@ impl MessageSink for SignalSink<'_> {
         _channel: Option<&Arc<ChannelInfo>>,
         m: &RawMessage<'_>,
     ) -> Result<(), IngestError> {
-        let Some(plan) = self.plans.get_mut(&m.channel_id) else {
-            return Ok(());
-        };
-        if let Err(e) = plan.extractor.extract(m.data, &mut plan.slots) {
-            return Err(IngestError::Decode {
-                path: self.path.into(),
-                topic: plan.topic.clone(),
-                schema: plan.schema.clone(),
-                sequence: m.sequence,
-                log_time_ns: m.log_time,
-                offset: m.record_offset,
-                reason: e.to_string(),
-            });
-        }
-        for (sig, vslot, time) in &plan.targets {
-            let t = match time {
-                TimeSlot::Log => i64::try_from(m.log_time).unwrap_or(i64::MAX),
-                TimeSlot::Publish => i64::try_from(m.publish_time).unwrap_or(i64::MAX),
-                TimeSlot::Ns(s) => plan.slots[*s].as_i64(),
-                TimeSlot::SecNsec(s, n) => plan.slots[*s]
-                    .as_i64()
-                    .saturating_mul(1_000_000_000)
-                    .saturating_add(plan.slots[*n].as_i64()),
-            };
-            self.columns[*sig].push(t, plan.slots[*vslot].as_f64());
-        }
-        Ok(())
+        let columns = &mut self.columns;
+        self.dec.decode(m, &mut |sig, t, v| columns[sig].push(t, v))
     }
 }

@@ -99,13 +99,17 @@ impl<'a> Cursor<'a> {
     }
 
     /// A `Map<string, string>`: checked (every string fits and is UTF-8) and skipped.
-    fn skip_string_map(&mut self, what: &str) -> Result<(), String> {
+    /// A `Map<string, string>` (u32 byte length, then key/value strings); a later duplicate key
+    /// wins, as in mcap's own reader.
+    fn string_map(&mut self, what: &str) -> Result<BTreeMap<String, String>, String> {
         let mut inner = Cursor::new(self.bytes_u32(what)?);
+        let mut out = BTreeMap::new();
         while inner.remaining() > 0 {
-            inner.str(what)?;
-            inner.str(what)?;
+            let k = inner.str(what)?;
+            let v = inner.str(what)?;
+            out.insert(k.to_string(), v.to_string());
         }
-        Ok(())
+        Ok(out)
     }
 }
 
@@ -133,6 +137,7 @@ pub(crate) struct ChannelRec<'a> {
     pub schema_id: u16,
     pub topic: &'a str,
     pub message_encoding: &'a str,
+    pub metadata: BTreeMap<String, String>,
 }
 
 pub(crate) fn channel(body: &[u8]) -> Result<ChannelRec<'_>, String> {
@@ -142,8 +147,8 @@ pub(crate) fn channel(body: &[u8]) -> Result<ChannelRec<'_>, String> {
         schema_id: c.u16("the channel's schema id")?,
         topic: c.str("the channel topic")?,
         message_encoding: c.str("the channel's message encoding")?,
+        metadata: c.string_map("the channel metadata")?,
     };
-    c.skip_string_map("the channel metadata")?;
     Ok(rec)
 }
 
@@ -337,6 +342,7 @@ pub(crate) fn summary(buf: &[u8], magic: &[u8; 8], limit: u64) -> Result<Option<
                                 topic: c.topic.to_string(),
                                 message_encoding: c.message_encoding.to_string(),
                                 schema,
+                                metadata: c.metadata.clone(),
                             }),
                         ));
                     }

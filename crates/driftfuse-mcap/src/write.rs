@@ -242,6 +242,71 @@ impl McapFileWriter {
         Ok(ChannelId(id))
     }
 
+    /// Registers a schema under its id in another file (`id` > 0), so a copied file keeps its
+    /// schema ids; the same content may be registered under several ids.
+    pub fn add_schema_with_id(
+        &mut self,
+        id: u16,
+        schema: SchemaDef<'_>,
+    ) -> Result<u16, WriteError> {
+        let path = self.path.clone();
+        self.writer()
+            .add_schema_with_id(id, schema.name, schema.encoding, schema.data)
+            .map_err(|source| WriteError::Mcap {
+                path,
+                what: format!("schema {} (id {id})", schema.name),
+                source,
+            })
+    }
+
+    /// Registers a channel under its id in another file, on a schema registered with
+    /// [`add_schema_with_id`](Self::add_schema_with_id) (or 0 for none), with its metadata.
+    pub fn add_channel_with_id(
+        &mut self,
+        id: u16,
+        schema_id: u16,
+        topic: &str,
+        message_encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<ChannelId, WriteError> {
+        let path = self.path.clone();
+        let id = self
+            .writer()
+            .add_channel_with_id(id, schema_id, topic, message_encoding, metadata)
+            .map_err(|source| WriteError::Mcap {
+                path,
+                what: format!("channel {topic} (id {id})"),
+                source,
+            })?;
+        self.sequences.entry(id).or_insert(0);
+        Ok(ChannelId(id))
+    }
+
+    /// Writes an attachment record.
+    pub fn write_attachment(
+        &mut self,
+        log_time_ns: u64,
+        create_time_ns: u64,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+    ) -> Result<(), WriteError> {
+        let path = self.path.clone();
+        self.writer()
+            .attach(&mcap::Attachment {
+                log_time: log_time_ns,
+                create_time: create_time_ns,
+                name: name.to_string(),
+                media_type: media_type.to_string(),
+                data: std::borrow::Cow::Borrowed(data),
+            })
+            .map_err(|source| WriteError::Mcap {
+                path,
+                what: format!("attachment {name}"),
+                source,
+            })
+    }
+
     /// Writes one message with an explicit sequence number.
     pub fn write_with_sequence(
         &mut self,

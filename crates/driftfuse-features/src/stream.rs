@@ -1,0 +1,456 @@
+//! Feature derivation one grid row at a time: the engine `driftfuse apply` runs over a log of any
+//! length in bounded memory.
+//!
+//! [`derive()`](crate::derive()) evaluates each expression over the whole grid at once. Two of its
+//! choices depend on the whole series, so calling it on pieces of a log would not give its bits:
+//! a `d/dt` offsets its values by the series' first finite value (to keep the sums small), and
+//! recomputes its sliding sums from scratch every `width` bins counted from the grid's first row.
+//! [`FeatureStream`] keeps exactly that state between rows (the first finite value seen, the
+//! position since the first row) and runs the same [`WindowSums`] code, so fed the rows of an
+//! [`Aligned`](crate::Aligned) table in order it returns, row for row, the bits `derive()` gives on
+//! the whole table (`tests/stream.rs` checks this on grids with holes, warm-up and defines).
+//! Memory is one ring per `lag` and `d/dt` (its window or lag in bins), whatever the log's length.
+//!
+//! Causal only: a centred window needs bins after the row, which a stream does not have yet.
+
+use std::collections::VecDeque;
+
+use crate::derive::WindowSums;
+use crate::error::closest;
+use crate::expr::{BinOp, Node};
+use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
+use crate::{DeriveOptions, FeatureError, FeatureExpr, SlopeWindow, TimeSpan};
+
+/// Most grid positions one [`FeatureStream::push`] may step over (a hole of the gap policy),
+/// the same guard as resampling's bin limit.
+const MAX_STEP: i64 = 50_000_000;
+
+/// One evaluation node; children come before parents in [`FeatureStream::nodes`].
+#[derive(Debug, Clone)]
+enum Op {
+    Const(f64),
+    Input(usize),
+    Neg(usize),
+    Bin(BinOp, usize, usize),
+    Grad(usize, usize),
+    Pow(usize, f64),
+    Mean(Vec<usize>),
+    Lag {
+        arg: usize,
+        bins: usize,
+        ring: VecDeque<f64>,
+    },
+    Slope {
+        arg: usize,
+        width: usize,
+        need: i64,
+        /// The last `width + 1` values of the argument (the outgoing one included).
+        ring: VecDeque<f64>,
+        sums: WindowSums,
+        /// The series' first finite value, once seen (derive's `y0`).
+        y0: Option<f64>,
+    },
+}
+
+/// Streaming, bit-identical counterpart of [`derive()`](crate::derive()) for causal features.
+///
+/// Build it with the features, the options and the grid period, then [`push`](Self::push) the
+/// aligned rows (time and the signal values in [`signals`](Self::signals) order) in time order.
+#[derive(Debug, Clone)]
+pub struct FeatureStream {
+    signals: Vec<String>,
+    features: Vec<String>,
+    nodes: Vec<Op>,
+    roots: Vec<usize>,
+    values: Vec<f64>,
+    period_ns: i64,
+    period_s: f64,
+    /// Time of the grid's first row and the next position to evaluate.
+    t0: Option<i64>,
+    next: i64,
+    /// Longest window or lag, in bins (the warm-up of a fresh stream).
+    history_bins: usize,
+}
+
+impl FeatureStream {
+    /// Compiles `features` for a grid of `period` whose rows carry `signals` (the aligned
+    /// table's signal columns, in the order [`push`](Self::push) will get them).
+    ///
+    /// # Errors
+    /// The errors [`derive()`](crate::derive()) gives for the same input (unknown signal, a
+    /// feature reading the target, a window or lag not a multiple of the period, a definition
+    /// cycle, duplicate features, `min_window_fraction` out of range), and
+    /// [`FeatureError::InvalidSpec`] for centred slopes, which read future bins.
+    pub fn new(
+        features: &[FeatureExpr],
+        options: &DeriveOptions,
+        period: TimeSpan,
+        signals: &[String],
+    ) -> Result<Self, FeatureError> {
+        if !(options.min_window_fraction > 0.0 && options.min_window_fraction <= 1.0) {
+            return Err(FeatureError::InvalidSpec {
+                key: "min_window_fraction",
+                reason: format!("must be in (0, 1], got {}", options.min_window_fraction),
+            });
+        }
+        if options.slope != SlopeWindow::Causal {
+            return Err(FeatureError::InvalidSpec {
+                key: "slope",
+                reason: "a centred d/dt window reads bins after the row, which a stream has not \
+                         seen yet; streaming derivation needs slope = \"causal\""
+                    .into(),
+            });
+        }
+        if period.as_ns() <= 0 {
+            return Err(FeatureError::InvalidSpec {
+                key: "period",
+                reason: "the grid period must be longer than 0s".into(),
+            });
+        }
+        for (i, f) in features.iter().enumerate() {
+            if features[..i].iter().any(|g| g.name() == f.name()) {
+                return Err(FeatureError::FeatureName {
+                    name: f.name().to_string(),
+                    problem: "is given twice; list each feature once".into(),
+                });
+            }
+        }
+        for name in options.define.keys() {
+            if signals.iter().any(|s| s == name)
+                || [TIME_COLUMN, RATE_COLUMN, BIAS_COLUMN].contains(&name.as_str())
+            {
+                return Err(FeatureError::FeatureName {
+                    name: name.clone(),
+                    problem: "is defined in `define` but is also a column of the aligned table; pick another name".into(),
+                });
+            }
+        }
+        let mut c = Compiler {
+            signals,
+            options,
+            period,
+            nodes: Vec::new(),
+            hist: Vec::new(),
+            active: Vec::new(),
+        };
+        let mut roots = Vec::with_capacity(features.len());
+        for f in features {
+            roots.push(c.compile(f, f.root())?);
+        }
+        let history_bins = roots.iter().map(|&r| c.hist[r]).max().unwrap_or(0);
+        let n = c.nodes.len();
+        Ok(FeatureStream {
+            signals: signals.to_vec(),
+            features: features.iter().map(|f| f.name().to_string()).collect(),
+            nodes: c.nodes,
+            roots,
+            values: vec![f64::NAN; n],
+            period_ns: period.as_ns(),
+            period_s: period.as_secs_f64(),
+            t0: None,
+            next: 0,
+            history_bins,
+        })
+    }
+
+    /// The signals [`push`](Self::push) takes, in order.
+    pub fn signals(&self) -> &[String] {
+        &self.signals
+    }
+
+    /// The feature names, in output order.
+    pub fn features(&self) -> &[String] {
+        &self.features
+    }
+
+    /// The most grid bins before a row that any feature reads (windows and lags along each
+    /// expression, summed): a fresh stream's warm-up, and the history a row after a hole needs.
+    pub fn history_bins(&self) -> usize {
+        self.history_bins
+    }
+
+    /// Evaluates the row at `t_ns` with its `signals` values, writing each feature into `out`
+    /// (NaN or infinite where undefined, where [`derive()`](crate::derive()) drops the row).
+    /// Grid positions between the previous row and this one are holes (the gap policy's dropped
+    /// bins) and are stepped through as undefined, as in `derive()`.
+    ///
+    /// # Errors
+    /// [`FeatureError::BadColumn`] when `t_ns` is not on the grid of the first row, not after the
+    /// previous row, or more than 50 million bins after it; [`FeatureError::InvalidSpec`] when
+    /// `signals` or `out` has the wrong length.
+    pub fn push(
+        &mut self,
+        t_ns: i64,
+        signals: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), FeatureError> {
+        if signals.len() != self.signals.len() || out.len() != self.roots.len() {
+            return Err(FeatureError::InvalidSpec {
+                key: "push",
+                reason: format!(
+                    "expected {} signal values and room for {} features, got {} and {}",
+                    self.signals.len(),
+                    self.roots.len(),
+                    signals.len(),
+                    out.len()
+                ),
+            });
+        }
+        let t0 = *self.t0.get_or_insert(t_ns);
+        let off = t_ns - t0;
+        let k = off / self.period_ns;
+        if off % self.period_ns != 0 || k < self.next || k - self.next > MAX_STEP {
+            return Err(FeatureError::BadColumn {
+                signal: "(aligned row)".into(),
+                column: TIME_COLUMN,
+                problem: format!(
+                    "t_ns = {t_ns} is not on the {} ns grid after the previous row (first row at {t0}, next position {}); push rows in time order",
+                    self.period_ns, self.next
+                ),
+            });
+        }
+        let holes = vec![f64::NAN; signals.len()];
+        while self.next < k {
+            let p = self.next as usize;
+            self.step(p, &holes);
+            self.next += 1;
+        }
+        self.step(k as usize, signals);
+        self.next = k + 1;
+        for (o, &r) in out.iter_mut().zip(&self.roots) {
+            *o = self.values[r];
+        }
+        Ok(())
+    }
+
+    /// Evaluates grid position `p` (0 = the first row).
+    fn step(&mut self, p: usize, inputs: &[f64]) {
+        let period_s = self.period_s;
+        for i in 0..self.nodes.len() {
+            let (done, rest) = self.values.split_at_mut(i);
+            let v = match &mut self.nodes[i] {
+                Op::Const(x) => *x,
+                Op::Input(j) => inputs[*j],
+                Op::Neg(a) => -done[*a],
+                Op::Bin(op, a, b) => {
+                    let (x, y) = (done[*a], done[*b]);
+                    match op {
+                        BinOp::Add => x + y,
+                        BinOp::Sub => x - y,
+                        BinOp::Mul => x * y,
+                        BinOp::Div => x / y,
+                    }
+                }
+                Op::Grad(a, b) => done[*a] - done[*b],
+                Op::Pow(a, p) => {
+                    let x = done[*a];
+                    let p = *p;
+                    if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
+                        x.powi(p as i32)
+                    } else {
+                        x.powf(p)
+                    }
+                }
+                Op::Mean(args) => {
+                    let mut acc = 0.0;
+                    for a in args.iter() {
+                        acc += done[*a];
+                    }
+                    acc / args.len() as f64
+                }
+                Op::Lag { arg, bins, ring } => {
+                    ring.push_back(done[*arg]);
+                    if ring.len() > *bins {
+                        ring.pop_front().unwrap_or(f64::NAN)
+                    } else {
+                        f64::NAN
+                    }
+                }
+                Op::Slope {
+                    arg,
+                    width,
+                    need,
+                    ring,
+                    sums,
+                    y0,
+                } => {
+                    let x = done[*arg];
+                    if y0.is_none() && x.is_finite() {
+                        *y0 = Some(x);
+                    }
+                    let y0v = y0.unwrap_or(0.0);
+                    ring.push_back(x);
+                    if ring.len() > *width + 1 {
+                        ring.pop_front();
+                    }
+                    let w = *width;
+                    if p + 1 < w {
+                        f64::NAN
+                    } else {
+                        let start = p + 1 - w;
+                        if start % w == 0 {
+                            *sums =
+                                WindowSums::over(ring.iter().skip(ring.len() - w).copied(), y0v);
+                        } else {
+                            // ring holds a[start-1 ..= p].
+                            let outgoing = ring.front().copied().unwrap_or(f64::NAN);
+                            sums.slide(outgoing, x, w, y0v);
+                        }
+                        if sums.count() >= *need {
+                            sums.slope() / period_s
+                        } else {
+                            f64::NAN
+                        }
+                    }
+                }
+            };
+            rest[0] = v;
+        }
+    }
+}
+
+struct Compiler<'a> {
+    signals: &'a [String],
+    options: &'a DeriveOptions,
+    period: TimeSpan,
+    nodes: Vec<Op>,
+    /// Per node: bins of history its value reads (windows and lags along the path, summed).
+    hist: Vec<usize>,
+    active: Vec<String>,
+}
+
+impl Compiler<'_> {
+    fn push(&mut self, op: Op) -> usize {
+        let h = match &op {
+            Op::Const(_) | Op::Input(_) => 0,
+            Op::Neg(a) | Op::Pow(a, _) => self.hist[*a],
+            Op::Bin(_, a, b) | Op::Grad(a, b) => self.hist[*a].max(self.hist[*b]),
+            Op::Mean(args) => args.iter().map(|a| self.hist[*a]).max().unwrap_or(0),
+            Op::Lag { arg, bins, .. } => self.hist[*arg] + bins,
+            Op::Slope { arg, width, .. } => self.hist[*arg] + width - 1,
+        };
+        self.hist.push(h);
+        self.nodes.push(op);
+        self.nodes.len() - 1
+    }
+
+    fn periods(
+        &self,
+        f: &FeatureExpr,
+        what: &'static str,
+        span: TimeSpan,
+        min: i64,
+    ) -> Result<usize, FeatureError> {
+        let p = self.period.as_ns();
+        let n = span.as_ns() / p;
+        if span.as_ns() % p != 0 || n < min {
+            return Err(FeatureError::NotGridMultiple {
+                feature: f.name().to_string(),
+                what,
+                span: span.to_string(),
+                period: self.period.to_string(),
+                min_periods: min,
+            });
+        }
+        Ok(n as usize)
+    }
+
+    fn compile(&mut self, f: &FeatureExpr, node: &Node) -> Result<usize, FeatureError> {
+        Ok(match node {
+            Node::Number(x) => self.push(Op::Const(*x)),
+            Node::Signal { name, pos } => {
+                if name == BIAS_COLUMN || name == RATE_COLUMN {
+                    return Err(f.error_at(
+                        *pos,
+                        format!(
+                            "`{name}` is the gyro output (the target); a feature may not read it"
+                        ),
+                        None,
+                    ));
+                }
+                if let Some(def) = self.options.define.get(name) {
+                    if self.active.contains(name) {
+                        let chain = self.active.join(" -> ");
+                        return Err(f.error_at(
+                            *pos,
+                            format!(
+                                "definition `{name}` refers back to itself ({chain} -> {name})"
+                            ),
+                            Some("break the cycle in `define`".into()),
+                        ));
+                    }
+                    self.active.push(name.clone());
+                    let out = self.compile(def, def.root());
+                    self.active.pop();
+                    return out;
+                }
+                match self.signals.iter().position(|s| s == name) {
+                    Some(j) => self.push(Op::Input(j)),
+                    None => {
+                        let known = self
+                            .signals
+                            .iter()
+                            .chain(self.options.define.keys())
+                            .map(String::as_str);
+                        let hint = closest(name, known)
+                            .map(|s| format!("did you mean `{s}`?"))
+                            .unwrap_or_else(|| format!("signals: {}", self.signals.join(", ")));
+                        return Err(f.error_at(
+                            *pos,
+                            format!("unknown signal `{name}`"),
+                            Some(hint),
+                        ));
+                    }
+                }
+            }
+            Node::Neg(a) => {
+                let a = self.compile(f, a)?;
+                self.push(Op::Neg(a))
+            }
+            Node::Binary(op, a, b) => {
+                let a = self.compile(f, a)?;
+                let b = self.compile(f, b)?;
+                self.push(Op::Bin(*op, a, b))
+            }
+            Node::Grad(a, b) => {
+                let a = self.compile(f, a)?;
+                let b = self.compile(f, b)?;
+                self.push(Op::Grad(a, b))
+            }
+            Node::Pow(a, p) => {
+                let a = self.compile(f, a)?;
+                self.push(Op::Pow(a, *p))
+            }
+            Node::Mean(args) => {
+                let mut ids = Vec::with_capacity(args.len());
+                for a in args {
+                    ids.push(self.compile(f, a)?);
+                }
+                self.push(Op::Mean(ids))
+            }
+            Node::Lag { arg, by, .. } => {
+                let bins = self.periods(f, "lag", *by, 1)?;
+                let arg = self.compile(f, arg)?;
+                self.push(Op::Lag {
+                    arg,
+                    bins,
+                    ring: VecDeque::with_capacity(bins + 1),
+                })
+            }
+            Node::Slope { arg, window, .. } => {
+                let width = self.periods(f, "window", *window, 2)?;
+                let arg = self.compile(f, arg)?;
+                let need = ((self.options.min_window_fraction * width as f64).ceil() as usize)
+                    .max(2) as i64;
+                self.push(Op::Slope {
+                    arg,
+                    width,
+                    need,
+                    ring: VecDeque::with_capacity(width + 2),
+                    sums: WindowSums::default(),
+                    y0: None,
+                })
+            }
+        })
+    }
+}
