@@ -50,7 +50,8 @@ use std::path::Path;
 pub use error::ExportError;
 pub use lower::{FeatureDag, ModelIr, Ops};
 pub use runfile::{
-    DeriveInfo, Entry, GridInfo, RunModels, Selected, RUN_MODELS_FORMAT, RUN_MODELS_FORMAT_VERSION,
+    DatasetInput, DeriveInfo, Entry, GridInfo, GyroInput, Inputs, RunModels, Selected, SignalInput,
+    RUN_MODELS_FORMAT, RUN_MODELS_FORMAT_VERSION,
 };
 
 /// Output language.

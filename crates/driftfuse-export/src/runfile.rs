@@ -39,6 +39,54 @@ pub struct DeriveInfo {
     pub min_window_fraction: f64,
 }
 
+/// What the run's models read from a log (`inputs` in model.json; absent from files written
+/// before `driftfuse apply` existed).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Inputs {
+    /// The gyro channel.
+    pub gyro: GyroInput,
+    /// Signal name → its channel.
+    pub signals: BTreeMap<String, SignalInput>,
+    /// Dataset name → what its log held.
+    #[serde(default)]
+    pub datasets: BTreeMap<String, DatasetInput>,
+}
+
+/// The gyro channel of a run.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct GyroInput {
+    /// Topic.
+    pub topic: String,
+    /// Field path.
+    pub field: String,
+    /// `rad/s`, `deg/s` or `deg/h` for a gyro logged as a rate; `None` for pulse counts.
+    pub unit: Option<driftfuse_features::RateUnit>,
+}
+
+/// A signal's channel.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct SignalInput {
+    /// Topic.
+    pub topic: String,
+    /// Field path.
+    pub field: String,
+}
+
+/// What one dataset's log held.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct DatasetInput {
+    /// Pulse equivalent used, arcsec (`None` for a gyro logged as a rate).
+    pub pulse_equivalent_arcsec: Option<f64>,
+    /// Reference rate used, deg/h.
+    pub reference_rate_dph: f64,
+    /// Signal (`gyro` included) → nominal sample interval, ns.
+    #[serde(default)]
+    pub sample_interval_ns: BTreeMap<String, i64>,
+    /// Signal → the channel's `unit` metadata, where the log had it.
+    #[serde(default)]
+    pub channel_units: BTreeMap<String, String>,
+}
+
 /// One model row of a training set, as stored (the artifact not yet loaded).
 #[derive(Debug, Clone, Deserialize)]
 pub struct Entry {
@@ -65,6 +113,8 @@ pub struct RunModels {
     pub derive: DeriveInfo,
     /// Training-set label → model name → entry.
     pub training_sets: BTreeMap<String, BTreeMap<String, Entry>>,
+    /// What the models read from a log (`None` in files from before `driftfuse apply`).
+    pub inputs: Option<Inputs>,
 }
 
 #[derive(Deserialize)]
@@ -75,6 +125,8 @@ struct Body {
     define: BTreeMap<String, String>,
     derive: DeriveInfo,
     training_sets: BTreeMap<String, BTreeMap<String, Entry>>,
+    #[serde(default)]
+    inputs: Option<Inputs>,
 }
 
 /// One model picked from a run file, loaded.
@@ -156,6 +208,7 @@ impl RunModels {
             define: body.define,
             derive: body.derive,
             training_sets: body.training_sets,
+            inputs: body.inputs,
         })
     }
 

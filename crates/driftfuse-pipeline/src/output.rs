@@ -52,6 +52,40 @@ struct ModelsFile<'a> {
     derive: &'a crate::spec::DeriveSettings,
     /// training-set label → model name → { role, features, artifact }
     training_sets: BTreeMap<String, BTreeMap<String, ModelEntryOut<'a>>>,
+    /// What the models read from a log, for `driftfuse apply` to check a new log against.
+    inputs: InputsOut<'a>,
+}
+
+/// model.json `inputs`: the gyro and signal channels and, per dataset, what its log held.
+#[derive(Serialize)]
+struct InputsOut<'a> {
+    gyro: GyroOut<'a>,
+    signals: BTreeMap<&'a str, SignalOut<'a>>,
+    datasets: BTreeMap<&'a str, DatasetOut<'a>>,
+}
+
+#[derive(Serialize)]
+struct GyroOut<'a> {
+    topic: &'a str,
+    field: &'a str,
+    /// `rad/s`, `deg/s`, `deg/h` for a rate; null for pulse counts.
+    unit: Option<&'a str>,
+}
+
+#[derive(Serialize)]
+struct SignalOut<'a> {
+    topic: &'a str,
+    field: &'a str,
+}
+
+#[derive(Serialize)]
+struct DatasetOut<'a> {
+    pulse_equivalent_arcsec: Option<f64>,
+    reference_rate_dph: f64,
+    /// Signal (`gyro` included) → nominal sample interval, ns.
+    sample_interval_ns: &'a BTreeMap<String, i64>,
+    /// Signal → the channel's `unit` metadata, where the log has it.
+    channel_units: &'a BTreeMap<String, String>,
 }
 
 #[derive(Serialize)]
@@ -144,6 +178,42 @@ pub fn write_run_dir(
             .collect(),
         derive: &p.spec.derive,
         training_sets: sets,
+        inputs: InputsOut {
+            gyro: GyroOut {
+                topic: &p.spec.gyro.topic,
+                field: &p.spec.gyro.field,
+                unit: p.spec.gyro.unit.map(|u| u.as_str()),
+            },
+            signals: p
+                .spec
+                .signals
+                .iter()
+                .map(|(n, s)| {
+                    (
+                        n.as_str(),
+                        SignalOut {
+                            topic: &s.topic,
+                            field: &s.field,
+                        },
+                    )
+                })
+                .collect(),
+            datasets: outcome
+                .datasets
+                .iter()
+                .map(|d| {
+                    (
+                        d.name.as_str(),
+                        DatasetOut {
+                            pulse_equivalent_arcsec: d.pulse_equivalent_arcsec,
+                            reference_rate_dph: d.reference_rate_dph,
+                            sample_interval_ns: &d.sample_interval_ns,
+                            channel_units: &d.channel_units,
+                        },
+                    )
+                })
+                .collect(),
+        },
     };
     write(dir, "model.json", &json(&mf)?)?;
     files.push("model.json".to_string());

@@ -80,6 +80,13 @@ pub struct DatasetInfo {
     /// Which gyro the run is of, where known: for simulated datasets the spec's unit seed and
     /// spread (`sim unit 1 (spread 0.15)`).
     pub unit: Option<String>,
+    /// Nominal sample interval of each signal (`gyro` included), ns, as resampling measured it
+    /// (model.json's `inputs`, which `driftfuse apply` checks a new log against).
+    #[serde(skip)]
+    pub sample_interval_ns: BTreeMap<String, i64>,
+    /// The `unit` channel metadata of each signal's topic, where the file has it.
+    #[serde(skip)]
+    pub channel_units: BTreeMap<String, String>,
 }
 
 /// In words, how a held-out segment relates to the training segments: another run of the same
@@ -423,6 +430,8 @@ fn resolve_dataset(
         unit: sim_spec
             .as_ref()
             .map(|s| format!("sim unit {} (spread {})", s.unit.seed, s.unit.spread)),
+        sample_interval_ns: BTreeMap::new(),
+        channel_units: BTreeMap::new(),
     })
 }
 
@@ -518,6 +527,18 @@ pub fn run(
             }
         })?;
         info.damage = set.damage.as_ref().map(|d| format!("{d:?}"));
+        // The channels' `unit` metadata, for model.json (cheap: the summary, no messages).
+        if let Ok(channels) = driftfuse_mcap::read_channels(&info.file) {
+            for s in &specs {
+                if let Some(u) = channels
+                    .iter()
+                    .find(|c| c.topic == s.topic)
+                    .and_then(|c| c.metadata.get("unit"))
+                {
+                    info.channel_units.insert(s.name.clone(), u.clone());
+                }
+            }
+        }
         frames.insert(
             info.name.clone(),
             set.signals
@@ -632,6 +653,13 @@ pub fn run(
             resample(&fr, &rs(grid.fit)).map_err(feat_err(label, "resampling the fit grid"))?;
         let eval = resample(&fr, &rs(grid.evaluation))
             .map_err(feat_err(label, "resampling the evaluation grid"))?;
+        if let Some(info) = infos.iter_mut().find(|i| &i.name == dataset) {
+            for (name, g) in &eval.gap_report.per_signal {
+                info.sample_interval_ns
+                    .entry(name.clone())
+                    .or_insert(g.sample_interval_ns);
+            }
+        }
         segments.insert(
             label.clone(),
             Segment {
