@@ -29,6 +29,8 @@ enum Command {
     Run(commands::run::Args),
     /// Validate a pipeline file without running it.
     Check(commands::run::CheckArgs),
+    /// Apply a fitted model to a log: the log unchanged plus predicted bias and compensated rate.
+    Apply(commands::apply::Args),
     /// Write a fitted model (and its feature derivation) as one C or Rust source file.
     Export(commands::export::Args),
     /// Gather the held-out rows of several runs into one rank matrix with a summary.
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => commands::sim::run(args),
         Command::Run(args) => commands::run::run_cmd(args),
         Command::Check(args) => commands::run::check(args),
+        Command::Apply(args) => commands::apply::run(args),
         Command::Export(args) => commands::export::run(args),
         Command::Schema(args) => commands::run::schema(args),
         Command::Compare(args) => commands::compare::run(args),

@@ -1,6 +1,7 @@
 //! One module per subcommand: flags (clap `Args`) and a `run` that calls a library crate.
 
 pub mod allan;
+pub mod apply;
 pub mod compare;
 pub mod export;
 pub mod inspect;

@@ -1,0 +1,101 @@
+//! `driftfuse apply --model RUN/model.json [--training-set NAME] [--row NAME] --input LOG.mcap
+//! --out OUT.mcap [--bias-topic T] [--compensated-topic T] [--chunk 1h]`: apply a fitted model to
+//! a log; the output is the log unchanged plus the predicted bias and the compensated rate.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use driftfuse_apply::{apply, ApplyOptions, DEFAULT_BIAS_TOPIC, DEFAULT_COMPENSATED_TOPIC};
+use driftfuse_features::TimeSpan;
+
+/// Flags of `driftfuse apply`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The run's model.json (`driftfuse run` writes runs/NAME/model.json).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Training set (default: the only one).
+    #[arg(long)]
+    pub training_set: Option<String>,
+    /// Model row (default: the only fusion).
+    #[arg(long)]
+    pub row: Option<String>,
+    /// The log to compensate (MCAP).
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// Output MCAP (written to a temporary file, renamed when complete).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Topic of the predicted bias.
+    #[arg(long, default_value = DEFAULT_BIAS_TOPIC)]
+    pub bias_topic: String,
+    /// Topic of the compensated rate.
+    #[arg(long, default_value = DEFAULT_COMPENSATED_TOPIC)]
+    pub compensated_topic: String,
+    /// Span of log resampled at once, a whole number of grid periods (bounds memory).
+    #[arg(long, default_value = "1h")]
+    pub chunk: String,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Runs the subcommand.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let chunk = TimeSpan::parse(&args.chunk).map_err(|e| anyhow::anyhow!("--chunk: {e}"))?;
+    if args.out == args.input {
+        anyhow::bail!(
+            "--out is the input file {}; write the compensated log to another path",
+            args.input.display()
+        );
+    }
+    let opts = ApplyOptions {
+        training_set: args.training_set,
+        row: args.row,
+        bias_topic: args.bias_topic,
+        compensated_topic: args.compensated_topic,
+        chunk,
+        ..ApplyOptions::new(args.model, args.input, args.out)
+    };
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} applying [{bar:40}] {percent:>3}% eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b
+    };
+    super::ensure_parent_dir(&opts.out)?;
+    let start = std::time::Instant::now();
+    let s = apply(&opts, &mut |f| bar.set_position((f * 1000.0) as u64)).with_context(|| {
+        format!(
+            "applying {} to {}",
+            opts.model.display(),
+            opts.input.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    for n in &s.notes {
+        eprintln!("note: {n}");
+    }
+    eprintln!(
+        "wrote {}: model `{}` (training set `{}`, model.json sha256 {}), {} messages copied, {} bins on {} ({} defined, compensated on {}), {:.1} s",
+        s.out.display(),
+        s.row,
+        s.training_set,
+        &s.model_sha256[..12.min(s.model_sha256.len())],
+        s.copied_messages,
+        s.bins,
+        opts.bias_topic,
+        s.defined_bins,
+        opts.compensated_topic,
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
