@@ -1,5 +1,6 @@
-//! Crash safety: `driftfuse sim` and `driftfuse run` killed with SIGKILL at random moments never
-//! leave a partial output at the output path, and a killed run never poisons the dataset cache.
+//! Crash safety: `driftfuse sim`, `driftfuse run` and `driftfuse apply` killed with SIGKILL at
+//! random moments never leave a partial output at the output path, and a killed run never poisons
+//! the dataset cache.
 //!
 //! Both write to a temporary sibling (a `.driftfuse-*.mcap.tmp` file, a `.driftfuse-run-*`
 //! folder) and rename it into place, so after a kill the output either does not exist or is
@@ -317,4 +318,88 @@ fn killed_run_leaves_no_partial_run_and_no_poisoned_cache() {
     eprintln!(
         "run: {killed} killed, {finished} finished; uninterrupted: {cold} ms cold, {warm} ms warm"
     );
+}
+
+#[test]
+fn killed_apply_leaves_no_partial_output() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(dir.path().join("tiny.toml"), SPEC).expect("spec");
+    std::fs::write(dir.path().join("p.toml"), PIPELINE).expect("pipeline");
+    run_to_end(
+        &["run", "p.toml", "--out", "run", "--cache", "cache", "-q"],
+        dir.path(),
+    );
+    run_to_end(
+        &["sim", "tiny.toml", "--seed", "2", "--out", "log.mcap", "-q"],
+        dir.path(),
+    );
+    let args = |out: &str| {
+        [
+            "apply",
+            "--model",
+            "run/model.json",
+            "--input",
+            "log.mcap",
+            "--out",
+            out,
+            "--chunk",
+            "10min",
+            "-q",
+        ]
+        .map(String::from)
+    };
+    let start = Instant::now();
+    let a = args("reference.mcap");
+    run_to_end(&a.each_ref().map(String::as_str), dir.path());
+    let full = start.elapsed().as_millis() as u64;
+    let reference = std::fs::read(dir.path().join("reference.mcap")).expect("reference");
+
+    let work = dir.path().join("killed");
+    std::fs::create_dir(&work).expect("mkdir");
+    for f in ["log.mcap"] {
+        std::fs::copy(dir.path().join(f), work.join(f)).expect("copy log");
+    }
+    std::fs::create_dir(work.join("run")).expect("mkdir");
+    std::fs::copy(
+        dir.path().join("run/model.json"),
+        work.join("run/model.json"),
+    )
+    .expect("copy model");
+    let out = work.join("x.mcap");
+    let a = args("x.mcap");
+    let a = a.each_ref().map(String::as_str);
+    let mut rng = Rng(0x5eed_0003);
+    let (mut killed, mut finished) = (0, 0);
+    for i in 0..16 {
+        let delay = rng.millis(5, full + 30);
+        if kill_after(&a, &work, delay) {
+            finished += 1;
+        } else {
+            killed += 1;
+        }
+        if out.exists() {
+            let bytes = std::fs::read(&out).expect("read output");
+            assert!(
+                bytes == reference,
+                "kill {i} after {delay:?}: x.mcap holds {} bytes, not the complete {} byte file",
+                bytes.len(),
+                reference.len()
+            );
+            std::fs::remove_file(&out).expect("remove output");
+        }
+        for name in names(&work) {
+            assert!(
+                ["log.mcap", "run"].contains(&name.as_str())
+                    || (name.starts_with(".driftfuse-") && name.ends_with(".mcap.tmp")),
+                "kill {i}: unexpected leftover {name}"
+            );
+        }
+    }
+    assert!(
+        killed >= 8,
+        "only {killed} of 16 applies were killed mid-way"
+    );
+    run_to_end(&a, &work);
+    assert!(std::fs::read(&out).expect("output") == reference);
+    eprintln!("apply: {killed} killed, {finished} finished; uninterrupted {full} ms");
 }
