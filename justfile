@@ -57,7 +57,7 @@ allan INPUT *ARGS:
     cargo run --release -- allan --input {{INPUT}} {{ARGS}}
 
 # All benchmarks (each prints its throughput; release builds).
-bench: bench-ingest bench-allan bench-sim bench-features bench-models bench-pipeline
+bench: bench-ingest bench-allan bench-sim bench-features bench-models bench-pipeline bench-apply
 
 # Ingest throughput: raw mcap::MessageStream vs read_signals into DataFrames, 10 million zstd messages; peak memory.
 bench-ingest:
@@ -89,3 +89,11 @@ bench-pipeline:
     cargo run --release -- run pipelines/paper.toml --out runs/bench-paper --cache .cache/bench-datasets -q
     cargo run --release -- run pipelines/ros2-imu.toml --out runs/bench-ros2 --cache .cache/bench-datasets -q
     cargo run --release -- run pipelines/ros2-imu.toml --out runs/bench-ros2 --cache .cache/bench-datasets -q
+
+# Apply benchmark: the paper's fused model (pipelines/paper.toml, fitted once into runs/bench-apply)
+# applied to a 24 h, 100 Hz simulated log (~9 M gyro messages); prints messages/s and peak memory
+# (VmHWM; target under 200 MB whatever the length), then the ingest + copy of the same file.
+bench-apply:
+    cargo run --release -- run pipelines/paper.toml --out runs/bench-apply --cache .cache/bench-datasets -q
+    test -f .cache/bench-apply/paper-24h.mcap || cargo run --release -- sim pipelines/datasets/paper-default.toml --duration 24h --seed 3 --out .cache/bench-apply/paper-24h.mcap -q
+    cargo run --release -p driftfuse-apply --example bench_apply -- runs/bench-apply/model.json .cache/bench-apply/paper-24h.mcap .cache/bench-apply/paper-24h-applied.mcap
