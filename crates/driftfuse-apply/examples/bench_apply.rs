@@ -94,8 +94,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or_else(|| log.with_extension("applied.mcap"));
     let size_mb = std::fs::metadata(&log)?.len() as f64 / 1e6;
     let opts = ApplyOptions::new(PathBuf::from(model), log.clone(), out.clone());
+    let kib = |key: &str| -> u64 {
+        status_kib(key)
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .unwrap_or(0)
+    };
+    // Largest heap (RssAnon) and mapped-file (RssFile) residency seen along the way.
+    let (mut anon, mut file) = (0u64, 0u64);
     let start = Instant::now();
-    let s = apply(&opts, &mut |_| {})?;
+    let s = apply(&opts, &mut |_| {
+        anon = anon.max(kib("RssAnon:"));
+        file = file.max(kib("RssFile:"));
+    })?;
     let secs = start.elapsed().as_secs_f64();
     let mem = memory();
     let total = s.copied_messages + s.bins + s.defined_bins;
@@ -111,7 +123,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         s.defined_bins,
         s.bins
     );
-    println!("apply peak memory: {mem}");
+    println!(
+        "apply peak memory: {mem}; largest seen during the run: RssAnon {anon} kB, RssFile {file} kB"
+    );
 
     // Baseline: the ingest of the model's signals, then copying every message to a new file.
     let run = driftfuse_export::RunModels::load(&opts.model)?;

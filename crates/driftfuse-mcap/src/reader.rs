@@ -342,6 +342,27 @@ impl McapFile {
         }
     }
 
+    /// Drops the mapped pages lying wholly inside `[start, start + len)` from the resident set
+    /// (log-time order reads chunks out of file order, so `release`'s running mark does not apply).
+    fn release_range(&self, start: u64, len: u64) {
+        const PAGE: usize = 4096;
+        let Some(map) = self.map.as_ref() else {
+            return;
+        };
+        let (Ok(start), Ok(len)) = (usize::try_from(start), usize::try_from(len)) else {
+            return;
+        };
+        let end = start.saturating_add(len).min(map.len()) / PAGE * PAGE;
+        let start = start.div_ceil(PAGE) * PAGE;
+        if end > start {
+            // SAFETY: as in `release`: a read-only file mapping, and nothing borrows these pages
+            // (the group's messages live in the collector's arena, already delivered).
+            let _ = unsafe {
+                map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
+            };
+        }
+    }
+
     fn check_magic(&self) -> Result<(), IngestError> {
         let buf = self.bytes();
         if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
@@ -670,6 +691,11 @@ impl McapFile {
                 }
             }
             collector.deliver(sink)?;
+            // The group's messages were copied into the collector's arena: its chunks' mapped
+            // pages are not read again, so they leave the resident set (as in file order).
+            for ci in &chunks[i..j] {
+                self.release_range(ci.chunk_start_offset, ci.chunk_length);
+            }
             i = j;
         }
         if let (Some(damage), Some(stats)) = (st.damage.as_mut(), summary.stats.as_ref()) {
