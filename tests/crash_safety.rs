@@ -356,9 +356,7 @@ fn killed_apply_leaves_no_partial_output() {
 
     let work = dir.path().join("killed");
     std::fs::create_dir(&work).expect("mkdir");
-    for f in ["log.mcap"] {
-        std::fs::copy(dir.path().join(f), work.join(f)).expect("copy log");
-    }
+    std::fs::copy(dir.path().join("log.mcap"), work.join("log.mcap")).expect("copy log");
     std::fs::create_dir(work.join("run")).expect("mkdir");
     std::fs::copy(
         dir.path().join("run/model.json"),
