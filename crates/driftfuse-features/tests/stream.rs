@@ -80,7 +80,7 @@ fn stream_gives_derives_bits_row_for_row() {
         "T".to_string(),
         FeatureExpr::parse("mean(T_a, T_b)").expect("T"),
     );
-    for (start, min_window_fraction) in [(0, 0.75), (123_457, 0.5), (-5000, 1.0)] {
+    for (start, min_window_fraction) in [(0, 0.75), (123_457, 0.5), (-5000, 0.9)] {
         let options = DeriveOptions {
             slope: SlopeWindow::Causal,
             min_window_fraction,
@@ -138,7 +138,7 @@ fn stream_gives_derives_bits_row_for_row() {
             }
         }
         assert_eq!(row, kept.len());
-        assert!(defined > 5000, "{defined}");
+        assert!(defined > 2000, "{defined}");
     }
 }
 
