@@ -147,6 +147,8 @@ pub struct ChannelInfo {
     pub message_encoding: String,
     /// The schema, `None` for schema id 0.
     pub schema: Option<Arc<SchemaInfo>>,
+    /// The channel's metadata map (e.g. `unit`), as stored.
+    pub metadata: BTreeMap<String, String>,
 }
 
 impl ChannelInfo {
@@ -254,6 +256,31 @@ pub fn read_messages(
     McapFile::open(path)?.read(options, Order::LogTime, sink)
 }
 
+/// The channels of `path`, without reading messages: from the summary on an indexed file (no
+/// chunk is decompressed), else from every Channel record met walking the file.
+pub fn read_channels(path: &Path) -> Result<Vec<Arc<ChannelInfo>>, IngestError> {
+    struct Channels(Vec<Arc<ChannelInfo>>);
+    impl MessageSink for Channels {
+        fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+            self.0.push(channel.clone());
+            Ok(())
+        }
+        fn message(
+            &mut self,
+            _channel: Option<&Arc<ChannelInfo>>,
+            _message: &RawMessage<'_>,
+        ) -> Result<(), IngestError> {
+            Ok(())
+        }
+        fn wants(&self, _channel: &ChannelInfo) -> bool {
+            false
+        }
+    }
+    let mut sink = Channels(Vec::new());
+    McapFile::open(path)?.read(&ReadOptions::default(), Order::File, &mut sink)?;
+    Ok(sink.0)
+}
+
 impl McapFile {
     /// Opens and maps `path`.
     pub(crate) fn open(path: &Path) -> Result<Self, IngestError> {
@@ -312,6 +339,27 @@ impl McapFile {
                 )
             };
             *released = upto;
+        }
+    }
+
+    /// Drops the mapped pages lying wholly inside `[start, start + len)` from the resident set
+    /// (log-time order reads chunks out of file order, so `release`'s running mark does not apply).
+    fn release_range(&self, start: u64, len: u64) {
+        const PAGE: usize = 4096;
+        let Some(map) = self.map.as_ref() else {
+            return;
+        };
+        let (Ok(start), Ok(len)) = (usize::try_from(start), usize::try_from(len)) else {
+            return;
+        };
+        let end = start.saturating_add(len).min(map.len()) / PAGE * PAGE;
+        let start = start.div_ceil(PAGE) * PAGE;
+        if end > start {
+            // SAFETY: as in `release`: a read-only file mapping, and nothing borrows these pages
+            // (the group's messages live in the collector's arena, already delivered).
+            let _ = unsafe {
+                map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
+            };
         }
     }
 
@@ -643,6 +691,11 @@ impl McapFile {
                 }
             }
             collector.deliver(sink)?;
+            // The group's messages were copied into the collector's arena: its chunks' mapped
+            // pages are not read again, so they leave the resident set (as in file order).
+            for ci in &chunks[i..j] {
+                self.release_range(ci.chunk_start_offset, ci.chunk_length);
+            }
             i = j;
         }
         if let (Some(damage), Some(stats)) = (st.damage.as_mut(), summary.stats.as_ref()) {
@@ -899,6 +952,7 @@ impl<'f> State<'f> {
                             topic: ch.topic.to_string(),
                             message_encoding: ch.message_encoding.to_string(),
                             schema,
+                            metadata: ch.metadata,
                         });
                         sink.channel(&info)?;
                         self.set_channel(info);
