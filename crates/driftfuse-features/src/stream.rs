@@ -35,6 +35,11 @@ enum Op {
     Grad(usize, usize),
     Pow(usize, f64),
     Mean(Vec<usize>),
+    /// `from_start`: the argument minus its first finite value, once seen (NaN before).
+    FromStart {
+        arg: usize,
+        first: Option<f64>,
+    },
     Lag {
         arg: usize,
         bins: usize,
@@ -258,6 +263,13 @@ impl FeatureStream {
                     }
                     acc / args.len() as f64
                 }
+                Op::FromStart { arg, first } => {
+                    let x = done[*arg];
+                    if first.is_none() && x.is_finite() {
+                        *first = Some(x);
+                    }
+                    x - first.unwrap_or(f64::NAN)
+                }
                 Op::Lag { arg, bins, ring } => {
                     ring.push_back(done[*arg]);
                     if ring.len() > *bins {
@@ -323,7 +335,7 @@ impl Compiler<'_> {
     fn push(&mut self, op: Op) -> usize {
         let h = match &op {
             Op::Const(_) | Op::Input(_) => 0,
-            Op::Neg(a) | Op::Pow(a, _) => self.hist[*a],
+            Op::Neg(a) | Op::Pow(a, _) | Op::FromStart { arg: a, .. } => self.hist[*a],
             Op::Bin(_, a, b) | Op::Grad(a, b) => self.hist[*a].max(self.hist[*b]),
             Op::Mean(args) => args.iter().map(|a| self.hist[*a]).max().unwrap_or(0),
             Op::Lag { arg, bins, .. } => self.hist[*arg] + bins,
@@ -427,6 +439,10 @@ impl Compiler<'_> {
                     ids.push(self.compile(f, a)?);
                 }
                 self.push(Op::Mean(ids))
+            }
+            Node::FromStart(a) => {
+                let arg = self.compile(f, a)?;
+                self.push(Op::FromStart { arg, first: None })
             }
             Node::Lag { arg, by, .. } => {
                 let bins = self.periods(f, "lag", *by, 1)?;

@@ -71,6 +71,8 @@ fn stream_gives_derives_bits_row_for_row() {
         "d/dt(lag(I, 30s))@1min * 2 + T / I",
         "mean(T_a, T_b, I) - -T",
         "I^0.5",
+        "from_start(I)",
+        "from_start(lag(T, 2min)) * 2",
     ]
     .iter()
     .map(|s| FeatureExpr::parse(s).expect("parse"))
