@@ -121,6 +121,16 @@ impl MessageSink for InspectSink {
 
 /// Reads the whole file (streamed, so every message counts, in chunks or not) and reports it.
 pub fn inspect(path: &Path, options: &InspectOptions) -> Result<InspectReport, IngestError> {
+    inspect_with(path, options, &DecoderRegistry::builtin())
+}
+
+/// [`inspect`] with the decoders of `registry`, so channels in an encoding registered for
+/// [`crate::read_signals_with`] list their numeric fields here too.
+pub fn inspect_with(
+    path: &Path,
+    options: &InspectOptions,
+    registry: &DecoderRegistry,
+) -> Result<InspectReport, IngestError> {
     let file = McapFile::open(path)?;
     let read_options = ReadOptions {
         mode: ReadMode::Streamed,
@@ -136,7 +146,6 @@ pub fn inspect(path: &Path, options: &InspectOptions) -> Result<InspectReport, I
     let mut sink = InspectSink::default();
     let report = file.read(&read_options, Order::File, &mut sink)?;
     let summary = file.summary(read_options.record_length_limit);
-    let registry = DecoderRegistry::builtin();
     let mut channels = Vec::new();
     for (id, acc) in sink.channels {
         let info = acc.info.unwrap_or_else(|| {

@@ -68,7 +68,7 @@ mod wire;
 pub mod write;
 
 pub use error::IngestError;
-pub use inspect::{inspect, ChannelReport, InspectOptions, InspectReport};
+pub use inspect::{inspect, inspect_with, ChannelReport, InspectOptions, InspectReport};
 pub use reader::{
     read_channels, read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode,
     ReadOptions, ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
