@@ -12,7 +12,8 @@ use std::path::Path;
 
 use mcap::records::op;
 
-use crate::reader::{Damage, DEFAULT_RECORD_LENGTH_LIMIT};
+use crate::error::Damage;
+use crate::reader::DEFAULT_RECORD_LENGTH_LIMIT;
 use crate::wire::frame;
 use crate::IngestError;
 

@@ -7,10 +7,8 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use crate::decode::DecoderRegistry;
-use crate::error::IngestError;
-use crate::reader::{
-    ChannelInfo, Damage, McapFile, MessageSink, Order, RawMessage, ReadMode, ReadOptions,
-};
+use crate::error::{Damage, IngestError};
+use crate::reader::{ChannelInfo, McapFile, MessageSink, Order, RawMessage, ReadMode, ReadOptions};
 
 /// Options of [`inspect`].
 #[derive(Debug, Clone, Default)]

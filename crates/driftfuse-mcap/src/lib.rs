@@ -67,11 +67,11 @@ mod signals;
 mod wire;
 pub mod write;
 
-pub use error::IngestError;
+pub use error::{Damage, IngestError};
 pub use inspect::{inspect, inspect_with, ChannelReport, InspectOptions, InspectReport};
 pub use reader::{
-    read_channels, read_messages, ChannelInfo, Damage, MessageSink, RawMessage, ReadMode,
-    ReadOptions, ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
+    read_channels, read_messages, ChannelInfo, MessageSink, RawMessage, ReadMode, ReadOptions,
+    ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
 };
 pub use signals::{
     read_signals, read_signals_with, Signal, SignalDecoder, SignalSet, SignalSpec, SignalStats,

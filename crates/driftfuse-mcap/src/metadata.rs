@@ -20,7 +20,8 @@ use std::path::Path;
 use mcap::records::op;
 use serde::Serialize;
 
-use crate::reader::{Damage, DEFAULT_RECORD_LENGTH_LIMIT};
+use crate::error::Damage;
+use crate::reader::DEFAULT_RECORD_LENGTH_LIMIT;
 use crate::wire::{footer, frame};
 use crate::IngestError;
 

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use mcap::records::op;
 use serde::Serialize;
 
-use crate::error::IngestError;
+use crate::error::{Damage, IngestError};
 use crate::wire::{self, frame, ChunkRec, Summary};
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -85,41 +85,6 @@ impl Default for ReadOptions {
             end_ns: None,
             record_length_limit: DEFAULT_RECORD_LENGTH_LIMIT,
         }
-    }
-}
-
-/// What a damaged file lost. Reading stops at damage to the record framing; a chunk whose content
-/// is corrupt is skipped and reading goes on.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct Damage {
-    /// Byte offset of the first damaged record.
-    pub offset: u64,
-    /// What was wrong there.
-    pub reason: String,
-    /// Complete messages read (all of them were delivered).
-    pub messages_read: u64,
-    /// Chunks that could not be read (cut off or corrupt).
-    pub chunks_lost: u64,
-    /// Messages lost, when the file's statistics say how many there should be.
-    pub messages_lost: Option<u64>,
-    /// Bytes from the point reading stopped to the end of the file (0 when only chunks were skipped).
-    pub bytes_unread: u64,
-}
-
-impl fmt::Display for Damage {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "at byte {}: {}; messages read: {}, chunks lost: {}",
-            self.offset, self.reason, self.messages_read, self.chunks_lost
-        )?;
-        if let Some(lost) = self.messages_lost {
-            write!(f, ", messages lost: {lost}")?;
-        }
-        if self.bytes_unread > 0 {
-            write!(f, ", bytes unread: {}", self.bytes_unread)?;
-        }
-        Ok(())
     }
 }
 

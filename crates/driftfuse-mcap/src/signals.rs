@@ -9,10 +9,8 @@ use polars::series::IsSorted;
 use serde::{Deserialize, Serialize};
 
 use crate::decode::{DecodeError, DecoderRegistry, FieldExtractor, Num};
-use crate::error::IngestError;
-use crate::reader::{
-    ChannelInfo, Damage, McapFile, MessageSink, Order, RawMessage, ReadOptions, ReadPath,
-};
+use crate::error::{Damage, IngestError};
+use crate::reader::{ChannelInfo, McapFile, MessageSink, Order, RawMessage, ReadOptions, ReadPath};
 
 /// Which timestamp a signal's `t_ns` column takes.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
