@@ -4,7 +4,7 @@
 //! # How a fusion is fitted
 //! 1. Each member is fitted on all training rows (an SVR member runs its own search there).
 //! 2. Each member's **out-of-fold** predictions are made over blocked folds with a guard gap
-//!    ([`crate::search::blocked_folds`]): for every fold the member is refitted on the fold's
+//!    ([`crate::cv::blocked_folds`]): for every fold the member is refitted on the fold's
 //!    training rows *with the hyperparameters its search chose on all training rows*
 //!    ([`FittedModel::refit_spec`]) and predicts the fold's validation block. Every row lies in
 //!    exactly one validation block, so every training row has an out-of-fold prediction; the
@@ -35,7 +35,7 @@ use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::search::{blocked_folds, CvSpec};
+use crate::cv::{blocked_folds, CvSpec};
 use crate::{FittedModel, Model, ModelError, ModelSpec};
 
 /// Largest member count `simplex_ls` accepts (it enumerates 2^M active sets).

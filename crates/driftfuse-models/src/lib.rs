@@ -66,11 +66,12 @@
 //! }
 //! ```
 //! Fitting a fusion fits each member through [`Model::fit_timed`] (on the same rows, or with
-//! out-of-fold predictions from [`search::blocked_folds`] so the weights are not fitted on
+//! out-of-fold predictions from [`cv::blocked_folds`] so the weights are not fitted on
 //! in-sample predictions), stacks member predictions, and asks the rule for weights;
 //! `predict` is the weighted sum of member predictions.
 #![deny(missing_docs)]
 
+pub mod cv;
 mod error;
 pub mod fusion;
 mod linalg;
