@@ -135,6 +135,40 @@ pub fn allan_svg(
     model: Option<&Coefficients>,
     opts: &AllanPlotOptions,
 ) -> Result<String, ReportError> {
+    draw(series, &[], model, opts)
+}
+
+/// What [`allan_rows_svg`] draws over one curve besides its points and CI bars.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RowMarks<'a> {
+    /// The row's own IEEE fit, drawn dotted in the curve's colour.
+    pub fit: Option<&'a Coefficients>,
+    /// The slope-line B read-off point: (tau s, deviation deg/h), i.e. (b_tau_s, B × 0.6643),
+    /// drawn as an open square.
+    pub b_read: Option<(f64, f64)>,
+}
+
+/// The Allan deviation of every row of an evaluation on one log-log chart (the paper's Table 1
+/// as a picture): each curve with its CI bars, its own fitted IEEE model (dotted) and its
+/// slope-line B read-off point (open square). `marks[i]` belongs to `series[i]` (missing
+/// entries draw nothing extra).
+///
+/// # Errors
+/// As [`allan_svg`].
+pub fn allan_rows_svg(
+    series: &[AllanSeries<'_>],
+    marks: &[RowMarks<'_>],
+    opts: &AllanPlotOptions,
+) -> Result<String, ReportError> {
+    draw(series, marks, None, opts)
+}
+
+fn draw(
+    series: &[AllanSeries<'_>],
+    marks: &[RowMarks<'_>],
+    model: Option<&Coefficients>,
+    opts: &AllanPlotOptions,
+) -> Result<String, ReportError> {
     let axis = axis_text(series, model.is_some());
     let title = match (&axis, opts.title.is_empty()) {
         (Ok((_, name)), true) => name.clone(),
@@ -184,13 +218,18 @@ pub fn allan_svg(
         chart
             .configure_mesh()
             .x_labels(12)
-            .y_labels(12)
-            .x_desc("tau (s)")
+            .y_labels(10)
+            .max_light_lines(4)
+            .x_desc(if marks.is_empty() {
+                "tau (s)"
+            } else {
+                "tau (s)   [dotted: each row's IEEE fit; open square: slope-line B read-off]"
+            })
             .y_desc(y_label.as_str())
             .label_style(("sans-serif", 16))
             .axis_desc_style(("sans-serif", 18))
             .x_label_formatter(&|v| format!("{v:.0e}"))
-            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .y_label_formatter(&|v| format!("{v:.1e}"))
             .draw()
             .map_err(|e| err(e.to_string()))?;
 
@@ -232,6 +271,29 @@ pub fn allan_svg(
                         .map(|&(t, d)| Circle::new((t, d), 3, color.filled())),
                 )
                 .map_err(|e| err(e.to_string()))?;
+            let m = marks.get(k).copied().unwrap_or_default();
+            if let Some(c) = m.fit {
+                let (a, b) = (tmin, tmax);
+                let fit: Vec<(f64, f64)> = (0..=120)
+                    .map(|i| a * (b / a).powf(i as f64 / 120.0))
+                    .map(|t| (t, c.model_dev_deg_h(t)))
+                    .filter(|&(_, d)| d >= y0 && d <= y1 && d.is_finite())
+                    .collect();
+                if fit.len() >= 2 {
+                    chart
+                        .draw_series(DashedLineSeries::new(fit, 2, 4, color.stroke_width(1)))
+                        .map_err(|e| err(e.to_string()))?;
+                }
+            }
+            if let Some((t, d)) = m.b_read.filter(|&(t, d)| t > 0.0 && d > 0.0) {
+                let d = d.clamp(y0, y1);
+                chart
+                    .draw_series(std::iter::once(
+                        EmptyElement::at((t, d))
+                            + Rectangle::new([(-7, -7), (7, 7)], color.stroke_width(2)),
+                    ))
+                    .map_err(|e| err(e.to_string()))?;
+            }
             // CI bars: vertical segment with short caps.
             for p in s.curve.points.iter().filter(|p| p.dev > 0.0) {
                 let (lo, hi) = (p.ci_low.max(y0 / u) * u, p.ci_high * u);

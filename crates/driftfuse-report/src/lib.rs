@@ -21,13 +21,19 @@
 
 mod allan_plot;
 pub mod compare;
+pub mod figures;
+pub mod html;
 mod output;
 pub mod run_report;
 
-pub use allan_plot::{allan_svg, AllanPlotOptions, AllanSeries};
+pub use allan_plot::{allan_rows_svg, allan_svg, AllanPlotOptions, AllanSeries, RowMarks};
 pub use compare::{
     compare, compare_schema, render_compare_csv, render_compare_markdown, CompareReport,
 };
+pub use figures::{
+    bias_vs_signals_svg, compare_svg, timeseries_svg, Line, ModelPanel, ScatterFigure, TimeFigure,
+};
+pub use html::{render_compare_html, render_report_html, Figure};
 pub use output::write_atomic;
 pub use run_report::{
     render_markdown, report_schema, tie_ranks, AllanReadings, Evaluation, ModelSummary, Pooled,
