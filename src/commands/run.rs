@@ -6,7 +6,10 @@ use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
-use driftfuse_pipeline::{run, write_run_dir, Pipeline, RunOptions, Stage};
+use anyhow::Context;
+use driftfuse_pipeline::{
+    parse_named_override, run, write_run_dir, DatasetOverride, Pipeline, RunOptions, Stage,
+};
 
 /// Flags of `driftfuse run`.
 #[derive(Debug, clap::Args)]
@@ -16,8 +19,9 @@ pub struct Args {
     /// Run directory (default runs/<pipeline name>); replaced only once the new run is complete.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Replace a dataset's source with an MCAP file: NAME=PATH (repeatable).
-    #[arg(long = "dataset", value_name = "NAME=PATH")]
+    /// Replace a dataset's source: NAME=FILE.mcap, or NAME=SPEC.toml[@SEED] to simulate it from a
+    /// dataset spec (keeping the replaced dataset's encoding, gyro format and duration); repeatable.
+    #[arg(long = "dataset", value_name = "NAME=PATH|SPEC.toml[@SEED]")]
     pub datasets: Vec<String>,
     /// Folder simulated datasets are cached in.
     #[arg(long, default_value = ".cache/datasets")]
@@ -34,16 +38,11 @@ pub struct CheckArgs {
     pub pipeline: PathBuf,
 }
 
-fn overrides(list: &[String]) -> anyhow::Result<BTreeMap<String, PathBuf>> {
+fn overrides(list: &[String]) -> anyhow::Result<BTreeMap<String, DatasetOverride>> {
     let mut out = BTreeMap::new();
     for d in list {
-        let Some((name, path)) = d.split_once('=') else {
-            anyhow::bail!("--dataset {d}: write NAME=PATH, e.g. --dataset rerun=logs/run2.mcap");
-        };
-        if name.is_empty() || path.is_empty() {
-            anyhow::bail!("--dataset {d}: both NAME and PATH are needed");
-        }
-        out.insert(name.to_string(), PathBuf::from(path));
+        let (name, src) = parse_named_override(d).with_context(|| format!("--dataset {d}"))?;
+        out.insert(name, src);
     }
     Ok(out)
 }

@@ -23,5 +23,8 @@ pub mod spec;
 
 pub use error::{did_you_mean, Location, PipelineError};
 pub use output::{write_run_dir, MODELS_FORMAT};
-pub use run::{hex, run, DatasetInfo, EvalTables, RunOptions, RunOutcome, Stage};
+pub use run::{
+    dataset_input, hex, parse_named_override, run, DatasetInfo, DatasetInput, DatasetOverride,
+    EvalTables, RunOptions, RunOutcome, Stage,
+};
 pub use spec::{pipeline_schema, Pipeline, PipelineSpec};

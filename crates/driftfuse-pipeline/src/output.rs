@@ -71,6 +71,157 @@ struct Manifest<'a> {
     outputs: Vec<String>,
 }
 
+/// What a signal measures, from its topic and name (the pipeline names signals freely): the
+/// unit for axis labels and whether it is a temperature.
+fn signal_unit(name: &str, topic: &str) -> (&'static str, bool) {
+    let t = topic.to_ascii_lowercase();
+    if t.contains("temperature") || t.contains("thermo") {
+        ("degC", true)
+    } else if t.contains("photodiode") || t.contains("intensity") {
+        ("V", false)
+    } else if t.contains("dither") {
+        ("Hz", false)
+    } else if name.starts_with('T') {
+        ("degC", true)
+    } else {
+        ("unit not known", false)
+    }
+}
+
+/// The bias-against-time panels and the bias-against-signals picture of one evaluation.
+fn extra_figures(
+    p: &Pipeline,
+    t: &crate::run::EvalTables,
+    dir: &Path,
+    files: &mut Vec<String>,
+) -> Result<Vec<driftfuse_report::Figure>, PipelineError> {
+    let mut out = Vec::new();
+    let Some(&t0) = t.t_ns.first() else {
+        return Ok(out);
+    };
+    let t_s: Vec<f64> = t.t_ns.iter().map(|v| (v - t0) as f64 * 1e-9).collect();
+    let col = |name: &str| t.columns.iter().find(|(c, _)| c == name).map(|(_, v)| v);
+    let Some(bias) = col("bias_dph") else {
+        return Ok(out);
+    };
+    let truth = col("truth_dph");
+    let labels: Vec<(String, &Vec<f64>, bool)> = t
+        .signals
+        .iter()
+        .map(|(name, v)| {
+            let topic = p.spec.signals.get(name).map_or("", |s| s.topic.as_str());
+            let (unit, is_temp) = signal_unit(name, topic);
+            (format!("{name} ({unit})"), v, is_temp)
+        })
+        .collect();
+    let temp_names: Vec<String> = t
+        .signals
+        .iter()
+        .zip(&labels)
+        .filter(|(_, l)| l.2)
+        .map(|((n, _), _)| n.clone())
+        .collect();
+    let temperatures: Vec<driftfuse_report::Line> = t
+        .signals
+        .iter()
+        .zip(&labels)
+        .filter(|(_, l)| l.2)
+        .take(3)
+        .map(|((n, v), _)| driftfuse_report::Line {
+            label: n,
+            values: v,
+        })
+        .collect();
+    let mut panels: Vec<driftfuse_report::ModelPanel> = Vec::new();
+    let order = p.model_order();
+    let roles = |wanted: &[&str]| -> Vec<&String> {
+        order
+            .iter()
+            .filter(|m| wanted.contains(&p.models[*m].role().name()))
+            .collect()
+    };
+    let mut chosen = roles(&["submodel", "fusion"]);
+    if chosen.is_empty() {
+        chosen = roles(&["baseline", "submodel", "fusion"]);
+    }
+    for m in chosen {
+        if let Some((c, v)) = t.columns.iter().find(|(c, _)| c == &format!("{m}_dph")) {
+            let _ = c;
+            panels.push(driftfuse_report::ModelPanel {
+                name: m,
+                role: p.models[m].role().name(),
+                prediction_dph: v,
+            });
+        }
+    }
+    if !panels.is_empty() {
+        let fig = driftfuse_report::TimeFigure {
+            title: format!("Bias against time: {}", t.title),
+            t_s: &t_s,
+            bias_dph: bias,
+            truth_dph: truth.map(|v| v.as_slice()),
+            temperatures,
+            panels,
+        };
+        let svg = driftfuse_report::timeseries_svg(&fig).map_err(Box::new)?;
+        let name = format!("{}-bias-time.svg", t.stem);
+        write(dir, &name, svg.as_bytes())?;
+        files.push(name);
+        out.push(driftfuse_report::Figure {
+            caption: format!(
+                "Bias, each sub-module's and fusion's prediction and the compensated residual against time, temperatures ({}) on the right axis ({})",
+                if temp_names.is_empty() { "none read".to_string() } else { temp_names.join(", ") },
+                t.title
+            ),
+            svg,
+        });
+    }
+    // Bias against the first temperature and every other signal; legs from that temperature.
+    let mut first_temp = true;
+    let mut ordered: Vec<&(String, &Vec<f64>, bool)> = labels.iter().collect();
+    ordered.sort_by_key(|l| !l.2);
+    let scatter: Vec<driftfuse_report::Line> = ordered
+        .into_iter()
+        .filter(|l| {
+            if l.2 {
+                std::mem::replace(&mut first_temp, false)
+            } else {
+                true
+            }
+        })
+        .map(|l| driftfuse_report::Line {
+            label: &l.0,
+            values: l.1,
+        })
+        .collect();
+    if let Some(leg) = labels.iter().find(|l| l.2) {
+        let fig = driftfuse_report::ScatterFigure {
+            title: format!(
+                "Bias against temperature and signals, by thermal leg: {}",
+                t.title
+            ),
+            t_s: &t_s,
+            bias_dph: bias,
+            leg_temperature: leg.1,
+            signals: scatter,
+        };
+        let svg = driftfuse_report::bias_vs_signals_svg(&fig).map_err(Box::new)?;
+        let name = format!("{}-bias-vs-signals.svg", t.stem);
+        write(dir, &name, svg.as_bytes())?;
+        files.push(name);
+        out.push(driftfuse_report::Figure {
+            caption: format!(
+                "Measured bias (bin means) against {}; heating and cooling legs (10-minute slope of {} above 0.1 degC/min) told apart ({})",
+                fig.signals.iter().map(|l| l.label).collect::<Vec<_>>().join(", "),
+                leg.0,
+                t.title
+            ),
+            svg,
+        });
+    }
+    Ok(out)
+}
+
 /// Writes the run directory `out` (replacing an earlier one only once the new one is complete).
 /// Returns the files written (relative names).
 pub fn write_run_dir(
@@ -148,7 +299,8 @@ pub fn write_run_dir(
     write(dir, "model.json", &json(&mf)?)?;
     files.push("model.json".to_string());
 
-    for t in &outcome.tables {
+    let mut figures: Vec<Vec<driftfuse_report::Figure>> = Vec::new();
+    for (ei, t) in outcome.tables.iter().enumerate() {
         let mut s = String::from("t_ns");
         for (c, _) in &t.columns {
             s.push(',');
@@ -185,13 +337,40 @@ pub fn write_run_dir(
         let name = format!("{}-allan.csv", t.stem);
         write(dir, &name, a.as_bytes())?;
         files.push(name);
+        let eval = outcome.report.evaluations.get(ei);
+        let labels: Vec<String> = t
+            .curves
+            .iter()
+            .map(|(row, _)| {
+                let r = eval.and_then(|e| e.rows.iter().find(|r| &r.name == row));
+                match r.and_then(|r| r.b_deg_h.zip(r.b_tau_s)) {
+                    Some((b, tau)) => format!("{row}: B {b:.2e} deg/h read at tau {tau:.0} s"),
+                    None => row.clone(),
+                }
+            })
+            .collect();
         let series: Vec<driftfuse_report::AllanSeries> = t
             .curves
             .iter()
-            .map(|(row, c)| driftfuse_report::AllanSeries {
-                label: row,
+            .zip(&labels)
+            .map(|((_, c), label)| driftfuse_report::AllanSeries {
+                label,
                 curve: c,
                 unit: driftfuse_allan::RateUnit::DegPerH,
+            })
+            .collect();
+        let marks: Vec<driftfuse_report::RowMarks> = t
+            .curves
+            .iter()
+            .map(|(row, _)| {
+                let r = eval.and_then(|e| e.rows.iter().find(|r| &r.name == row));
+                driftfuse_report::RowMarks {
+                    fit: r.and_then(|r| r.allan.ieee.as_ref()),
+                    b_read: r.and_then(|r| match (r.b_tau_s, r.b_deg_h) {
+                        (Some(tau), Some(b)) => Some((tau, b * 0.6643)),
+                        _ => None,
+                    }),
+                }
             })
             .collect();
         let opts = driftfuse_report::AllanPlotOptions {
@@ -199,11 +378,26 @@ pub fn write_run_dir(
             show_terms: false,
             ..Default::default()
         };
-        let svg = driftfuse_report::allan_svg(&series, None, &opts).map_err(Box::new)?;
+        let svg = driftfuse_report::allan_rows_svg(&series, &marks, &opts).map_err(Box::new)?;
         let name = format!("{}-allan.svg", t.stem);
         write(dir, &name, svg.as_bytes())?;
         files.push(name);
+        let mut figs = vec![driftfuse_report::Figure {
+            caption: format!(
+                "Overlapping Allan deviation of every row ({}): CI bars, each row's IEEE fit dotted, the slope-line B read-off point as an open square",
+                t.title
+            ),
+            svg,
+        }];
+        figs.extend(extra_figures(p, t, dir, &mut files)?);
+        figures.push(figs);
     }
+    write(
+        dir,
+        "report.html",
+        driftfuse_report::render_report_html(&outcome.report, &figures).as_bytes(),
+    )?;
+    files.push("report.html".to_string());
 
     use sha2::Digest;
     let manifest = Manifest {

@@ -39,8 +39,86 @@ use crate::PipelineError;
 pub struct RunOptions {
     /// Folder simulated datasets are cached in.
     pub cache_dir: PathBuf,
-    /// Dataset sources replaced from the command line: name → MCAP file.
-    pub dataset_overrides: BTreeMap<String, PathBuf>,
+    /// Dataset sources replaced from the command line: name → an MCAP file or a dataset spec.
+    pub dataset_overrides: BTreeMap<String, DatasetOverride>,
+}
+
+/// What replaces a pipeline's dataset (`driftfuse run --dataset NAME=PATH|SPEC.toml[@SEED]`).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DatasetOverride {
+    /// An MCAP file.
+    File(PathBuf),
+    /// A dataset spec for the simulator (relative to the working directory, not the pipeline),
+    /// simulated into the cache with `seed` (default: the spec's own). The replaced dataset's
+    /// `encoding`, `gyro` and `duration` are kept: they are what the pipeline reads.
+    Sim {
+        /// The spec file.
+        spec: PathBuf,
+        /// Noise seed.
+        seed: Option<u64>,
+    },
+}
+
+impl DatasetOverride {
+    /// Parses the part after `NAME=`: a path ending in `.toml` (optionally `@SEED`) is a
+    /// dataset spec, anything else an MCAP file.
+    pub fn parse(text: &str) -> Result<DatasetOverride, PipelineError> {
+        let bad = |what: String| PipelineError::Data {
+            what,
+            hint: "write PATH.mcap, SPEC.toml or SPEC.toml@SEED (a non-negative integer)".into(),
+        };
+        if text.is_empty() {
+            return Err(bad("an empty dataset source".into()));
+        }
+        if let Some((spec, seed)) = text.rsplit_once('@') {
+            if spec.ends_with(".toml") {
+                let seed: u64 = seed
+                    .parse()
+                    .map_err(|_| bad(format!("`{text}`: the seed after @ is not an integer")))?;
+                return Ok(DatasetOverride::Sim {
+                    spec: spec.into(),
+                    seed: Some(seed),
+                });
+            }
+        }
+        if text.ends_with(".toml") {
+            return Ok(DatasetOverride::Sim {
+                spec: text.into(),
+                seed: None,
+            });
+        }
+        Ok(DatasetOverride::File(text.into()))
+    }
+
+    /// The form [`DatasetOverride::parse`] reads back.
+    pub fn to_arg(&self) -> String {
+        match self {
+            DatasetOverride::File(p) => p.display().to_string(),
+            DatasetOverride::Sim { spec, seed: None } => spec.display().to_string(),
+            DatasetOverride::Sim {
+                spec,
+                seed: Some(s),
+            } => format!("{}@{s}", spec.display()),
+        }
+    }
+}
+
+/// Parses `NAME=PATH|SPEC.toml[@SEED]` (the `--dataset` / `--datasets` argument).
+pub fn parse_named_override(text: &str) -> Result<(String, DatasetOverride), PipelineError> {
+    let Some((name, src)) = text.split_once('=') else {
+        return Err(PipelineError::Data {
+            what: format!("`{text}` is not NAME=SOURCE"),
+            hint: "e.g. rerun=logs/run2.mcap or fast=pipelines/datasets/fast-cycles.toml@12".into(),
+        });
+    };
+    if name.is_empty() {
+        return Err(PipelineError::Data {
+            what: format!("`{text}` has no NAME before ="),
+            hint: "e.g. rerun=logs/run2.mcap".into(),
+        });
+    }
+    Ok((name.to_string(), DatasetOverride::parse(src)?))
 }
 
 /// A stage of the run, for progress display.
@@ -136,6 +214,8 @@ pub struct EvalTables {
     pub columns: Vec<(String, Vec<f64>)>,
     /// Allan curves per row.
     pub curves: Vec<(String, AllanCurve)>,
+    /// The pipeline's signals (`[signals]` names) on the same rows as `t_ns`, for the pictures.
+    pub signals: Vec<(String, Vec<f64>)>,
 }
 
 /// One segment of one dataset (a whole run, or one side of a chronological split).
@@ -199,7 +279,7 @@ fn model_err(
     }
 }
 
-fn sha256_file(path: &Path) -> Result<String, PipelineError> {
+pub(crate) fn sha256_file(path: &Path) -> Result<String, PipelineError> {
     use sha2::Digest;
     use std::io::Read;
     let mut f = std::fs::File::open(path).map_err(|source| PipelineError::Io {
@@ -229,7 +309,7 @@ pub fn hex(bytes: &[u8]) -> String {
 }
 
 /// The datasets the protocols use, in first-use order.
-fn used_datasets(p: &Pipeline) -> Vec<String> {
+pub(crate) fn used_datasets(p: &Pipeline) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     let mut add = |d: &String| {
         if !out.contains(d) {
@@ -250,6 +330,89 @@ fn used_datasets(p: &Pipeline) -> Vec<String> {
     out
 }
 
+/// Where one dataset of a run comes from, before anything is simulated: what the cell key of
+/// a compare matrix hashes (see [`crate::matrix`]).
+#[derive(Debug, Clone)]
+pub enum DatasetInput {
+    /// An MCAP file.
+    File(PathBuf),
+    /// A simulated dataset.
+    Sim {
+        /// The spec file.
+        spec_path: PathBuf,
+        /// Its text (what is hashed).
+        spec_text: String,
+        /// The parsed spec.
+        spec: Box<driftfuse_sim::DatasetSpec>,
+        /// Noise seed.
+        seed: u64,
+        /// Duration, encoding and gyro format.
+        options: driftfuse_sim::SimOptions,
+    },
+}
+
+/// The source of dataset `name` of `p` under `opts` (an override, the pipeline's `sim` or
+/// its `path`); sim specs are read and parsed, nothing is simulated.
+pub fn dataset_input(
+    p: &Pipeline,
+    name: &str,
+    opts: &RunOptions,
+) -> Result<DatasetInput, PipelineError> {
+    let src = p
+        .spec
+        .datasets
+        .get(name)
+        .ok_or_else(|| PipelineError::Data {
+            what: format!("the pipeline declares no dataset `{name}`"),
+            hint: "this is a bug in the runner".into(),
+        })?;
+    let sim_source = match opts.dataset_overrides.get(name) {
+        Some(DatasetOverride::File(f)) => return Ok(DatasetInput::File(f.clone())),
+        Some(DatasetOverride::Sim { spec, seed }) => Some((spec.clone(), *seed)),
+        None => src.sim.as_ref().map(|sim| (p.resolve(sim), src.seed)),
+    };
+    let Some((spec_path, seed_choice)) = sim_source else {
+        return match &src.path {
+            Some(path) => Ok(DatasetInput::File(p.resolve(path))),
+            None => Err(PipelineError::Data {
+                what: format!("dataset `{name}` has no source"),
+                hint: "give sim or path".into(),
+            }),
+        };
+    };
+    let spec_text = std::fs::read_to_string(&spec_path).map_err(|source| PipelineError::Io {
+        what: "reading dataset spec",
+        path: spec_path.clone(),
+        source,
+    })?;
+    let spec = driftfuse_sim::DatasetSpec::from_toml_str(&spec_text).map_err(|source| {
+        PipelineError::Sim {
+            dataset: name.into(),
+            spec: spec_path.clone(),
+            source: Box::new(source),
+        }
+    })?;
+    let seed = seed_choice.unwrap_or(spec.seed);
+    let options = driftfuse_sim::SimOptions {
+        duration_s: src.duration.map(|d| d.as_secs_f64()),
+        encoding: match src.encoding {
+            Some(crate::spec::SimEncoding::Cdr) => driftfuse_sim::Encoding::Cdr,
+            _ => driftfuse_sim::Encoding::Json,
+        },
+        gyro_format: match src.gyro {
+            Some(crate::spec::SimGyro::Imu) => driftfuse_sim::GyroFormat::Imu,
+            _ => driftfuse_sim::GyroFormat::Pulses,
+        },
+    };
+    Ok(DatasetInput::Sim {
+        spec_path,
+        spec_text,
+        spec: Box::new(spec),
+        seed,
+        options,
+    })
+}
+
 /// Resolves a dataset to a file (simulating it when needed) and its gyro scale.
 fn resolve_dataset(
     p: &Pipeline,
@@ -257,66 +420,32 @@ fn resolve_dataset(
     opts: &RunOptions,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<DatasetInfo, PipelineError> {
-    let src = &p.spec.datasets[name];
     let g = &p.spec.gyro;
-    let (file, simulated_from, sim_spec) =
-        match (opts.dataset_overrides.get(name), &src.sim, &src.path) {
-            (Some(path), _, _) => (path.clone(), None, None),
-            (None, Some(sim), _) => {
-                let spec_path = p.resolve(sim);
-                let text =
-                    std::fs::read_to_string(&spec_path).map_err(|source| PipelineError::Io {
-                        what: "reading dataset spec",
-                        path: spec_path.clone(),
-                        source,
-                    })?;
-                let spec = driftfuse_sim::DatasetSpec::from_toml_str(&text).map_err(|source| {
-                    PipelineError::Sim {
-                        dataset: name.into(),
-                        spec: spec_path.clone(),
-                        source: Box::new(source),
-                    }
-                })?;
-                let seed = src.seed.unwrap_or(spec.seed);
-                let options = driftfuse_sim::SimOptions {
-                    duration_s: src.duration.map(|d| d.as_secs_f64()),
-                    encoding: match src.encoding {
-                        Some(crate::spec::SimEncoding::Cdr) => driftfuse_sim::Encoding::Cdr,
-                        _ => driftfuse_sim::Encoding::Json,
-                    },
-                    gyro_format: match src.gyro {
-                        Some(crate::spec::SimGyro::Imu) => driftfuse_sim::GyroFormat::Imu,
-                        _ => driftfuse_sim::GyroFormat::Pulses,
-                    },
-                };
-                let ds = name.to_string();
-                let file = driftfuse_sim::ensure_cached(
-                    &opts.cache_dir,
-                    &spec,
-                    seed,
-                    &options,
-                    &mut |f| {
-                        progress(Stage::Simulating {
-                            dataset: ds.clone(),
-                            fraction: f,
-                        })
-                    },
-                )
+    let (file, simulated_from, sim_spec) = match dataset_input(p, name, opts)? {
+        DatasetInput::File(path) => (path, None, None),
+        DatasetInput::Sim {
+            spec_path,
+            spec,
+            seed,
+            options,
+            ..
+        } => {
+            let ds = name.to_string();
+            let file =
+                driftfuse_sim::ensure_cached(&opts.cache_dir, &spec, seed, &options, &mut |f| {
+                    progress(Stage::Simulating {
+                        dataset: ds.clone(),
+                        fraction: f,
+                    })
+                })
                 .map_err(|source| PipelineError::Sim {
                     dataset: name.into(),
                     spec: spec_path.clone(),
                     source: Box::new(source),
                 })?;
-                (file, Some((spec_path, seed)), Some(spec))
-            }
-            (None, None, Some(path)) => (p.resolve(path), None, None),
-            (None, None, None) => {
-                return Err(PipelineError::Data {
-                    what: format!("dataset `{name}` has no source"),
-                    hint: "give sim or path".into(),
-                })
-            }
-        };
+            (file, Some((spec_path, seed)), Some(*spec))
+        }
+    };
     // A file written by `driftfuse sim` carries its spec in a `driftfuse.sim` metadata record:
     // values the pipeline leaves out are read from it, and a value contradicting it is an error.
     let meta = driftfuse_mcap::read_metadata(&file).map_err(|source| PipelineError::Ingest {
@@ -1411,6 +1540,19 @@ fn evaluate(
         t_ns: (0..n).filter(|&i| mask[i]).map(|i| grid_t[i]).collect(),
         columns,
         curves,
+        signals: p
+            .spec
+            .signals
+            .keys()
+            .filter_map(|name| {
+                column(frame, name).map(|v| {
+                    (
+                        name.clone(),
+                        (0..n).filter(|&i| mask[i]).map(|i| v[i]).collect(),
+                    )
+                })
+            })
+            .collect(),
     };
     Ok((e, tb))
 }
