@@ -1,90 +1,197 @@
-//! `driftfuse compare RUN_DIR... [--out DIR]`: gather the held-out rows of several runs into one
-//! matrix (strategies × datasets) with tie-aware ranks and a summary across datasets.
+//! `driftfuse compare`: strategies × datasets as one rank matrix with a summary across datasets.
+//!
+//! Three ways in, one output (compare.md, compare.csv, compare.json, compare.svg, compare.html):
+//! * `compare RUN_DIR...` gathers existing run directories;
+//! * `compare --pipelines A.toml B.toml [--datasets NAME=PATH|SPEC.toml[@SEED] ...]` runs the
+//!   matrix (cells cached by content in `--cache`, `-j` at a time) and gathers it;
+//! * `--plan DIR` writes the same matrix as jobs for other engines, `--gather DIR` assembles
+//!   the cells that have finished.
+//!
+//! The matrix logic is `driftfuse_pipeline::matrix`; this file parses flags and prints.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use driftfuse_report::{compare, render_compare_csv, render_compare_markdown, RunReport};
+use driftfuse_pipeline::matrix::{self, CellStatus, MatrixDataset, MatrixEvent, MatrixSpec};
+use driftfuse_report::{compare, render_compare_csv, render_compare_markdown, CompareReport};
 
 /// Flags of `driftfuse compare`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Run directories written by `driftfuse run` (each holds a report.json).
-    #[arg(required = true)]
+    #[arg(conflicts_with_all = ["pipelines", "gather"])]
     pub runs: Vec<PathBuf>,
-    /// Folder for compare.md, compare.csv and compare.json.
+    /// Pipelines of the matrix (rows: their strategies).
+    #[arg(long, num_args = 1.., value_name = "PIPELINE.toml")]
+    pub pipelines: Vec<PathBuf>,
+    /// Datasets of the matrix (columns), each replacing every held-out dataset of every
+    /// pipeline: NAME=FILE.mcap or NAME=SPEC.toml[@SEED]. Without it, each pipeline's own.
+    #[arg(long, num_args = 1.., value_name = "NAME=PATH|SPEC.toml[@SEED]", requires = "pipelines")]
+    pub datasets: Vec<String>,
+    /// Cache folder: cells in CACHE/cells/KEY, simulated datasets in CACHE/datasets.
+    #[arg(long, default_value = ".cache")]
+    pub cache: PathBuf,
+    /// Cells computed at once (default: the number of CPUs).
+    #[arg(long, short)]
+    pub jobs: Option<usize>,
+    /// Write the matrix as jobs into DIR (jobs.jsonl, jobs.txt, slurm.sh,
+    /// k8s-indexed-job.yaml, plan.json) instead of running it.
+    #[arg(long, value_name = "DIR", requires = "pipelines")]
+    pub plan: Option<PathBuf>,
+    /// The command that runs driftfuse on the workers of a plan.
+    #[arg(long, default_value = "driftfuse", requires = "plan")]
+    pub exe: String,
+    /// Assemble the finished cells of a plan folder (naming the missing ones).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["pipelines", "plan"])]
+    pub gather: Option<PathBuf>,
+    /// Folder for compare.md, compare.csv, compare.json, compare.svg and compare.html.
     #[arg(long, short, default_value = "runs/compare")]
     pub out: PathBuf,
 }
 
-/// Runs `driftfuse compare`.
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut reports = Vec::new();
-    let mut ids = Vec::new();
-    for dir in &args.runs {
-        // Dataset identity by content: the manifest's SHA-256 of each dataset file.
-        let mut m = std::collections::BTreeMap::new();
-        if let Ok(text) = std::fs::read_to_string(dir.join("manifest.json")) {
-            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
-                for d in v["datasets"].as_array().into_iter().flatten() {
-                    if let (Some(n), Some(h)) = (d["name"].as_str(), d["sha256"].as_str()) {
-                        m.insert(n.to_string(), h.chars().take(12).collect::<String>());
-                    }
-                }
-            }
-        }
-        ids.push(m);
-        let path = dir.join("report.json");
-        let text = std::fs::read_to_string(&path).with_context(|| {
-            format!(
-                "cannot read {}: give run directories written by `driftfuse run`",
-                path.display()
-            )
-        })?;
-        let r: RunReport = serde_json::from_str(&text).with_context(|| {
-            format!(
-                "{} is not a driftfuse report.json of this version; rerun `driftfuse run`",
-                path.display()
-            )
-        })?;
-        if r.format != driftfuse_report::REPORT_FORMAT
-            || r.format_version != driftfuse_report::REPORT_FORMAT_VERSION
-        {
-            anyhow::bail!(
-                "{} has format {} version {}, this build reads {} version {}; rerun `driftfuse run`",
-                path.display(),
-                r.format,
-                r.format_version,
-                driftfuse_report::REPORT_FORMAT,
-                driftfuse_report::REPORT_FORMAT_VERSION
-            );
-        }
-        reports.push(r);
-    }
-    let c = compare(&reports, &ids);
+/// This binary's identity for cell keys: the version and the executable's SHA-256, so a
+/// rebuilt driftfuse (other physics, other models) never reuses a cell of an older build.
+fn tool_id() -> anyhow::Result<String> {
+    let exe = std::env::current_exe().context("cannot find this executable to hash it")?;
+    let bytes =
+        std::fs::read(&exe).with_context(|| format!("cannot read {} to hash it", exe.display()))?;
+    Ok(format!(
+        "driftfuse {} exe-sha256:{}",
+        env!("CARGO_PKG_VERSION"),
+        &matrix::sha256_hex(&bytes)[..16]
+    ))
+}
+
+fn write_outputs(c: &CompareReport, out: &Path) -> anyhow::Result<()> {
     if c.datasets.is_empty() {
         anyhow::bail!(
-            "none of the runs has a held-out evaluation; compare judges held-out rows only (add a cross_dataset, chronological or leave_one_dataset_out protocol)"
+            "none of the runs has a held-out evaluation; compare judges held-out rows only (add a cross_dataset, chronological or leave_one_dataset_out protocol){}",
+            if c.missing.is_empty() {
+                String::new()
+            } else {
+                format!("; missing cells: {}", c.missing.join(", "))
+            }
         );
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let md = render_compare_markdown(&c);
-    let mut json = serde_json::to_string_pretty(&c)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let md = render_compare_markdown(c);
+    let mut json = serde_json::to_string_pretty(c)?;
     json.push('\n');
+    let svg = driftfuse_report::compare_svg(c)?;
+    let html = driftfuse_report::render_compare_html(c, &svg);
     for (name, bytes) in [
         ("compare.md", md.as_bytes()),
-        ("compare.csv", render_compare_csv(&c).as_bytes()),
+        ("compare.csv", render_compare_csv(c).as_bytes()),
         ("compare.json", json.as_bytes()),
+        ("compare.svg", svg.as_bytes()),
+        ("compare.html", html.as_bytes()),
     ] {
-        driftfuse_report::write_atomic(&args.out.join(name), bytes)?;
+        driftfuse_report::write_atomic(&out.join(name), bytes)?;
     }
     print!("{md}");
     eprintln!(
-        "wrote {} (compare.md, compare.csv, compare.json): {} strategies over {} held-out datasets",
-        args.out.display(),
+        "wrote {} (compare.md, .csv, .json, .svg, .html): {} strategies over {} held-out datasets",
+        out.display(),
         c.summary.len(),
         c.datasets.len()
     );
+    Ok(())
+}
+
+/// Runs `driftfuse compare`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(dir) = &args.gather {
+        let pf = matrix::read_plan(dir)?;
+        let c = matrix::gather(&pf.cells, &dir.join("cells"))?;
+        for m in &c.missing {
+            eprintln!("missing: {m}");
+        }
+        return write_outputs(&c, &args.out);
+    }
+    if args.pipelines.is_empty() {
+        if args.runs.is_empty() {
+            anyhow::bail!(
+                "give run directories, --pipelines A.toml B.toml ... [--datasets NAME=SOURCE ...], or --gather PLAN_DIR"
+            );
+        }
+        let mut reports = Vec::new();
+        let mut ids = Vec::new();
+        for dir in &args.runs {
+            let (r, m) = matrix::load_run_dir(dir)?;
+            reports.push(r);
+            ids.push(m);
+        }
+        return write_outputs(&compare(&reports, &ids), &args.out);
+    }
+    let mut datasets = Vec::new();
+    for d in &args.datasets {
+        let (label, source) = driftfuse_pipeline::parse_named_override(d)
+            .with_context(|| format!("--datasets {d}"))?;
+        datasets.push(MatrixDataset { label, source });
+    }
+    let spec = MatrixSpec {
+        pipelines: args.pipelines.clone(),
+        datasets,
+        tool: tool_id()?,
+    };
+    let plan = matrix::plan(&spec)?;
+    if let Some(dir) = &args.plan {
+        let files = matrix::write_plan(&plan, dir, &args.exe)?;
+        eprintln!(
+            "wrote {} ({}): {} jobs for {} cells; run them (e.g. `tr '\\n' '\\0' < {}/jobs.txt | xargs -0 -n 1 -P 4 sh -c`, `sbatch {}/slurm.sh`), then `driftfuse compare --gather {}`",
+            dir.display(),
+            files.join(", "),
+            plan.jobs().len(),
+            plan.cells.len(),
+            dir.display(),
+            dir.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let start = std::time::Instant::now();
+    let statuses = matrix::run_cells(&plan, &args.cache, jobs, &|e| match e {
+        MatrixEvent::Simulating(f) => eprintln!("simulating {f}"),
+        MatrixEvent::Started(c) => eprintln!("computing {} [{}]", c.title(), &c.key[..12]),
+        MatrixEvent::Done(c, CellStatus::Computed(s)) => {
+            eprintln!("done      {} in {s:.1} s", c.title())
+        }
+        MatrixEvent::Done(c, CellStatus::Failed(e)) => eprintln!("FAILED    {}: {e}", c.title()),
+        MatrixEvent::Done(_, CellStatus::Hit) => {}
+    });
+    let mut hits = 0;
+    let mut computed = 0;
+    let mut failed = Vec::new();
+    for (c, s) in plan.cells.iter().zip(&statuses) {
+        match s {
+            CellStatus::Hit => {
+                hits += 1;
+                eprintln!("cache hit {} [{}]", c.title(), &c.key[..12]);
+            }
+            CellStatus::Computed(_) => computed += 1,
+            CellStatus::Failed(e) => failed.push(format!("{}: {e}", c.title())),
+        }
+    }
+    eprintln!(
+        "cells: {} ({hits} cache hits, {computed} computed, {} failed) in {:.1} s with -j {jobs}; cache {}",
+        plan.cells.len(),
+        failed.len(),
+        start.elapsed().as_secs_f64(),
+        args.cache.display()
+    );
+    let c = matrix::gather(&plan.cells, &args.cache.join("cells"))?;
+    write_outputs(&c, &args.out)?;
+    if !failed.is_empty() {
+        anyhow::bail!(
+            "{} cells failed (the others are in the comparison; fix and rerun, only these are computed):\n  {}",
+            failed.len(),
+            failed.join("\n  ")
+        );
+    }
     Ok(())
 }

@@ -17,6 +17,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod matrix;
 mod output;
 mod run;
 pub mod spec;

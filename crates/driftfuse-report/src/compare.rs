@@ -64,6 +64,14 @@ pub struct CompareReport {
     pub cells: Vec<Cell>,
     /// Per strategy, sorted by mean rank then worst rank.
     pub summary: Vec<StrategySummary>,
+    /// Cells of a matrix that have not finished (`pipeline × dataset (cell KEY)`); absent when
+    /// every cell is there.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing: Vec<String>,
+    /// Things a reader must know about some cells (a held-out dataset with the same bytes as a
+    /// training dataset, say).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 /// Gathers the held-out rows of `reports` (in-sample rows never enter a comparison).
@@ -167,6 +175,8 @@ pub fn compare(reports: &[RunReport], content_ids: &[BTreeMap<String, String>]) 
         datasets,
         cells,
         summary,
+        missing: Vec::new(),
+        notes: Vec::new(),
     }
 }
 
@@ -225,6 +235,18 @@ pub fn render_compare_markdown(c: &CompareReport) -> String {
             "| {} | {} | {} | {:.2} | {} | {} |",
             st.strategy, st.kind, st.datasets, st.mean_rank, st.worst_rank, st.wins
         );
+    }
+    if !c.missing.is_empty() {
+        let _ = writeln!(s, "\n## Missing cells (not finished; rerun them alone)\n");
+        for m in &c.missing {
+            let _ = writeln!(s, "- {m}");
+        }
+    }
+    if !c.notes.is_empty() {
+        let _ = writeln!(s, "\n## Notes\n");
+        for m in &c.notes {
+            let _ = writeln!(s, "- {m}");
+        }
     }
     s
 }

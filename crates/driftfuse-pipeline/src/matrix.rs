@@ -1,0 +1,905 @@
+//! The compare matrix: pipelines × datasets as content-addressed cells.
+//!
+//! A *cell* is one `driftfuse run` of one pipeline in which every *held-out* dataset of the
+//! pipeline (a dataset that a `cross_dataset` protocol tests on and no protocol trains on) is
+//! replaced by the matrix dataset, through the same override `driftfuse run --dataset
+//! NAME=SOURCE` uses. Training stays what the pipeline says; the cell judges the pipeline's
+//! strategies on the matrix dataset. A matrix without datasets has one cell per pipeline,
+//! the pipeline as written.
+//!
+//! Each cell is keyed by the SHA-256 of its inputs: the tool identity (driftfuse version and,
+//! from the CLI, the executable's own hash), the pipeline file's bytes and, for every dataset
+//! the run reads, either the file's SHA-256 or the spec text's SHA-256 with seed, duration,
+//! encoding and gyro format. The key names the cell's folder `cells/KEY/` (a normal run
+//! directory), so a rerun computes only cells whose inputs changed, and a cluster job that
+//! writes the same folder is the same cell. [`plan`] builds the cells, [`run_cells`] computes
+//! the missing ones (in parallel, one worker per job; each run is deterministic, so the bytes
+//! do not depend on the number of workers), [`gather`] assembles whatever has finished into a
+//! [`CompareReport`], naming the missing cells, and [`write_plan`] writes the matrix as jobs for
+//! other engines (a JSON-lines job list, a Slurm array script, a Kubernetes Indexed Job).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use driftfuse_report::{compare, CompareReport, RunReport};
+use serde::{Deserialize, Serialize};
+use sha2::Digest;
+
+use crate::run::{
+    dataset_input, hex, sha256_file, used_datasets, DatasetInput, DatasetOverride, RunOptions,
+};
+use crate::spec::{Pipeline, ProtocolSpec};
+use crate::PipelineError;
+
+/// `format` of plan.json.
+pub const PLAN_FORMAT: &str = "driftfuse-compare-plan";
+
+/// A dataset of the matrix: a label (its column) and its source.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MatrixDataset {
+    /// The column label (`fast-cycles-s12`).
+    pub label: String,
+    /// What replaces each held-out dataset of a pipeline.
+    pub source: DatasetOverride,
+}
+
+/// What to compare.
+#[derive(Debug, Clone, Default)]
+pub struct MatrixSpec {
+    /// Pipeline files.
+    pub pipelines: Vec<PathBuf>,
+    /// Matrix datasets (empty: each pipeline as written).
+    pub datasets: Vec<MatrixDataset>,
+    /// Identity of the tool computing the cells (part of every key): at least the driftfuse
+    /// version; the CLI adds the SHA-256 of its executable, so a rebuilt binary with other
+    /// physics or models never reuses a stale cell.
+    pub tool: String,
+}
+
+/// One cell of the matrix.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Content key (SHA-256 hex of the inputs); the cell's folder is `cells/KEY`.
+    pub key: String,
+    /// The pipeline file.
+    pub pipeline_file: PathBuf,
+    /// SHA-256 of the pipeline file (gather checks the run's manifest against it).
+    pub pipeline_sha256: String,
+    /// The pipeline's `name`.
+    pub pipeline: String,
+    /// The matrix dataset's label; `None` for the pipeline as written.
+    pub dataset: Option<String>,
+    /// The pipeline's held-out datasets the matrix dataset replaces.
+    pub replaces: Vec<String>,
+    /// The `--dataset` overrides of the run.
+    pub overrides: BTreeMap<String, DatasetOverride>,
+}
+
+impl Cell {
+    /// `pipeline × dataset`, for messages.
+    pub fn title(&self) -> String {
+        match &self.dataset {
+            Some(d) => format!("{} × {d}", self.pipeline),
+            None => format!("{} (as written)", self.pipeline),
+        }
+    }
+}
+
+/// A simulated dataset some cell needs.
+#[derive(Debug, Clone)]
+pub struct SimInput {
+    /// Spec file.
+    pub spec_path: PathBuf,
+    /// Parsed spec.
+    pub spec: driftfuse_sim::DatasetSpec,
+    /// Seed.
+    pub seed: u64,
+    /// Options.
+    pub options: driftfuse_sim::SimOptions,
+    /// Cells (keys) that read it.
+    pub keys: Vec<String>,
+}
+
+/// The matrix, planned.
+#[derive(Debug, Clone)]
+pub struct MatrixPlan {
+    /// The tool identity the keys were computed with.
+    pub tool: String,
+    /// Cells in matrix order (pipeline-major). Two cells with the same inputs share a key.
+    pub cells: Vec<Cell>,
+    /// Simulated datasets, once each (by cache file name).
+    pub sims: BTreeMap<String, SimInput>,
+}
+
+impl MatrixPlan {
+    /// Distinct keys in first-seen order (the jobs).
+    pub fn jobs(&self) -> Vec<&Cell> {
+        let mut seen = std::collections::BTreeSet::new();
+        self.cells
+            .iter()
+            .filter(|c| seen.insert(c.key.clone()))
+            .collect()
+    }
+}
+
+/// plan.json: what [`gather`] needs to assemble a planned matrix.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlanFile {
+    /// Always [`PLAN_FORMAT`].
+    pub format: String,
+    /// 1.
+    pub format_version: u32,
+    /// Tool identity of the keys.
+    pub tool: String,
+    /// Every cell.
+    pub cells: Vec<Cell>,
+}
+
+fn data_err(what: String, hint: &str) -> PipelineError {
+    PipelineError::Data {
+        what,
+        hint: hint.into(),
+    }
+}
+
+/// Datasets a `cross_dataset` protocol tests on that no protocol trains on (in first-use
+/// order): the ones a matrix dataset replaces.
+pub fn held_out_datasets(p: &Pipeline) -> Vec<String> {
+    let mut trained: Vec<&String> = Vec::new();
+    let mut tested: Vec<&String> = Vec::new();
+    for pr in &p.spec.evaluation.protocols {
+        match pr {
+            ProtocolSpec::InSample { datasets } | ProtocolSpec::LeaveOneDatasetOut { datasets } => {
+                trained.extend(datasets)
+            }
+            ProtocolSpec::Chronological { dataset, .. } => trained.push(dataset),
+            ProtocolSpec::CrossDataset { train, test } => {
+                trained.extend(train);
+                tested.extend(test);
+            }
+        }
+    }
+    let mut out: Vec<String> = Vec::new();
+    for t in tested {
+        if !trained.contains(&t) && !out.contains(t) {
+            out.push(t.clone());
+        }
+    }
+    out
+}
+
+/// Absolute form of a path (relative to the working directory), without resolving links.
+fn absolute(p: &Path) -> Result<PathBuf, PipelineError> {
+    std::path::absolute(p).map_err(|source| PipelineError::Io {
+        what: "resolving",
+        path: p.to_path_buf(),
+        source,
+    })
+}
+
+/// Plans the matrix: loads every pipeline, builds its cells and their keys. Paths in the plan
+/// are absolute, so its command lines run from any folder of a machine that sees the same
+/// files.
+pub fn plan(spec: &MatrixSpec) -> Result<MatrixPlan, PipelineError> {
+    if spec.pipelines.is_empty() {
+        return Err(data_err(
+            "no pipelines to compare".into(),
+            "give --pipelines A.toml B.toml ... (or run directories)",
+        ));
+    }
+    let mut labels = std::collections::BTreeSet::new();
+    for d in &spec.datasets {
+        if !labels.insert(d.label.clone()) {
+            return Err(data_err(
+                format!("dataset label `{}` is given twice", d.label),
+                "give every matrix dataset its own NAME",
+            ));
+        }
+    }
+    let datasets: Vec<MatrixDataset> = spec
+        .datasets
+        .iter()
+        .map(|d| {
+            Ok(MatrixDataset {
+                label: d.label.clone(),
+                source: match &d.source {
+                    DatasetOverride::File(f) => DatasetOverride::File(absolute(f)?),
+                    DatasetOverride::Sim { spec, seed } => DatasetOverride::Sim {
+                        spec: absolute(spec)?,
+                        seed: *seed,
+                    },
+                },
+            })
+        })
+        .collect::<Result<_, PipelineError>>()?;
+    let mut file_hashes: BTreeMap<PathBuf, String> = BTreeMap::new();
+    let mut cells = Vec::new();
+    let mut sims: BTreeMap<String, SimInput> = BTreeMap::new();
+    for file in &spec.pipelines {
+        let file = absolute(file)?;
+        let p = Pipeline::load(&file)?;
+        let held = held_out_datasets(&p);
+        let variants: Vec<(Option<&MatrixDataset>, BTreeMap<String, DatasetOverride>)> = if datasets
+            .is_empty()
+        {
+            vec![(None, BTreeMap::new())]
+        } else {
+            if held.is_empty() {
+                return Err(data_err(
+                        format!(
+                            "pipeline `{}` ({}) has no held-out dataset for a matrix dataset to replace",
+                            p.spec.name,
+                            file.display()
+                        ),
+                        "give it a cross_dataset protocol whose test datasets are not trained on, or compare it without --datasets",
+                    ));
+            }
+            datasets
+                .iter()
+                .map(|d| {
+                    (
+                        Some(d),
+                        held.iter().map(|h| (h.clone(), d.source.clone())).collect(),
+                    )
+                })
+                .collect()
+        };
+        let pipeline_sha256 = hex(&sha2::Sha256::digest(p.text.as_bytes()));
+        for (d, overrides) in variants {
+            let opts = RunOptions {
+                cache_dir: PathBuf::new(),
+                dataset_overrides: overrides.clone(),
+            };
+            let mut key_text = format!(
+                "driftfuse compare cell v1\ntool {}\npipeline {pipeline_sha256}\n",
+                spec.tool
+            );
+            let mut cell_sims = Vec::new();
+            for name in used_datasets(&p) {
+                match dataset_input(&p, &name, &opts)? {
+                    DatasetInput::File(f) => {
+                        let h = match file_hashes.get(&f) {
+                            Some(h) => h.clone(),
+                            None => {
+                                let h = sha256_file(&f)?;
+                                file_hashes.insert(f.clone(), h.clone());
+                                h
+                            }
+                        };
+                        key_text.push_str(&format!("dataset {name} file {h}\n"));
+                    }
+                    DatasetInput::Sim {
+                        spec_path,
+                        spec_text,
+                        spec,
+                        seed,
+                        options,
+                    } => {
+                        key_text.push_str(&format!(
+                            "dataset {name} sim {} seed {seed} duration {:?} encoding {} gyro {}\n",
+                            hex(&sha2::Sha256::digest(spec_text.as_bytes())),
+                            options.duration_s,
+                            options.encoding.as_str(),
+                            options.gyro_format.as_str()
+                        ));
+                        cell_sims.push((spec_path, *spec, seed, options));
+                    }
+                }
+            }
+            let key = hex(&sha2::Sha256::digest(key_text.as_bytes()));
+            for (spec_path, s, seed, options) in cell_sims {
+                let file = driftfuse_sim::cached_file_name(&s, seed, &options);
+                let e = sims.entry(file).or_insert_with(|| SimInput {
+                    spec_path,
+                    spec: s,
+                    seed,
+                    options,
+                    keys: Vec::new(),
+                });
+                if !e.keys.contains(&key) {
+                    e.keys.push(key.clone());
+                }
+            }
+            cells.push(Cell {
+                key,
+                pipeline_file: file.clone(),
+                pipeline_sha256: pipeline_sha256.clone(),
+                pipeline: p.spec.name.clone(),
+                dataset: d.map(|d| d.label.clone()),
+                replaces: if d.is_some() { held.clone() } else { vec![] },
+                overrides,
+            });
+        }
+    }
+    Ok(MatrixPlan {
+        tool: spec.tool.clone(),
+        cells,
+        sims,
+    })
+}
+
+/// Lower-case hex SHA-256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex(&sha2::Sha256::digest(bytes))
+}
+
+/// Whether `dir` holds a finished run (write_run_dir swaps a run in only when complete).
+pub fn is_complete(dir: &Path) -> bool {
+    dir.join("report.json").is_file() && dir.join("manifest.json").is_file()
+}
+
+/// What happened to a cell in [`run_cells`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum CellStatus {
+    /// Its folder was already complete: nothing computed.
+    Hit,
+    /// Computed now, in this many seconds.
+    Computed(f64),
+    /// Failed: the error chain in words.
+    Failed(String),
+}
+
+/// An event of [`run_cells`], for progress display.
+#[derive(Debug, Clone)]
+pub enum MatrixEvent<'a> {
+    /// A dataset is being simulated into the cache.
+    Simulating(&'a str),
+    /// A cell starts.
+    Started(&'a Cell),
+    /// A cell is done.
+    Done(&'a Cell, &'a CellStatus),
+}
+
+/// Runs `f` on every item with `jobs` worker threads (items are taken in order; each result is
+/// stored at its item's index, so the output does not depend on scheduling).
+fn par_map<T: Sync, R: Send>(items: &[T], jobs: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..jobs.clamp(1, items.len().max(1)) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(item) = items.get(i) else { break };
+                let r = f(item);
+                if let Ok(mut o) = out.lock() {
+                    o[i] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        src = c.source();
+    }
+    s
+}
+
+/// Runs one cell in-process into `out` (what the job's `driftfuse run` command does).
+pub fn run_cell(cell: &Cell, out: &Path, dataset_cache: &Path) -> Result<(), PipelineError> {
+    let p = Pipeline::load(&cell.pipeline_file)?;
+    let now = hex(&sha2::Sha256::digest(p.text.as_bytes()));
+    if now != cell.pipeline_sha256 {
+        return Err(data_err(
+            format!(
+                "{} changed since the matrix was planned",
+                cell.pipeline_file.display()
+            ),
+            "plan the matrix again",
+        ));
+    }
+    let opts = RunOptions {
+        cache_dir: dataset_cache.to_path_buf(),
+        dataset_overrides: cell.overrides.clone(),
+    };
+    let outcome = crate::run(&p, &opts, &mut |_| {})?;
+    crate::write_run_dir(&p, &outcome, out)?;
+    Ok(())
+}
+
+/// Computes every cell of `plan` whose folder `cache/cells/KEY` is not complete: first the
+/// simulated datasets those cells need (into `cache/datasets`), then the cells, `jobs` at a
+/// time. Returns one status per cell of `plan.cells` (a key shared by two cells is computed
+/// once). A failed cell fails alone.
+pub fn run_cells(
+    plan: &MatrixPlan,
+    cache: &Path,
+    jobs: usize,
+    events: &(dyn Fn(MatrixEvent<'_>) + Sync),
+) -> Vec<CellStatus> {
+    let cells_dir = cache.join("cells");
+    let ds_dir = cache.join("datasets");
+    let todo: Vec<&Cell> = plan
+        .jobs()
+        .into_iter()
+        .filter(|c| !is_complete(&cells_dir.join(&c.key)))
+        .collect();
+    let todo_keys: Vec<&str> = todo.iter().map(|c| c.key.as_str()).collect();
+    let sims: Vec<(&String, &SimInput)> = plan
+        .sims
+        .iter()
+        .filter(|(f, s)| {
+            !ds_dir.join(f).is_file() && s.keys.iter().any(|k| todo_keys.contains(&k.as_str()))
+        })
+        .collect();
+    // Simulating failures surface again in the cells that need the dataset.
+    par_map(&sims, jobs, |(file, s)| {
+        events(MatrixEvent::Simulating(file));
+        let _ = std::fs::create_dir_all(&ds_dir);
+        let _ = driftfuse_sim::ensure_cached(&ds_dir, &s.spec, s.seed, &s.options, &mut |_| {});
+    });
+    let done = par_map(&todo, jobs, |c| {
+        events(MatrixEvent::Started(c));
+        let t = std::time::Instant::now();
+        let st = match run_cell(c, &cells_dir.join(&c.key), &ds_dir) {
+            Ok(()) => CellStatus::Computed(t.elapsed().as_secs_f64()),
+            Err(e) => CellStatus::Failed(chain(&e)),
+        };
+        events(MatrixEvent::Done(c, &st));
+        st
+    });
+    let by_key: BTreeMap<&str, &CellStatus> = todo
+        .iter()
+        .map(|c| c.key.as_str())
+        .zip(done.iter())
+        .collect();
+    plan.cells
+        .iter()
+        .map(|c| {
+            by_key
+                .get(c.key.as_str())
+                .map_or(CellStatus::Hit, |s| (*s).clone())
+        })
+        .collect()
+}
+
+/// Reads a run directory: its report.json (format checked) and, from manifest.json, each
+/// dataset's content identity (the first 12 hex digits of its SHA-256; empty where the
+/// manifest is missing).
+pub fn load_run_dir(dir: &Path) -> Result<(RunReport, BTreeMap<String, String>), PipelineError> {
+    let mut ids = BTreeMap::new();
+    if let Ok(text) = std::fs::read_to_string(dir.join("manifest.json")) {
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
+            for d in v["datasets"].as_array().into_iter().flatten() {
+                if let (Some(n), Some(h)) = (d["name"].as_str(), d["sha256"].as_str()) {
+                    ids.insert(n.to_string(), h.chars().take(12).collect::<String>());
+                }
+            }
+        }
+    }
+    let path = dir.join("report.json");
+    let text = std::fs::read_to_string(&path).map_err(|source| PipelineError::Io {
+        what: "reading (give run directories written by `driftfuse run`)",
+        path: path.clone(),
+        source,
+    })?;
+    let r: RunReport = serde_json::from_str(&text).map_err(|e| {
+        data_err(
+            format!(
+                "{} is not a driftfuse report.json of this version: {e}",
+                path.display()
+            ),
+            "rerun `driftfuse run`",
+        )
+    })?;
+    if r.format != driftfuse_report::REPORT_FORMAT
+        || r.format_version != driftfuse_report::REPORT_FORMAT_VERSION
+    {
+        return Err(data_err(
+            format!(
+                "{} has format {} version {}, this build reads {} version {}",
+                path.display(),
+                r.format,
+                r.format_version,
+                driftfuse_report::REPORT_FORMAT,
+                driftfuse_report::REPORT_FORMAT_VERSION
+            ),
+            "rerun `driftfuse run`",
+        ));
+    }
+    Ok((r, ids))
+}
+
+fn manifest_pipeline_sha(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("manifest.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v["pipeline_sha256"].as_str().map(str::to_string)
+}
+
+/// Assembles the finished cells of `cells` (folders `cells_dir/KEY`) into one comparison.
+/// Per pipeline, the held-out evaluations of its cells become columns named by the matrix
+/// dataset's label (a cell that replaces two held-out datasets with the same source gives one
+/// column); cells without a matrix dataset contribute every evaluation, as `driftfuse compare
+/// RUN_DIR...` does. Missing cells (and cells whose run does not match the planned pipeline
+/// bytes) are named in `missing`; a matrix dataset with the same bytes as a dataset the
+/// pipeline trains on is named in `notes` (it is an in-sample reading).
+pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, PipelineError> {
+    let mut order: Vec<&Path> = Vec::new();
+    for c in cells {
+        if !order.contains(&c.pipeline_file.as_path()) {
+            order.push(&c.pipeline_file);
+        }
+    }
+    let mut reports: Vec<RunReport> = Vec::new();
+    let mut ids: Vec<BTreeMap<String, String>> = Vec::new();
+    let mut missing = Vec::new();
+    let mut notes = Vec::new();
+    for file in order {
+        let mut merged: Option<RunReport> = None;
+        let mut merged_ids = BTreeMap::new();
+        for c in cells.iter().filter(|c| c.pipeline_file == file) {
+            let dir = cells_dir.join(&c.key);
+            if !is_complete(&dir) {
+                missing.push(format!("{} (cell {})", c.title(), &c.key[..12]));
+                continue;
+            }
+            if manifest_pipeline_sha(&dir).as_deref() != Some(c.pipeline_sha256.as_str()) {
+                missing.push(format!(
+                    "{} (cell {}: its run is of another version of {})",
+                    c.title(),
+                    &c.key[..12],
+                    c.pipeline_file.display()
+                ));
+                continue;
+            }
+            let (mut r, cell_ids) = load_run_dir(&dir)?;
+            let Some(label) = &c.dataset else {
+                // As written: one report per cell, like `driftfuse compare RUN_DIR...`.
+                reports.push(r);
+                ids.push(cell_ids);
+                continue;
+            };
+            let id = c.replaces.iter().find_map(|h| cell_ids.get(h)).cloned();
+            if let Some(id) = &id {
+                for (name, other) in &cell_ids {
+                    if !c.replaces.contains(name) && other == id {
+                        notes.push(format!(
+                            "{}: the dataset has the same bytes as `{name}`, which {} trains on; its rows there are in-sample",
+                            c.title(),
+                            c.pipeline
+                        ));
+                    }
+                }
+            }
+            let mut evals = Vec::new();
+            for mut e in std::mem::take(&mut r.evaluations) {
+                let base = e.dataset.split('[').next().unwrap_or(&e.dataset);
+                if e.segment != "test" || !c.replaces.iter().any(|h| h == base) {
+                    continue;
+                }
+                let already = |x: &driftfuse_report::Evaluation| {
+                    x.protocol == e.protocol && &x.dataset == label
+                };
+                if evals.iter().any(already)
+                    || merged
+                        .as_ref()
+                        .is_some_and(|m: &RunReport| m.evaluations.iter().any(already))
+                {
+                    continue;
+                }
+                e.dataset = label.clone();
+                for row in &mut e.rows {
+                    row.dataset = label.clone();
+                }
+                evals.push(e);
+            }
+            if let Some(id) = id {
+                merged_ids.insert(label.clone(), id);
+            }
+            match &mut merged {
+                Some(m) => m.evaluations.extend(evals),
+                None => {
+                    r.evaluations = evals;
+                    r.pooled.clear();
+                    merged = Some(r);
+                }
+            }
+        }
+        if let Some(m) = merged {
+            reports.push(m);
+            ids.push(merged_ids);
+        }
+    }
+    let mut c = compare(&reports, &ids);
+    c.missing = missing;
+    c.notes = notes;
+    Ok(c)
+}
+
+/// POSIX shell quoting of one word.
+pub fn sh_quote(s: &str) -> String {
+    let safe = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_./=@:+-,%".contains(c));
+    if safe {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// One job of a written plan (a line of jobs.jsonl).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Job {
+    /// 0-based index (Slurm array task id, Kubernetes completion index).
+    pub index: usize,
+    /// The cell key.
+    pub key: String,
+    /// Which cells (`pipeline × dataset`) it serves.
+    pub cells: Vec<String>,
+    /// Inputs: the pipeline file and each overridden dataset's source.
+    pub pipeline: PathBuf,
+    /// `--dataset` overrides, NAME → SOURCE.
+    pub datasets: BTreeMap<String, String>,
+    /// The run directory the job writes.
+    pub out: PathBuf,
+    /// The command, as argv.
+    pub argv: Vec<String>,
+    /// The same, as one shell line.
+    pub command: String,
+}
+
+/// The jobs of a plan written into `dir` (absolute): one `driftfuse run` per distinct key,
+/// writing `dir/cells/KEY` with simulated datasets cached in `dir/datasets`.
+pub fn plan_jobs(plan: &MatrixPlan, dir: &Path, exe: &str) -> Vec<Job> {
+    plan.jobs()
+        .into_iter()
+        .enumerate()
+        .map(|(index, c)| {
+            let out = dir.join("cells").join(&c.key);
+            let mut argv = vec![
+                exe.to_string(),
+                "run".into(),
+                c.pipeline_file.display().to_string(),
+            ];
+            let datasets: BTreeMap<String, String> = c
+                .overrides
+                .iter()
+                .map(|(k, v)| (k.clone(), v.to_arg()))
+                .collect();
+            for (k, v) in &datasets {
+                argv.push("--dataset".into());
+                argv.push(format!("{k}={v}"));
+            }
+            argv.extend([
+                "--out".into(),
+                out.display().to_string(),
+                "--cache".into(),
+                dir.join("datasets").display().to_string(),
+                "-q".into(),
+            ]);
+            let command = argv
+                .iter()
+                .map(|a| sh_quote(a))
+                .collect::<Vec<_>>()
+                .join(" ");
+            Job {
+                index,
+                cells: plan
+                    .cells
+                    .iter()
+                    .filter(|x| x.key == c.key)
+                    .map(Cell::title)
+                    .collect(),
+                key: c.key.clone(),
+                pipeline: c.pipeline_file.clone(),
+                datasets,
+                out,
+                argv,
+                command,
+            }
+        })
+        .collect()
+}
+
+fn slurm_script(dir: &Path, n: usize) -> String {
+    let d = sh_quote(&dir.display().to_string());
+    format!(
+        r#"#!/bin/bash
+# driftfuse compare plan: one Slurm array task per cell (line N+1 of jobs.txt).
+# Submit:  sbatch {dir}/slurm.sh      Gather:  driftfuse compare --gather {dir}
+# A task whose cell folder is complete exits at once (cells are content-addressed), so
+# resubmitting the array, or one index (sbatch --array=7 ...), reruns only what is missing.
+#SBATCH --job-name=driftfuse-compare
+#SBATCH --array=0-{last}
+#SBATCH --cpus-per-task=2
+#SBATCH --mem=8G
+#SBATCH --time=02:00:00
+#SBATCH --output={dir}/logs/%a.log
+set -euo pipefail
+PLAN={d}
+i="${{SLURM_ARRAY_TASK_ID:?run under sbatch, or set SLURM_ARRAY_TASK_ID}}"
+key=$(sed -n "$((i + 1))p" "$PLAN/keys.txt")
+if [ -f "$PLAN/cells/$key/report.json" ] && [ -f "$PLAN/cells/$key/manifest.json" ]; then
+  echo "cell $key already complete"
+  exit 0
+fi
+cmd=$(sed -n "$((i + 1))p" "$PLAN/jobs.txt")
+exec /bin/sh -c "$cmd"
+"#,
+        dir = dir.display(),
+        last = n.saturating_sub(1),
+    )
+}
+
+fn yaml_str(s: &str) -> String {
+    serde_json::to_string(s).unwrap_or_else(|_| "\"\"".into())
+}
+
+fn k8s_manifest(dir: &Path, n: usize, tool: &str) -> String {
+    let script = format!(
+        "set -eu\nPLAN={}\nkey=$(sed -n \"$((JOB_COMPLETION_INDEX + 1))p\" \"$PLAN/keys.txt\")\nif [ -f \"$PLAN/cells/$key/report.json\" ] && [ -f \"$PLAN/cells/$key/manifest.json\" ]; then echo \"cell $key already complete\"; exit 0; fi\nexec /bin/sh -c \"$(sed -n \"$((JOB_COMPLETION_INDEX + 1))p\" \"$PLAN/jobs.txt\")\"\n",
+        sh_quote(&dir.display().to_string())
+    );
+    format!(
+        r#"# driftfuse compare plan: a Kubernetes Indexed Job, one completion index per cell.
+# The plan folder must be mounted at the same path in every pod (the PersistentVolumeClaim
+# below), and the image must hold the driftfuse binary the plan was made with ({tool}).
+# Apply: kubectl apply -f k8s-indexed-job.yaml   Gather: driftfuse compare --gather {dir}
+apiVersion: batch/v1
+kind: Job
+metadata:
+  name: driftfuse-compare
+  labels:
+    app: driftfuse-compare
+spec:
+  completionMode: Indexed
+  completions: {n}
+  parallelism: {par}
+  backoffLimitPerIndex: 2
+  maxFailedIndexes: {n}
+  template:
+    spec:
+      restartPolicy: Never
+      containers:
+        - name: cell
+          image: driftfuse:latest
+          command: ["/bin/sh", "-c", {script}]
+          resources:
+            requests:
+              cpu: "2"
+              memory: 8Gi
+            limits:
+              memory: 8Gi
+          volumeMounts:
+            - name: plan
+              mountPath: {dir_q}
+      volumes:
+        - name: plan
+          persistentVolumeClaim:
+            claimName: driftfuse-plan
+"#,
+        tool = tool,
+        dir = dir.display(),
+        dir_q = yaml_str(&dir.display().to_string()),
+        n = n,
+        par = n.clamp(1, 64),
+        script = yaml_str(&script),
+    )
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
+    driftfuse_report::write_atomic(path, bytes).map_err(|e| match e {
+        driftfuse_report::ReportError::Write { path, source } => PipelineError::Io {
+            what: "writing",
+            path,
+            source,
+        },
+        other => data_err(other.to_string(), "check the folder"),
+    })
+}
+
+/// Writes the plan into `dir`: plan.json (for `--gather`), jobs.jsonl (one [`Job`] a line),
+/// jobs.txt (the same commands, one shell line each, e.g. for `xargs -P`), keys.txt, slurm.sh
+/// (a job array) and k8s-indexed-job.yaml. `exe` is the command that runs driftfuse on the
+/// workers (`driftfuse` on their PATH). Returns the file names.
+pub fn write_plan(plan: &MatrixPlan, dir: &Path, exe: &str) -> Result<Vec<String>, PipelineError> {
+    std::fs::create_dir_all(dir.join("logs")).map_err(|source| PipelineError::Io {
+        what: "creating",
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let dir = absolute(dir)?;
+    let jobs = plan_jobs(plan, &dir, exe);
+    let pf = PlanFile {
+        format: PLAN_FORMAT.into(),
+        format_version: 1,
+        tool: plan.tool.clone(),
+        cells: plan.cells.clone(),
+    };
+    let mut pj = serde_json::to_string_pretty(&pf)
+        .map_err(|e| data_err(format!("serializing the plan: {e}"), "this is a bug"))?;
+    pj.push('\n');
+    let mut jl = String::new();
+    let mut txt = String::new();
+    let mut keys = String::new();
+    for j in &jobs {
+        jl.push_str(
+            &serde_json::to_string(j)
+                .map_err(|e| data_err(format!("serializing a job: {e}"), "this is a bug"))?,
+        );
+        jl.push('\n');
+        txt.push_str(&j.command);
+        txt.push('\n');
+        keys.push_str(&j.key);
+        keys.push('\n');
+    }
+    let files = [
+        ("plan.json", pj),
+        ("jobs.jsonl", jl),
+        ("jobs.txt", txt),
+        ("keys.txt", keys),
+        ("slurm.sh", slurm_script(&dir, jobs.len())),
+        (
+            "k8s-indexed-job.yaml",
+            k8s_manifest(&dir, jobs.len(), &plan.tool),
+        ),
+    ];
+    for (name, text) in &files {
+        write_file(&dir.join(name), text.as_bytes())?;
+    }
+    Ok(files.iter().map(|(n, _)| n.to_string()).collect())
+}
+
+/// Reads a plan folder's plan.json.
+pub fn read_plan(dir: &Path) -> Result<PlanFile, PipelineError> {
+    let path = dir.join("plan.json");
+    let text = std::fs::read_to_string(&path).map_err(|source| PipelineError::Io {
+        what: "reading (give a folder written by `driftfuse compare --plan`)",
+        path: path.clone(),
+        source,
+    })?;
+    let pf: PlanFile = serde_json::from_str(&text).map_err(|e| {
+        data_err(
+            format!("{} is not a driftfuse plan: {e}", path.display()),
+            "write it again with `driftfuse compare --plan`",
+        )
+    })?;
+    if pf.format != PLAN_FORMAT || pf.format_version != 1 {
+        return Err(data_err(
+            format!(
+                "{} has format {} version {}",
+                path.display(),
+                pf.format,
+                pf.format_version
+            ),
+            "write it again with this build's `driftfuse compare --plan`",
+        ));
+    }
+    Ok(pf)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quoting_keeps_plain_words_and_quotes_the_rest() {
+        assert_eq!(sh_quote("/a/b-c.toml"), "/a/b-c.toml");
+        assert_eq!(sh_quote("a b"), "'a b'");
+        assert_eq!(sh_quote("it's"), "'it'\\''s'");
+        assert_eq!(sh_quote(""), "''");
+    }
+
+    #[test]
+    fn par_map_keeps_order() {
+        let v: Vec<usize> = (0..50).collect();
+        assert_eq!(
+            par_map(&v, 3, |x| x * 2),
+            (0..50).map(|x| x * 2).collect::<Vec<_>>()
+        );
+        assert!(par_map(&Vec::<usize>::new(), 2, |x| *x).is_empty());
+    }
+}
