@@ -373,3 +373,40 @@ fn matrix_arguments_are_checked_before_anything_runs() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_failed_cell_fails_alone_and_is_named() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    std::fs::write(dir.join("short.toml"), SPEC).expect("spec");
+    std::fs::write(dir.join("small.toml"), SMALL).expect("small");
+    std::fs::write(dir.join("broken.mcap"), b"not an mcap file").expect("broken");
+    let out = driftfuse(
+        &[
+            "compare",
+            "--pipelines",
+            "small.toml",
+            "--datasets",
+            "good=short.toml@5",
+            "bad=broken.mcap",
+            "--cache",
+            "c",
+            "--out",
+            "o",
+        ],
+        dir,
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cells: 2 (0 cache hits, 1 computed, 1 failed)"),
+        "{err}"
+    );
+    assert!(err.contains("small × bad"), "{err}");
+    let md = std::fs::read_to_string(dir.join("o/compare.md")).expect("written anyway");
+    assert!(md.contains("cross_dataset:good@"), "{md}");
+    assert!(
+        md.contains("## Missing cells") && md.contains("small × bad"),
+        "{md}"
+    );
+}

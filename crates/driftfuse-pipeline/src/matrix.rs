@@ -73,6 +73,11 @@ pub struct Cell {
     pub dataset: Option<String>,
     /// The pipeline's held-out datasets the matrix dataset replaces.
     pub replaces: Vec<String>,
+    /// Identity of the matrix dataset's source (12 hex digits: of the file's SHA-256, or of
+    /// the spec's SHA-256 and the seed): the column's content id. A simulated dataset is one
+    /// column however each pipeline's log format writes it (JSON pulses, ROS 2 Imu).
+    #[serde(default)]
+    pub dataset_id: Option<String>,
     /// The `--dataset` overrides of the run.
     pub overrides: BTreeMap<String, DatasetOverride>,
 }
@@ -215,6 +220,28 @@ pub fn plan(spec: &MatrixSpec) -> Result<MatrixPlan, PipelineError> {
         })
         .collect::<Result<_, PipelineError>>()?;
     let mut file_hashes: BTreeMap<PathBuf, String> = BTreeMap::new();
+    let mut source_ids: BTreeMap<String, String> = BTreeMap::new();
+    for d in &datasets {
+        let id = match &d.source {
+            DatasetOverride::File(f) => {
+                let h = sha256_file(f)?;
+                file_hashes.insert(f.clone(), h.clone());
+                h
+            }
+            DatasetOverride::Sim { spec, seed } => {
+                let text = std::fs::read(spec).map_err(|source| PipelineError::Io {
+                    what: "reading dataset spec",
+                    path: spec.clone(),
+                    source,
+                })?;
+                let seed = seed.map_or("spec".to_string(), |s| s.to_string());
+                hex(&sha2::Sha256::digest(
+                    format!("{}\nseed {seed}", hex(&sha2::Sha256::digest(&text))).as_bytes(),
+                ))
+            }
+        };
+        source_ids.insert(d.label.clone(), id.chars().take(12).collect());
+    }
     let mut cells = Vec::new();
     let mut sims: BTreeMap<String, SimInput> = BTreeMap::new();
     for file in &spec.pipelines {
@@ -308,6 +335,7 @@ pub fn plan(spec: &MatrixSpec) -> Result<MatrixPlan, PipelineError> {
                 pipeline_sha256: pipeline_sha256.clone(),
                 pipeline: p.spec.name.clone(),
                 dataset: d.map(|d| d.label.clone()),
+                dataset_id: d.and_then(|d| source_ids.get(&d.label).cloned()),
                 replaces: if d.is_some() { held.clone() } else { vec![] },
                 overrides,
             });
@@ -536,6 +564,8 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
     let mut ids: Vec<BTreeMap<String, String>> = Vec::new();
     let mut missing = Vec::new();
     let mut notes = Vec::new();
+    // Per matrix dataset: the file contents each pipeline read (sha prefix → pipelines).
+    let mut read_as: BTreeMap<String, Vec<(String, Vec<String>)>> = BTreeMap::new();
     for file in order {
         let mut merged: Option<RunReport> = None;
         let mut merged_ids = BTreeMap::new();
@@ -561,8 +591,16 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
                 ids.push(cell_ids);
                 continue;
             };
-            let id = c.replaces.iter().find_map(|h| cell_ids.get(h)).cloned();
-            if let Some(id) = &id {
+            let bytes_id = c.replaces.iter().find_map(|h| cell_ids.get(h)).cloned();
+            if let Some(b) = &bytes_id {
+                let seen = read_as.entry(label.clone()).or_default();
+                match seen.iter_mut().find(|(x, _)| x == b) {
+                    Some((_, ps)) => ps.push(c.pipeline.clone()),
+                    None => seen.push((b.clone(), vec![c.pipeline.clone()])),
+                }
+            }
+            let id = c.dataset_id.clone().or_else(|| bytes_id.clone());
+            if let Some(id) = &bytes_id {
                 for (name, other) in &cell_ids {
                     if !c.replaces.contains(name) && other == id {
                         notes.push(format!(
@@ -610,6 +648,18 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
         if let Some(m) = merged {
             reports.push(m);
             ids.push(merged_ids);
+        }
+    }
+    for (label, seen) in &read_as {
+        if seen.len() > 1 {
+            notes.push(format!(
+                "`{label}` is one dataset (one source and seed) written as {} different files, in the log format each pipeline reads ({}); its raw and oracle rows are those of the first",
+                seen.len(),
+                seen.iter()
+                    .map(|(b, ps)| format!("{} read {b}", ps.join(", ")))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ));
         }
     }
     let mut c = compare(&reports, &ids);
