@@ -235,7 +235,7 @@ pub fn compare_svg(c: &CompareReport) -> Result<String, ReportError> {
             .caption(&title, ("sans-serif", 20))
             .margin(14)
             .x_label_area_size(50)
-            .y_label_area_size(290)
+            .y_label_area_size(330)
             .build_cartesian_2d((x0..x1).log_scale(), -0.5f64..(n - 0.5))
             .map_err(|e| err(e.to_string()))?;
         chart
@@ -266,7 +266,7 @@ pub fn compare_svg(c: &CompareReport) -> Result<String, ReportError> {
                 .find(|s| &s.strategy == st)
                 .map_or("", |s| s.kind.as_str());
             top.draw(&Text::new(
-                format!("{} ({kind})", short(st, 34)),
+                format!("{} ({kind})", short(st, 40)),
                 (px - 8, py),
                 ("sans-serif", 13)
                     .into_font()
@@ -650,7 +650,9 @@ pub fn bias_vs_signals_svg(f: &ScatterFigure<'_>) -> Result<String, ReportError>
                 }
             }
         }
-        if k > 0 {
+        // A bin cut short by a leg change holds a few noisy samples: drop it rather than
+        // draw an outlier (a bin of 1 s rates has the white noise of one second).
+        if k > 0 && k * 3 >= per {
             bins.push((
                 leg,
                 sb / k as f64,
