@@ -27,21 +27,25 @@ schemas:
 # spec. Cells are cached in .cache/cells: a second run computes nothing and prints the hits.
 # Writes runs/compare/ (compare.md/.csv/.json/.svg/.html).
 compare *ARGS:
-    cargo run --release -q -- compare --pipelines pipelines/*.toml --datasets {{compare-datasets}} --cache .cache --out runs/compare {{ARGS}}
+    cargo run --release -q -- compare --pipelines {{compare-pipelines}} --datasets {{compare-datasets}} --cache .cache --out runs/compare {{ARGS}}
 
 # The shipped comparison as jobs for a cluster (jobs.jsonl, slurm.sh, k8s-indexed-job.yaml);
 # `driftfuse compare --gather runs/compare-plan` assembles what has finished.
 compare-plan:
-    cargo run --release -q -- compare --pipelines pipelines/*.toml --datasets {{compare-datasets}} --plan runs/compare-plan
+    cargo run --release -q -- compare --pipelines {{compare-pipelines}} --datasets {{compare-datasets}} --plan runs/compare-plan
 
 # The shipped comparison from empty caches, serial (-j 1) and then parallel (-j 2, the
 # machine's 2 cores); prints both wall times.
 bench-compare:
     cargo build --release
     rm -rf .cache/bench-compare
-    /usr/bin/time -f "serial   -j 1: %e s wall, %M KiB peak" cargo run --release -q -- compare --pipelines pipelines/*.toml --datasets {{compare-datasets}} --cache .cache/bench-compare/serial --out runs/bench-compare-serial -j 1 > /dev/null
-    /usr/bin/time -f "parallel -j 2: %e s wall, %M KiB peak" cargo run --release -q -- compare --pipelines pipelines/*.toml --datasets {{compare-datasets}} --cache .cache/bench-compare/parallel --out runs/bench-compare-parallel -j 2 > /dev/null
+    /usr/bin/time -f "serial   -j 1: %e s wall, %M KiB peak" cargo run --release -q -- compare --pipelines {{compare-pipelines}} --datasets {{compare-datasets}} --cache .cache/bench-compare/serial --out runs/bench-compare-serial -j 1 > /dev/null
+    /usr/bin/time -f "parallel -j 2: %e s wall, %M KiB peak" cargo run --release -q -- compare --pipelines {{compare-pipelines}} --datasets {{compare-datasets}} --cache .cache/bench-compare/parallel --out runs/bench-compare-parallel -j 2 > /dev/null
     cmp runs/bench-compare-serial/compare.json runs/bench-compare-parallel/compare.json && echo "serial and parallel compare.json are identical"
+
+# Every shipped pipeline but the seed study (six held-out runs of one unit, each of which a
+# matrix cell would replace by the same dataset: `just seed-study` runs it on its own).
+compare-pipelines := `ls pipelines/*.toml | grep -v seed-study | tr '\n' ' '`
 
 # NAME=SPEC@SEED for every dataset spec (and a second seed for the short ones).
 compare-datasets := `for s in pipelines/datasets/*.toml; do n=$(basename "$s" .toml); printf '%s ' "$n-s101=$s@101"; case "$n" in room-warmup) printf '%s ' "$n-s102=$s@102";; esac; done`
