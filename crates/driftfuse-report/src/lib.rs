@@ -17,6 +17,29 @@
 //!   rename), so a crash never leaves a half-written report.
 //! * Plot functions return the SVG as a `String`; writing is separate, so tests and other
 //!   stages (report.md embedding, CSV next to it) compose freely.
+//!
+//! # Example
+//!
+//! Two rows' readings ranked with ties, and an Allan plot of a rate series written atomically:
+//!
+//! ```
+//! use driftfuse_allan::{analyze, fit_ieee, AllanOptions, DataKind, FitOptions, RateUnit};
+//! use driftfuse_report::{allan_svg, tie_ranks, write_atomic, AllanPlotOptions, AllanSeries};
+//!
+//! // B intervals of three rows: the first two overlap (a tie), the third is better than both.
+//! let ranks = tie_ranks(&[Some([0.010, 0.013]), Some([0.012, 0.015]), Some([0.004, 0.006])]);
+//! assert_eq!(ranks, vec![Some(2), Some(2), Some(1)]);
+//!
+//! let noise = driftfuse_allan::synth::NoiseSpec { n_deg_rt_h: 0.005, ..Default::default() };
+//! let rate_dph = driftfuse_allan::synth::rate_dph(&noise, 10.0, 36_000, 1);
+//! let curve = analyze(&rate_dph, DataKind::Rate, 10.0, &AllanOptions::default()).unwrap();
+//! let fit = fit_ieee(&curve, RateUnit::DegPerH, &FitOptions::default()).unwrap();
+//! let series = [AllanSeries { label: "raw", curve: &curve, unit: RateUnit::DegPerH }];
+//! let svg = allan_svg(&series, Some(&fit), &AllanPlotOptions::default()).unwrap();
+//! assert!(svg.starts_with("<svg") && svg.contains("Allan deviation"));
+//! let dir = tempfile::tempdir().unwrap();
+//! write_atomic(&dir.path().join("allan.svg"), svg.as_bytes()).unwrap();
+//! ```
 #![deny(missing_docs)]
 
 mod allan_plot;
