@@ -10,83 +10,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The dataset of tests/run_cli.rs shrunk to one hour (gyro at 10 Hz).
-const SPEC: &str = r#"name = "tiny"
-seed = 3
-duration = "1h"
-[rates]
-gyro_hz = 10.0
-[[chamber.segment]]
-hold = "10min"
-[[chamber.segment]]
-ramp_to_celsius = 40.0
-rate_celsius_per_min = 2.0
-[[chamber.segment]]
-hold = "10min"
-[[chamber.segment]]
-ramp_to_celsius = 0.0
-rate_celsius_per_min = 2.0
-[[chamber.segment]]
-hold = "10min"
-"#;
-
-/// The pipeline of tests/run_cli.rs on that dataset, with windows shrunk to match.
-const PIPELINE: &str = r#"name = "tiny"
-[datasets.train]
-sim = "tiny.toml"
-seed = 1
-[datasets.rerun]
-sim = "tiny.toml"
-seed = 2
-
-[gyro]
-topic = "/rlg/gyro"
-field = "pulses"
-
-[truth]
-topic = "/truth/drift_dph"
-field = "data"
-
-[signals]
-T_a = { topic = "/rlg/temperature/cavity_a", field = "temperature" }
-T_b = { topic = "/rlg/temperature/cavity_b", field = "temperature" }
-I = { topic = "/rlg/photodiode", field = "data" }
-
-[grid]
-fit = "60s"
-evaluation = "10s"
-
-[define]
-T = "mean(T_a, T_b)"
-
-[models.eq1]
-role = "baseline"
-kind = "poly_ls"
-features = ["T", "d/dt(T)@5min"]
-terms = ["1", "T", "T^2", "d/dt(T)@5min"]
-
-[models.optical]
-role = "submodel"
-kind = "svr"
-features = ["I", "d/dt(I)@5min", "T"]
-c = 10.0
-gamma = 0.3
-solver = "smo"
-
-[models.fused]
-role = "fusion"
-kind = "fusion"
-members = ["eq1", "optical"]
-rule = "inverse_variance"
-cv = { folds = 3, guard = "5min" }
-
-[evaluation]
-bootstrap = { replicates = 20, block = "5min", seed = 7 }
-protocols = [
-  { kind = "in_sample", datasets = ["train"] },
-  { kind = "cross_dataset", train = ["train"], test = ["rerun"] },
-]
-"#;
+mod common;
+use common::{TINY_PIPELINE as PIPELINE, TINY_SPEC as SPEC};
 
 /// splitmix64: a seeded sequence of delays without a dependency.
 struct Rng(u64);
