@@ -46,26 +46,20 @@ pub fn read_series(
     let sig = set
         .get("series")
         .ok_or_else(|| err("no such signal was read".into()))?;
-    let column = |name: &str| {
-        sig.frame.column(name).map_err(|source| IngestError::Frame {
-            signal: "series".into(),
-            source,
-        })
+    let frame_err = |source| IngestError::Frame {
+        signal: "series".into(),
+        source,
     };
-    let t = column("t_ns")?
-        .i64()
-        .map_err(|source| IngestError::Frame {
-            signal: "series".into(),
-            source,
-        })?
-        .clone();
-    let v = column("value")?
-        .f64()
-        .map_err(|source| IngestError::Frame {
-            signal: "series".into(),
-            source,
-        })?
-        .clone();
+    let t = sig
+        .frame
+        .column("t_ns")
+        .and_then(|c| c.i64().cloned())
+        .map_err(frame_err)?;
+    let v = sig
+        .frame
+        .column("value")
+        .and_then(|c| c.f64().cloned())
+        .map_err(frame_err)?;
     if v.is_empty() {
         return Err(err("the topic has no messages".into()));
     }
