@@ -13,7 +13,7 @@ use std::path::Path;
 use mcap::records::op;
 
 use crate::error::Damage;
-use crate::reader::DEFAULT_RECORD_LENGTH_LIMIT;
+use crate::reader::{McapFile, DEFAULT_RECORD_LENGTH_LIMIT};
 use crate::wire::frame;
 use crate::IngestError;
 
@@ -46,21 +46,17 @@ pub fn for_each_attachment(
     path: &Path,
     each: &mut dyn FnMut(&AttachmentRef<'_>) -> Result<(), IngestError>,
 ) -> Result<(), IngestError> {
-    let io = |source| IngestError::Io {
-        path: path.into(),
-        source,
-    };
-    let file = std::fs::File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    let map = if len == 0 {
-        None
-    } else {
-        // SAFETY: read-only map; the documented risk of a file truncated while mapped, as in
-        // reader.rs.
-        Some(unsafe { memmap2::Mmap::map(&file) }.map_err(io)?)
-    };
-    let buf: &[u8] = map.as_deref().unwrap_or(&[]);
-    walk(path, buf, DEFAULT_RECORD_LENGTH_LIMIT, each)
+    // The walk visits one record header after another through the whole file; the map's pages
+    // behind it leave the resident set as it goes, so memory stays flat on long logs.
+    let file = McapFile::open(path)?;
+    let mut released = 0;
+    walk(
+        path,
+        file.bytes(),
+        DEFAULT_RECORD_LENGTH_LIMIT,
+        each,
+        &mut |pos| file.release(pos, &mut released),
+    )
 }
 
 fn walk(
@@ -68,6 +64,7 @@ fn walk(
     buf: &[u8],
     limit: u64,
     each: &mut dyn FnMut(&AttachmentRef<'_>) -> Result<(), IngestError>,
+    release: &mut dyn FnMut(usize),
 ) -> Result<(), IngestError> {
     if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
         let found: Vec<String> = buf.iter().take(8).map(|b| format!("{b:02x}")).collect();
@@ -93,6 +90,7 @@ fn walk(
     };
     let mut pos = MAGIC.len();
     loop {
+        release(pos);
         if pos >= buf.len() {
             return Err(damaged(
                 pos,

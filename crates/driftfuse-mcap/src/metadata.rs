@@ -21,7 +21,7 @@ use mcap::records::op;
 use serde::Serialize;
 
 use crate::error::Damage;
-use crate::reader::DEFAULT_RECORD_LENGTH_LIMIT;
+use crate::reader::{McapFile, DEFAULT_RECORD_LENGTH_LIMIT};
 use crate::wire::{footer, frame};
 use crate::IngestError;
 
@@ -48,21 +48,16 @@ pub struct MetadataRecord {
 /// data section is cut off or a metadata record is malformed (a length past its record, a string
 /// that is not UTF-8, a key listed twice).
 pub fn read_metadata(path: &Path) -> Result<Vec<MetadataRecord>, IngestError> {
-    let io = |source| IngestError::Io {
-        path: path.into(),
-        source,
-    };
-    let file = std::fs::File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    let map = if len == 0 {
-        None
-    } else {
-        // SAFETY: the map is read-only; a file truncated by another process while mapped would
-        // fault, the usual and documented risk of reading logs by memory map (as in reader.rs).
-        Some(unsafe { memmap2::Mmap::map(&file) }.map_err(io)?)
-    };
-    let buf: &[u8] = map.as_deref().unwrap_or(&[]);
-    from_bytes(path, buf, DEFAULT_RECORD_LENGTH_LIMIT)
+    // Without metadata indexes the walk visits every record header of the file; the map's pages
+    // behind it leave the resident set as it goes (see `McapFile::release`).
+    let file = McapFile::open(path)?;
+    let mut released = 0;
+    from_bytes(
+        path,
+        file.bytes(),
+        DEFAULT_RECORD_LENGTH_LIMIT,
+        &mut |pos| file.release(pos, &mut released),
+    )
 }
 
 /// A malformed-file error at `offset`.
@@ -83,6 +78,7 @@ pub(crate) fn from_bytes(
     path: &Path,
     buf: &[u8],
     limit: u64,
+    release: &mut dyn FnMut(usize),
 ) -> Result<Vec<MetadataRecord>, IngestError> {
     if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
         let found: Vec<String> = buf.iter().take(8).map(|b| format!("{b:02x}")).collect();
@@ -122,7 +118,7 @@ pub(crate) fn from_bytes(
     if let Some(Ok(records)) = by_index(buf, limit) {
         return Ok(records);
     }
-    match scan(buf, limit) {
+    match scan(buf, limit, release) {
         Ok(records) => Ok(records),
         Err(ScanError::TooLong { offset, length }) => Err(too_long(offset, length)),
         Err(ScanError::Bad(b)) => Err(damaged(b)),
@@ -219,10 +215,15 @@ fn by_index(buf: &[u8], limit: u64) -> Option<Result<Vec<MetadataRecord>, ScanEr
 
 /// Walks the data section from the header to the Data End record (or the footer), parsing every
 /// Metadata record; the framing must reach Data End or the footer, else the file is cut.
-fn scan(buf: &[u8], limit: u64) -> Result<Vec<MetadataRecord>, ScanError> {
+fn scan(
+    buf: &[u8],
+    limit: u64,
+    release: &mut dyn FnMut(usize),
+) -> Result<Vec<MetadataRecord>, ScanError> {
     let mut out = Vec::new();
     let mut pos = MAGIC.len();
     loop {
+        release(pos);
         if pos >= buf.len() {
             return Err(bad(
                 pos,
@@ -381,7 +382,12 @@ mod tests {
     }
 
     fn read(buf: &[u8]) -> Result<Vec<MetadataRecord>, IngestError> {
-        from_bytes(Path::new("t.mcap"), buf, DEFAULT_RECORD_LENGTH_LIMIT)
+        from_bytes(
+            Path::new("t.mcap"),
+            buf,
+            DEFAULT_RECORD_LENGTH_LIMIT,
+            &mut |_| {},
+        )
     }
 
     #[test]
@@ -441,7 +447,7 @@ mod tests {
         );
         // Over the limit.
         let f = file(&[record(op::METADATA, &meta_body("big", &[("k", "v")]))]);
-        let e = from_bytes(Path::new("t.mcap"), &f, 4).unwrap_err();
+        let e = from_bytes(Path::new("t.mcap"), &f, 4, &mut |_| {}).unwrap_err();
         assert!(matches!(e, IngestError::RecordTooLong { .. }), "{e}");
         // Not MCAP.
         assert!(matches!(
@@ -490,7 +496,9 @@ mod tests {
             Some(Ok(r)) => r,
             _ => panic!("the writer emits metadata indexes"),
         };
-        let scanned = scan(&buf, DEFAULT_RECORD_LENGTH_LIMIT).ok().unwrap();
+        let scanned = scan(&buf, DEFAULT_RECORD_LENGTH_LIMIT, &mut |_| {})
+            .ok()
+            .unwrap();
         assert_eq!(indexed, scanned);
         assert_eq!(read_metadata(&path).unwrap(), indexed);
         assert_eq!(

@@ -192,6 +192,10 @@ pub(crate) enum Order {
     LogTime,
 }
 
+/// Bytes on each side of a released range also dropped: wider than the kernel's fault-around
+/// window (64 KiB by default).
+const FAULT_AROUND: u64 = 256 << 10;
+
 /// A memory-mapped MCAP file.
 pub(crate) struct McapFile {
     path: PathBuf,
@@ -278,14 +282,14 @@ impl McapFile {
         }
     }
 
-    fn bytes(&self) -> &[u8] {
+    pub(crate) fn bytes(&self) -> &[u8] {
         self.map.as_deref().unwrap_or(&self.owned)
     }
 
     /// Drops the mapped pages of `[*released, upto)` from this process's resident set once 16 MiB
     /// have been read past, so a long read keeps the map's footprint small (the pages stay in the
     /// page cache and fault back in from the file if touched again).
-    fn release(&self, upto: usize, released: &mut usize) {
+    pub(crate) fn release(&self, upto: usize, released: &mut usize) {
         const STEP: usize = 16 << 20;
         const PAGE: usize = 4096;
         let Some(map) = self.map.as_ref() else {
@@ -307,25 +311,34 @@ impl McapFile {
         }
     }
 
-    /// Drops the mapped pages lying wholly inside `[start, start + len)` from the resident set
-    /// (log-time order reads chunks out of file order, so `release`'s running mark does not apply).
-    fn release_range(&self, start: u64, len: u64) {
+    /// Drops the mapped pages of `[start, start + len)`, widened by [`FAULT_AROUND`] on each side,
+    /// from the resident set. Log-time order reads chunks out of file order, so `release`'s
+    /// running mark does not apply there. The widening is there because the kernel maps a window
+    /// of neighbouring pages on each fault ("fault-around", 64 KiB by default): reading a chunk
+    /// maps the tail of the record before it, probing an index maps its neighbours. Dropping a
+    /// page that is still wanted costs only a fault: it comes back with the same file content.
+    pub(crate) fn release_range(&self, start: u64, len: u64) {
         const PAGE: usize = 4096;
         let Some(map) = self.map.as_ref() else {
             return;
         };
-        let (Ok(start), Ok(len)) = (usize::try_from(start), usize::try_from(len)) else {
-            return;
-        };
-        let end = start.saturating_add(len).min(map.len()) / PAGE * PAGE;
-        let start = start.div_ceil(PAGE) * PAGE;
+        let start = usize::try_from(start.saturating_sub(FAULT_AROUND)).unwrap_or(usize::MAX);
+        let len = usize::try_from(len.saturating_add(2 * FAULT_AROUND)).unwrap_or(usize::MAX);
+        let end = start.saturating_add(len).min(map.len());
+        let start = start / PAGE * PAGE;
         if end > start {
-            // SAFETY: as in `release`: a read-only file mapping, and nothing borrows these pages
-            // (the group's messages live in the collector's arena, already delivered).
+            // SAFETY: a read-only file mapping: MADV_DONTNEED only drops resident pages, which
+            // fault back in with the same file content if touched again (a message delivered
+            // straight from the map stays valid). Errors only mean the pages stay resident.
             let _ = unsafe {
                 map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
             };
         }
+    }
+
+    /// Drops the mapped pages near `offset`, after a small probe there (an index record's header).
+    fn release_around(&self, offset: u64) {
+        self.release_range(offset, 64);
     }
 
     fn check_magic(&self) -> Result<(), IngestError> {
@@ -447,6 +460,14 @@ impl McapFile {
     /// decompressed. Any top-level Message record, or framing that cannot be walked (damage:
     /// then none can be ruled out), makes the read stream instead.
     fn unindexed_messages(&self, s: &Summary) -> Option<String> {
+        let reason = self.walk_data_section(s);
+        // The walk touched a record header every few hundred KiB of the file: none of it is
+        // needed until the read proper, so none of it stays resident.
+        self.release_range(0, u64::MAX);
+        reason
+    }
+
+    fn walk_data_section(&self, s: &Summary) -> Option<String> {
         let buf = self.bytes();
         let chunks: BTreeMap<u64, u64> = s
             .chunk_indexes
@@ -465,7 +486,9 @@ impl McapFile {
             )
         };
         let mut pos = MAGIC.len();
+        let mut released = 0;
         while pos < data_end {
+            self.release(pos, &mut released);
             if let Some(&len) = chunks.get(&(pos as u64)) {
                 match usize::try_from(len)
                     .ok()
@@ -610,10 +633,13 @@ impl McapFile {
             .into_iter()
             .filter(|ci| {
                 let has_wanted = ci.message_index_offsets.is_empty()
-                    || ci
-                        .message_index_offsets
-                        .iter()
-                        .any(|(id, &at)| wanted.contains(id) && index_has_entries(buf, at));
+                    || ci.message_index_offsets.iter().any(|(id, &at)| {
+                        let has = wanted.contains(id) && index_has_entries(buf, at);
+                        // The probe faulted in the map around `at`: give those pages back now,
+                        // or a long file's indexes would stay resident all through the read.
+                        self.release_around(at);
+                        has
+                    });
                 has_wanted && ci.message_end_time >= lo && ci.message_start_time < hi
             })
             .collect();
@@ -639,14 +665,28 @@ impl McapFile {
                 continue;
             }
             // Log-time order: chunks whose log-time ranges overlap are merged as one group.
+            // A chunk starting exactly where the group ends joins it only if it lies earlier in
+            // the file than one of the group's chunks (ties are delivered in file order);
+            // otherwise delivering the group first already gives that order. Without this,
+            // writers that cut chunks between two messages of the same time would chain every
+            // chunk of the file into one group, held in memory at once.
             let mut j = i + 1;
             let mut group_end = chunks[i].message_end_time;
-            while j < chunks.len() && chunks[j].message_start_time <= group_end {
+            let mut group_last_offset = chunks[i].chunk_start_offset;
+            while j < chunks.len()
+                && (chunks[j].message_start_time < group_end
+                    || (chunks[j].message_start_time == group_end
+                        && chunks[j].chunk_start_offset < group_last_offset))
+            {
                 group_end = group_end.max(chunks[j].message_end_time);
+                group_last_offset = group_last_offset.max(chunks[j].chunk_start_offset);
                 j += 1;
             }
+            // Collected in file order, so the collector's stable sort keeps ties in file order.
+            let mut group: Vec<&mcap::records::ChunkIndex> = chunks[i..j].to_vec();
+            group.sort_by_key(|ci| ci.chunk_start_offset);
             let mut collector = Collector::default();
-            for ci in &chunks[i..j] {
+            for ci in &group {
                 if let Some(body) = st.indexed_chunk_body(buf, ci) {
                     let mut chunk_buf = std::mem::take(&mut st.chunk_buf);
                     let result =
@@ -658,8 +698,12 @@ impl McapFile {
             collector.deliver(sink)?;
             // The group's messages were copied into the collector's arena: its chunks' mapped
             // pages are not read again, so they leave the resident set (as in file order).
+            // Their message indexes follow them and were probed: those pages go too.
             for ci in &chunks[i..j] {
-                self.release_range(ci.chunk_start_offset, ci.chunk_length);
+                self.release_range(
+                    ci.chunk_start_offset,
+                    ci.chunk_length.saturating_add(ci.message_index_length),
+                );
             }
             i = j;
         }
@@ -1281,6 +1325,64 @@ mod tests {
         };
         let r = file.read(&options, Order::File, &mut sink)?;
         Ok((sink.0, r))
+    }
+
+    /// A file whose messages share log times (in pairs, and out of order), so chunk boundaries
+    /// fall between messages of the same time and chunks overlap in time.
+    fn tied_file(times: impl Fn(u32) -> u64) -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(300))
+            .create(&mut out)
+            .unwrap();
+        let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
+        let a = w
+            .add_channel(schema, "/a", "json", &Default::default())
+            .unwrap();
+        for i in 0..N {
+            let t = times(i);
+            let header = mcap::records::MessageHeader {
+                channel_id: a,
+                sequence: i,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, format!("{{\"i\":{i}}}").as_bytes())
+                .unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        out.into_inner()
+    }
+
+    #[test]
+    fn log_time_order_keeps_ties_in_file_order_across_chunk_boundaries() {
+        let pairs = |i: u32| 1000 + u64::from(i / 2) * 10;
+        let shuffled = |i: u32| 1000 + u64::from((i * 37) % 60 / 2) * 10;
+        let steps = |i: u32| 1000 + u64::from(i / 9) * 10;
+        for (k, times) in [&pairs as &dyn Fn(u32) -> u64, &shuffled, &steps]
+            .into_iter()
+            .enumerate()
+        {
+            let file = McapFile::from_bytes("tied.mcap", tied_file(times));
+            let options = ReadOptions::default();
+            let mut in_file = Collect::default();
+            let r = file.read(&options, Order::File, &mut in_file).unwrap();
+            assert!(r.chunks > 5, "multi-chunk: {}", r.chunks);
+            let mut by_time = Collect::default();
+            file.read(&options, Order::LogTime, &mut by_time).unwrap();
+            let mut want = in_file.0.clone();
+            want.sort_by_key(|m| m.2); // stable: ties stay in file order
+            let first = by_time.0.iter().zip(&want).position(|(a, b)| a != b);
+            assert_eq!(
+                (by_time.0.len(), first),
+                (want.len(), None),
+                "variant {k}: first difference at {first:?}: {:?} vs {:?}",
+                first.map(|i| &by_time.0[i]),
+                first.map(|i| &want[i])
+            );
+        }
     }
 
     #[test]
