@@ -37,6 +37,7 @@
 
 pub mod engine;
 mod error;
+mod output;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -203,7 +204,7 @@ pub fn apply(
     // The input's channels first, under their own ids; apply's two after the largest ids.
     let mut ids = std::collections::HashMap::new();
     for c in &channels {
-        ids.insert(c.id, register(&mut w, c).map_err(write)?);
+        ids.insert(c.id, output::register(&mut w, c).map_err(write)?);
     }
     let max_schema = channels
         .iter()
@@ -296,60 +297,50 @@ pub fn apply(
     let file_len = std::fs::metadata(&opts.input)
         .map(|m| m.len().max(1))
         .unwrap_or(1);
-    let mut sink = Sink {
-        opts,
-        plan: &plan,
-        selected: &selected,
-        w,
-        ids,
-        rows_start: None,
-        decoder: SignalDecoder::new(&opts.input, &plan.specs, &registry).map_err(ingest)?,
-        engine,
-        bias_ch,
-        comp_ch,
-        rows: Vec::new(),
-        copied: 0,
-        bins: 0,
-        defined: 0,
-        rates_checked: false,
-        error: None,
-        file_len,
-        progress: &mut *progress,
-        last_fraction: 0.0,
-        json: String::with_capacity(256),
-    };
-    let read_opts = ReadOptions {
-        mode: ReadMode::Auto,
-        strict: true,
-        ..ReadOptions::default()
-    };
-    let read = driftfuse_mcap::read_messages(&opts.input, &read_opts, &mut sink);
-    if let Some(e) = sink.error.take() {
-        return Err(e);
-    }
-    let report = read.map_err(|e| plan.topic_error(e))?;
-    sink.decoder
-        .check_topics(report.damage.as_ref())
-        .map_err(|e| plan.topic_error(e))?;
-    let mut rows = std::mem::take(&mut sink.rows);
-    sink.engine
-        .finish(&mut rows)
-        .map_err(|source| ApplyError::Features {
-            input: opts.input.clone(),
-            source: Box::new(source),
-        })?;
-    if sink.rows_start.is_none() {
-        sink.rows_start = rows.first().map(|r| r.t_ns);
-    }
-    sink.check_rates()?;
-    sink.emit(&mut rows)?;
-    let Sink {
-        w,
-        copied,
-        bins,
-        defined,
-        ..
-    } = sink;
+    let known = ids.keys().copied().collect();
+    let decoder = SignalDecoder::new(&opts.input, &plan.specs, &registry).map_err(ingest)?;
+    let (out, writer) = output::pair(w, ids);
+    // The writer compresses on its own thread while this one reads, decodes and predicts
+    // (`output` explains why; the file is the same bytes as one thread would write).
+    let (read, written) = std::thread::scope(|scope| {
+        let writer = scope.spawn(move || writer.run());
+        let mut sink = Sink {
+            opts,
+            plan: &plan,
+            selected: &selected,
+            out,
+            known,
+            rows_start: None,
+            decoder,
+            engine,
+            bias_ch,
+            comp_ch,
+            rows: Vec::new(),
+            copied: 0,
+            bins: 0,
+            defined: 0,
+            rates_checked: false,
+            error: None,
+            file_len,
+            progress: &mut *progress,
+            last_fraction: 0.0,
+            json: String::with_capacity(256),
+        };
+        let read = sink.read_all();
+        // Closing (or, on an error, dropping) the sending end ends the writer's loop.
+        let closed = sink.out.close();
+        let counts = (sink.copied, sink.bins, sink.defined);
+        drop(sink);
+        let written = match writer.join() {
+            Ok(w) => w,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        let read = read.and_then(|()| closed.map_err(|output::Closed| writer_stopped()));
+        (read.map(|()| counts), written)
+    });
+    // A write failure stops the read loop too; it is the error to report.
+    let w = written.map_err(write)?;
+    let (copied, bins, defined) = read?;
     w.finish().map_err(write)?;
     (progress)(1.0);
     if defined == 0 {
@@ -368,24 +359,6 @@ pub fn apply(
         defined_bins: defined,
         notes,
     })
-}
-
-fn register(
-    w: &mut McapFileWriter,
-    c: &ChannelInfo,
-) -> Result<ChannelId, driftfuse_mcap::write::WriteError> {
-    let schema_id = match &c.schema {
-        Some(s) => w.add_schema_with_id(
-            s.id,
-            SchemaDef {
-                name: &s.name,
-                encoding: &s.encoding,
-                data: &s.data,
-            },
-        )?,
-        None => 0,
-    };
-    w.add_channel_with_id(c.id, schema_id, &c.topic, &c.message_encoding, &c.metadata)
 }
 
 /// A duration in ns as the pipeline writes spans (`"10ms"`, `"1s"`).
@@ -661,9 +634,10 @@ struct Sink<'a> {
     opts: &'a ApplyOptions,
     plan: &'a Plan,
     selected: &'a Selected,
-    w: McapFileWriter,
-    /// Input channel id → the output's handle (the same id).
-    ids: std::collections::HashMap<u16, ChannelId>,
+    /// The writer thread's queue.
+    out: output::Output,
+    /// Input channel ids registered in the output.
+    known: std::collections::HashSet<u16>,
     /// Start of the first reported bin.
     rows_start: Option<i64>,
     decoder: SignalDecoder<'a>,
@@ -683,11 +657,31 @@ struct Sink<'a> {
 }
 
 impl Sink<'_> {
-    fn write_err(&self, source: driftfuse_mcap::write::WriteError) -> ApplyError {
-        ApplyError::Write {
-            out: self.opts.out.clone(),
-            source: Box::new(source),
+    /// Reads the whole log through this sink, then derives and writes the last bins.
+    fn read_all(&mut self) -> Result<(), ApplyError> {
+        let read_opts = ReadOptions {
+            mode: ReadMode::Auto,
+            strict: true,
+            ..ReadOptions::default()
+        };
+        let input = self.opts.input.clone();
+        let read = driftfuse_mcap::read_messages(&input, &read_opts, self);
+        if let Some(e) = self.error.take() {
+            return Err(e);
         }
+        let report = read.map_err(|e| self.plan.topic_error(e))?;
+        self.decoder
+            .check_topics(report.damage.as_ref())
+            .map_err(|e| self.plan.topic_error(e))?;
+        let mut rows = std::mem::take(&mut self.rows);
+        self.engine
+            .finish(&mut rows)
+            .map_err(|e| self.features_err(e))?;
+        if self.rows_start.is_none() {
+            self.rows_start = rows.first().map(|r| r.t_ns);
+        }
+        self.check_rates()?;
+        self.emit(&mut rows)
     }
 
     fn features_err(&self, source: driftfuse_features::FeatureError) -> ApplyError {
@@ -810,9 +804,9 @@ impl Sink<'_> {
                     ));
                 }
             }
-            self.w
-                .write(self.bias_ch, stamp, stamp, self.json.as_bytes())
-                .map_err(|e| self.write_err(e))?;
+            self.out
+                .derived(self.bias_ch, stamp, self.json.as_bytes())
+                .map_err(|output::Closed| writer_stopped())?;
             self.bins += 1;
             if let Some((r, b)) = comp {
                 let msg = format!(
@@ -820,14 +814,23 @@ impl Sink<'_> {
                     num(r),
                     num(b)
                 );
-                self.w
-                    .write(self.comp_ch, stamp, stamp, msg.as_bytes())
-                    .map_err(|e| self.write_err(e))?;
+                self.out
+                    .derived(self.comp_ch, stamp, msg.as_bytes())
+                    .map_err(|output::Closed| writer_stopped())?;
                 self.defined += 1;
             }
         }
         rows.clear();
         Ok(())
+    }
+}
+
+/// The read loop's error when the writer thread has stopped; the writer's own error (what
+/// `apply` reports) comes when the thread is joined.
+fn writer_stopped() -> ApplyError {
+    ApplyError::Option {
+        option: "--out",
+        problem: "the output's writer stopped".into(),
     }
 }
 
@@ -841,16 +844,9 @@ fn num(v: f64) -> String {
 impl MessageSink for Sink<'_> {
     fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
         // Channels the summary did not list (a file read streamed) are registered as met.
-        if !self.ids.contains_key(&channel.id) {
-            match register(&mut self.w, channel) {
-                Ok(id) => {
-                    self.ids.insert(channel.id, id);
-                }
-                Err(e) => {
-                    self.error = Some(self.write_err(e));
-                    return Err(IngestError::InvalidSpec("stopped: writing failed".into()));
-                }
-            }
+        if self.known.insert(channel.id) && self.out.channel(channel).is_err() {
+            self.error = Some(writer_stopped());
+            return Err(IngestError::InvalidSpec("stopped: writing failed".into()));
         }
         self.decoder.channel(channel)
     }
@@ -864,8 +860,7 @@ impl MessageSink for Sink<'_> {
             s.error = Some(e);
             Err(IngestError::InvalidSpec("stopped".into()))
         };
-        let id = self.ids.get(&m.channel_id).copied();
-        let (Some(id), Some(_)) = (id, channel) else {
+        if !self.known.contains(&m.channel_id) || channel.is_none() {
             return stop(
                 self,
                 ApplyError::Ingest {
@@ -877,12 +872,8 @@ impl MessageSink for Sink<'_> {
                 },
             );
         };
-        if let Err(e) =
-            self.w
-                .write_with_sequence(id, m.sequence, m.log_time, m.publish_time, m.data)
-        {
-            let e = self.write_err(e);
-            return stop(self, e);
+        if self.out.copy(m).is_err() {
+            return stop(self, writer_stopped());
         }
         self.copied += 1;
         let engine = &mut self.engine;
