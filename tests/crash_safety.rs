@@ -13,20 +13,16 @@ use std::time::{Duration, Instant};
 mod common;
 use common::{TINY_PIPELINE as PIPELINE, TINY_SPEC as SPEC};
 
-/// splitmix64: a seeded sequence of delays without a dependency.
-struct Rng(u64);
+/// A seeded sequence of kill delays (the foundation crate's SplitMix64).
+struct Rng(driftfuse_core::rng::SplitMix64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+    fn new(seed: u64) -> Self {
+        Rng(driftfuse_core::rng::SplitMix64::new(seed))
     }
     /// Uniform in `[lo, hi]` milliseconds.
     fn millis(&mut self, lo: u64, hi: u64) -> Duration {
-        Duration::from_millis(lo + self.next() % (hi - lo + 1))
+        Duration::from_millis(self.0.below(lo, hi + 1))
     }
 }
 
@@ -108,7 +104,7 @@ fn killed_sim_leaves_no_partial_output() {
     let out = work.join("x.mcap");
     let a = args(out.to_str().expect("utf-8 path"));
     let a = a.each_ref().map(String::as_str);
-    let mut rng = Rng(0x5eed_0001);
+    let mut rng = Rng::new(0x5eed_0001);
     let (mut killed, mut finished) = (0, 0);
     for i in 0..20 {
         let delay = rng.millis(5, 300);
@@ -179,7 +175,7 @@ fn killed_run_leaves_no_partial_run_and_no_poisoned_cache() {
     let clean_cache = dir.path().join("clean-cache");
     let cache = dir.path().join("cache");
 
-    let mut rng = Rng(0x5eed_0002);
+    let mut rng = Rng::new(0x5eed_0002);
     let (mut killed, mut finished) = (0, 0);
     for i in 0..16 {
         // Even rounds start cold and are killed anywhere in the run (simulation, fitting,
@@ -291,7 +287,7 @@ fn killed_apply_leaves_no_partial_output() {
     let out = work.join("x.mcap");
     let a = args("x.mcap");
     let a = a.each_ref().map(String::as_str);
-    let mut rng = Rng(0x5eed_0003);
+    let mut rng = Rng::new(0x5eed_0003);
     let (mut killed, mut finished) = (0, 0);
     for i in 0..16 {
         let delay = rng.millis(5, full + 30);

@@ -74,7 +74,7 @@ fn main() {
     for n in sizes {
         // Only one series alive at a time, so VmHWM is this size's peak once it exceeds the last.
         let mut rng = Rng::new(n as u64);
-        let y: Vec<f64> = (0..n).map(|_| 10.0 + 0.3 * rng.normal()).collect();
+        let y: Vec<f64> = (0..n).map(|_| 10.0 + 0.3 * rng.normal_polar()).collect();
         let input_bytes = (n * 8) as f64;
         let hwm0 = vm_hwm_bytes().unwrap_or(0) as f64;
 

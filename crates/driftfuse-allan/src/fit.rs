@@ -64,55 +64,8 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 /// sqrt(2 ln 2 / pi), the flicker (bias instability) floor factor, 0.6643.
 pub const FLICKER_FACTOR: f64 = 0.664_282_466_918_203_6;
 
-/// The unit of the rate samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-pub enum RateUnit {
-    /// rad/s.
-    #[serde(rename = "rad/s")]
-    RadPerS,
-    /// deg/s.
-    #[serde(rename = "deg/s")]
-    DegPerS,
-    /// deg/h (the default, and the paper's unit).
-    #[default]
-    #[serde(rename = "deg/h")]
-    DegPerH,
-}
-
-impl RateUnit {
-    /// Multiply a value in this unit by this to get deg/h.
-    pub fn to_deg_per_h(self) -> f64 {
-        match self {
-            RateUnit::RadPerS => 3600.0 / DEG,
-            RateUnit::DegPerS => 3600.0,
-            RateUnit::DegPerH => 1.0,
-        }
-    }
-
-    /// The unit as written on the command line (`"rad/s"`).
-    pub fn name(self) -> &'static str {
-        match self {
-            RateUnit::RadPerS => "rad/s",
-            RateUnit::DegPerS => "deg/s",
-            RateUnit::DegPerH => "deg/h",
-        }
-    }
-}
-
-impl std::str::FromStr for RateUnit {
-    type Err = AllanError;
-    fn from_str(s: &str) -> Result<RateUnit> {
-        match s.trim().to_ascii_lowercase().replace(' ', "").as_str() {
-            "rad/s" => Ok(RateUnit::RadPerS),
-            "deg/s" | "°/s" => Ok(RateUnit::DegPerS),
-            "deg/h" | "°/h" | "dph" => Ok(RateUnit::DegPerH),
-            _ => Err(AllanError::BadOption {
-                name: "unit",
-                reason: format!("`{s}` is not one of rad/s, deg/s, deg/h"),
-            }),
-        }
-    }
-}
+/// The unit of the rate samples (deg/h by default, the paper's), from the shared vocabulary.
+pub use driftfuse_core::units::RateUnit;
 
 /// Options of the IEEE fit and of the slope-line reading: the tau window both read the curve
 /// in (see the module docs for the window rule).
@@ -453,7 +406,7 @@ pub fn fit_ieee_points(
     opts: &FitOptions,
 ) -> Result<Coefficients> {
     let tau_hi = opts.tau_max_s.min(opts.max_tau_fraction * duration_s);
-    let u = unit.to_deg_per_h();
+    let u = unit.dph_per_unit();
     let sel: Vec<&Point> = points
         .iter()
         .filter(|p| {
@@ -561,7 +514,7 @@ pub fn fit_ieee_points(
 /// window of `opts` (the IEEE fit's; see the module docs): B at the window's minimum, Q, N, K,
 /// R on the nearest-slope rule.
 pub fn fit_slope_lines(curve: &AllanCurve, unit: RateUnit, opts: &FitOptions) -> SlopeCoefficients {
-    let u = unit.to_deg_per_h();
+    let u = unit.dph_per_unit();
     let tau_hi = opts.tau_max_s.min(opts.max_tau_fraction * curve.duration_s);
     let min_edf = opts.min_edf.max(1.0);
     let pts: Vec<&Point> = curve
@@ -676,7 +629,7 @@ mod tests {
 
     #[test]
     fn units_convert() {
-        assert!((RateUnit::RadPerS.to_deg_per_h() - 206264.80624709636).abs() < 1e-6);
+        assert!((RateUnit::RadPerS.dph_per_unit() - 206264.80624709636).abs() < 1e-6);
         assert_eq!("deg/s".parse::<RateUnit>().unwrap(), RateUnit::DegPerS);
     }
     /// An OADEV curve at octave taus 1, 2, 4, ... s of a record `duration_s` long, with the
@@ -797,7 +750,7 @@ mod tests {
     fn slope_lines_scale_with_the_unit() {
         let dph = curve_of(&HUMP, T_LONG_S);
         let mut rad = dph.clone();
-        let f = 1.0 / RateUnit::RadPerS.to_deg_per_h();
+        let f = 1.0 / RateUnit::RadPerS.dph_per_unit();
         for p in &mut rad.points {
             p.dev *= f;
             p.ci_low *= f;

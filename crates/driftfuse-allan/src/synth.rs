@@ -28,66 +28,9 @@ pub struct NoiseSpec {
     pub r_deg_h2: f64,
 }
 
-/// A small deterministic PRNG (xoshiro256++).
-#[derive(Debug, Clone)]
-pub struct Rng {
-    s: [u64; 4],
-    spare: Option<f64>,
-}
-
-impl Rng {
-    /// Seeds the four state words from `seed` through splitmix64.
-    pub fn new(seed: u64) -> Rng {
-        let mut z = seed;
-        let mut next = || {
-            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut x = z;
-            x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            x ^ (x >> 31)
-        };
-        Rng {
-            s: [next(), next(), next(), next()],
-            spare: None,
-        }
-    }
-
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        let s = &mut self.s;
-        let r = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        r
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Standard normal.
-    pub fn normal(&mut self) -> f64 {
-        if let Some(v) = self.spare.take() {
-            return v;
-        }
-        loop {
-            let u = 2.0 * self.uniform() - 1.0;
-            let v = 2.0 * self.uniform() - 1.0;
-            let s = u * u + v * v;
-            if s > 0.0 && s < 1.0 {
-                let f = (-2.0 * s.ln() / s).sqrt();
-                self.spare = Some(v * f);
-                return u * f;
-            }
-        }
-    }
-}
+/// The synthesiser's generator: xoshiro256++ from the shared foundation crate. Its normals are
+/// [`Rng::normal_polar`] (Marsaglia's polar method), the stream `synth` has always drawn.
+pub use driftfuse_core::rng::Xoshiro256pp as Rng;
 
 /// In-place iterative radix-2 FFT of (re, im); `inverse` without the 1/n factor.
 fn fft(re: &mut [f64], im: &mut [f64], inverse: bool) {
@@ -142,7 +85,7 @@ pub fn flicker(n: usize, sigma: f64, rng: &mut Rng) -> Vec<f64> {
         hr[k] = hr[k - 1] * (0.5 + k as f64 - 1.0) / k as f64;
     }
     for v in wr.iter_mut().take(n) {
-        *v = sigma * rng.normal();
+        *v = sigma * rng.normal_polar();
     }
     fft(&mut hr, &mut hi, false);
     fft(&mut wr, &mut wi, false);
@@ -166,14 +109,14 @@ pub fn rate_dph(spec: &NoiseSpec, rate_hz: f64, n: usize, seed: u64) -> Vec<f64>
     let mut y = vec![0.0; n];
     if spec.n_deg_rt_h > 0.0 {
         let sd = spec.n_deg_rt_h * 60.0 * rate_hz.sqrt();
-        y.iter_mut().for_each(|v| *v += sd * rng.normal());
+        y.iter_mut().for_each(|v| *v += sd * rng.normal_polar());
     }
     if spec.q_urad > 0.0 {
         // Q in deg/h * s.
         let q = spec.q_urad * 1e-6 * 180.0 / std::f64::consts::PI * 3600.0;
-        let mut prev = q * rng.normal();
+        let mut prev = q * rng.normal_polar();
         for v in y.iter_mut() {
-            let e = q * rng.normal();
+            let e = q * rng.normal_polar();
             *v += (e - prev) / tau0;
             prev = e;
         }
@@ -186,7 +129,7 @@ pub fn rate_dph(spec: &NoiseSpec, rate_hz: f64, n: usize, seed: u64) -> Vec<f64>
         let step = spec.k_deg_h_rt_h / 60.0 * tau0.sqrt();
         let mut w = 0.0;
         for v in y.iter_mut() {
-            w += step * rng.normal();
+            w += step * rng.normal_polar();
             *v += w;
         }
     }
@@ -208,7 +151,7 @@ mod tests {
         let mut a = Rng::new(42);
         let mut b = Rng::new(42);
         assert_eq!(a.next_u64(), b.next_u64());
-        let xs: Vec<f64> = (0..100_000).map(|_| a.normal()).collect();
+        let xs: Vec<f64> = (0..100_000).map(|_| a.normal_polar()).collect();
         let m = xs.iter().sum::<f64>() / xs.len() as f64;
         let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / xs.len() as f64;
         assert!(m.abs() < 0.02 && (v - 1.0).abs() < 0.02, "{m} {v}");

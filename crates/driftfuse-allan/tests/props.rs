@@ -15,8 +15,8 @@ fn white_plus_walk(n: usize, seed: u64, white: f64, walk: f64) -> Vec<f64> {
     let mut w = 0.0;
     (0..n)
         .map(|_| {
-            w += walk * rng.normal();
-            white * rng.normal() + w
+            w += walk * rng.normal_polar();
+            white * rng.normal_polar() + w
         })
         .collect()
 }

@@ -110,7 +110,7 @@ fn units_scale_consistently() {
         ..Default::default()
     };
     let y = rate_dph(&spec, RATE_HZ, 1 << 16, 8);
-    let to_rad_s = 1.0 / RateUnit::RadPerS.to_deg_per_h();
+    let to_rad_s = 1.0 / RateUnit::RadPerS.dph_per_unit();
     let y_rad: Vec<f64> = y.iter().map(|v| v * to_rad_s).collect();
     let opts = AllanOptions::default();
     let a = analyze(&y, DataKind::Rate, RATE_HZ, &opts).unwrap();

@@ -454,9 +454,9 @@ impl Plan {
                     .ok_or_else(|| {
                         bad("the gyro is pulse counts but no training dataset records its pulse equivalent".into())
                     })?;
-                GyroScale::Pulses {
-                    pulse_equivalent_deg: q / 3600.0,
-                }
+                let q = driftfuse_core::units::PulseEquivalent::from_arcsec(q)
+                    .map_err(|e| bad(format!("the training dataset's pulse equivalent: {e}")))?;
+                GyroScale::pulses(q)
             }
         };
         let reference_rate_dph = datasets

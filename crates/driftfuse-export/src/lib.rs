@@ -44,7 +44,6 @@ pub mod lower;
 pub mod num;
 mod runfile;
 
-use std::io::Write as _;
 use std::path::Path;
 
 pub use error::ExportError;
@@ -303,33 +302,10 @@ fn header(
 /// # Errors
 /// [`ExportError::Io`] naming the file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
-    let io = |what: &'static str| {
-        move |source| ExportError::Io {
-            what,
-            path: path.to_path_buf(),
-            hint: "; check that the folder exists and is writable",
-            source,
-        }
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".driftfuse-export-")
-        .tempfile_in(dir)
-        .map_err(io("creating a temporary file beside"))?;
-    tmp.write_all(bytes).map_err(io("writing"))?;
-    // A temporary file is created private (0600); the export is an ordinary source file.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        tmp.as_file()
-            .set_permissions(std::fs::Permissions::from_mode(0o644))
-            .map_err(io("setting the permissions of"))?;
-    }
-    tmp.as_file().sync_all().map_err(io("syncing"))?;
-    tmp.persist(path)
-        .map_err(|e| io("renaming the temporary file to")(e.error))?;
-    Ok(())
+    driftfuse_core::atomic::write(path, bytes).map_err(|source| ExportError::Io {
+        what: "writing",
+        path: path.to_path_buf(),
+        hint: "; check that the folder exists and is writable",
+        source,
+    })
 }

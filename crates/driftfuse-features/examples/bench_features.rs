@@ -53,13 +53,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // copied, between the four frames).
     let t0 = Instant::now();
     let t: Vec<i64> = (0..rows as i64).map(|i| i * 10_000_000).collect();
-    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut noise = move || {
-        state = state
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng = driftfuse_core::rng::SplitMix64::new(0x9E37_79B9_7F4A_7C15);
+    let mut noise = move || rng.uniform() - 0.5;
     let mut pulses = Vec::with_capacity(rows);
     let mut t_a = Vec::with_capacity(rows);
     let mut t_b = Vec::with_capacity(rows);

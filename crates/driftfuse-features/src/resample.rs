@@ -26,61 +26,9 @@ pub const BIAS_COLUMN: &str = "bias_dph";
 /// timestamps from different epochs allocating without bound.
 const MAX_BINS: usize = 50_000_000;
 
-/// The unit of a gyro signal logged as a rate. In TOML `"rad/s"`, `"deg/s"` or `"deg/h"`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum RateUnit {
-    /// Radians per second (ROS `sensor_msgs/msg/Imu` `angular_velocity`).
-    #[serde(rename = "rad/s")]
-    RadPerS,
-    /// Degrees per second.
-    #[serde(rename = "deg/s")]
-    DegPerS,
-    /// Degrees per hour (the unit of every rate driftfuse computes).
-    #[serde(rename = "deg/h")]
-    DegPerH,
-}
-
-impl RateUnit {
-    /// Every unit, in the order the error messages list them.
-    pub const ALL: [RateUnit; 3] = [Self::RadPerS, Self::DegPerS, Self::DegPerH];
-
-    /// `rad/s`, `deg/s` or `deg/h`.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::RadPerS => "rad/s",
-            Self::DegPerS => "deg/s",
-            Self::DegPerH => "deg/h",
-        }
-    }
-
-    /// Degrees per hour in one of this unit: 180/π · 3600 for rad/s, 3600 for deg/s, 1 for deg/h.
-    pub fn dph_per_unit(self) -> f64 {
-        match self {
-            Self::RadPerS => 3600.0 * 180.0 / std::f64::consts::PI,
-            Self::DegPerS => 3600.0,
-            Self::DegPerH => 1.0,
-        }
-    }
-}
-
-impl std::fmt::Display for RateUnit {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl std::str::FromStr for RateUnit {
-    type Err = String;
-    /// `rad/s`, `deg/s` or `deg/h` (exactly as written here).
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL
-            .into_iter()
-            .find(|u| u.as_str() == s)
-            .ok_or_else(|| {
-                format!("unknown rate unit `{s}`; use \"rad/s\", \"deg/s\" or \"deg/h\"")
-            })
-    }
-}
+/// The unit of a gyro signal logged as a rate (in TOML `"rad/s"`, `"deg/s"` or `"deg/h"`), from
+/// the shared vocabulary.
+pub use driftfuse_core::units::RateUnit;
 
 /// What the gyro signal's values are, and so how a bin's rate is formed from them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,6 +45,16 @@ pub enum GyroScale {
         /// The unit of the signal's values.
         unit: RateUnit,
     },
+}
+
+impl GyroScale {
+    /// Pulse counts of an RLG with pulse equivalent `q` (the shared unit type: no hand
+    /// conversion from arcsec).
+    pub fn pulses(q: driftfuse_core::units::PulseEquivalent) -> Self {
+        GyroScale::Pulses {
+            pulse_equivalent_deg: q.deg(),
+        }
+    }
 }
 
 /// How the gyro signal becomes a rate in deg/h, and the declared reference rate.

@@ -6,18 +6,6 @@ use serde::{Deserialize, Deserializer};
 
 use crate::FeatureError;
 
-/// Units accepted after the number, longest first so `ms` wins over `m`-prefixed lookups.
-const UNITS: &[(&str, i64)] = &[
-    ("ns", 1),
-    ("us", 1_000),
-    ("µs", 1_000),
-    ("ms", 1_000_000),
-    ("s", 1_000_000_000),
-    ("min", 60_000_000_000),
-    ("h", 3_600_000_000_000),
-    ("d", 86_400_000_000_000),
-];
-
 /// A non-negative time span, held as whole nanoseconds.
 ///
 /// Parsed from a number followed by one unit: `ns`, `us` (or `µs`), `ms`, `s`, `min`, `h`, `d`.
@@ -47,84 +35,12 @@ impl TimeSpan {
     /// [`FeatureError::InvalidDuration`] naming the input and what is wrong with it (missing number,
     /// unknown unit with the closest known one, negative, fractional nanoseconds, overflow).
     pub fn parse(input: &str) -> Result<Self, FeatureError> {
-        let err = |reason: String| FeatureError::InvalidDuration {
-            input: input.to_string(),
-            reason,
-        };
-        let s = input.trim();
-        if s.is_empty() {
-            return Err(err(
-                "empty string; write a number and a unit, e.g. \"10s\"".into()
-            ));
-        }
-        if s.starts_with('-') {
-            return Err(err("durations cannot be negative".into()));
-        }
-        let split = s
-            .char_indices()
-            .find(|(_, c)| !(c.is_ascii_digit() || *c == '.'))
-            .map_or(s.len(), |(i, _)| i);
-        let (number, unit) = (&s[..split], s[split..].trim());
-        if number.is_empty() {
-            return Err(err("no number before the unit; write e.g. \"10s\"".into()));
-        }
-        if unit.is_empty() {
-            return Err(err(format!(
-                "no unit after {number}; add one of {}",
-                unit_list()
-            )));
-        }
-        let Some(&(_, scale)) = UNITS.iter().find(|(u, _)| *u == unit) else {
-            let best = UNITS
-                .iter()
-                .map(|(u, _)| (strsim::levenshtein(u, unit), *u))
-                .min()
-                .map(|(_, u)| u)
-                .unwrap_or("s");
-            return Err(err(format!(
-                "unknown unit `{unit}` (did you mean `{best}`?); units: {}",
-                unit_list()
-            )));
-        };
-        let (int_part, frac_part) = match number.split_once('.') {
-            Some((i, f)) => (i, f),
-            None => (number, ""),
-        };
-        if frac_part.contains('.') || (int_part.is_empty() && frac_part.is_empty()) {
-            return Err(err(format!("`{number}` is not a number")));
-        }
-        let overflow = || err("too large (more than about 292 years)".into());
-        let int_value: i64 = if int_part.is_empty() {
-            0
-        } else {
-            int_part.parse().map_err(|_| overflow())?
-        };
-        let mut ns = int_value.checked_mul(scale).ok_or_else(overflow)?;
-        if !frac_part.is_empty() {
-            let digits = frac_part.trim_end_matches('0');
-            if !digits.is_empty() {
-                // A unit is at most 8.64e13 ns, so a fraction with more digits than fit in the
-                // exact arithmetic below cannot be a whole number of nanoseconds anyway.
-                let too_many = || {
-                    err(format!(
-                        "too many decimal places ({}); a duration is held in whole nanoseconds",
-                        digits.len()
-                    ))
-                };
-                let frac: i128 = digits.parse().map_err(|_| too_many())?;
-                let denom = u32::try_from(digits.len())
-                    .ok()
-                    .and_then(|n| 10_i128.checked_pow(n))
-                    .ok_or_else(too_many)?;
-                let scaled = frac.checked_mul(i128::from(scale)).ok_or_else(too_many)?;
-                if scaled % denom != 0 {
-                    return Err(err("not a whole number of nanoseconds".into()));
-                }
-                let add = i64::try_from(scaled / denom).map_err(|_| overflow())?;
-                ns = ns.checked_add(add).ok_or_else(overflow)?;
-            }
-        }
-        Ok(Self { ns })
+        driftfuse_core::duration::parse_ns(input)
+            .map(|ns| Self { ns })
+            .map_err(|e| FeatureError::InvalidDuration {
+                input: e.input,
+                reason: e.reason,
+            })
     }
 
     /// The span in nanoseconds.
@@ -143,23 +59,10 @@ impl TimeSpan {
     }
 }
 
-fn unit_list() -> String {
-    UNITS.iter().map(|(u, _)| *u).collect::<Vec<_>>().join(", ")
-}
-
 impl fmt::Display for TimeSpan {
     /// The largest unit that divides the span exactly, e.g. `10s`, `90s`, `2h`, `1500ms`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.ns == 0 {
-            return write!(f, "0s");
-        }
-        let (unit, scale) = UNITS
-            .iter()
-            .rev()
-            .find(|(u, scale)| *u != "µs" && self.ns % scale == 0)
-            .copied()
-            .unwrap_or(("ns", 1));
-        write!(f, "{}{unit}", self.ns / scale)
+        f.write_str(&driftfuse_core::duration::format_ns(self.ns))
     }
 }
 

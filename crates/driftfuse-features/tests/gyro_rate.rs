@@ -159,8 +159,8 @@ fn units_convert_to_deg_per_hour() {
     for u in RateUnit::ALL {
         assert_eq!(u.as_str().parse::<RateUnit>(), Ok(u));
     }
-    let e = "rad/sec".parse::<RateUnit>().unwrap_err();
-    assert!(e.contains("rad/sec") && e.contains("\"rad/s\""), "{e}");
+    let e = "rad/sec".parse::<RateUnit>().unwrap_err().to_string();
+    assert!(e.contains("rad/sec") && e.contains("rad/s,"), "{e}");
 }
 
 #[test]

@@ -154,21 +154,13 @@ impl McapFileWriter {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        let mut builder = tempfile::Builder::new();
-        builder.prefix(".driftfuse-").suffix(".mcap.tmp");
-        // A temp file is private (0600) by default; the finished file should get the ordinary
-        // mode of a new file (0666 less the umask), like any other output.
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            builder.permissions(std::fs::Permissions::from_mode(0o666));
-        }
-        let tmp = builder
-            .tempfile_in(&dir)
-            .map_err(|source| WriteError::CreateTemp {
-                path: path.clone(),
-                dir,
-                source,
+        let tmp =
+            driftfuse_core::atomic::temp_beside(&path, "", ".mcap.tmp").map_err(|source| {
+                WriteError::CreateTemp {
+                    path: path.clone(),
+                    dir,
+                    source,
+                }
             })?;
         let compression = match options.compression {
             ChunkCompression::None => None,

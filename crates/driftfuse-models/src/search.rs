@@ -13,6 +13,7 @@
 //! distance of standardized rows, the noise of first differences). It sets where candidates lie,
 //! not any fitted value; the scores that choose among them come only from held-out blocks.
 
+use driftfuse_core::rng::SplitMix64;
 use ndarray::{Array2, ArrayView1, ArrayView2, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -159,23 +160,9 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// splitmix64: a tiny, well-mixed, seedable generator (deterministic across platforms).
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn log_uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        (lo.ln() + self.unit() * (hi.ln() - lo.ln())).exp()
-    }
+/// Log-uniform in `[lo, hi)` from one uniform draw.
+fn log_uniform(rng: &mut SplitMix64, lo: f64, hi: f64) -> f64 {
+    (lo.ln() + rng.uniform() * (hi.ln() - lo.ln())).exp()
 }
 
 /// One (C, gamma, epsilon) candidate.
@@ -271,12 +258,12 @@ pub fn candidates(spec: &SearchSpec, d: &SvrDefaults) -> Result<Vec<Candidate>, 
                 &spec.epsilon,
                 [d.epsilon / 10.0, d.epsilon * 10.0],
             )?;
-            let mut rng = SplitMix64(seed);
+            let mut rng = SplitMix64::new(seed);
             (0..n)
                 .map(|_| Candidate {
-                    c: rng.log_uniform(cr[0], cr[1]),
-                    gamma: rng.log_uniform(gr[0], gr[1]),
-                    epsilon: rng.log_uniform(er[0], er[1]),
+                    c: log_uniform(&mut rng, cr[0], cr[1]),
+                    gamma: log_uniform(&mut rng, gr[0], gr[1]),
+                    epsilon: log_uniform(&mut rng, er[0], er[1]),
                 })
                 .collect()
         }
@@ -529,11 +516,11 @@ mod tests {
 
     #[test]
     fn splitmix_is_deterministic_and_in_range() {
-        let mut a = SplitMix64(7);
-        let mut b = SplitMix64(7);
+        let mut a = SplitMix64::new(7);
+        let mut b = SplitMix64::new(7);
         for _ in 0..100 {
-            let v = a.log_uniform(0.1, 10.0);
-            assert_eq!(v, b.log_uniform(0.1, 10.0));
+            let v = log_uniform(&mut a, 0.1, 10.0);
+            assert_eq!(v, log_uniform(&mut b, 0.1, 10.0));
             assert!((0.1..=10.0).contains(&v));
         }
     }

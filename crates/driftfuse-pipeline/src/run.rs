@@ -516,12 +516,14 @@ fn resolve_dataset(
                     })
                 }
             };
-            (
-                driftfuse_features::GyroScale::Pulses {
-                    pulse_equivalent_deg: q / 3600.0,
-                },
-                Some(q),
-            )
+            let pe = driftfuse_core::units::PulseEquivalent::from_arcsec(q).map_err(|e| {
+                PipelineError::Data {
+                    what: format!("dataset `{name}`: {e}"),
+                    hint: "fix gyro.pulse_equivalent_arcsec (the angle of one pulse, arcsec)"
+                        .into(),
+                }
+            })?;
+            (driftfuse_features::GyroScale::pulses(pe), Some(q))
         }
     };
     let spec_ref = sim_spec
@@ -1180,18 +1182,6 @@ fn column(frame: &DataFrame, name: &str) -> Option<Vec<f64>> {
     )
 }
 
-/// SplitMix64, for the seeded bootstrap.
-struct SplitMix(u64);
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-}
-
 /// RMSE and centred RMSE of `err` with moving-block bootstrap intervals (central `conf`).
 fn rmse_with_ci(err: &[f64], block: usize, reps: usize, seed: u64, conf: f64) -> RmseStats {
     let n = err.len();
@@ -1219,13 +1209,13 @@ fn rmse_with_ci(err: &[f64], block: usize, reps: usize, seed: u64, conf: f64) ->
     }
     let blocks = n.div_ceil(block);
     let starts = (n - block + 1) as u64;
-    let mut rng = SplitMix(seed);
+    let mut rng = driftfuse_core::rng::SplitMix64::new(seed);
     let mut rs = Vec::with_capacity(reps);
     let mut rcs = Vec::with_capacity(reps);
     for _ in 0..reps {
         let (mut a, mut b) = (0.0, 0.0);
         for _ in 0..blocks {
-            let st = (rng.next() % starts) as usize;
+            let st = (rng.next_u64() % starts) as usize;
             a += p1[st + block] - p1[st];
             b += p2[st + block] - p2[st];
         }

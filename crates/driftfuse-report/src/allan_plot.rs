@@ -185,7 +185,7 @@ fn draw(
     let mut dmin = f64::INFINITY;
     let mut dmax = 0.0f64;
     for s in series {
-        let u = s.unit.to_deg_per_h();
+        let u = s.unit.dph_per_unit();
         for p in &s.curve.points {
             if p.dev > 0.0 {
                 tmin = tmin.min(p.tau_s);
@@ -235,7 +235,7 @@ fn draw(
 
         for (k, s) in series.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
-            let u = s.unit.to_deg_per_h();
+            let u = s.unit.dph_per_unit();
             let pts: Vec<(f64, f64)> = s
                 .curve
                 .points

@@ -321,7 +321,7 @@ impl Coeffs {
         let mut s = spec.clone();
         let spread = spec.unit.spread;
         if spread > 0.0 {
-            let mut rng = Rng::new(spec.unit.seed, 0xC0EF);
+            let mut rng = Rng::with_stream(spec.unit.seed, 0xC0EF);
             // The offset can take either sign from unit to unit.
             let g = rng.normal().clamp(-3.0, 3.0);
             s.drift.offset_dph += spread * g * s.drift.offset_dph.abs().max(0.01);
@@ -778,10 +778,10 @@ pub fn run_model(
             ),
         })?;
 
-    let mut rng_noise = Rng::new(seed, 1);
-    let mut rng_read = Rng::new(seed, 2);
-    let mut rng_phys = Rng::new(seed, 3);
-    let mut rng_sens = Rng::new(seed, 4);
+    let mut rng_noise = Rng::with_stream(seed, 1);
+    let mut rng_read = Rng::with_stream(seed, 2);
+    let mut rng_phys = Rng::with_stream(seed, 3);
+    let mut rng_sens = Rng::with_stream(seed, 4);
 
     let mut phys = Physics::new(coeffs, profile, phys_dt_ns as f64 * 1e-9, &mut rng_phys);
     let mut noise = Noise::new(&spec.noise, gyro_dt, &mut rng_noise);

@@ -10,7 +10,7 @@ use crate::error::SimError;
 /// Longest run (and longest single duration anywhere in a spec): 365 days, s. A chamber
 /// campaign is hours to weeks; a longer value is a typo (and far longer ones would overflow
 /// the nanosecond clock).
-pub const MAX_DURATION_S: f64 = 365.0 * 86400.0;
+pub const MAX_DURATION_S: f64 = driftfuse_core::duration::MAX_SECONDS;
 
 /// Largest accepted gyro read rate, Hz (`rates.gyro_hz`).
 pub const MAX_GYRO_HZ: f64 = 1e5;
@@ -1060,57 +1060,13 @@ pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimEr
 }
 
 /// Parses `"90s"`, `"30min"`, `"2h"`, `"1.5h"`, `"500ms"`, `"1d"`, `"1e3s"` into seconds. The
-/// value must be positive and at most [`MAX_DURATION_S`]; a bare number is seconds.
+/// value must be positive and at most [`MAX_DURATION_S`]; a bare number is seconds
+/// ([`driftfuse_core::duration::parse_seconds`], the same units as every duration in driftfuse).
+///
+/// # Errors
+/// What is wrong with the text, as a sentence.
 pub fn parse_duration_s(text: &str) -> Result<f64, String> {
-    let t = text.trim();
-    let b = t.as_bytes();
-    // Numeric prefix: sign, digits / `.` / `_`, then an optional exponent `e[+-]digits` (no
-    // unit starts with `e`, so `1e3s` is 1000 s).
-    let mut i = 0;
-    if matches!(b.first(), Some(b'+' | b'-')) {
-        i = 1;
-    }
-    while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.' || b[i] == b'_') {
-        i += 1;
-    }
-    if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
-        let mut j = i + 1;
-        if matches!(b.get(j), Some(b'+' | b'-')) {
-            j += 1;
-        }
-        if b.get(j).is_some_and(u8::is_ascii_digit) {
-            while j < b.len() && b[j].is_ascii_digit() {
-                j += 1;
-            }
-            i = j;
-        }
-    }
-    let (num, unit) = t.split_at(i);
-    let value: f64 = num.replace('_', "").parse().map_err(|_| {
-        format!("`{text}` is not a duration like \"90s\", \"30min\", \"2h\" (a number, then ms, s, min, h or d)")
-    })?;
-    let scale = match unit.trim() {
-        "ms" => 1e-3,
-        "s" | "" => 1.0,
-        "m" | "min" => 60.0,
-        "h" => 3600.0,
-        "d" => 86400.0,
-        other => {
-            return Err(format!(
-                "unknown unit `{other}` in duration `{text}` (use ms, s, min, h or d)"
-            ))
-        }
-    };
-    let s = value * scale;
-    if s.is_nan() || s <= 0.0 {
-        return Err(format!("duration `{text}` must be positive"));
-    }
-    if s > MAX_DURATION_S {
-        return Err(format!(
-            "duration `{text}` is longer than the maximum of 365 d ({MAX_DURATION_S} s)"
-        ));
-    }
-    Ok(s)
+    driftfuse_core::duration::parse_seconds(text).map_err(|e| e.to_string())
 }
 
 /// A number for an error message: plain, or in exponent form when huge or tiny.
@@ -1348,7 +1304,7 @@ mod tests {
         assert!(big.contains("longer than the maximum"), "{big}");
         assert!(parse_duration_s("e3s")
             .unwrap_err()
-            .contains("is not a duration"));
+            .contains("not a duration like"));
     }
 
     #[test]
