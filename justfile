@@ -62,7 +62,7 @@ check PIPELINE:
 # Simulate the paper-like chamber run, then the Allan analysis of its raw gyro with a plot.
 demo:
     cargo run --release -- sim pipelines/datasets/paper-default.toml --out runs/paper-default.mcap
-    cargo run --release -- allan --input runs/paper-default.mcap --topic /rlg/gyro --field pulses --rate 100 --scale 9 --plot runs/paper-default-allan.svg
+    cargo run --release -- allan --input runs/paper-default.mcap --topic /rlg/gyro --field pulses --plot runs/paper-default-allan.svg
 
 # Run the whole test suite (the README's test command).
 test:
@@ -81,7 +81,7 @@ inspect FILE:
 sim SPEC OUT *ARGS:
     cargo run --release -- sim {{SPEC}} --out {{OUT}} {{ARGS}}
 
-# Allan analysis of a series (e.g. `just allan runs/x.mcap --topic /rlg/gyro --field pulses --rate 100 --scale 9`).
+# Allan analysis of a series (e.g. `just allan runs/x.mcap --topic /rlg/gyro --field pulses`: rate and pulse equivalent come from the simulator's metadata; `--rate HZ --pulse-equivalent-arcsec Q` for other logs).
 allan INPUT *ARGS:
     cargo run --release -- allan --input {{INPUT}} {{ARGS}}
 

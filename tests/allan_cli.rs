@@ -4,6 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
 
 fn driftfuse(args: &[&str]) -> std::process::Output {
@@ -394,16 +396,89 @@ fn mcap_input() {
 }
 
 #[test]
-fn scale_multiplies_samples_before_the_analysis() {
+fn a_pulse_equivalent_turns_counts_into_deg_per_h() {
     let input = format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt");
+    // One pulse per sample at 1 Hz with q = 0.09 arcsec is 0.09 deg/h (1 deg/h = 1 arcsec/s), and
+    // OADEV is linear in the samples: 0.09 x the NIST SP 1065 value at tau = 1 s.
     let v = json_of(&driftfuse(&[
-        "--input", &input, "--rate", "1", "--scale", "9", "--json",
+        "--input",
+        &input,
+        "--rate",
+        "1",
+        "--pulse-equivalent-arcsec",
+        "0.09",
+        "--json",
     ]));
-    // OADEV is linear in the samples: 9 x the NIST SP 1065 value at tau = 1 s.
-    assert!(rel(point(&v, 1)["dev"].as_f64().unwrap(), 9.0 * 2.922319e-1) < 1e-4);
-    let out = driftfuse(&["--input", &input, "--rate", "1", "--scale", "0"]);
+    assert!(rel(point(&v, 1)["dev"].as_f64().unwrap(), 0.09 * 2.922319e-1) < 1e-4);
+    assert_eq!(v["pulse_equivalent_arcsec"], 0.09);
+    assert_eq!(v["unit"], "deg/h");
+    for (args, says) in [
+        (
+            vec!["--pulse-equivalent-arcsec", "0"],
+            "--pulse-equivalent-arcsec",
+        ),
+        (
+            vec!["--pulse-equivalent-arcsec", "0.09", "--unit", "rad/s"],
+            "deg/h",
+        ),
+        (vec!["--unit", "furlong/fortnight"], "unknown rate unit"),
+    ] {
+        let mut all = vec!["--input", input.as_str(), "--rate", "1"];
+        all.extend(args);
+        let out = driftfuse(&all);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{says}: {err}");
+    }
+}
+
+#[test]
+fn a_simulator_log_supplies_its_rate_and_pulse_equivalent() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("tiny.toml");
+    std::fs::write(&spec, common::TINY_SPEC).unwrap();
+    let log = dir.path().join("tiny.mcap");
+    let sim = Command::new(env!("CARGO_BIN_EXE_driftfuse"))
+        .args([
+            "sim",
+            spec.to_str().unwrap(),
+            "--duration",
+            "20min",
+            "-q",
+            "--out",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let log = log.to_str().unwrap();
+    let base = [
+        "--input",
+        log,
+        "--topic",
+        "/rlg/gyro",
+        "--field",
+        "pulses",
+        "--json",
+    ];
+    let out = driftfuse(&base);
+    let from_file = json_of(&out);
+    let notes = String::from_utf8_lossy(&out.stderr);
+    assert!(notes.contains("driftfuse.sim metadata"), "{notes}");
+    assert_eq!(from_file["rate_hz"], 10.0);
+    assert_eq!(from_file["pulse_equivalent_arcsec"], 0.09);
+    let mut explicit = base.to_vec();
+    explicit.extend(["--rate", "10", "--pulse-equivalent-arcsec", "0.09"]);
+    let given = json_of(&driftfuse(&explicit));
+    assert_eq!(from_file["points"], given["points"]);
+    // Another topic of the same file gets no defaults.
+    let out = driftfuse(&["--input", log, "--topic", "/rlg/dither", "--field", "data"]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--scale"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rate"));
 }
 
 /// A minimal unchunked MCAP (header, one jsonschema channel `/a`, messages `{"v":k}` at `t_ns`,

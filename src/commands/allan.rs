@@ -31,6 +31,7 @@ use driftfuse_allan::{
     Deviation, EdfMethod, FitOptions, GapPolicy, Point, RateUnit, Segments, SlopeCoefficients,
     TauSet,
 };
+use driftfuse_core::units::PulseEquivalent;
 use serde::Serialize;
 
 /// Flags of `driftfuse allan`.
@@ -39,9 +40,10 @@ pub struct Args {
     /// Input file: .csv (or .txt), .parquet or .mcap.
     #[arg(long, short)]
     pub input: PathBuf,
-    /// Sample rate in Hz.
+    /// Sample rate in Hz. For an MCAP file the simulator wrote, the gyro topic's rate is read
+    /// from its `driftfuse.sim` metadata when not given.
     #[arg(long)]
-    pub rate: f64,
+    pub rate: Option<f64>,
     /// Column to read (CSV header name or 0-based index, Parquet column name).
     #[arg(long, conflicts_with_all = ["topic", "field"])]
     pub column: Option<String>,
@@ -61,9 +63,10 @@ pub struct Args {
     /// Tau set: octave, decade, all, or N per decade.
     #[arg(long, default_value = "octave")]
     pub taus: String,
-    /// Unit of the samples (rate unit; see --kind for angle).
-    #[arg(long, default_value = "deg/h")]
-    pub unit: String,
+    /// Unit of the samples: rad/s, deg/s or deg/h (default deg/h; see --kind for angle). For
+    /// the simulator's IMU-form gyro it is read from the file's `driftfuse.sim` metadata.
+    #[arg(long)]
+    pub unit: Option<String>,
     /// NaN / missing samples: `error` (default) or `split` into gap-free segments.
     #[arg(long, default_value = "error", value_parser = ["error", "split"])]
     pub gaps: String,
@@ -77,11 +80,11 @@ pub struct Args {
     /// Largest tau (s) in the IEEE fit window (default: a tenth of the record).
     #[arg(long)]
     pub fit_tau_max: Option<f64>,
-    /// Multiply every sample by this factor before the analysis, e.g. the deg/h of one RLG pulse
-    /// per sample interval (pulse equivalent in arcsec / interval in s: 0.09 / 0.01 = 9 for the
-    /// simulator's `/rlg/gyro` `pulses` at 100 Hz), so raw counts come out in `--unit`.
-    #[arg(long, default_value_t = 1.0)]
-    pub scale: f64,
+    /// The samples are RLG pulse counts per sample interval, one pulse being this angle
+    /// (arcsec); they are analysed as the rate they stand for, in deg/h (pulses · Q · rate).
+    /// Read from the `driftfuse.sim` metadata for the simulator's pulse topic when not given.
+    #[arg(long)]
+    pub pulse_equivalent_arcsec: Option<f64>,
     /// Print the JSON contract instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -100,6 +103,7 @@ struct JsonOut<'a> {
     kind: &'a str,
     unit: &'a str,
     confidence: f64,
+    pulse_equivalent_arcsec: Option<f64>,
     points: &'a [Point],
     coefficients: Option<Coefficients>,
     coefficients_slope_line: Option<SlopeCoefficients>,
@@ -109,10 +113,9 @@ struct JsonOut<'a> {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate {} is not a positive number of Hz", args.rate);
-    }
-    let unit: RateUnit = args.unit.parse()?;
+    let scale = Scale::resolve(&args)?;
+    let rate_hz = scale.rate_hz;
+    let unit = scale.unit;
     let kind = if args.kind == "angle" {
         DataKind::Angle
     } else {
@@ -127,12 +130,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         GapPolicy::Error
     };
 
-    if !(args.scale.is_finite() && args.scale != 0.0) {
-        bail!("--scale {} must be a finite, non-zero factor", args.scale);
+    for note in &scale.notes {
+        eprintln!("note: {note}");
     }
-    let mut data = load(&args)?;
-    if args.scale != 1.0 {
-        data.iter_mut().for_each(|v| *v *= args.scale);
+    let mut data = load(&args, rate_hz)?;
+    if let Some(q) = scale.pulse_equivalent {
+        let dph_per_pulse = q.dph_per_pulse_at_hz(rate_hz);
+        data.iter_mut().for_each(|v| *v *= dph_per_pulse);
     }
     if kind == DataKind::Angle && unit == RateUnit::DegPerH {
         // Angle in deg; phase for a deg/h rate is in deg/h * s.
@@ -167,11 +171,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         format!(
             "Allan analysis of {} ({n} samples at {} Hz)",
             args.input.display(),
-            args.rate
+            rate_hz
         )
     };
     // Integrated once (in place when gap-free), analysed for each deviation needed.
-    let segments = Segments::new(data, kind, args.rate, gaps).with_context(context)?;
+    let segments = Segments::new(data, kind, rate_hz, gaps).with_context(context)?;
     let curve = segments.analyze(&opts).with_context(context)?;
     let oadev_curve = if matches!(deviation, Deviation::Oadev | Deviation::Adev) {
         None
@@ -227,8 +231,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             n_used: curve.n_used,
             segments: curve.segments,
             kind: &args.kind,
-            unit: unit.name(),
+            unit: unit.as_str(),
             confidence: args.confidence,
+            pulse_equivalent_arcsec: scale.pulse_equivalent.map(PulseEquivalent::arcsec),
             points: &curve.points,
             coefficients,
             coefficients_slope_line: Some(slope),
@@ -278,7 +283,7 @@ fn table(
         curve.n_used,
         curve.segments,
         curve.rate_hz,
-        unit.name()
+        unit.as_str()
     );
     let _ = writeln!(
         o,
@@ -370,7 +375,98 @@ fn extension(path: &Path) -> String {
         .unwrap_or_default()
 }
 
-fn load(args: &Args) -> anyhow::Result<Vec<f64>> {
+/// What the samples are, resolved from the flags and, for a file the simulator wrote, its
+/// `driftfuse.sim` metadata record (`gyro_topic`, `gyro_rate_hz`, `pulse_equivalent_arcsec`,
+/// `gyro_unit`, `gyro_field`): one system of units instead of a multiplier typed by hand.
+struct Scale {
+    rate_hz: f64,
+    unit: RateUnit,
+    pulse_equivalent: Option<PulseEquivalent>,
+    /// What was read from the file, said on stderr.
+    notes: Vec<String>,
+}
+
+impl Scale {
+    fn resolve(args: &Args) -> anyhow::Result<Self> {
+        let mut notes = Vec::new();
+        // The metadata applies only to the simulator's gyro topic of this file.
+        let meta = match (&args.topic, extension(&args.input).as_str()) {
+            (Some(topic), "mcap") => driftfuse_mcap::read_metadata(&args.input)
+                .ok()
+                .and_then(|records| records.into_iter().find(|m| m.name == "driftfuse.sim"))
+                .filter(|m| m.entries.get("gyro_topic") == Some(topic)),
+            _ => None,
+        };
+        let entry = |key: &str| meta.as_ref().and_then(|m| m.entries.get(key).cloned());
+        let field = args.field.as_deref().unwrap_or_default();
+        let rate_hz = match (args.rate, entry("gyro_rate_hz")) {
+            (Some(r), _) => r,
+            (None, Some(text)) => {
+                let r: f64 = text.parse().with_context(|| {
+                    format!("the driftfuse.sim metadata's gyro_rate_hz `{text}` is not a number")
+                })?;
+                notes.push(format!("--rate {r} Hz from the file's driftfuse.sim metadata"));
+                r
+            }
+            (None, None) => bail!(
+                "give --rate (the sample rate in Hz); only a simulator MCAP's gyro topic has it in its metadata"
+            ),
+        };
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            bail!("--rate {rate_hz} is not a positive number of Hz");
+        }
+        let pulse_equivalent = match args.pulse_equivalent_arcsec {
+            Some(q) => Some(PulseEquivalent::from_arcsec(q).context("--pulse-equivalent-arcsec")?),
+            // The simulator's pulse form: the field is `pulses` and no unit is recorded.
+            None if field == "pulses" && entry("gyro_unit").is_none() => {
+                match entry("pulse_equivalent_arcsec") {
+                    Some(text) => {
+                        let q: f64 = text.parse().with_context(|| {
+                            format!("the driftfuse.sim metadata's pulse_equivalent_arcsec `{text}` is not a number")
+                        })?;
+                        let q = PulseEquivalent::from_arcsec(q)
+                            .context("the driftfuse.sim metadata's pulse_equivalent_arcsec")?;
+                        notes.push(format!(
+                            "pulse equivalent {} arcsec from the file's driftfuse.sim metadata: one pulse per sample is {} deg/h",
+                            q.arcsec(),
+                            q.dph_per_pulse_at_hz(rate_hz)
+                        ));
+                        Some(q)
+                    }
+                    None => None,
+                }
+            }
+            None => None,
+        };
+        let unit = match (&args.unit, pulse_equivalent) {
+            (Some(u), Some(_)) => {
+                let u: RateUnit = u.parse()?;
+                if u != RateUnit::DegPerH {
+                    bail!("--unit {u} with a pulse equivalent: pulse counts are analysed in deg/h; drop --unit");
+                }
+                u
+            }
+            (Some(u), None) => u.parse()?,
+            (None, Some(_)) => RateUnit::DegPerH,
+            (None, None) => match entry("gyro_unit") {
+                Some(text) if entry("gyro_field").as_deref() == Some(field) => {
+                    let u: RateUnit = text.parse()?;
+                    notes.push(format!("--unit {u} from the file's driftfuse.sim metadata"));
+                    u
+                }
+                _ => RateUnit::DegPerH,
+            },
+        };
+        Ok(Scale {
+            rate_hz,
+            unit,
+            pulse_equivalent,
+            notes,
+        })
+    }
+}
+
+fn load(args: &Args, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
     let path = &args.input;
     match extension(path).as_str() {
         "mcap" => {
@@ -381,11 +477,8 @@ fn load(args: &Args) -> anyhow::Result<Vec<f64>> {
                     path.display()
                 );
             };
-            driftfuse_mcap::read_series(path, topic, field, args.rate).with_context(|| {
-                format!(
-                    "reading {topic} {field} as a series at --rate {} Hz",
-                    args.rate
-                )
+            driftfuse_mcap::read_series(path, topic, field, rate_hz).with_context(|| {
+                format!("reading {topic} {field} as a series at --rate {rate_hz} Hz")
             })
         }
         "parquet" | "pq" => {
