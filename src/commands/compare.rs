@@ -163,6 +163,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         MatrixEvent::Done(c, CellStatus::Failed(e)) => eprintln!("FAILED    {}: {e}", c.title()),
         MatrixEvent::Done(_, CellStatus::Hit) => {}
+        _ => {}
     });
     let mut hits = 0;
     let mut computed = 0;

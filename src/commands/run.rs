@@ -95,6 +95,7 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
             bar.set_message(what);
             bar.set_position(0);
         }
+        _ => {}
     })?;
     bar.set_message("writing the run directory");
     let files = write_run_dir(&p, &outcome, &out)?;

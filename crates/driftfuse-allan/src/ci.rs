@@ -17,6 +17,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 /// How the equivalent degrees of freedom are computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum EdfMethod {
     /// Greenhall & Riley 2003 (default). Falls back to [`EdfMethod::Simple`] where that
     /// algorithm has no case (alpha + 2d <= 1, or WPM with r <= d).

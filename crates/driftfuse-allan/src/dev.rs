@@ -11,6 +11,7 @@ use rayon::prelude::*;
     Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
 )]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Deviation {
     /// Non-overlapping Allan deviation (stride m).
     Adev,

@@ -2,6 +2,7 @@
 
 /// What went wrong in an Allan analysis, with where and what to do.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum AllanError {
     /// The sample rate is not a positive finite number.
     #[error("sample rate {rate_hz} Hz is not a positive finite number; pass the rate the samples were taken at")]

@@ -98,6 +98,7 @@ impl Default for FitOptions {
 /// Which coefficient method produced a set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum FitMethod {
     /// IEEE Std 952 weighted NNLS (the full noise model).
     Ieee,

@@ -248,6 +248,7 @@ impl Phase {
 /// How NaN / infinite samples (gaps) are handled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum GapPolicy {
     /// Any non-finite sample is an error naming its index (the default: gaps must be a decision).
     #[default]

@@ -6,6 +6,7 @@ use crate::error::{AllanError, Result};
 /// Which taus to evaluate.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum TauSet {
     /// m = 1, 2, 4, 8, ... (the default).
     #[default]

@@ -110,6 +110,13 @@ impl Engine {
         let look_ns = match spec.resample.fill {
             GapFill::Hold => 0,
             GapFill::Linear => round(max_gap + period_ns),
+            // A fill policy newer than this engine: its reach is unknown, so no overlap is safe.
+            _ => {
+                return Err(FeatureError::InvalidSpec {
+                    key: "grid.fill",
+                    reason: "this gap fill is not supported by the streaming engine".into(),
+                })
+            }
         };
         let mut names = vec![spec.resample.gyro.signal.clone()];
         names.extend(spec.signals.iter().cloned());

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 /// What can go wrong while applying a model to a log.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ApplyError {
     /// Loading model.json or picking the row failed.
     #[error(transparent)]

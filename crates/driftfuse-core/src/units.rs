@@ -12,6 +12,7 @@ pub const ARCSEC_PER_DEG: f64 = 3600.0;
 
 /// A unit error: what was given and what is accepted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum UnitError {
     /// A rate unit this vocabulary does not know.
     #[error("unknown rate unit `{given}`; use rad/s, deg/s or deg/h")]
@@ -29,6 +30,7 @@ pub enum UnitError {
 
 /// The unit of a gyro signal logged as a rate. In TOML and JSON `"rad/s"`, `"deg/s"` or `"deg/h"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[non_exhaustive]
 pub enum RateUnit {
     /// Radians per second (ROS `sensor_msgs/msg/Imu` `angular_velocity`).
     #[serde(rename = "rad/s")]

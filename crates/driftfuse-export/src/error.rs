@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 /// What can go wrong while loading a run's `model.json` and exporting a model.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ExportError {
     /// Reading or writing a file failed.
     #[error("{what} {}{hint}", path.display())]
@@ -103,6 +104,12 @@ pub enum ExportError {
         reason: String,
         /// What to do.
         hint: String,
+    },
+    /// A kind of model this driftfuse-export does not lower (a newer driftfuse-models).
+    #[error("model `{row}` is a kind of model this exporter cannot write as source; update driftfuse-export")]
+    Unsupported {
+        /// Model row.
+        row: String,
     },
     /// A model holds a number that has no literal (NaN or infinity).
     #[error("model `{row}`: {what} is {value}, which a source file cannot hold as a number; the model is unusable, re-fit it")]

@@ -55,6 +55,7 @@ pub use runfile::{
 
 /// Output language.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum Lang {
     /// C99, `<math.h>` (`exp` only) and `<stdint.h>`.
     #[default]

@@ -369,6 +369,11 @@ fn lower_into(
                 Body::Fusion { members, combine },
             )
         }
+        _ => {
+            return Err(ExportError::Unsupported {
+                row: row.to_string(),
+            })
+        }
     };
     ir.funcs.push(Func {
         path: path.to_string(),

@@ -374,6 +374,7 @@ fn build(dir: &Path, run: &RunModels, row: &str, model_only: bool, cc: Option<&s
                     &format!("rustc {row}/main.rs"),
                 );
             }
+            other => panic!("no compile check for {other:?}"),
         }
     }
     built

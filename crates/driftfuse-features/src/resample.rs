@@ -32,6 +32,7 @@ pub use driftfuse_core::units::RateUnit;
 
 /// What the gyro signal's values are, and so how a bin's rate is formed from them.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub enum GyroScale {
     /// Integer pulse counts per sample interval: a bin's rate is
     /// `Σ pulses × pulse_equivalent_deg / covered duration` (× 3600 for deg/h).
@@ -165,6 +166,7 @@ impl From<GyroSpec> for GyroSpecToml {
 /// [`ResampleSpec::max_gap`]). In TOML `fill = "hold"` or `fill = "linear"`; `"hold"` when absent.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum GapFill {
     /// Carry the last present bin's value forward, for at most `max_gap` after that bin (bins later
     /// in the same gap are gap bins). Causal: a filled bin depends only on earlier bins, so features

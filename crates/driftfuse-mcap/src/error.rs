@@ -10,6 +10,7 @@ use serde::Serialize;
 /// Each variant names the file and, where it applies, the byte offset, the topic and the field,
 /// and its message says what to do about it.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum IngestError {
     /// The file could not be opened or mapped.
     #[error("{path}: cannot read the file (check the path and permissions)")]

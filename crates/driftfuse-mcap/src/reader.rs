@@ -35,6 +35,7 @@ pub const EXPECT_MAX: u64 = 1 << 22;
 /// Which read path to take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum ReadMode {
     /// Indexed when the summary has chunk indexes and parses and the data section holds no
     /// message outside chunks; streamed otherwise.

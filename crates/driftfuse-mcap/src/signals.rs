@@ -15,6 +15,7 @@ use crate::reader::{ChannelInfo, McapFile, MessageSink, Order, RawMessage, ReadO
 /// Which timestamp a signal's `t_ns` column takes.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum TimeBase {
     /// The MCAP message log time (the recorder's clock). The default.
     #[default]

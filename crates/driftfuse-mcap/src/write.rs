@@ -22,6 +22,7 @@ use tempfile::NamedTempFile;
 
 /// Everything that can go wrong while writing an MCAP file.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum WriteError {
     /// Creating the temporary file in the destination's folder failed.
     #[error("cannot create a temporary file in {} for {} (does the folder exist and is it writable?)", dir.display(), path.display())]
@@ -96,6 +97,7 @@ impl Default for WriterOptions {
 
 /// Chunk compression choices.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum ChunkCompression {
     /// No compression.
     None,

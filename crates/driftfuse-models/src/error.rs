@@ -7,6 +7,7 @@ use thiserror::Error;
 /// Each variant says what was wrong, where (row, column, feature or term name) and, where it
 /// helps, what to do about it.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum ModelError {
     /// Feature matrix, target and feature names disagree in size.
     #[error("shape mismatch: {what}")]

@@ -55,6 +55,7 @@ pub trait WeightRule {
 /// The weight rules a pipeline can name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum WeightRuleSpec {
     /// λ ∝ max(ρ, 0), ρ the correlation of a member's output with the bias (the paper).
     Correlation,

@@ -228,6 +228,7 @@ impl Model for PolyLsParams {
 #[serde(tag = "kind", rename_all = "snake_case")]
 // Built once per pipeline stage; boxing would only make construction noisier.
 #[allow(clippy::large_enum_variant)]
+#[non_exhaustive]
 pub enum ModelSpec {
     /// Least squares over named terms.
     PolyLs(PolyLsParams),
@@ -258,6 +259,7 @@ impl Model for ModelSpec {
 #[serde(tag = "kind", rename_all = "snake_case")]
 // One value per fitted stage; the variants own their large data on the heap already.
 #[allow(clippy::large_enum_variant)]
+#[non_exhaustive]
 pub enum FittedModel {
     /// Fitted least squares.
     PolyLs(PolyLsModel),

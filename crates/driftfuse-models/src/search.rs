@@ -26,6 +26,7 @@ use crate::ModelError;
 /// How candidates are generated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum SearchMethod {
     /// Every combination of the listed values (the default).
     #[default]

@@ -37,6 +37,7 @@ impl fmt::Display for Location {
 
 /// What went wrong in a pipeline.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum PipelineError {
     /// The pipeline file does not parse or has a value of the wrong shape.
     #[error("{at}: {message}{}", hint_suffix(.hint))]

@@ -371,6 +371,7 @@ pub enum CellStatus {
 
 /// An event of [`run_cells`], for progress display.
 #[derive(Debug, Clone)]
+#[non_exhaustive]
 pub enum MatrixEvent<'a> {
     /// A dataset is being simulated into the cache.
     Simulating(&'a str),

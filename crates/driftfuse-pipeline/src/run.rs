@@ -46,6 +46,7 @@ pub struct RunOptions {
 /// What replaces a pipeline's dataset (`driftfuse run --dataset NAME=PATH|SPEC.toml[@SEED]`).
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum DatasetOverride {
     /// An MCAP file.
     File(PathBuf),
@@ -123,6 +124,7 @@ pub fn parse_named_override(text: &str) -> Result<(String, DatasetOverride), Pip
 
 /// A stage of the run, for progress display.
 #[derive(Debug, Clone)]
+#[non_exhaustive]
 pub enum Stage {
     /// Simulating a dataset into the cache.
     Simulating {
@@ -340,6 +342,7 @@ pub(crate) fn used_datasets(p: &Pipeline) -> Vec<String> {
 /// Where one dataset of a run comes from, before anything is simulated: what the cell key of
 /// a compare matrix hashes (see [`crate::matrix`]).
 #[derive(Debug, Clone)]
+#[non_exhaustive]
 pub enum DatasetInput {
     /// An MCAP file.
     File(PathBuf),

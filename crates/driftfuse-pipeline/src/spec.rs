@@ -83,6 +83,7 @@ pub struct DatasetSource {
 /// Message encoding of a simulated dataset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum SimEncoding {
     /// JSON with jsonschema.
     Json,
@@ -93,6 +94,7 @@ pub enum SimEncoding {
 /// Gyro format of a simulated dataset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum SimGyro {
     /// Integer pulse counts.
     Pulses,
@@ -373,6 +375,7 @@ fn default_extrapolation() -> f64 {
     Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
 )]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum RankBy {
     /// The slope-line (flat-bottom) bias instability.
     #[default]
@@ -428,6 +431,7 @@ impl Default for BootstrapSpec {
 /// One evaluation protocol.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[non_exhaustive]
 pub enum ProtocolSpec {
     /// Train and evaluate on the same rows (as the paper appears to do).
     InSample {

@@ -70,6 +70,7 @@ fn long_name(d: Deviation) -> &'static str {
         Deviation::Hdev => "Hadamard deviation",
         Deviation::Ohdev => "Overlapping Hadamard deviation",
         Deviation::Tdev => "Time deviation",
+        _ => "Deviation",
     }
 }
 

@@ -65,6 +65,7 @@ pub use run_report::{
 
 /// What went wrong while producing a report file.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ReportError {
     /// The plot could not be drawn.
     #[error("plot `{what}`: {reason}")]

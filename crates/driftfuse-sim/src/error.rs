@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 /// What can go wrong reading a spec or writing a simulated log.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimError {
     /// The spec text is not valid TOML or has an unknown key / wrong type.
     #[error("dataset spec, line {line}, column {column}: {message}")]

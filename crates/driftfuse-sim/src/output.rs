@@ -64,6 +64,7 @@ pub mod schemas {
 
 /// Message encoding of the written file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum Encoding {
     /// `json` messages with `jsonschema` schemas (default).
     #[default]
@@ -91,6 +92,7 @@ impl Encoding {
 ///   same bin rates. The metadata record says which (`gyro_format`, `gyro_topic`, `gyro_field`,
 ///   `gyro_unit`, `gyro_interval_ns`); a file without `gyro_format` is `pulses`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum GyroFormat {
     /// Integer pulse counts per interval (`/rlg/gyro`).
     #[default]

@@ -47,6 +47,7 @@ impl Num {
 
 /// What a decoder can get wrong; the caller adds file, topic and offset.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum DecodeError {
     /// The schema itself cannot be parsed.
     #[error("{0}")]

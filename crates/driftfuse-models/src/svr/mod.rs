@@ -30,6 +30,7 @@ pub const AUTO_SMO_MIN_ROWS: usize = 64;
 /// Which SMO implementation fits the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum SolverChoice {
     /// linfa-svm 0.8 (no shrinking: it panics in 0.8.1).
     Linfa,
@@ -43,6 +44,7 @@ pub enum SolverChoice {
 /// The solver that actually ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum SolverUsed {
     /// linfa-svm.
     Linfa,
