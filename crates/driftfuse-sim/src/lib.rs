@@ -74,6 +74,7 @@
 //!   messages.
 #![deny(missing_docs)]
 
+mod chamber;
 mod error;
 mod model;
 mod output;
@@ -179,7 +180,7 @@ pub fn metadata_entries(
             put("gyro_unit", GyroFormat::Imu.unit().into());
             put(
                 "gyro_interval_ns",
-                model::period_ns(spec.rates.gyro_hz).to_string(),
+                spec::period_ns(spec.rates.gyro_hz).to_string(),
             );
             put(
                 "gyro_rate_formula",

@@ -1,9 +1,10 @@
 //! The rig model: chamber profile, heat-flow network, PZT/photodiode, dither wheel, drift, noise
 //! and the pulse counter, stepped in time and emitting samples to a [`SampleSink`].
 
+use crate::chamber::{profile_too_long, Profile};
 use crate::error::SimError;
 use crate::rng::{keyed_normal, Rng};
-use crate::spec::{parse_duration_s, segment_kind, DatasetSpec, Segment, MAX_DURATION_S};
+use crate::spec::{parse_duration_s, period_ns, DatasetSpec, MAX_DURATION_S};
 use crate::thermal::Block;
 
 /// Earth's rotation rate, °/h (7.2921150e-5 rad/s).
@@ -209,60 +210,6 @@ pub struct RunSummary {
     pub mode_hops: u64,
 }
 
-/// Chamber set point as a function of time.
-#[derive(Debug, Clone)]
-pub(crate) struct Profile {
-    /// (start s, end s, start °C, end °C)
-    pieces: Vec<(f64, f64, f64, f64)>,
-    start_celsius: f64,
-}
-
-impl Profile {
-    pub(crate) fn new(spec: &DatasetSpec) -> Result<Self, SimError> {
-        let mut t = 0.0;
-        let mut temp = spec.chamber.start_celsius;
-        let mut pieces = Vec::new();
-        for (i, seg) in spec.chamber.segments.iter().enumerate() {
-            match segment_kind(seg, i)? {
-                Segment::Hold { duration_s } => {
-                    pieces.push((t, t + duration_s, temp, temp));
-                    t += duration_s;
-                }
-                Segment::Ramp {
-                    to_celsius,
-                    rate_celsius_per_s,
-                } => {
-                    let d = (to_celsius - temp).abs() / rate_celsius_per_s;
-                    pieces.push((t, t + d, temp, to_celsius));
-                    t += d;
-                    temp = to_celsius;
-                }
-            }
-        }
-        Ok(Self {
-            pieces,
-            start_celsius: spec.chamber.start_celsius,
-        })
-    }
-
-    pub(crate) fn duration_s(&self) -> f64 {
-        self.pieces.last().map_or(0.0, |p| p.1)
-    }
-
-    pub(crate) fn at(&self, t: f64) -> f64 {
-        for &(a, b, ta, tb) in &self.pieces {
-            if t < b {
-                if b <= a {
-                    return tb;
-                }
-                let f = ((t - a) / (b - a)).clamp(0.0, 1.0);
-                return ta + (tb - ta) * f;
-            }
-        }
-        self.pieces.last().map_or(self.start_celsius, |p| p.3)
-    }
-}
-
 /// Resolves the run duration: the override, else the spec's `duration`, else the profile's
 /// length, else one hour.
 pub(crate) fn run_duration_s(
@@ -296,18 +243,6 @@ pub(crate) fn run_duration_s(
         return Err(profile_too_long(p));
     }
     Ok(if p > 0.0 { p } else { 3600.0 })
-}
-
-/// The error for a chamber profile longer than [`MAX_DURATION_S`].
-pub(crate) fn profile_too_long(profile_s: f64) -> SimError {
-    SimError::Invalid {
-        key: "chamber.segment".into(),
-        message: format!(
-            "the profile lasts {:.1} d, longer than the 365 d maximum: shorten its holds or \
-             speed up its ramps",
-            profile_s / 86400.0
-        ),
-    }
 }
 
 /// Physical coefficients after the unit perturbation.
@@ -734,10 +669,6 @@ fn diverged(t_ns: u64, what: &'static str) -> SimError {
     }
 }
 
-pub(crate) fn period_ns(hz: f64) -> u64 {
-    (libm::round(1e9 / hz) as u64).max(1)
-}
-
 /// Runs the model for `duration_override_s` (or the spec's length) with noise seed `seed`,
 /// handing every sample to `sink` in time order; `progress` gets the completed fraction.
 pub fn run_model(
@@ -748,7 +679,7 @@ pub fn run_model(
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunSummary, SimError> {
     spec.validate()?;
-    let profile = Profile::new(spec)?;
+    let profile = spec.chamber.profile()?;
     let duration_s = run_duration_s(spec, &profile, duration_override_s)?;
     let coeffs = Coeffs::new(spec);
     let r = &spec.rates;
@@ -986,19 +917,5 @@ mod tests {
                 other => panic!("{text}: {:?}", other.map(|r| r.0)),
             }
         }
-    }
-
-    #[test]
-    fn profile_segments() {
-        let spec = DatasetSpec::from_toml_str(
-            "[chamber]\nstart_celsius = 20\n[[chamber.segment]]\nhold = \"10min\"\n\
-             [[chamber.segment]]\nramp_to_celsius = -40\nrate_celsius_per_min = 2\n",
-        )
-        .unwrap();
-        let p = Profile::new(&spec).unwrap();
-        assert_eq!(p.duration_s(), 600.0 + 1800.0);
-        assert_eq!(p.at(300.0), 20.0);
-        assert!((p.at(600.0 + 900.0) - -10.0).abs() < 1e-9);
-        assert_eq!(p.at(1e6), -40.0);
     }
 }

@@ -5,6 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::chamber::{Profile, Segment};
 use crate::error::SimError;
 
 /// Longest run (and longest single duration anywhere in a spec): 365 days, s. A chamber
@@ -189,7 +190,7 @@ impl Default for RatesSpec {
 impl RatesSpec {
     /// The gyro rate actually used, Hz: `1e9 / round(1e9 / gyro_hz)` (periods are whole ns).
     pub fn gyro_hz_exact(&self) -> f64 {
-        1e9 / crate::model::period_ns(self.gyro_hz) as f64
+        1e9 / period_ns(self.gyro_hz) as f64
     }
 }
 
@@ -954,9 +955,9 @@ impl DatasetSpec {
         for (i, seg) in self.chamber.segments.iter().enumerate() {
             segment_kind(seg, i)?;
         }
-        let profile_s = crate::model::Profile::new(self)?.duration_s();
+        let profile_s = self.chamber.profile()?.duration_s();
         if profile_s > MAX_DURATION_S {
-            return Err(crate::model::profile_too_long(profile_s));
+            return Err(crate::chamber::profile_too_long(profile_s));
         }
         if !self.duration.is_empty() {
             parse_duration_s(&self.duration).map_err(|message| SimError::Invalid {
@@ -1015,16 +1016,23 @@ fn first_non_finite(value: &toml::Value, path: String) -> Option<(String, f64)> 
     }
 }
 
-/// A validated segment.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum Segment {
-    Hold {
-        duration_s: f64,
-    },
-    Ramp {
-        to_celsius: f64,
-        rate_celsius_per_s: f64,
-    },
+/// A sample rate's period in whole nanoseconds (at least 1): the time step every stream of the
+/// simulator is stamped with.
+pub(crate) fn period_ns(hz: f64) -> u64 {
+    (libm::round(1e9 / hz) as u64).max(1)
+}
+
+impl ChamberSpec {
+    /// The set-point profile, after checking every segment.
+    pub(crate) fn profile(&self) -> Result<Profile, SimError> {
+        let segments = self
+            .segments
+            .iter()
+            .enumerate()
+            .map(|(i, seg)| segment_kind(seg, i))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Profile::new(self.start_celsius, &segments))
+    }
 }
 
 pub(crate) fn segment_kind(seg: &SegmentSpec, i: usize) -> Result<Segment, SimError> {
