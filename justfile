@@ -68,6 +68,10 @@ demo:
 test:
     cargo test --workspace
 
+# The stage crates used from a crate outside the workspace (by path, public APIs only).
+test-outside:
+    cargo test --manifest-path tests/outside-crate/Cargo.toml --locked
+
 # Format check and clippy with warnings as errors, as CI runs them.
 lint:
     cargo fmt --all -- --check
