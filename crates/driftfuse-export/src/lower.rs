@@ -248,8 +248,8 @@ fn lower_into(
     let inputs = model.feature_names().to_vec();
     let (summary, body) = match model {
         FittedModel::PolyLs(m) => {
-            let mut terms = Vec::with_capacity(m.terms.len());
-            for t in &m.terms {
+            let mut terms = Vec::with_capacity(m.terms().len());
+            for t in m.terms() {
                 let coef = finite(
                     row,
                     || format!("the coefficient of `{}`", t.term),
@@ -259,7 +259,7 @@ fn lower_into(
                 for f in &t.factors {
                     // `FittedModel::from_json` validated that every factor names a feature.
                     let col = m
-                        .feature_names
+                        .feature_names()
                         .iter()
                         .position(|n| *n == f.feature)
                         .expect("validated factor");
@@ -274,7 +274,7 @@ fn lower_into(
             (format!("poly_ls: {} terms", terms.len()), Body::Poly(terms))
         }
         FittedModel::Svr(m) => {
-            let st = &m.standardizer;
+            let st = &m.standardizer();
             for (j, (&mu, &s)) in st.mean.iter().zip(&st.std).enumerate() {
                 finite(
                     row,
@@ -287,29 +287,29 @@ fn lower_into(
                     s,
                 )?;
             }
-            for (i, v) in m.support_vectors.iter().enumerate() {
+            for (i, v) in m.support_vectors().iter().enumerate() {
                 for &x in v {
                     finite(row, || format!("support vector {i}"), x)?;
                 }
             }
-            for (i, &a) in m.dual_coef.iter().enumerate() {
+            for (i, &a) in m.dual_coef().iter().enumerate() {
                 finite(row, || format!("dual coefficient {i}"), a)?;
             }
-            let gamma = finite(row, || "gamma".into(), m.params.gamma)?;
-            let bias = finite(row, || "the SVR bias".into(), m.bias)?;
+            let gamma = finite(row, || "gamma".into(), m.params().gamma)?;
+            let bias = finite(row, || "the SVR bias".into(), m.bias())?;
             (
                 format!(
                     "svr: {} support vectors, gamma {}, C {}, epsilon {}",
-                    m.support_vectors.len(),
+                    m.support_vectors().len(),
                     gamma,
-                    m.params.c,
-                    m.params.epsilon
+                    m.params().c,
+                    m.params().epsilon
                 ),
                 Body::Svr {
                     mean: st.mean.clone(),
                     std: st.std.clone(),
-                    sv: m.support_vectors.clone(),
-                    dual: m.dual_coef.clone(),
+                    sv: m.support_vectors().to_vec(),
+                    dual: m.dual_coef().to_vec(),
                     // driftfuse computes `-g * d2` with `g = gamma`: the negation is exact.
                     neg_gamma: -gamma,
                     bias,
@@ -317,15 +317,15 @@ fn lower_into(
             )
         }
         FittedModel::Fusion(f) => {
-            let mut members = Vec::with_capacity(f.members.len());
-            for m in &f.members {
+            let mut members = Vec::with_capacity(f.members().len());
+            for m in f.members() {
                 let func = lower_into(row, &format!("{path}/{}", m.name), &m.model, ir)?;
                 let cols = m
                     .model
                     .feature_names()
                     .iter()
                     .map(|n| {
-                        f.feature_names
+                        f.feature_names()
                             .iter()
                             .position(|h| h == n)
                             .expect("validated fusion columns")
@@ -337,11 +337,11 @@ fn lower_into(
                     cols,
                 });
             }
-            let combine = match &f.stacker {
+            let combine = match &f.stacker() {
                 Some(s) => Combine::Stacker(lower_into(row, &format!("{path}/stacker"), s, ir)?),
                 None => {
-                    let mut w = Vec::with_capacity(f.members.len());
-                    for m in &f.members {
+                    let mut w = Vec::with_capacity(f.members().len());
+                    for m in f.members() {
                         w.push(finite(
                             row,
                             || format!("the weight of `{}`", m.name),
@@ -351,15 +351,15 @@ fn lower_into(
                     Combine::Weights(w)
                 }
             };
-            let rule = f.rule.name();
-            let what = match f.rule {
+            let rule = f.rule().name();
+            let what = match f.rule() {
                 WeightRuleSpec::Stacking => format!("fusion (rule {rule}) of"),
                 _ => format!("fusion (rule {rule}, weighted sum) of"),
             };
             let names: Vec<String> = f
-                .members
+                .members()
                 .iter()
-                .map(|m| match f.rule {
+                .map(|m| match f.rule() {
                     WeightRuleSpec::Stacking => m.name.clone(),
                     _ => format!("{} × {}", m.name, m.weight),
                 })

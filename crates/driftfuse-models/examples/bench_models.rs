@@ -111,13 +111,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "linfa"
             };
             let iters = m
-                .fit
+                .fit_info()
                 .iterations
                 .map(|i| i.to_string())
                 .unwrap_or_else(|| "-".into());
             println!(
                 "{n:>6} {label:>6} {fit_s:>10.3} {iters:>10} {:>11} {:>10.5} {test:>10.5}",
-                m.fit.n_support, m.fit.rmse_train
+                m.fit_info().n_support,
+                m.fit_info().rmse_train
             );
         }
     }

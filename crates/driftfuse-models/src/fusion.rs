@@ -401,20 +401,83 @@ pub struct FusedMember {
 
 /// A fitted fusion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "FusionModelFields")]
 pub struct FusionModel {
     /// Columns the fusion expects: the union of its members' features, first-use order.
-    pub feature_names: Vec<String>,
+    pub(crate) feature_names: Vec<String>,
     /// Members with their weights.
-    pub members: Vec<FusedMember>,
+    pub(crate) members: Vec<FusedMember>,
     /// The rule that set the weights.
-    pub rule: WeightRuleSpec,
+    pub(crate) rule: WeightRuleSpec,
     /// The fitted stacker (`rule = "stacking"`), over columns named by the members.
-    pub stacker: Option<Box<FittedModel>>,
+    pub(crate) stacker: Option<Box<FittedModel>>,
     /// Rows the out-of-fold predictions covered.
-    pub oof_rows: usize,
+    pub(crate) oof_rows: usize,
     /// Folds used.
-    pub cv: CvSpec,
+    pub(crate) cv: CvSpec,
+}
+
+/// A fitted fusion as `model.json` holds it, before its consistency checks.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FusionModelFields {
+    /// Columns the fusion expects: the union of its members' features, first-use order.
+    feature_names: Vec<String>,
+    /// Members with their weights.
+    members: Vec<FusedMember>,
+    /// The rule that set the weights.
+    rule: WeightRuleSpec,
+    /// The fitted stacker (`rule = "stacking"`), over columns named by the members.
+    stacker: Option<Box<FittedModel>>,
+    /// Rows the out-of-fold predictions covered.
+    oof_rows: usize,
+    /// Folds used.
+    cv: CvSpec,
+}
+
+/// Read access: the fields are private so that every `FusionModel` is one that fitting or a checked
+/// load made.
+impl FusionModel {
+    /// Columns the fusion expects: the union of its members' features.
+    pub fn feature_names(&self) -> &[String] {
+        &self.feature_names
+    }
+    /// Members with their weights.
+    pub fn members(&self) -> &[FusedMember] {
+        &self.members
+    }
+    /// The rule that set the weights.
+    pub fn rule(&self) -> WeightRuleSpec {
+        self.rule
+    }
+    /// The fitted stacker (`rule = "stacking"`).
+    pub fn stacker(&self) -> Option<&FittedModel> {
+        self.stacker.as_deref()
+    }
+    /// Rows the out-of-fold predictions covered.
+    pub fn oof_rows(&self) -> usize {
+        self.oof_rows
+    }
+    /// Folds used.
+    pub fn cv(&self) -> &CvSpec {
+        &self.cv
+    }
+}
+
+impl TryFrom<FusionModelFields> for FusionModel {
+    type Error = ModelError;
+    fn try_from(f: FusionModelFields) -> Result<Self, ModelError> {
+        let m = FusionModel {
+            feature_names: f.feature_names,
+            members: f.members,
+            rule: f.rule,
+            stacker: f.stacker,
+            oof_rows: f.oof_rows,
+            cv: f.cv,
+        };
+        m.check()?;
+        Ok(m)
+    }
 }
 
 /// Column indices of `wanted` in `have`.
@@ -634,12 +697,11 @@ impl FusionModel {
             .collect()
     }
 
-    pub(crate) fn validate(&self) -> Result<(), ModelError> {
+    pub(crate) fn check(&self) -> Result<(), ModelError> {
         if self.members.is_empty() {
             return Err(ModelError::Artifact("fusion without members".into()));
         }
         for m in &self.members {
-            m.model.validate()?;
             column_indices(&self.feature_names, m.model.feature_names(), &m.name)
                 .map_err(|e| ModelError::Artifact(format!("fusion member '{}': {e}", m.name)))?;
             if !m.weight.is_finite() {
@@ -651,7 +713,6 @@ impl FusionModel {
         }
         match (&self.stacker, self.rule) {
             (Some(s), WeightRuleSpec::Stacking) => {
-                s.validate()?;
                 let names: Vec<String> = self.members.iter().map(|m| m.name.clone()).collect();
                 if s.feature_names() != names.as_slice() {
                     return Err(ModelError::Artifact(

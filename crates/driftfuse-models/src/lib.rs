@@ -93,7 +93,7 @@ pub use fusion::{
 pub use poly_ls::{PolyLsModel, PolyLsParams};
 pub use search::{CvSpec, SearchSpec};
 pub use standardize::Standardizer;
-pub use svr::{SolverChoice, SolverUsed, SvrModel, SvrParams};
+pub use svr::{CheckedSvrParams, SolverChoice, SolverUsed, SvrModel, SvrParams};
 
 /// Artifact format version written by this build.
 pub const ARTIFACT_FORMAT_VERSION: u32 = 1;
@@ -178,7 +178,7 @@ impl Model for SvrSpec {
         }
         base.solver = self.solver;
         let Some(spec) = &self.search else {
-            return Ok(FittedModel::Svr(base.fit_standardized(
+            return Ok(FittedModel::Svr(base.check()?.fit_standardized(
                 z.view(),
                 y,
                 st,
@@ -199,7 +199,8 @@ impl Model for SvrSpec {
             gamma: chosen.gamma,
             epsilon: chosen.epsilon,
             ..base
-        };
+        }
+        .check()?;
         let mut model = params.fit_standardized(z.view(), y, st, true)?;
         model.search = Some(report);
         Ok(FittedModel::Svr(model))
@@ -457,64 +458,8 @@ impl FittedModel {
         let a: Artifact = serde_json::from_str(text).map_err(|e| {
             ModelError::Artifact(format!("line {}, column {}: {e}", e.line(), e.column()))
         })?;
-        a.model.validate()?;
+        // Deserializing checked every model (each kind's `TryFrom` of its stored fields).
         Ok(a.model)
-    }
-
-    /// Checks internal consistency (as after loading a possibly hand-edited artifact), so that
-    /// prediction cannot index out of bounds.
-    pub fn validate(&self) -> Result<(), ModelError> {
-        let bad = |what: String| Err(ModelError::Artifact(format!("inconsistent model: {what}")));
-        match self {
-            FittedModel::PolyLs(m) => {
-                m.validate()?;
-                for t in &m.terms {
-                    for f in &t.factors {
-                        if !m.feature_names.contains(&f.feature) {
-                            return bad(format!(
-                                "term '{}' uses feature '{}' not in feature_names",
-                                t.term, f.feature
-                            ));
-                        }
-                    }
-                }
-            }
-            FittedModel::Svr(m) => {
-                let d = m.feature_names.len();
-                let st = &m.standardizer;
-                if st.feature_names != m.feature_names || st.mean.len() != d || st.std.len() != d {
-                    return bad(format!("standardizer does not cover the {d} features"));
-                }
-                if st.std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                    return bad("standardizer std must be finite and > 0".into());
-                }
-                if m.dual_coef.len() != m.support_vectors.len() {
-                    return bad(format!(
-                        "{} dual coefficients for {} support vectors",
-                        m.dual_coef.len(),
-                        m.support_vectors.len()
-                    ));
-                }
-                if let Some(k) = m.support_vectors.iter().position(|v| v.len() != d) {
-                    return bad(format!(
-                        "support vector {k} has {} values, expected {d}",
-                        m.support_vectors[k].len()
-                    ));
-                }
-                m.params.check()?;
-                if let Some(r) = &m.search {
-                    if r.chosen >= r.table.len() {
-                        return bad(format!(
-                            "search.chosen = {} but the table has {} rows",
-                            r.chosen,
-                            r.table.len()
-                        ));
-                    }
-                }
-            }
-            FittedModel::Fusion(f) => f.validate()?,
-        }
-        Ok(())
     }
 }
 

@@ -76,16 +76,65 @@ pub struct PolyLsMetrics {
 
 /// A fitted `poly_ls` model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "PolyLsModelFields")]
 pub struct PolyLsModel {
     /// Feature names the model was fitted on (prediction columns must match).
-    pub feature_names: Vec<String>,
+    pub(crate) feature_names: Vec<String>,
     /// Fitted terms in the order given.
-    pub terms: Vec<FittedTerm>,
+    pub(crate) terms: Vec<FittedTerm>,
     /// Fit statistics.
-    pub metrics: PolyLsMetrics,
+    pub(crate) metrics: PolyLsMetrics,
     /// Solver that ran (`householder_qr`).
-    pub solver: String,
+    pub(crate) solver: String,
+}
+
+/// A fitted `poly_ls` model as `model.json` holds it, before its consistency checks.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PolyLsModelFields {
+    /// Feature names the model was fitted on (prediction columns must match).
+    feature_names: Vec<String>,
+    /// Fitted terms in the order given.
+    terms: Vec<FittedTerm>,
+    /// Fit statistics.
+    metrics: PolyLsMetrics,
+    /// Solver that ran (`householder_qr`).
+    solver: String,
+}
+
+/// Read access: the fields are private so that every `PolyLsModel` is one that fitting or a checked
+/// load made.
+impl PolyLsModel {
+    /// Feature names the model was fitted on.
+    pub fn feature_names(&self) -> &[String] {
+        &self.feature_names
+    }
+    /// Fitted terms in the order given.
+    pub fn terms(&self) -> &[FittedTerm] {
+        &self.terms
+    }
+    /// Fit statistics.
+    pub fn metrics(&self) -> &PolyLsMetrics {
+        &self.metrics
+    }
+    /// Solver that ran (`householder_qr`).
+    pub fn solver(&self) -> &str {
+        &self.solver
+    }
+}
+
+impl TryFrom<PolyLsModelFields> for PolyLsModel {
+    type Error = ModelError;
+    fn try_from(f: PolyLsModelFields) -> Result<Self, ModelError> {
+        let m = PolyLsModel {
+            feature_names: f.feature_names,
+            terms: f.terms,
+            metrics: f.metrics,
+            solver: f.solver,
+        };
+        m.check()?;
+        Ok(m)
+    }
 }
 
 /// Parses one term against the available feature names.
@@ -199,7 +248,7 @@ impl PolyLsModel {
     ///
     /// # Errors
     /// [`ModelError::Artifact`] naming the term and the factor.
-    pub fn validate(&self) -> Result<(), ModelError> {
+    pub(crate) fn check(&self) -> Result<(), ModelError> {
         let bad = |term: &str, why: String| {
             Err(ModelError::Artifact(format!(
                 "inconsistent model: term '{term}': {why}"

@@ -432,8 +432,8 @@ pub(crate) fn run_search(
                     gamma: cand.gamma,
                     epsilon: cand.epsilon,
                     ..base.clone()
-                };
-                params.check()?;
+                }
+                .check()?;
                 let (zt, yt, zv, st) = &prepared[fi];
                 let model = params.fit_standardized(
                     zt.view(),

@@ -30,7 +30,7 @@ fn recovers_known_coefficients_noiseless() {
         terms: names(&["1", "T", "T^2", "dT/dt@60s", "grad(T1,T2)"]),
     };
     let m = spec.fit(x.view(), &n, y.view()).unwrap();
-    for (t, b) in m.terms.iter().zip(beta) {
+    for (t, b) in m.terms().iter().zip(beta) {
         assert!(
             (t.coefficient - b).abs() < 1e-9,
             "{}: {} vs {}",
@@ -44,8 +44,8 @@ fn recovers_known_coefficients_noiseless() {
             t.std_error
         );
     }
-    assert!((m.metrics.r2 - 1.0).abs() < 1e-12);
-    assert!(m.metrics.condition_number > 1.0 && m.metrics.condition_number.is_finite());
+    assert!((m.metrics().r2 - 1.0).abs() < 1e-12);
+    assert!(m.metrics().condition_number > 1.0 && m.metrics().condition_number.is_finite());
     let pred = m.predict(x.view()).unwrap();
     for (p, t) in pred.iter().zip(&y) {
         assert!((p - t).abs() < 1e-9);
@@ -64,10 +64,10 @@ fn standard_errors_match_noise_level() {
     .fit(x.view(), &names(&["x"]), y.view())
     .unwrap();
     // SE of the slope for uniform x on [0,1]: sigma / sqrt(n var x) = 0.1 / sqrt(500/12) ≈ 0.0155
-    let se = m.terms[1].std_error;
+    let se = m.terms()[1].std_error;
     assert!((se - 0.0155).abs() < 0.003, "se {se}");
-    assert!((m.terms[1].coefficient - 2.0).abs() < 4.0 * se);
-    assert!((m.metrics.sigma - 0.1).abs() < 0.01);
+    assert!((m.terms()[1].coefficient - 2.0).abs() < 4.0 * se);
+    assert!((m.metrics().sigma - 0.1).abs() < 0.01);
 }
 
 #[test]

@@ -184,7 +184,7 @@ fn search_is_deterministic_across_thread_counts_and_picks_the_best() {
     let (a, b) = (run(1), run(3));
     assert_eq!(a.to_json().unwrap(), b.to_json().unwrap());
     let FittedModel::Svr(m) = a else { panic!() };
-    let r = m.search.as_ref().unwrap();
+    let r = m.search().unwrap();
     assert_eq!(r.table.len(), 4);
     let best = r
         .table
@@ -192,7 +192,7 @@ fn search_is_deterministic_across_thread_counts_and_picks_the_best() {
         .map(|row| row.rmse)
         .fold(f64::INFINITY, f64::min);
     assert_eq!(r.table[r.chosen].rmse, best);
-    assert_eq!(m.params.c, r.table[r.chosen].candidate.c);
+    assert_eq!(m.params().c, r.table[r.chosen].candidate.c);
     assert_eq!(r.folds.len(), 4);
     // C = 10 with gamma 0.5 should beat the heavily regularised C = 0.1
     assert!(r.table[r.chosen].candidate.c == 10.0, "{:?}", r.table);

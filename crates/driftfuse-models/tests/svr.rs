@@ -42,8 +42,8 @@ fn smo_and_linfa_agree() {
         let smo = p.fit(x.view(), &n, y.view()).unwrap();
         p.solver = SolverChoice::Linfa;
         let lin = p.fit(x.view(), &n, y.view()).unwrap();
-        assert_eq!(smo.solver_used, SolverUsed::Smo);
-        assert_eq!(lin.solver_used, SolverUsed::Linfa);
+        assert_eq!(smo.solver_used(), SolverUsed::Smo);
+        assert_eq!(lin.solver_used(), SolverUsed::Linfa);
         let (xs, _, _) = nonlinear(100, 4, 0.0, 9);
         let (ps, pl) = (
             smo.predict(xs.view()).unwrap(),
@@ -56,7 +56,7 @@ fn smo_and_linfa_agree() {
             .fold(0.0, f64::max);
         // Both stop at a KKT violation of 1e-6 (measured: max difference 8e-6 at C = 10, 6e-7 at C = 1).
         assert!(max < 1e-4, "C={c}: max prediction difference {max}");
-        assert!((smo.fit.rmse_train - lin.fit.rmse_train).abs() < 1e-4);
+        assert!((smo.fit_info().rmse_train - lin.fit_info().rmse_train).abs() < 1e-4);
     }
 }
 
@@ -96,7 +96,7 @@ fn auto_picks_a_solver_and_reports_it() {
     } else {
         SolverUsed::Smo
     };
-    assert_eq!(m.solver_used, expect);
+    assert_eq!(m.solver_used(), expect);
     let d = FittedModel::Svr(m).describe();
     assert!(d.solver == "smo" || d.solver == "linfa");
 }
@@ -108,12 +108,12 @@ fn defaults_fill_missing_hyperparameters() {
     let FittedModel::Svr(m) = spec.fit(x.view(), &n, y.view()).unwrap() else {
         panic!()
     };
-    assert!(m.params.c > 0.0 && m.params.gamma > 0.0 && m.params.epsilon > 0.0);
+    assert!(m.params().c > 0.0 && m.params().gamma > 0.0 && m.params().epsilon > 0.0);
     // gamma heuristic on standardized 3-d data: median |z_i - z_j|^2 ≈ 2 d = 6
     assert!(
-        (m.params.gamma - 1.0 / 6.0).abs() < 0.05,
+        (m.params().gamma - 1.0 / 6.0).abs() < 0.05,
         "gamma {}",
-        m.params.gamma
+        m.params().gamma
     );
 }
 
@@ -136,6 +136,13 @@ fn bad_input_gives_clear_errors() {
         .fit(x.view(), &n, y.view())
         .unwrap_err();
     assert!(e.to_string().contains("c = -1"), "{e}");
+    // The checked type is what fits; checking is where a bad value is named.
+    let e = SvrParams::new(1.0, 0.01, f64::NAN).check().unwrap_err();
+    assert!(e.to_string().contains("gamma"), "{e}");
+    let checked = SvrParams::new(1.0, 0.01, 0.5).check().unwrap();
+    assert_eq!(checked.get().gamma, 0.5);
+    let m = checked.fit(x.view(), &n, y.view()).unwrap();
+    assert_eq!(m.params(), checked.get());
     // constant feature
     let mut xc = x.clone();
     xc.column_mut(1).fill(3.0);
@@ -194,7 +201,7 @@ fn linfa_fit_reports_its_iterations() {
     let mut p = SvrParams::new(10.0, 0.01, 0.5);
     p.solver = SolverChoice::Linfa;
     let m = p.fit(x.view(), &n, y.view()).unwrap();
-    let info = &m.fit;
+    let info = &m.fit_info();
     assert!(info.converged);
     assert!(info.iterations.is_some_and(|i| i > 0), "{info:?}");
 }

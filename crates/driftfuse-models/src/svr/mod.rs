@@ -100,8 +100,21 @@ impl SvrParams {
         }
     }
 
-    /// Checks ranges.
-    pub fn check(&self) -> Result<(), ModelError> {
+    /// Checks the ranges and returns the parameters as the type fitting takes (linfa's
+    /// `ParamGuard` pattern: unchecked parameters cannot be fitted with).
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidParam`] naming the parameter, its value and the allowed range.
+    pub fn check(self) -> Result<CheckedSvrParams, ModelError> {
+        self.check_ref()?;
+        Ok(CheckedSvrParams(self))
+    }
+
+    /// The range checks of [`check`](Self::check), without taking the parameters.
+    ///
+    /// # Errors
+    /// As [`check`](Self::check).
+    pub fn check_ref(&self) -> Result<(), ModelError> {
         let bad = |name: &str, v: f64, why: &str| ModelError::InvalidParam {
             name: name.into(),
             value: v.to_string(),
@@ -122,7 +135,34 @@ impl SvrParams {
         Ok(())
     }
 
+    /// Checks the parameters, then fits on raw (unstandardized) features.
+    ///
+    /// # Errors
+    /// Bad parameters ([`check`](Self::check)), too few rows, non-finite or constant features.
+    pub fn fit(
+        &self,
+        x: ArrayView2<f64>,
+        feature_names: &[String],
+        y: ArrayView1<f64>,
+    ) -> Result<SvrModel, ModelError> {
+        self.clone().check()?.fit(x, feature_names, y)
+    }
+}
+
+/// SVR parameters whose ranges [`SvrParams::check`] has checked: the only ones that fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedSvrParams(SvrParams);
+
+impl CheckedSvrParams {
+    /// The parameters.
+    pub fn get(&self) -> &SvrParams {
+        &self.0
+    }
+
     /// Fits on raw (unstandardized) features.
+    ///
+    /// # Errors
+    /// Too few rows, non-finite or constant features.
     pub fn fit(
         &self,
         x: ArrayView2<f64>,
@@ -130,13 +170,15 @@ impl SvrParams {
         y: ArrayView1<f64>,
     ) -> Result<SvrModel, ModelError> {
         check_training_input(x, feature_names, y, 3, "SVR needs at least 3 rows")?;
-        self.check()?;
         let standardizer = Standardizer::fit(x, feature_names)?;
         let z = standardizer.transform(x);
         self.fit_standardized(z.view(), y, standardizer, true)
     }
 
-    /// Fits on already standardized features (used by the search, which standardizes per fold).
+    /// Fits on already standardized features (the search standardizes per fold). Every fit
+    /// path ends here (fixed parameters, data-driven defaults, search candidates), and the type
+    /// says the parameters were checked: a bad C, gamma, epsilon or tol is an error naming it,
+    /// never a model fitted on garbage that its own artifact check would then refuse.
     pub(crate) fn fit_standardized(
         &self,
         z: ArrayView2<f64>,
@@ -144,12 +186,9 @@ impl SvrParams {
         standardizer: Standardizer,
         parallel_rows: bool,
     ) -> Result<SvrModel, ModelError> {
-        // Every fit path ends here (fixed parameters, data-driven defaults, search candidates),
-        // so the parameters are checked here: a bad C, gamma, epsilon or tol is an error naming
-        // it, never a model fitted on garbage that its own artifact check would then refuse.
-        self.check()?;
+        let p = &self.0;
         let n = z.nrows();
-        let used = match self.solver {
+        let used = match p.solver {
             SolverChoice::Linfa => SolverUsed::Linfa,
             SolverChoice::Smo => SolverUsed::Smo,
             SolverChoice::Auto if n < AUTO_SMO_MIN_ROWS => SolverUsed::Linfa,
@@ -159,9 +198,9 @@ impl SvrParams {
             SolverUsed::Linfa => {
                 let ds = Dataset::new(z.to_owned(), y.to_owned());
                 let svm = Svm::<f64, f64>::params()
-                    .c_svr(self.c, Some(self.epsilon))
-                    .gaussian_kernel(1.0 / self.gamma)
-                    .eps(self.tol)
+                    .c_svr(p.c, Some(p.epsilon))
+                    .gaussian_kernel(1.0 / p.gamma)
+                    .eps(p.tol)
                     .fit(&ds)
                     .map_err(|e| ModelError::Linfa(e.to_string()))?;
                 // linfa-svm 0.8 keeps its exit reason and iteration count private; its Display
@@ -178,12 +217,12 @@ impl SvrParams {
                 let zc = z.as_standard_layout();
                 let flat = zc.as_slice().unwrap_or(&[]);
                 let settings = smo::SmoSettings {
-                    c: self.c,
-                    epsilon: self.epsilon,
-                    gamma: self.gamma,
-                    tol: self.tol,
-                    cache_bytes: self.cache_mib.saturating_mul(1 << 20),
-                    shrinking: self.shrinking,
+                    c: p.c,
+                    epsilon: p.epsilon,
+                    gamma: p.gamma,
+                    tol: p.tol,
+                    cache_bytes: p.cache_mib.saturating_mul(1 << 20),
+                    shrinking: p.shrinking,
                     parallel_rows,
                     max_iter: 10_000_000usize.max(100 * 2 * n),
                 };
@@ -203,7 +242,7 @@ impl SvrParams {
         let mut model = SvrModel {
             feature_names: standardizer.feature_names.clone(),
             standardizer,
-            params: self.clone(),
+            params: p.clone(),
             solver_used: used,
             support_vectors,
             dual_coef,
@@ -248,30 +287,155 @@ pub struct SvrFitInfo {
 
 /// A fitted epsilon-SVR: `f(x) = sum_i dual_coef_i K(z(x), sv_i) + bias`, `z` standardized.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "SvrModelFields")]
 pub struct SvrModel {
     /// Feature names, in column order.
-    pub feature_names: Vec<String>,
+    pub(crate) feature_names: Vec<String>,
     /// Training standardization.
-    pub standardizer: Standardizer,
+    pub(crate) standardizer: Standardizer,
     /// Hyperparameters and solver settings it was fitted with.
-    pub params: SvrParams,
+    pub(crate) params: SvrParams,
     /// Solver that ran.
-    pub solver_used: SolverUsed,
+    pub(crate) solver_used: SolverUsed,
     /// Support vectors, standardized, one per row.
-    pub support_vectors: Vec<Vec<f64>>,
+    pub(crate) support_vectors: Vec<Vec<f64>>,
     /// Dual coefficients `a+ - a-`, one per support vector.
-    pub dual_coef: Vec<f64>,
+    pub(crate) dual_coef: Vec<f64>,
     /// Bias (`-rho`).
-    pub bias: f64,
+    pub(crate) bias: f64,
     /// Fit statistics.
-    pub fit: SvrFitInfo,
+    pub(crate) fit: SvrFitInfo,
     /// Hyperparameter search that chose `params`, if one ran.
     #[serde(default)]
-    pub search: Option<crate::search::SearchReport>,
+    pub(crate) search: Option<crate::search::SearchReport>,
+}
+
+/// A fitted SVR as `model.json` holds it, before the checks that make prediction safe.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SvrModelFields {
+    /// Feature names, in column order.
+    feature_names: Vec<String>,
+    /// Training standardization.
+    standardizer: Standardizer,
+    /// Hyperparameters and solver settings it was fitted with.
+    params: SvrParams,
+    /// Solver that ran.
+    solver_used: SolverUsed,
+    /// Support vectors, standardized, one per row.
+    support_vectors: Vec<Vec<f64>>,
+    /// Dual coefficients `a+ - a-`, one per support vector.
+    dual_coef: Vec<f64>,
+    /// Bias (`-rho`).
+    bias: f64,
+    /// Fit statistics.
+    fit: SvrFitInfo,
+    /// Hyperparameter search that chose `params`, if one ran.
+    #[serde(default)]
+    search: Option<crate::search::SearchReport>,
+}
+
+/// Read access: the fields are private so that every `SvrModel` is one that fitting or a checked
+/// load made.
+impl SvrModel {
+    /// Feature names, in column order.
+    pub fn feature_names(&self) -> &[String] {
+        &self.feature_names
+    }
+    /// The training standardization.
+    pub fn standardizer(&self) -> &Standardizer {
+        &self.standardizer
+    }
+    /// Hyperparameters and solver settings it was fitted with.
+    pub fn params(&self) -> &SvrParams {
+        &self.params
+    }
+    /// The solver that ran.
+    pub fn solver_used(&self) -> SolverUsed {
+        self.solver_used
+    }
+    /// Support vectors, standardized, one per row.
+    pub fn support_vectors(&self) -> &[Vec<f64>] {
+        &self.support_vectors
+    }
+    /// Dual coefficients `a+ - a-`, one per support vector.
+    pub fn dual_coef(&self) -> &[f64] {
+        &self.dual_coef
+    }
+    /// Bias (`-rho`).
+    pub fn bias(&self) -> f64 {
+        self.bias
+    }
+    /// Fit statistics.
+    pub fn fit_info(&self) -> &SvrFitInfo {
+        &self.fit
+    }
+    /// The hyperparameter search that chose `params`, if one ran.
+    pub fn search(&self) -> Option<&crate::search::SearchReport> {
+        self.search.as_ref()
+    }
+}
+
+impl TryFrom<SvrModelFields> for SvrModel {
+    type Error = ModelError;
+    fn try_from(f: SvrModelFields) -> Result<Self, ModelError> {
+        let m = SvrModel {
+            feature_names: f.feature_names,
+            standardizer: f.standardizer,
+            params: f.params,
+            solver_used: f.solver_used,
+            support_vectors: f.support_vectors,
+            dual_coef: f.dual_coef,
+            bias: f.bias,
+            fit: f.fit,
+            search: f.search,
+        };
+        m.check()?;
+        Ok(m)
+    }
 }
 
 impl SvrModel {
+    /// The consistency a loaded artifact must have for prediction to be safe (what fitting
+    /// guarantees by construction): the standardizer covers the features with positive finite
+    /// spreads, one dual coefficient per support vector, every vector of the feature count,
+    /// valid hyperparameters, a search table that holds its chosen row.
+    pub(crate) fn check(&self) -> Result<(), ModelError> {
+        let bad = |what: String| Err(ModelError::Artifact(format!("inconsistent model: {what}")));
+        let d = self.feature_names.len();
+        let st = &self.standardizer;
+        if st.feature_names != self.feature_names || st.mean.len() != d || st.std.len() != d {
+            return bad(format!("standardizer does not cover the {d} features"));
+        }
+        if st.std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return bad("standardizer std must be finite and > 0".into());
+        }
+        if self.dual_coef.len() != self.support_vectors.len() {
+            return bad(format!(
+                "{} dual coefficients for {} support vectors",
+                self.dual_coef.len(),
+                self.support_vectors.len()
+            ));
+        }
+        if let Some(k) = self.support_vectors.iter().position(|v| v.len() != d) {
+            return bad(format!(
+                "support vector {k} has {} values, expected {d}",
+                self.support_vectors[k].len()
+            ));
+        }
+        self.params.check_ref()?;
+        if let Some(r) = &self.search {
+            if r.chosen >= r.table.len() {
+                return bad(format!(
+                    "search.chosen = {} but the table has {} rows",
+                    r.chosen,
+                    r.table.len()
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Predicts for raw feature rows.
     pub fn predict(&self, x: ArrayView2<f64>) -> Result<Array1<f64>, ModelError> {
         check_predict_input(x, &self.feature_names, None)?;
