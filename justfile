@@ -126,3 +126,13 @@ bench-apply:
     cargo run --release -- run pipelines/paper.toml --out runs/bench-apply --cache .cache/bench-datasets -q
     test -f .cache/bench-apply/paper-24h.mcap || cargo run --release -- sim pipelines/datasets/paper-default.toml --duration 24h --seed 3 --out .cache/bench-apply/paper-24h.mcap -q
     cargo run --release -p driftfuse-apply --example bench_apply -- runs/bench-apply/model.json .cache/bench-apply/paper-24h.mcap .cache/bench-apply/paper-24h-applied.mcap
+
+# Fuzz one target for SECONDS seconds (nightly + cargo-fuzz; see fuzz/README.md), e.g.
+# `just fuzz mcap_indexed 600`. Targets: mcap_indexed mcap_streamed ros2msg_cdr feature_expr
+# dataset_spec pipeline_toml model_json. Findings land in fuzz/artifacts/TARGET/.
+fuzz TARGET SECONDS="600":
+    fuzz/run.sh {{TARGET}} {{SECONDS}}
+
+# Rebuild the fuzz seed corpora (fuzz/corpus/, git-ignored) from tests/data and pipelines/.
+fuzz-seed:
+    python3 fuzz/seed.py
