@@ -1,7 +1,8 @@
-//! Model artifact JSON (driftfuse-models `FittedModel::from_json`, format check and
-//! `validate`) and a run's model file (driftfuse-export `RunModels::from_json`) on arbitrary
-//! text. A model that loads must predict three rows without panicking (what `validate` is
-//! for), describe itself, and survive `to_json` → `from_json` unchanged.
+//! Model artifact JSON (driftfuse-models `FittedModel::from_json`: format check, and the
+//! consistency checks each model kind runs as it is deserialized) and a run's model file
+//! (driftfuse-export `RunModels::from_json`) on arbitrary text. A model that loads must predict
+//! three rows without panicking (what those checks are for), describe itself, and survive
+//! `to_json` → `from_json` unchanged.
 #![no_main]
 
 use std::path::Path;
