@@ -1,7 +1,10 @@
-//! `driftfuse allan --input FILE --rate HZ [--column NAME | --topic T --field F] [--kind rate|angle]
-//! [--deviation oadev|adev|mdev|hdev|ohdev|tdev] [--taus octave|decade|all|N] [--unit rad/s|deg/s|deg/h]
-//! [--gaps error|split] [--edf greenhall|simple] [--confidence 0.683] [--fit-tau-max S] [--json]
-//! [--plot allan.svg]`: Allan analysis of one series.
+//! `driftfuse allan --input FILE [--rate HZ] [--column NAME | --topic T --field F] [--kind rate|angle]
+//! [--deviation oadev|adev|mdev|hdev|ohdev|tdev] [--taus octave|decade|all|N]
+//! [--unit rad/s|deg/s|deg/h | --pulse-equivalent-arcsec Q] [--gaps error|split]
+//! [--edf greenhall|simple] [--confidence 0.683] [--fit-tau-max S] [--json] [--plot allan.svg]`:
+//! Allan analysis of one series. Pulse counts are analysed as the deg/h they stand for; for the
+//! simulator's gyro topic of an MCAP file, the rate and the pulse equivalent (or the IMU unit)
+//! default to the file's `driftfuse.sim` metadata (see `Scale`).
 //!
 //! Inputs: CSV (own small reader: `#` comments, optional header, `,` `;` tab or space
 //! delimited, empty/`nan`/`NA` cells are gaps), Parquet (polars-io's reader; nulls are gaps)
@@ -15,6 +18,7 @@
 //! absorb the drift, so its B is too small and not comparable across compensations.
 //!
 //! The JSON (`--json`) is a stable contract: `deviation`, `rate_hz`, `n_samples`, `confidence`,
+//! `pulse_equivalent_arcsec` (null unless the samples were pulse counts),
 //! `points` (`tau_s, m, n, dev, ci_low, ci_high`, plus `edf`, `alpha`) in the input's unit,
 //! `coefficients_slope_line` (the B that ranks: `b_deg_h`, `b_ci_deg_h` [low, high] at
 //! `confidence`, `b_edf`, `b_at_window_edge`, `tau_read_s`, `window_tau_max_s`, and Q, N, K, R
