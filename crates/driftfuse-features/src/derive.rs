@@ -378,18 +378,7 @@ impl Ctx<'_> {
         span: TimeSpan,
         min: i64,
     ) -> Result<usize, FeatureError> {
-        let p = self.period.as_ns();
-        let n = span.as_ns() / p;
-        if span.as_ns() % p != 0 || n < min {
-            return Err(FeatureError::NotGridMultiple {
-                feature: f.name().to_string(),
-                what,
-                span: span.to_string(),
-                period: self.period.to_string(),
-                min_periods: min,
-            });
-        }
-        Ok(n as usize)
+        whole_periods(self.period, f, what, span, min)
     }
 
     fn eval(&self, f: &FeatureExpr, node: &Node) -> Result<Vec<f64>, FeatureError> {
@@ -584,6 +573,29 @@ impl WindowSums {
         let den = i128::from(self.count) * self.sxx - i128::from(self.sx) * i128::from(self.sx);
         (n * self.sxy - self.sx as f64 * self.sy) / den as f64
     }
+}
+
+/// Whole grid periods in `span`, at least `min`, or the error naming the feature (the window
+/// rule `derive` and `FeatureStream` share).
+pub(crate) fn whole_periods(
+    period: TimeSpan,
+    f: &FeatureExpr,
+    what: &'static str,
+    span: TimeSpan,
+    min: i64,
+) -> Result<usize, FeatureError> {
+    let p = period.as_ns();
+    let n = span.as_ns() / p;
+    if span.as_ns() % p != 0 || n < min {
+        return Err(FeatureError::NotGridMultiple {
+            feature: f.name().to_string(),
+            what,
+            span: span.to_string(),
+            period: period.to_string(),
+            min_periods: min,
+        });
+    }
+    Ok(n as usize)
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@
 
 use std::collections::VecDeque;
 
-use crate::derive::WindowSums;
+use crate::derive::{whole_periods, WindowSums};
 use crate::error::closest;
 use crate::expr::{BinOp, Node};
 use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
@@ -353,18 +353,7 @@ impl Compiler<'_> {
         span: TimeSpan,
         min: i64,
     ) -> Result<usize, FeatureError> {
-        let p = self.period.as_ns();
-        let n = span.as_ns() / p;
-        if span.as_ns() % p != 0 || n < min {
-            return Err(FeatureError::NotGridMultiple {
-                feature: f.name().to_string(),
-                what,
-                span: span.to_string(),
-                period: self.period.to_string(),
-                min_periods: min,
-            });
-        }
-        Ok(n as usize)
+        whole_periods(self.period, f, what, span, min)
     }
 
     fn compile(&mut self, f: &FeatureExpr, node: &Node) -> Result<usize, FeatureError> {
