@@ -5,7 +5,7 @@
 //!
 //! 1. [`resample()`] → [`Aligned`]: every signal on one regular grid of a chosen period
 //!    ([`TimeSpan::parse`]`("10s")` for the fit grid, `"1s"` for the evaluation grid). Each bin is
-//!    `[t_ns, t_ns + period)`, aggregated by polars' `group_by_dynamic`. A signal's value is the mean of
+//!    `[t_ns, t_ns + period)`, aggregated in one pass over the sorted samples. A signal's value is the mean of
 //!    its samples in the bin. The gyro signal ([`GyroSpec`]) is either integer pulse counts per sample
 //!    interval ([`GyroScale::Pulses`]), whose bin rate is
 //!    `Σ pulses × pulse_equivalent_deg / covered duration × 3600` deg/h, or a rate per sample in

@@ -3,10 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use polars::prelude::{
-    col, ClosedWindow, Column, DataFrame, DataType, Duration as PlDuration, DynamicGroupOptions,
-    Expr, Int64Chunked, IntoLazy, IntoSeries, Label, NamedFrom, Series, StartBy,
-};
+use polars::prelude::{Column, DataFrame, DataType, NamedFrom, Series};
 use polars::series::IsSorted;
 use serde::{Deserialize, Serialize};
 
@@ -255,7 +252,7 @@ pub struct Aligned {
     pub signals: Vec<String>,
 }
 
-/// Per-bin aggregates of one signal, as group_by_dynamic returns them.
+/// Per-bin aggregates of one signal (the bins that hold a sample).
 struct Bins {
     k: Vec<i64>,
     /// Per [`Agg`]: the mean of the values, the sum of the values, or the sum of value × sample
@@ -596,8 +593,7 @@ fn fill_gaps(
     }
 }
 
-/// Validate one signal frame and aggregate it per bin with polars' `group_by_dynamic`, the value
-/// per `agg`. Returns the bins and the nominal sample interval.
+/// Validate one signal frame and aggregate it per bin, the value per `agg`. Returns the bins and the nominal sample interval.
 fn bin_signal(
     name: &str,
     frame: &DataFrame,
@@ -646,7 +642,7 @@ fn bin_signal(
         });
     }
     let read = |what: &str| FeatureError::polars(format!("reading `{name}`.{what}"));
-    let mut t_col = t_col.rechunk();
+    let t_col = t_col.rechunk();
     let v_col = if v_col.dtype() == &DataType::Float64 {
         v_col.rechunk()
     } else {
@@ -681,83 +677,55 @@ fn bin_signal(
     }
 
     let interval_ns = nominal_interval(t).unwrap_or(period_ns);
-    // Each sample covers the interval since the previous one, except after a gap (more than 1.5x the
-    // nominal interval) or for the first sample, where it covers one nominal interval.
-    let cap = interval_ns + interval_ns / 2;
-    let mut dur = Vec::with_capacity(t.len());
-    dur.push(interval_ns);
-    dur.extend(t.windows(2).map(|w| {
-        let d = w[1] - w[0];
-        if d > cap {
-            interval_ns
-        } else {
-            d
-        }
-    }));
-
-    let height = t.len();
-    // A rate sample counts for the time it covers: aggregate rate × duration, as the pulse path
-    // sums pulses (each the integral of the rate over its sample's interval).
-    let v_col = if agg == Agg::DurationWeightedSum {
-        let w: Vec<f64> = v.iter().zip(&dur).map(|(v, d)| v * *d as f64).collect();
-        Column::new(VALUE_COLUMN.into(), w)
-    } else {
-        v_col
-    };
-    t_col.set_sorted_flag(IsSorted::Ascending);
-    let dur = Column::from(Int64Chunked::from_vec("dur_ns".into(), dur).into_series());
-    let df = DataFrame::new(height, vec![t_col, v_col, dur]).map_err(FeatureError::polars(
-        format!("building the frame of `{name}`"),
-    ))?;
-    let options = DynamicGroupOptions {
-        index_column: TIME_COLUMN.into(),
-        every: PlDuration::new(period_ns),
-        period: PlDuration::new(period_ns),
-        offset: PlDuration::new(0),
-        label: Label::Left,
-        include_boundaries: false,
-        closed_window: ClosedWindow::Left,
-        start_by: StartBy::WindowBound,
-    };
-    let out = df
-        .lazy()
-        .group_by_dynamic(col(TIME_COLUMN), [] as [Expr; 0], options)
-        .agg([
-            match agg {
-                Agg::Mean => col(VALUE_COLUMN).mean().alias("value"),
-                Agg::Sum | Agg::DurationWeightedSum => col(VALUE_COLUMN).sum().alias("value"),
-            },
-            col("dur_ns").sum().alias("covered_ns"),
-        ])
-        .collect()
-        .map_err(FeatureError::polars(format!("binning `{name}`")))?;
-    let get_f64 = |c: &str| -> Result<Vec<f64>, FeatureError> {
-        let s = out
-            .column(c)
-            .and_then(|s| s.cast(&DataType::Float64))
-            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
-        let ca = s
-            .f64()
-            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
-        Ok(ca.iter().map(|x| x.unwrap_or(f64::NAN)).collect())
-    };
-    let get_i64 = |c: &str| -> Result<Vec<i64>, FeatureError> {
-        let s = out
-            .column(c)
-            .and_then(|s| s.cast(&DataType::Int64))
-            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
-        let ca = s
-            .i64()
-            .map_err(FeatureError::polars(format!("reading bins of `{name}`")))?;
-        Ok(ca.iter().map(|x| x.unwrap_or(0)).collect())
-    };
-    let labels = get_i64(TIME_COLUMN)?;
-    let bins = Bins {
-        k: labels.iter().map(|l| l.div_euclid(period_ns)).collect(),
-        value: get_f64("value")?,
-        covered_ns: get_i64("covered_ns")?,
-    };
+    let bins = aggregate(t, v, interval_ns, period_ns, agg);
     Ok((bins, interval_ns))
+}
+
+/// Aggregates sorted samples into their bins `[k·period, (k+1)·period)`, in one pass: only bins
+/// that hold a sample appear, labelled by `k`, as polars' `group_by_dynamic` with left-closed,
+/// left-labelled windows of `every = period` gives them. Each sample covers the interval since
+/// the previous one, except after a gap (more than 1.5× the nominal interval) or for the first
+/// sample, where it covers one nominal interval. Each bin's sums run in sample order, so a bin's
+/// aggregate depends on its own samples alone (a window of the log gives the same bits).
+fn aggregate(t: &[i64], v: &[f64], interval_ns: i64, period_ns: i64, agg: Agg) -> Bins {
+    let cap = interval_ns.saturating_add(interval_ns / 2);
+    let mut bins = Bins {
+        k: Vec::new(),
+        value: Vec::new(),
+        covered_ns: Vec::new(),
+    };
+    let mut i = 0;
+    while i < t.len() {
+        let k = t[i].div_euclid(period_ns);
+        // None: the bin reaches past i64::MAX, so every later sample is in it.
+        let end = k.checked_add(1).and_then(|k1| k1.checked_mul(period_ns));
+        let (mut sum, mut covered, mut count) = (0.0f64, 0i64, 0usize);
+        while i < t.len() && end.is_none_or(|e| t[i] < e) {
+            let d = match i {
+                0 => interval_ns,
+                _ => match t[i].saturating_sub(t[i - 1]) {
+                    d if d > cap => interval_ns,
+                    d => d,
+                },
+            };
+            // A rate sample counts for the time it covers: aggregate rate × duration, as the
+            // pulse path sums pulses (each the integral of the rate over its sample's interval).
+            sum += match agg {
+                Agg::Mean | Agg::Sum => v[i],
+                Agg::DurationWeightedSum => v[i] * d as f64,
+            };
+            covered = covered.saturating_add(d);
+            count += 1;
+            i += 1;
+        }
+        bins.k.push(k);
+        bins.value.push(match agg {
+            Agg::Mean => sum / count as f64,
+            Agg::Sum | Agg::DurationWeightedSum => sum,
+        });
+        bins.covered_ns.push(covered);
+    }
+    bins
 }
 
 /// Median of the positive intervals between consecutive timestamps (of at most about 100 000
@@ -767,7 +735,7 @@ fn nominal_interval(t: &[i64]) -> Option<i64> {
     let stride = (n / 100_000).max(1);
     let mut d: Vec<i64> = (0..n)
         .step_by(stride)
-        .map(|i| t[i + 1] - t[i])
+        .map(|i| t[i + 1].saturating_sub(t[i]))
         .filter(|d| *d > 0)
         .collect();
     if d.is_empty() {
@@ -776,4 +744,35 @@ fn nominal_interval(t: &[i64]) -> Option<i64> {
     let mid = d.len() / 2;
     let (_, m, _) = d.select_nth_unstable(mid);
     Some(*m)
+}
+
+#[cfg(test)]
+mod aggregate_tests {
+    use super::{aggregate, Agg};
+
+    #[test]
+    fn bins_hold_their_samples_and_skip_empty_ones() {
+        // 10 ns samples, 30 ns bins, negative times, a gap of 60 ns (bins -1.. skip k = 2, 3).
+        let t = [-20, -10, 0, 10, 20, 90, 100];
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0];
+        let b = aggregate(&t, &v, 10, 30, Agg::Mean);
+        assert_eq!(b.k, vec![-1, 0, 3]);
+        assert_eq!(b.value, vec![1.5, 4.0, 7.0]);
+        // The sample after the 70 ns step covers one nominal interval, not 70 ns.
+        assert_eq!(b.covered_ns, vec![20, 30, 20]);
+        let s = aggregate(&t, &v, 10, 30, Agg::Sum);
+        assert_eq!(s.value, vec![3.0, 12.0, 14.0]);
+        let w = aggregate(&t, &v, 10, 30, Agg::DurationWeightedSum);
+        assert_eq!(w.value, vec![30.0, 120.0, 140.0]);
+    }
+
+    #[test]
+    fn extreme_times_do_not_overflow() {
+        let t = [i64::MIN, 0, i64::MAX - 1, i64::MAX];
+        let v = [1.0; 4];
+        let b = aggregate(&t, &v, i64::MAX, 1 << 62, Agg::Mean);
+        assert_eq!(b.k, vec![-2, 0, 1]);
+        assert_eq!(b.value, vec![1.0; 3]);
+        assert!(b.covered_ns.iter().all(|&c| c > 0));
+    }
 }
