@@ -7,7 +7,8 @@
 //! default to the file's `driftfuse.sim` metadata (see `Scale`).
 //!
 //! Inputs: CSV (own small reader: `#` comments, optional header, `,` `;` tab or space
-//! delimited, empty/`nan`/`NA` cells are gaps), Parquet (polars-io's reader; nulls are gaps)
+//! delimited, empty/`nan`/`NA` cells are gaps), Parquet (`driftfuse_allan::parquet`, row
+//! groups decoded in parallel into the buffer the analysis integrates; nulls are gaps)
 //! and MCAP (through `driftfuse_mcap::read_signals`, `--topic` + `--field`; missing samples,
 //! seen as steps in `t_ns` longer than 1.5 sample intervals, become gaps). Gaps then follow
 //! `--gaps`.
@@ -26,7 +27,6 @@
 //! paper's units; `primary_method` is `"slope_line"`, the method whose B ranks. Coefficients
 //! always come from OADEV.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
@@ -489,7 +489,10 @@ fn load(args: &Args, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
             if args.topic.is_some() {
                 bail!("--topic/--field are for MCAP input; use --column for Parquet");
             }
-            load_parquet(path, args.column.as_deref())
+            Ok(driftfuse_allan::parquet::read_column(
+                path,
+                args.column.as_deref(),
+            )?)
         }
         _ => {
             if args.topic.is_some() {
@@ -501,43 +504,4 @@ fn load(args: &Args, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
             )?)
         }
     }
-}
-
-/// Parquet through polars-io's reader (no lazy engine, no cloud/HTTP stack): the schema
-/// picks the column, then only that column's chunks are read and decoded.
-fn load_parquet(path: &Path, column: Option<&str>) -> anyhow::Result<Vec<f64>> {
-    use polars::prelude::DataType;
-    use polars_io::parquet::read::ParquetReader;
-    use polars_io::SerReader;
-    let unreadable = || format!("{} is not a readable Parquet file", path.display());
-    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let mut reader = ParquetReader::new(file);
-    let names: Vec<String> = reader
-        .schema()
-        .with_context(unreadable)?
-        .iter_names()
-        .map(|s| s.to_string())
-        .collect();
-    let name = driftfuse_allan::text::pick_column(&names, column)
-        .map(|i| names[i].clone())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let df = reader
-        .with_columns(Some(vec![name.clone()]))
-        .finish()
-        .with_context(unreadable)?;
-    let s = df
-        .column(&name)?
-        .as_materialized_series()
-        .cast(&DataType::Float64)
-        .with_context(|| format!("{}: column `{name}` is not numeric", path.display()))?;
-    let ca = s.f64()?;
-    if ca.null_count() > 0 {
-        return Ok(ca.iter().map(|v| v.unwrap_or(f64::NAN)).collect());
-    }
-    // No nulls: copy the values chunk by chunk, without an Option per sample.
-    let mut out = Vec::with_capacity(ca.len());
-    for chunk in ca.downcast_iter() {
-        out.extend_from_slice(chunk.values());
-    }
-    Ok(out)
 }

@@ -1,7 +1,8 @@
 //! driftfuse-allan: Allan-variance analysis to the IEEE Std 952 method.
 //!
 //! The verdict of every comparison in driftfuse is an Allan analysis, so this crate is small,
-//! pure Rust (no polars) and usable on plain slices.
+//! pure Rust (no polars) and usable on plain slices. The optional `parquet` feature adds
+//! `parquet::read_column` (polars-io's Parquet reader).
 //!
 //! # Quick start
 //!
@@ -63,6 +64,8 @@ pub mod ci;
 pub mod dev;
 mod error;
 pub mod fit;
+#[cfg(feature = "parquet")]
+pub mod parquet;
 mod phase;
 pub mod pool;
 pub mod synth;
