@@ -25,7 +25,7 @@ pub struct Args {
     #[arg(long, num_args = 1.., value_name = "PIPELINE.toml")]
     pub pipelines: Vec<PathBuf>,
     /// Datasets of the matrix (columns), each replacing every held-out dataset of every
-    /// pipeline: NAME=FILE.mcap or NAME=SPEC.toml[@SEED]. Without it, each pipeline's own.
+    /// pipeline: NAME=FILE.mcap or NAME=SPEC.toml, optionally with @SEED. Without it, each pipeline's own.
     #[arg(long, num_args = 1.., value_name = "NAME=PATH|SPEC.toml[@SEED]", requires = "pipelines")]
     pub datasets: Vec<String>,
     /// Cache folder: cells in CACHE/cells/KEY, simulated datasets in CACHE/datasets.

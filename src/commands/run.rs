@@ -19,7 +19,7 @@ pub struct Args {
     /// Run directory (default `runs/<pipeline name>`); replaced only once the new run is complete.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Replace a dataset's source: NAME=FILE.mcap, or NAME=SPEC.toml[@SEED] to simulate it from a
+    /// Replace a dataset's source: NAME=FILE.mcap, or NAME=SPEC.toml (optionally @SEED) to simulate it from a
     /// dataset spec (keeping the replaced dataset's encoding, gyro format and duration); repeatable.
     #[arg(long = "dataset", value_name = "NAME=PATH|SPEC.toml[@SEED]")]
     pub datasets: Vec<String>,
