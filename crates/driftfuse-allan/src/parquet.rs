@@ -57,15 +57,24 @@ pub fn read_column(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
         .map_err(err)?;
     let metadata = reader.get_metadata().map_err(unreadable)?.clone();
     let rows: Vec<usize> = metadata.row_groups.iter().map(|rg| rg.num_rows()).collect();
-    let total = rows.iter().sum::<usize>();
-    if total != metadata.num_rows {
+    let total = rows.iter().try_fold(0usize, |a, &n| a.checked_add(n));
+    if total != Some(metadata.num_rows) {
         return Err(err(format!(
-            "its row groups hold {total} rows but its footer says {}; the file is damaged",
+            "its row groups do not add up to the {} rows its footer says; the file is damaged",
             metadata.num_rows
         )));
     }
-
-    // Zeroed by the allocator (fresh pages, written once below, by the thread that decodes them).
+    let total = metadata.num_rows;
+    // A footer can claim any number of rows: ask the allocator first, so an impossible count is
+    // an error rather than an abort. Then zeroed by the allocator (fresh pages, each written
+    // once below, by the thread that decodes its row group).
+    let mut probe: Vec<f64> = Vec::new();
+    probe.try_reserve_exact(total).map_err(|_| {
+        err(format!(
+            "its footer claims {total} rows, more than this machine can hold as f64; the file is damaged or needs splitting"
+        ))
+    })?;
+    drop(probe);
     let mut out = vec![0.0f64; total];
     let mut parts = Vec::with_capacity(rows.len());
     let mut rest = out.as_mut_slice();
