@@ -593,7 +593,8 @@ fn fill_gaps(
     }
 }
 
-/// Validate one signal frame and aggregate it per bin, the value per `agg`. Returns the bins and the nominal sample interval.
+/// Validate one signal frame and aggregate it per bin, the value per `agg`. Returns the bins and
+/// the nominal sample interval.
 fn bin_signal(
     name: &str,
     frame: &DataFrame,
@@ -686,7 +687,8 @@ fn bin_signal(
 /// left-labelled windows of `every = period` gives them. Each sample covers the interval since
 /// the previous one, except after a gap (more than 1.5× the nominal interval) or for the first
 /// sample, where it covers one nominal interval. Each bin's sums run in sample order, so a bin's
-/// aggregate depends on its own samples alone (a window of the log gives the same bits).
+/// aggregate depends on its own samples and the one before them alone (a window of the log that
+/// starts before the bin gives the same bits).
 fn aggregate(t: &[i64], v: &[f64], interval_ns: i64, period_ns: i64, agg: Agg) -> Bins {
     let cap = interval_ns.saturating_add(interval_ns / 2);
     let mut bins = Bins {
