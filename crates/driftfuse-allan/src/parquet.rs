@@ -32,7 +32,33 @@ use crate::{AllanError, Result};
 
 /// Reads one numeric column of the Parquet file at `path` ([module rules](self)): `column` is a
 /// name (exact, then any case) or a 0-based index; `None` picks as [`crate::text::pick_column`].
+///
+/// A damaged file is an [`AllanError::Input`], never a crash: polars-parquet 0.55 panics on some
+/// malformed pages (an `unreachable!` on a bit width over 64, found by mutating the test files),
+/// so the decoding runs under `catch_unwind` and such a panic becomes the error. The panic's own
+/// message still reaches stderr through the process's panic hook.
 pub fn read_column(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        read_unguarded(path, column)
+    })) {
+        Ok(result) => result,
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".into());
+            Err(AllanError::Input {
+                source_name: path.display().to_string(),
+                message: format!(
+                    "the Parquet decoder failed on it ({what}); the file is damaged or uses an encoding polars cannot read"
+                ),
+            })
+        }
+    }
+}
+
+fn read_unguarded(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
     let source_name = path.display().to_string();
     let err = |message: String| AllanError::Input {
         source_name: source_name.clone(),

@@ -95,6 +95,20 @@ fn bad_inputs_are_errors_naming_the_file() {
             Ok(v) => panic!("length {len} of {} read as {} values", bytes.len(), v.len()),
         }
     }
+    // A page polars' decoder panics on (a bit width of 211): an error naming the file.
+    match read_column(&data("mutant_bad_bit_width.parquet"), None) {
+        Err(AllanError::Input {
+            source_name,
+            message,
+        }) => {
+            assert!(
+                source_name.ends_with("mutant_bad_bit_width.parquet"),
+                "{source_name}"
+            );
+            assert!(message.contains("damaged"), "{message}");
+        }
+        other => panic!("a damaged page read as {other:?}"),
+    }
     // A file of garbage the length of a real one.
     std::fs::write(&cut, vec![0x5au8; bytes.len()]).unwrap();
     assert!(read_column(&cut, None).is_err());
