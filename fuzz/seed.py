@@ -14,6 +14,8 @@ files under fuzz/corpus/ (git-ignored; the fuzzer grows it there). Sources:
 - dataset_spec: pipelines/datasets/*.toml.  pipeline_toml: pipelines/*.toml.
 - model_json: fuzz/seeds/model_json/*.json (small artifacts and a run model file, committed:
   tests/data holds no model.json).
+- series_table: the Parquet files of crates/driftfuse-allan/tests/data (pyarrow's, and the
+  mutant polars panics on) and the text tables of tests/data/allan up to 64 KiB.
 """
 import hashlib
 import pathlib
@@ -176,6 +178,12 @@ def main():
 
     for m in sorted((FUZZ / "seeds/model_json").glob("*.json")):
         put("model_json", m.read_bytes(), m.name)
+
+    for f in sorted((ROOT / "crates/driftfuse-allan/tests/data").glob("*.parquet")):
+        put("series_table", f.read_bytes(), f.name)
+    for f in sorted((ROOT / "tests/data/allan").rglob("*")):
+        if f.is_file() and f.suffix.lower() in (".txt", ".dat", ".csv") and f.stat().st_size <= 65536:
+            put("series_table", f.read_bytes())
 
     for t in sorted(CORPUS.iterdir()):
         n = sum(1 for _ in t.iterdir())

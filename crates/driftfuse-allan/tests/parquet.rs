@@ -95,19 +95,22 @@ fn bad_inputs_are_errors_naming_the_file() {
             Ok(v) => panic!("length {len} of {} read as {} values", bytes.len(), v.len()),
         }
     }
-    // A page polars' decoder panics on (a bit width of 211): an error naming the file.
-    match read_column(&data("mutant_bad_bit_width.parquet"), None) {
-        Err(AllanError::Input {
-            source_name,
-            message,
-        }) => {
-            assert!(
-                source_name.ends_with("mutant_bad_bit_width.parquet"),
-                "{source_name}"
-            );
-            assert!(message.contains("damaged"), "{message}");
+    // Files polars panics on (a page's bit width of 211; a column chunk past the end of the
+    // file): an error naming the file.
+    for name in [
+        "mutant_bad_bit_width.parquet",
+        "mutant_chunk_past_end.parquet",
+    ] {
+        match read_column(&data(name), None) {
+            Err(AllanError::Input {
+                source_name,
+                message,
+            }) => {
+                assert!(source_name.ends_with(name), "{source_name}");
+                assert!(message.contains("damaged"), "{name}: {message}");
+            }
+            other => panic!("{name} read as {other:?}"),
         }
-        other => panic!("a damaged page read as {other:?}"),
     }
     // A file of garbage the length of a real one.
     std::fs::write(&cut, vec![0x5au8; bytes.len()]).unwrap();
