@@ -30,13 +30,17 @@ use rayon::prelude::*;
 
 use crate::{AllanError, Result};
 
+mod footer;
+
 /// Reads one numeric column of the Parquet file at `path` ([module rules](self)): `column` is a
 /// name (exact, then any case) or a 0-based index; `None` picks as [`crate::text::pick_column`].
 ///
-/// A damaged file is an [`AllanError::Input`], never a crash: polars-parquet 0.55 panics on some
-/// malformed pages (an `unreachable!` on a bit width over 64, found by mutating the test files),
-/// so the decoding runs under `catch_unwind` and such a panic becomes the error. The panic's own
-/// message still reaches stderr through the process's panic hook.
+/// A damaged file is an [`AllanError::Input`], never a crash. polars 0.55 panics on some
+/// malformed files (an `unreachable!` on a page's bit width over 64, a range check on a column
+/// chunk past the end of the file), so the decoding runs under `catch_unwind` and such a panic
+/// becomes the error; the panic's own message still reaches stderr through the process's panic
+/// hook. It also sizes the footer's lists from their headers, which no guard can catch (the
+/// allocation aborts), so the footer's counts are checked against its length first.
 pub fn read_column(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         read_unguarded(path, column)
@@ -71,6 +75,8 @@ fn read_unguarded(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
     };
     let open =
         || File::open(path).map_err(|e| err(format!("cannot open it ({e}); check the path")));
+    // Before polars sees the footer: it pre-sizes lists from their headers (see `footer`).
+    footer::check(&mut open()?).map_err(err)?;
     let mut reader = ParquetReader::new(open()?);
     let names: Vec<String> = reader
         .schema()

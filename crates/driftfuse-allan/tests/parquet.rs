@@ -97,9 +97,12 @@ fn bad_inputs_are_errors_naming_the_file() {
     }
     // Files polars panics on (a page's bit width of 211; a column chunk past the end of the
     // file): an error naming the file.
+    // And a footer whose list header claims ~2^31 row groups (polars pre-sized it: an 89 GB
+    // allocation that aborted), refused before polars reads it.
     for name in [
         "mutant_bad_bit_width.parquet",
         "mutant_chunk_past_end.parquet",
+        "fuzz_footer_huge_list.parquet",
     ] {
         match read_column(&data(name), None) {
             Err(AllanError::Input {
