@@ -40,7 +40,9 @@ mod footer;
 /// chunk past the end of the file), so the decoding runs under `catch_unwind` and such a panic
 /// becomes the error; the panic's own message still reaches stderr through the process's panic
 /// hook. It also sizes the footer's lists from their headers, which no guard can catch (the
-/// allocation aborts), so the footer's counts are checked against its length first.
+/// allocation aborts), so the footer's counts are checked against its length first; that check
+/// follows the wire types, and a crafted footer whose types disagree with its field ids can
+/// still get past it (see the `footer` module).
 pub fn read_column(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         read_unguarded(path, column)

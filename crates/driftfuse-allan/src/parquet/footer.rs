@@ -5,8 +5,12 @@
 //! and aborts the process (found by the `series_table` fuzz target: 89 GB). That is not a panic,
 //! so no guard can catch it. Here the footer's Thrift compact encoding is walked without
 //! building anything, and every list, map and binary must fit in the bytes that remain (each
-//! element takes at least one byte). A footer that passes holds no count polars could turn into
-//! an allocation larger than a small multiple of the footer itself.
+//! element takes at least one byte). A damaged footer whose fields keep the wire types their
+//! ids have (as every writer's do) is refused here. The check is not airtight: polars reads
+//! footer fields by id alone (`FileMetaData` 2/4/5/7 and `RowGroup` 1/4 as lists, whatever their
+//! wire type), so a crafted footer with mismatched types can still reach the pre-sizing; the
+//! `series_table` fuzz target finds one (see `fuzz/README.md`). Closing that needs a walk that
+//! mirrors polars-parquet's own, field by field, or a bounded capacity upstream.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
