@@ -25,9 +25,6 @@ struct Msg {
 struct Collect(Vec<Msg>);
 
 impl MessageSink for Collect {
-    fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-        Ok(())
-    }
     fn message(
         &mut self,
         _: Option<&Arc<ChannelInfo>>,

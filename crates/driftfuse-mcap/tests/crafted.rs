@@ -221,9 +221,6 @@ struct Collect {
 }
 
 impl MessageSink for Collect {
-    fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-        Ok(())
-    }
     fn message(
         &mut self,
         _: Option<&Arc<ChannelInfo>>,

@@ -222,9 +222,6 @@ struct Count {
 }
 
 impl MessageSink for Count {
-    fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-        Ok(())
-    }
     fn message(
         &mut self,
         ch: Option<&Arc<ChannelInfo>>,
@@ -259,9 +256,6 @@ fn crate_testdata() {
     // Indexed reading decompresses only the chunks that hold a wanted channel.
     struct Only(Count);
     impl MessageSink for Only {
-        fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-            Ok(())
-        }
         fn message(
             &mut self,
             ch: Option<&Arc<ChannelInfo>>,
@@ -476,9 +470,6 @@ fn inspect_reports_channels_and_fields() {
 struct FirstOf(Vec<(Arc<ChannelInfo>, Vec<u8>)>);
 
 impl MessageSink for FirstOf {
-    fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-        Ok(())
-    }
     fn message(
         &mut self,
         ch: Option<&Arc<ChannelInfo>>,

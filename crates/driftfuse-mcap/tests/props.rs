@@ -33,9 +33,6 @@ struct Collect {
 }
 
 impl MessageSink for Collect {
-    fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-        Ok(())
-    }
     fn message(
         &mut self,
         channel: Option<&Arc<ChannelInfo>>,

@@ -169,8 +169,11 @@ pub struct ReadReport {
 /// reader's buffers, so they are lent to the sink rather than returned by an iterator).
 pub trait MessageSink {
     /// Called once per channel, before any of its messages. Channels come from the summary on the
-    /// indexed path and from Channel records, as met, on the streamed path.
-    fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError>;
+    /// indexed path and from Channel records, as met, on the streamed path. Ignored by default
+    /// (each message carries its channel too).
+    fn channel(&mut self, _channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
+        Ok(())
+    }
     /// Called for each message; `channel` is `None` when no Channel record defines its id.
     fn message(
         &mut self,
@@ -431,9 +434,6 @@ mod tests {
     struct Collect(Vec<Msg>);
 
     impl MessageSink for Collect {
-        fn channel(&mut self, _: &Arc<ChannelInfo>) -> Result<(), IngestError> {
-            Ok(())
-        }
         fn message(
             &mut self,
             _: Option<&Arc<ChannelInfo>>,
