@@ -78,8 +78,10 @@ fn read_unguarded(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
     let open =
         || File::open(path).map_err(|e| err(format!("cannot open it ({e}); check the path")));
     // Before polars sees the footer: it pre-sizes lists from their headers (see `footer`).
-    footer::check(&mut open()?).map_err(err)?;
-    let mut reader = ParquetReader::new(open()?);
+    let mut file = open()?;
+    footer::check(&mut file).map_err(err)?;
+    // polars seeks for itself, so the checked handle serves for the schema and the footer.
+    let mut reader = ParquetReader::new(file);
     let names: Vec<String> = reader
         .schema()
         .map_err(unreadable)?
