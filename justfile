@@ -62,6 +62,11 @@ seed-study:
     cargo run --release -- run pipelines/seed-study.toml
     cargo run --release -- compare runs/seed-study --out runs/seed-study-compare
 
+# Does the extrapolation gate on fusion weights pay? Trained on a partial temperature range,
+# fixed against gated weights held out on full-range runs and on another unit.
+gate-study:
+    cargo run --release -- run pipelines/extrapolation-gate.toml
+
 # Validate a pipeline without running it.
 check PIPELINE:
     cargo run --release -- check {{PIPELINE}}

@@ -1,5 +1,5 @@
 //! `driftfuse export` end to end: a short simulated campaign through `driftfuse run` (LS, SVR, a
-//! weighted fusion and a stacking fusion), every row exported as C and as Rust, compiled with the
+//! weighted fusion, a stacking fusion, an `auto` fusion and a gated one), every row exported as C and as Rust, compiled with the
 //! system C compiler (`-std=c99 -Wall -Wextra -pedantic -Werror -O2`, only `exp` from libm) and
 //! rustc, and run on the recorded sequence: the features derived from the run's own log on its
 //! evaluation grid (predict mode) and the raw grid bins (streaming mode). Both must reproduce
@@ -84,6 +84,14 @@ role = "fusion"
 kind = "fusion"
 members = ["eq1", "optical"]
 rule = "auto"
+cv = { folds = 4, guard = "20min" }
+
+[models.gated]
+role = "fusion"
+kind = "fusion"
+members = ["eq1", "optical"]
+rule = "simplex_ls"
+gate = 0.25
 cv = { folds = 4, guard = "20min" }
 
 [evaluation]
@@ -396,9 +404,16 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
     let run = driftfuse_export::RunModels::load(&dir.join("out/model.json")).expect("load");
     let grid = evaluation_grid(&dir.join("out"), dir);
     let csv = predictions_csv(&dir.join("out/e01-in_sample-train-predictions.csv"));
-    for row in ["eq1", "optical", "fused", "stacked", "chosen"] {
+    let report = std::fs::read_to_string(dir.join("out/report.md")).expect("report.md");
+    assert!(
+        report
+            .contains("`gated` (gate = 0.25) gates its weights at **0.250** training-range widths"),
+        "report.md states the gate"
+    );
+    for row in ["eq1", "optical", "fused", "stacked", "chosen", "gated"] {
         let sel = run.select(None, Some(row)).expect("select");
         if let driftfuse_models::FittedModel::Fusion(f) = &sel.model {
+            assert_eq!(f.gate().is_some(), row == "gated", "{row}");
             // `auto` stores the rule it chose and why; a named rule stores no selection.
             assert_eq!(f.selection().is_some(), row == "chosen", "{row}");
             if let Some(s) = f.selection() {
@@ -490,7 +505,7 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
         }
     }
 
-    // Defaults and choices: three fusions, so --row is needed, and the message lists the rows.
+    // Defaults and choices: four fusions, so --row is needed, and the message lists the rows.
     let m = dir.join("out/model.json");
     let m = m.to_str().expect("path");
     let err = fails(
@@ -500,9 +515,9 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
         ),
         "export without --row",
     );
-    assert!(err.contains("has 3 fusions"), "{err}");
+    assert!(err.contains("has 4 fusions"), "{err}");
     assert!(
-        err.contains("pass --row with one of: chosen (fusion), eq1 (poly_ls), fused (fusion), optical (svr), stacked (fusion)"),
+        err.contains("pass --row with one of: chosen (fusion), eq1 (poly_ls), fused (fusion), gated (fusion), optical (svr), stacked (fusion)"),
         "{err}"
     );
     let err = fails(

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::lower::{Body, Combine, FNode, FeatureDag, Func, ModelIr};
-use crate::num::{approx, c_hex};
+use crate::num::{approx, c_hex, rust_lit};
 use crate::Header;
 
 /// Powers up to this are written as inline multiplications; higher ones call a helper loop.
@@ -194,7 +194,7 @@ impl C<'_> {
                     let _ = writeln!(self.out, "    double xm[{widest}];");
                 }
                 let _ = writeln!(self.out, "    double p[{}];", members.len());
-                if let Combine::Weights(_) = combine {
+                if matches!(combine, Combine::Weights(_) | Combine::Gated { .. }) {
                     self.out.push_str("    double s = 0.0;\n");
                 }
                 if members.iter().all(|m| m.cols.is_empty()) {
@@ -233,6 +233,15 @@ impl C<'_> {
                             self.fname(*s)
                         );
                     }
+                    Combine::Gated {
+                        weights,
+                        halve_at,
+                        ranges,
+                    } => {
+                        for line in gate_lines(weights, *halve_at, ranges, Lang::C) {
+                            let _ = writeln!(self.out, "    {line}");
+                        }
+                    }
                 }
                 self.out.push_str("}\n\n");
             }
@@ -266,6 +275,95 @@ pub(crate) fn dot_lines(w: &[f64], lit: impl Fn(f64) -> String, decl: &str) -> V
         lines.push(format!("s = s + p[{k}] * {};", lit(wk)));
     }
     lines
+}
+
+/// The language a statement list is written in.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Lang {
+    C,
+    Rust,
+}
+
+/// Statements of a gated weighted sum (`lower::Combine::Gated`), operation for operation as
+/// `driftfuse_models::fusion::gate::gated_sum` and `excess` compute it: each member's excess
+/// over its ranges, its gated weight, the running numerator and denominator, and the fixed sum
+/// where the denominator is not positive. Reads `x` (the fusion's inputs) and `p` (member
+/// outputs); `s` is declared (0.0) by the caller; ends by returning the result.
+pub(crate) fn gate_lines(
+    weights: &[f64],
+    halve_at: f64,
+    ranges: &[Vec<(usize, f64, f64)>],
+    lang: Lang,
+) -> Vec<String> {
+    let lit = |v: f64| match lang {
+        Lang::C => format!("({})", c_hex(v)),
+        Lang::Rust => format!("({})", rust_lit(v)),
+    };
+    let f64_decl = match lang {
+        Lang::C => "double ",
+        Lang::Rust => "let mut ",
+    };
+    let cond = |c: String| match lang {
+        Lang::C => format!("({c})"),
+        Lang::Rust => c,
+    };
+    let mut out = vec![match lang {
+        Lang::C => "/* extrapolation gate: weight w / (1 + (e / h)^2), e = widest relative distance outside the training ranges */".to_string(),
+        Lang::Rust => "// extrapolation gate: weight w / (1 + (e / h)^2), e = widest relative distance outside the training ranges".to_string(),
+    }];
+    out.push(format!("{f64_decl}num = 0.0;"));
+    out.push(format!("{f64_decl}den = 0.0;"));
+    let h = lit(halve_at);
+    for (k, (w, checks)) in weights.iter().zip(ranges).enumerate() {
+        out.push("{".into());
+        let mutable = if checks.is_empty() { "" } else { "mut " };
+        out.push(match lang {
+            Lang::C => "    double e = 0.0, r, v;".into(),
+            Lang::Rust => format!("    let {mutable}e = 0.0f64;"),
+        });
+        for &(c, lo, hi) in checks {
+            let (l, u) = (lit(lo), lit(hi));
+            let d = match lang {
+                Lang::C => "double d",
+                Lang::Rust => "let d",
+            };
+            out.push(format!(
+                "    if {} {{ {d} = ({l} - x[{c}]) / ({u} - {l}); if {} {{ e = d; }} }}",
+                cond(format!("x[{c}] < {l}")),
+                cond("d > e".into())
+            ));
+            out.push(format!(
+                "    else if {} {{ {d} = (x[{c}] - {u}) / ({u} - {l}); if {} {{ e = d; }} }}",
+                cond(format!("x[{c}] > {u}")),
+                cond("d > e".into())
+            ));
+        }
+        match lang {
+            Lang::C => {
+                out.push(format!("    r = e / {h};"));
+                out.push(format!("    v = {} * (1.0 / (1.0 + r * r));", lit(*w)));
+            }
+            Lang::Rust => {
+                out.push(format!("    let r = e / {h};"));
+                out.push(format!("    let v = {} * (1.0 / (1.0 + r * r));", lit(*w)));
+            }
+        }
+        out.push(format!("    num = num + v * p[{k}];"));
+        out.push("    den = den + v;".into());
+        out.push("}".into());
+    }
+    out.push(match lang {
+        Lang::C => "if (den > 0.0) return num / den;".into(),
+        Lang::Rust => "if den > 0.0 { return num / den; }".into(),
+    });
+    for (k, w) in weights.iter().enumerate() {
+        out.push(format!("s = s + {} * p[{k}];", lit(*w)));
+    }
+    out.push(match lang {
+        Lang::C => "return s;".into(),
+        Lang::Rust => "s".into(),
+    });
+    out
 }
 
 fn header_comment(h: &Header) -> String {

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use crate::emit_c::{dot_lines, powi_expr};
+use crate::emit_c::{dot_lines, gate_lines, powi_expr, Lang};
 use crate::lower::{Body, Combine, FNode, FeatureDag, ModelIr};
 use crate::num::{approx, rust_lit};
 use crate::Header;
@@ -140,6 +140,16 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
                 }
                 Combine::Stacker(s) => {
                     let _ = writeln!(out, "    // stacker over the member outputs\n    f{s}(&p)");
+                }
+                Combine::Gated {
+                    weights,
+                    halve_at,
+                    ranges,
+                } => {
+                    out.push_str("    let mut s = 0.0f64;\n");
+                    for line in gate_lines(weights, *halve_at, ranges, Lang::Rust) {
+                        let _ = writeln!(out, "    {line}");
+                    }
                 }
             }
             out.push_str("}\n\n");

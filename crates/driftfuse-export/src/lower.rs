@@ -36,6 +36,18 @@ pub enum Combine {
     Weights(Vec<f64>),
     /// A model (function index) over the member outputs.
     Stacker(usize),
+    /// The weights gated by each member's training ranges (`driftfuse_models::fusion::gate`):
+    /// `Σ v_k p_k / Σ v_k`, `v_k = w_k / (1 + (e_k / halve_at)²)`, in member order; the fixed
+    /// sum `Σ w_k p_k` (in order) where `Σ v_k` is not positive.
+    Gated {
+        /// Fixed weights.
+        weights: Vec<f64>,
+        /// Range widths outside at which a weight halves.
+        halve_at: f64,
+        /// Per member: (the fusion's column, lo, hi) of each feature with `hi > lo`, in the
+        /// member's feature order.
+        ranges: Vec<Vec<(usize, f64, f64)>>,
+    },
 }
 
 /// One fusion member: its function and which of the fusion's columns it reads.
@@ -186,6 +198,18 @@ impl ModelIr {
                         o.mul += w.len() as u64;
                     }
                     Combine::Stacker(s) => o = o.plus(self.ops_of(*s)),
+                    Combine::Gated {
+                        weights, ranges, ..
+                    } => {
+                        // Per member: one subtraction and one division per range (outside),
+                        // then r, v (2 mul, 1 add, 2 div), num and den (1 mul, 2 add); a
+                        // final division.
+                        let n = weights.len() as u64;
+                        let checks: u64 = ranges.iter().map(|r| r.len() as u64).sum();
+                        o.add += 2 * checks + 3 * n;
+                        o.mul += 3 * n;
+                        o.div += checks + 2 * n + 1;
+                    }
                 }
                 o
             }
@@ -213,11 +237,43 @@ impl ModelIr {
                 let how = match combine {
                     Combine::Weights(w) => format!("+ {} mul + {} add (weights)", w.len(), w.len()),
                     Combine::Stacker(s) => format!("+ stacker [{}]", self.ops_of(*s)),
+                    Combine::Gated { weights, ranges, .. } => format!(
+                        "+ gated weights ({} members, {} range checks)",
+                        weights.len(),
+                        ranges.iter().map(Vec::len).sum::<usize>()
+                    ),
                 };
                 format!("fusion: sum of members {} {how}", parts.join(" + "))
             }
         }
     }
+}
+
+/// The gated combination of a fusion's fixed weights `w`.
+fn gated(
+    row: &str,
+    g: &driftfuse_models::fusion::RangeGate,
+    members: &[Member],
+    weights: Vec<f64>,
+) -> Result<Combine, ExportError> {
+    let halve_at = finite(row, || "the gate's scale".into(), g.halve_at)?;
+    let mut ranges = Vec::with_capacity(members.len());
+    for (m, r) in members.iter().zip(&g.ranges) {
+        let mut checks = Vec::new();
+        for (&col, &[lo, hi]) in m.cols.iter().zip(r) {
+            let what = || format!("a training range of `{}`", m.name);
+            let (lo, hi) = (finite(row, what, lo)?, finite(row, what, hi)?);
+            if hi > lo {
+                checks.push((col, lo, hi));
+            }
+        }
+        ranges.push(checks);
+    }
+    Ok(Combine::Gated {
+        weights,
+        halve_at,
+        ranges,
+    })
 }
 
 fn finite(row: &str, what: impl Fn() -> String, v: f64) -> Result<f64, ExportError> {
@@ -348,12 +404,19 @@ fn lower_into(
                             m.weight,
                         )?);
                     }
-                    Combine::Weights(w)
+                    match f.gate() {
+                        None => Combine::Weights(w),
+                        Some(g) => gated(row, g, &members, w)?,
+                    }
                 }
             };
             let rule = f.rule().name();
-            let what = match f.rule() {
-                WeightRuleSpec::Stacking => format!("fusion (rule {rule}) of"),
+            let what = match (f.rule(), f.gate()) {
+                (WeightRuleSpec::Stacking, _) => format!("fusion (rule {rule}) of"),
+                (_, Some(g)) => format!(
+                    "fusion (rule {rule}, weighted sum gated at {} training-range widths) of",
+                    g.halve_at
+                ),
                 _ => format!("fusion (rule {rule}, weighted sum) of"),
             };
             let names: Vec<String> = f

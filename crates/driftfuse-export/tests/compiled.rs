@@ -1,5 +1,5 @@
 //! Exported sources compiled with the system C compiler and rustc reproduce driftfuse's own
-//! predictions and feature derivation bit for bit: poly_ls, svr, a weighted fusion, a 9-member
+//! predictions and feature derivation bit for bit: poly_ls, svr, a weighted fusion, a gated fusion, a 9-member
 //! fusion (ndarray's 8-way unrolled dot), a stacking fusion and a nested fusion, on features
 //! derived from signals with gaps (holes and held bins).
 
@@ -119,13 +119,17 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
     let (x, _) = features(a, &all);
     let y = x.column(0).mapv(|t| 0.01 * t) + x.column(4).mapv(|i| 0.5 * i)
         - x.column(1).mapv(|d| 20.0 * d);
-    let fit = |s: &ModelSpec, names: &[String]| -> FittedModel {
+    // `rows`: fit on the first rows only, so that the later ones leave the training ranges.
+    let fit = |s: &ModelSpec, names: &[String], rows: usize| -> FittedModel {
         let idx: Vec<usize> = names
             .iter()
             .map(|n| all.iter().position(|f| f == n).expect("known feature"))
             .collect();
         let xm = x.select(ndarray::Axis(1), &idx);
-        s.fit(xm.view(), names, y.view()).expect("fit")
+        let rows = rows.min(xm.nrows());
+        let head = xm.slice(ndarray::s![..rows, ..]);
+        s.fit(head, names, y.slice(ndarray::s![..rows]))
+            .expect("fit")
     };
     let eq1 = (
         strings(&["T", "d/dt(T)@5min", "grad(T_a,T_b)", "lag(T, 2min)"]),
@@ -192,17 +196,27 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
         spec(serde_json::json!({"kind": "fusion", "rule": "equal",
             "members": [member("inner", &fused), member("odd", &odd)], "cv": {"folds": 3}})),
     );
+    // Gated by the members' training ranges, fitted on the first half of the rows: the second
+    // half takes the gate's outside branches.
+    let gated = (
+        union(&[&eq1.0, &svr.0, &odd.0]),
+        spec(
+            serde_json::json!({"kind": "fusion", "rule": "equal", "gate": 0.25,
+            "members": [member("eq1", &eq1), member("svr", &svr), member("odd", &odd)], "cv": {"folds": 4}}),
+        ),
+    );
     let mut out = Vec::new();
-    for (name, role, m) in [
-        ("eq1", "baseline", &eq1),
-        ("svr", "submodel", &svr),
-        ("odd", "baseline", &odd),
-        ("fused", "fusion", &fused),
-        ("stacked", "fusion", &stacked),
-        ("nine", "fusion", &nine),
-        ("nested", "fusion", &nested),
+    for (name, role, m, rows) in [
+        ("eq1", "baseline", &eq1, usize::MAX),
+        ("svr", "submodel", &svr, usize::MAX),
+        ("odd", "baseline", &odd, usize::MAX),
+        ("fused", "fusion", &fused, usize::MAX),
+        ("stacked", "fusion", &stacked, usize::MAX),
+        ("nine", "fusion", &nine, usize::MAX),
+        ("nested", "fusion", &nested, usize::MAX),
+        ("gated", "fusion", &gated, x.nrows() / 2),
     ] {
-        let fitted = fit(&m.1, &m.0);
+        let fitted = fit(&m.1, &m.0, rows);
         assert_eq!(fitted.feature_names(), m.0.as_slice(), "{name}");
         out.push((name.to_string(), role.to_string(), m.0.clone(), fitted));
     }
@@ -449,6 +463,20 @@ fn exported_c_and_rust_reproduce_driftfuse_bit_for_bit() {
         let (x, t) = features(&a, feats);
         assert!(x.nrows() > 200, "{name}: {} rows", x.nrows());
         let want = model.predict(x.view()).expect("predict");
+        if let FittedModel::Fusion(f) = model {
+            if f.gate().is_some() {
+                // The test must see rows where the gate moves weight, and rows where it does not.
+                let rw = f.row_weights(x.view()).expect("row weights");
+                let moved = rw
+                    .outer_iter()
+                    .filter(|r| (r[0] - 1.0 / 3.0).abs() > 1e-9)
+                    .count();
+                assert!(
+                    moved > 10 && moved < x.nrows(),
+                    "{name}: {moved} rows gated"
+                );
+            }
+        }
         let input: String = x
             .outer_iter()
             .map(|r| {

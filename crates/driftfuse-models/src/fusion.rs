@@ -45,9 +45,11 @@ use crate::cv::{blocked_folds, CvSpec};
 use crate::{FittedModel, Model, ModelError, ModelSpec};
 
 pub mod auto;
+pub mod gate;
 mod simplex;
 
 pub use auto::{select_rule, RuleScore, RuleSelection, AUTO_CANDIDATES};
+pub use gate::{GateSelection, GateSetting, RangeGate};
 
 /// Largest member count `simplex_ls` accepts (each of its few solver steps enumerates the
 /// 2^M − 1 faces of the simplex).
@@ -344,6 +346,9 @@ pub struct FusionSpec {
     /// Folds for the out-of-fold predictions the weights are fitted on.
     #[serde(default)]
     pub cv: CvSpec,
+    /// The extrapolation gate ([`gate`]): `"off"` (default), `"auto"` or a scale.
+    #[serde(default, skip_serializing_if = "GateSetting::is_off")]
+    pub gate: GateSetting,
 }
 
 /// A fitted member.
@@ -380,7 +385,14 @@ pub struct FusionModel {
     /// Folds used.
     pub(crate) cv: CvSpec,
     /// How `rule = "auto"` chose [`Self::rule`]; `None` for a named rule.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub(crate) selection: Option<RuleSelection>,
+    /// The extrapolation gate on the weights ([`gate`]); `None`: fixed weights.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) gate: Option<RangeGate>,
+    /// How the gate was set and what it scored out of fold; `None` when none was asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) gate_selection: Option<GateSelection>,
 }
 
 /// A fitted fusion as `model.json` holds it, before its consistency checks.
@@ -402,6 +414,12 @@ struct FusionModelFields {
     /// How `rule = "auto"` chose the rule (absent for a named rule and in older files).
     #[serde(default)]
     selection: Option<RuleSelection>,
+    /// The extrapolation gate (absent: fixed weights).
+    #[serde(default)]
+    gate: Option<RangeGate>,
+    /// How the gate was set (absent when none was asked for).
+    #[serde(default)]
+    gate_selection: Option<GateSelection>,
 }
 
 /// Read access: the fields are private so that every `FusionModel` is one that fitting or a checked
@@ -436,6 +454,15 @@ impl FusionModel {
     pub fn selection(&self) -> Option<&RuleSelection> {
         self.selection.as_ref()
     }
+    /// The extrapolation gate on the weights; `None`: fixed weights.
+    pub fn gate(&self) -> Option<&RangeGate> {
+        self.gate.as_ref()
+    }
+    /// How the gate was set and what each scale scored out of fold; `None` when the spec
+    /// asked for none.
+    pub fn gate_selection(&self) -> Option<&GateSelection> {
+        self.gate_selection.as_ref()
+    }
 }
 
 impl TryFrom<FusionModelFields> for FusionModel {
@@ -449,6 +476,8 @@ impl TryFrom<FusionModelFields> for FusionModel {
             oof_rows: f.oof_rows,
             cv: f.cv,
             selection: f.selection,
+            gate: f.gate,
+            gate_selection: f.gate_selection,
         };
         m.check()?;
         Ok(m)
@@ -614,6 +643,8 @@ pub fn fuse(
         oof_rows: y.len(),
         cv: cv.clone(),
         selection,
+        gate: None,
+        gate_selection: None,
     })
 }
 
@@ -662,13 +693,105 @@ impl FusionModel {
 
     /// The fused prediction.
     pub fn predict(&self, x: ArrayView2<f64>) -> Result<Array1<f64>, ModelError> {
-        self.combine(self.member_predictions(x)?.view())
+        self.combine_at(x, self.member_predictions(x)?.view())
     }
 
     /// The fused prediction from the members' predictions (rows × members, in
     /// [`Self::members`] order): the second half of [`Self::predict`], bit for bit, for a
-    /// caller that has the members' predictions already.
+    /// caller that has the members' predictions already. A gated fusion needs the features
+    /// too ([`Self::combine_at`]) and is refused here.
     pub fn combine(&self, member_predictions: ArrayView2<f64>) -> Result<Array1<f64>, ModelError> {
+        if self.gate.is_some() {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.gate".into(),
+                value: "gated".into(),
+                why: "a gated fusion's weights depend on the features: use combine_at or predict"
+                    .into(),
+            });
+        }
+        self.check_member_columns(member_predictions)?;
+        match &self.stacker {
+            Some(s) => s.predict(member_predictions),
+            None => {
+                let w = Array1::from(self.fixed_weights());
+                Ok(member_predictions.dot(&w))
+            }
+        }
+    }
+
+    /// [`Self::combine`] for any fusion, gated or not: `x` are the rows' features (columns in
+    /// [`Self::feature_names`] order), `member_predictions` the members' predictions on them.
+    pub fn combine_at(
+        &self,
+        x: ArrayView2<f64>,
+        member_predictions: ArrayView2<f64>,
+    ) -> Result<Array1<f64>, ModelError> {
+        let Some(g) = &self.gate else {
+            return self.combine(member_predictions);
+        };
+        self.check_member_columns(member_predictions)?;
+        let ex = self.excess(x, g)?;
+        let w = self.fixed_weights();
+        Ok(Array1::from_iter(
+            member_predictions
+                .outer_iter()
+                .zip(ex.outer_iter())
+                .map(|(p, e)| gate::gated_sum(&w, &p.to_vec(), &e.to_vec(), g.halve_at)),
+        ))
+    }
+
+    /// The weights each row gets (rows × members): the fixed weights everywhere for an
+    /// ungated fusion, the gated ones ([`gate`]) otherwise.
+    pub fn row_weights(&self, x: ArrayView2<f64>) -> Result<Array2<f64>, ModelError> {
+        let w = self.fixed_weights();
+        let Some(g) = &self.gate else {
+            return Ok(Array2::from_shape_fn((x.nrows(), w.len()), |(_, j)| w[j]));
+        };
+        let ex = self.excess(x, g)?;
+        let mut out = Array2::zeros((x.nrows(), w.len()));
+        for (i, e) in ex.outer_iter().enumerate() {
+            let v: Vec<f64> = w
+                .iter()
+                .zip(e.iter())
+                .map(|(&wk, &ek)| {
+                    let r = ek / g.halve_at;
+                    wk * (1.0 / (1.0 + r * r))
+                })
+                .collect();
+            let den: f64 = v.iter().sum();
+            for j in 0..w.len() {
+                out[[i, j]] = if den > 0.0 { v[j] / den } else { w[j] };
+            }
+        }
+        Ok(out)
+    }
+
+    /// Each member's excess on each row of `x` (rows × members).
+    fn excess(&self, x: ArrayView2<f64>, g: &RangeGate) -> Result<Array2<f64>, ModelError> {
+        if x.ncols() != self.feature_names.len() {
+            return Err(ModelError::ShapeMismatch {
+                what: format!(
+                    "fusion input has {} columns, expected {}",
+                    x.ncols(),
+                    self.feature_names.len()
+                ),
+            });
+        }
+        let mut out = Array2::zeros((x.nrows(), self.members.len()));
+        for (j, (m, ranges)) in self.members.iter().zip(&g.ranges).enumerate() {
+            let idx = column_indices(&self.feature_names, m.model.feature_names(), &m.name)?;
+            for (i, row) in x.outer_iter().enumerate() {
+                out[[i, j]] = gate::excess(ranges, idx.iter().map(|&c| row[c]));
+            }
+        }
+        Ok(out)
+    }
+
+    fn fixed_weights(&self) -> Vec<f64> {
+        self.members.iter().map(|m| m.weight).collect()
+    }
+
+    fn check_member_columns(&self, member_predictions: ArrayView2<f64>) -> Result<(), ModelError> {
         if member_predictions.ncols() != self.members.len() {
             return Err(ModelError::ShapeMismatch {
                 what: format!(
@@ -678,13 +801,59 @@ impl FusionModel {
                 ),
             });
         }
-        match &self.stacker {
-            Some(s) => s.predict(member_predictions),
-            None => {
-                let w = Array1::from(self.members.iter().map(|m| m.weight).collect::<Vec<_>>());
-                Ok(member_predictions.dot(&w))
-            }
+        Ok(())
+    }
+
+    /// Adds the extrapolation gate `setting` asks for ([`gate`]): `member_training` are the
+    /// rows each member was trained on (its own columns, [`FusedMember::model`]'s feature
+    /// order), which set its ranges; `oof` (rows × members) the out-of-fold predictions the
+    /// weights were fitted on, `oof_excess` each of those rows' excess against the range of the
+    /// fold that predicted it ([`gate::out_of_fold_excess`]), `y` the target and `t_ns` its
+    /// times (the fusion's folds over these rows score the scales, as for [`fuse`]). With
+    /// [`GateSetting::Off`] the fusion is returned as it is.
+    pub fn with_gate(
+        mut self,
+        setting: GateSetting,
+        member_training: &[ArrayView2<f64>],
+        oof: ArrayView2<f64>,
+        oof_excess: ArrayView2<f64>,
+        y: ArrayView1<f64>,
+        t_ns: Option<&[i64]>,
+    ) -> Result<Self, ModelError> {
+        if setting.is_off() {
+            return Ok(self);
         }
+        if self.stacker.is_some() {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.gate".into(),
+                value: "stacking".into(),
+                why: "a stacker is a model over the members' outputs, not weights; the gate applies to weight rules only (remove `gate`)".into(),
+            });
+        }
+        if member_training.len() != self.members.len()
+            || member_training
+                .iter()
+                .zip(&self.members)
+                .any(|(x, m)| x.ncols() != m.model.feature_names().len())
+        {
+            return Err(ModelError::ShapeMismatch {
+                what: "gate: one training matrix per member, with the member's columns".into(),
+            });
+        }
+        let blocks: Vec<std::ops::Range<usize>> = blocked_folds(y.len(), &self.cv, t_ns)?
+            .into_iter()
+            .map(|f| f.valid)
+            .collect();
+        let sel = gate::select_gate(setting, &self.fixed_weights(), oof, oof_excess, y, &blocks)?;
+        self.gate = sel.as_ref().and_then(|s| s.chosen).map(|h| RangeGate {
+            halve_at: h,
+            ranges: member_training
+                .iter()
+                .map(|x| gate::training_ranges(*x))
+                .collect(),
+        });
+        self.gate_selection = sel;
+        Ok(self)
     }
 
     /// The weights, one per member.
@@ -707,6 +876,19 @@ impl FusionModel {
                     "fusion member '{}' has a non-finite weight",
                     m.name
                 )));
+            }
+        }
+        if let Some(g) = &self.gate {
+            let counts: Vec<usize> = self
+                .members
+                .iter()
+                .map(|m| m.model.feature_names().len())
+                .collect();
+            g.check(&counts)?;
+            if self.stacker.is_some() {
+                return Err(ModelError::Artifact(
+                    "a stacking fusion cannot carry a gate".into(),
+                ));
             }
         }
         if self.rule == WeightRuleSpec::Auto {
@@ -765,15 +947,25 @@ impl Model for FusionSpec {
         }
         let mut fitted = Vec::with_capacity(self.members.len());
         let mut oof = Array2::zeros((x.nrows(), self.members.len()));
+        let mut oof_excess = Array2::zeros((x.nrows(), self.members.len()));
+        let mut member_x = Vec::with_capacity(self.members.len());
         for (j, m) in self.members.iter().enumerate() {
             let idx = column_indices(feature_names, &m.features, &m.name)?;
             let xm = x.select(Axis(1), &idx);
             let model = m.model.fit_timed(xm.view(), &m.features, y, t_ns)?;
             oof.column_mut(j)
                 .assign(&out_of_fold(&model, xm.view(), y, t_ns, &self.cv)?);
+            if !self.gate.is_off() {
+                oof_excess.column_mut(j).assign(&gate::out_of_fold_excess(
+                    xm.view(),
+                    t_ns,
+                    &self.cv,
+                )?);
+            }
             fitted.push((m.name.clone(), model));
+            member_x.push(xm);
         }
-        Ok(FittedModel::Fusion(fuse(
+        let fm = fuse(
             fitted,
             oof.view(),
             y,
@@ -781,6 +973,15 @@ impl Model for FusionSpec {
             self.rule,
             self.stacker.as_deref(),
             &self.cv,
+        )?;
+        let views: Vec<ArrayView2<f64>> = member_x.iter().map(|m| m.view()).collect();
+        Ok(FittedModel::Fusion(fm.with_gate(
+            self.gate,
+            &views,
+            oof.view(),
+            oof_excess.view(),
+            y,
+            t_ns,
         )?))
     }
 }
@@ -937,5 +1138,84 @@ mod tests {
         let fitted = spec.fit(x.view(), &names, y.view()).unwrap();
         let pred = fitted.predict(x.view()).unwrap();
         assert!(mse(pred.view(), y.view()).sqrt() < 1e-9);
+    }
+
+    #[test]
+    fn a_gated_fusion_moves_weight_off_a_member_outside_its_range_and_reloads_bit_for_bit() {
+        let n = 120;
+        let x = Array2::from_shape_fn((n, 2), |(i, j)| match j {
+            0 => i as f64 / n as f64,
+            _ => (i as f64 * 0.3).sin(),
+        });
+        let y = Array1::from_shape_fn(n, |i| 0.5 * x[[i, 0]] + 0.2 * x[[i, 1]]);
+        let names = vec!["a".to_string(), "b".to_string()];
+        let member = |name: &str, f: &str| FusionMemberSpec {
+            name: name.into(),
+            features: vec![f.into()],
+            model: ModelSpec::PolyLs(crate::PolyLsParams {
+                terms: vec!["1".into(), f.into()],
+            }),
+        };
+        let spec = FusionSpec {
+            members: vec![member("ramp", "a"), member("wave", "b")],
+            rule: WeightRuleSpec::Equal,
+            stacker: None,
+            cv: CvSpec {
+                folds: 4,
+                ..Default::default()
+            },
+            gate: GateSetting::HalveAt(0.25),
+        };
+        let fitted = spec.fit(x.view(), &names, y.view()).expect("fit");
+        let FittedModel::Fusion(f) = &fitted else {
+            panic!("a fusion")
+        };
+        let g = f.gate().expect("a fixed scale always gates");
+        assert_eq!(g.halve_at, 0.25);
+        assert_eq!(g.ranges[0], vec![[0.0, (n - 1) as f64 / n as f64]]);
+        let sel = f.gate_selection().expect("selection");
+        assert_eq!(sel.candidates.len(), 2);
+        assert!(
+            sel.oof_share_outside > 0.0,
+            "the end folds extrapolate in `a`"
+        );
+        // Inside: the equal-weight fusion; far outside in `a`: (almost) the wave member alone.
+        let probe = ndarray::array![[0.5, 0.3], [50.0, 0.3]];
+        let mp = f.member_predictions(probe.view()).expect("members");
+        let got = fitted.predict(probe.view()).expect("predict");
+        assert!((got[0] - 0.5 * (mp[[0, 0]] + mp[[0, 1]])).abs() < 1e-12);
+        assert!(
+            (got[1] - mp[[1, 1]]).abs() < 1e-3 * mp[[1, 0]].abs(),
+            "{got} {mp}"
+        );
+        let rw = f.row_weights(probe.view()).expect("row weights");
+        assert_eq!(rw.row(0).to_vec(), vec![0.5, 0.5]);
+        assert!(rw[[1, 0]] < 1e-4 && (rw[[1, 0]] + rw[[1, 1]] - 1.0).abs() < 1e-12);
+        assert!(
+            f.combine(mp.view()).is_err(),
+            "a gated fusion needs the features"
+        );
+        assert_eq!(
+            f.combine_at(probe.view(), mp.view()).expect("combine_at"),
+            got
+        );
+        let back = FittedModel::from_json(&fitted.to_json().expect("json")).expect("reload");
+        let again = back.predict(probe.view()).expect("predict");
+        assert_eq!(got[0].to_bits(), again[0].to_bits());
+        assert_eq!(got[1].to_bits(), again[1].to_bits());
+        // The refit recipe keeps the chosen scale.
+        let ModelSpec::Fusion(r) = fitted.refit_spec() else {
+            panic!("fusion recipe")
+        };
+        assert_eq!(r.gate, GateSetting::HalveAt(0.25));
+        // Stacking cannot be gated.
+        let stacked = FusionSpec {
+            rule: WeightRuleSpec::Stacking,
+            stacker: Some(Box::new(ModelSpec::PolyLs(crate::PolyLsParams {
+                terms: vec!["1".into(), "ramp".into(), "wave".into()],
+            }))),
+            ..spec
+        };
+        assert!(stacked.fit(x.view(), &names, y.view()).is_err());
     }
 }

@@ -379,6 +379,9 @@ impl FittedModel {
                 rule: f.rule,
                 stacker: f.stacker.as_ref().map(|s| Box::new(s.refit_spec())),
                 cv: f.cv.clone(),
+                gate: f.gate.as_ref().map_or(fusion::GateSetting::Off, |g| {
+                    fusion::GateSetting::HalveAt(g.halve_at)
+                }),
             }),
         }
     }
@@ -494,6 +497,27 @@ impl FittedModel {
                         m.insert("auto.nested_cv_rmse".into(), v);
                     }
                     m.insert("auto.best_member_oof_rmse".into(), sel.best_member_oof_rmse);
+                }
+                if let Some(gs) = &f.gate_selection {
+                    h.insert("gate".into(), json!(gs.setting));
+                    h.insert("gate_halve_at".into(), json!(gs.chosen));
+                    for c in &gs.candidates {
+                        match c.halve_at {
+                            Some(hv) => {
+                                m.insert(format!("gate.oof_rmse.{hv}"), c.oof_rmse);
+                                m.insert(format!("gate.folds_better.{hv}"), c.folds_better as f64);
+                                m.insert(
+                                    format!("gate.clears_one_se.{hv}"),
+                                    f64::from(u8::from(c.clears_one_se)),
+                                );
+                            }
+                            None => {
+                                m.insert("gate.oof_rmse.fixed".into(), c.oof_rmse);
+                            }
+                        }
+                    }
+                    m.insert("gate.folds".into(), f.cv.folds as f64);
+                    m.insert("gate.oof_share_outside".into(), gs.oof_share_outside);
                 }
                 m.insert("n_rows".into(), f.oof_rows as f64);
                 for mem in &f.members {

@@ -286,6 +286,9 @@ struct Trained {
     model: FittedModel,
     /// Out-of-fold predictions by the folds they were made with.
     oof: BTreeMap<String, Array1<f64>>,
+    /// Each row's excess over the range of the fold that predicted it out of fold, by folds
+    /// (made only for gated fusions).
+    oof_excess: BTreeMap<String, Array1<f64>>,
 }
 
 fn cv_key(cv: &driftfuse_models::CvSpec) -> String {
@@ -1312,6 +1315,7 @@ fn fit_single(
         names,
         model,
         oof: BTreeMap::new(),
+        oof_excess: BTreeMap::new(),
     })
 }
 
@@ -1391,6 +1395,7 @@ fn fit_fusion(
         rule,
         stacker,
         cv,
+        gate,
         ..
     } = &p.models[name]
     else {
@@ -1407,6 +1412,12 @@ fn fit_fusion(
                     .map_err(model_err(m, format!("out-of-fold predictions on {key}")))?;
                 d.oof.insert(ck.clone(), o);
             }
+            if !gate.is_off() && !d.oof_excess.contains_key(&ck) {
+                let e =
+                    driftfuse_models::fusion::gate::out_of_fold_excess(d.x.view(), Some(&d.t), cv)
+                        .map_err(model_err(m, format!("out-of-fold ranges on {key}")))?;
+                d.oof_excess.insert(ck.clone(), e);
+            }
         }
     }
     // Rows where every member has a training row.
@@ -1416,6 +1427,7 @@ fn fit_fusion(
         common.retain(|t| tm.binary_search(t).is_ok());
     }
     let mut oof = Array2::zeros((common.len(), members.len()));
+    let mut oof_excess = Array2::zeros((common.len(), members.len()));
     let mut y = Array1::zeros(common.len());
     for (j, m) in members.iter().enumerate() {
         let d = &done[m];
@@ -1423,10 +1435,14 @@ fn fit_fusion(
             what: format!("no out-of-fold predictions for `{m}`"),
             hint: "this is a bug in the runner".into(),
         })?;
+        let e = d.oof_excess.get(&ck);
         for (i, t) in common.iter().enumerate() {
             if let Ok(k) = d.t.binary_search(t) {
                 oof[[i, j]] = o[k];
                 y[i] = d.y[k];
+                if let Some(e) = e {
+                    oof_excess[[i, j]] = e[k];
+                }
             }
         }
     }
@@ -1444,6 +1460,18 @@ fn fit_fusion(
         cv,
     )
     .map_err(model_err(name, format!("fusion weights on {key}")))?;
+    let member_x: Vec<ndarray::ArrayView2<f64>> =
+        members.iter().map(|m| done[m].x.view()).collect();
+    let fm = fm
+        .with_gate(
+            *gate,
+            &member_x,
+            oof.view(),
+            oof_excess.view(),
+            y.view(),
+            Some(&common),
+        )
+        .map_err(model_err(name, format!("the extrapolation gate on {key}")))?;
     let model = FittedModel::Fusion(fm);
     let names = model.feature_names().to_vec();
     // The fusion's training matrix (for ranges): the union features on the common rows.
@@ -1461,6 +1489,7 @@ fn fit_fusion(
         names,
         model,
         oof: BTreeMap::new(),
+        oof_excess: BTreeMap::new(),
     })
 }
 
@@ -1748,7 +1777,7 @@ fn predict_on_grid(
         &seg.label,
         format!("deriving model `{name}`'s features on the evaluation grid"),
     ))?;
-    if let Some(full) = combine_members(&tr.model, grid_t, earlier, done)
+    if let Some(full) = combine_members(&tr.model, grid_t, earlier, done, &table)
         .map_err(model_err(name, format!("combine on {}", seg.label)))?
     {
         return Ok((full, table));
@@ -1769,14 +1798,58 @@ fn predict_on_grid(
     Ok((full, table))
 }
 
+/// A fusion's weights for its evaluation row: the fixed ones, or for a gated fusion the mean
+/// of its per-row weights over the evaluated rows (`true`); `None` for a model that is no
+/// fusion.
+fn fusion_weights(
+    name: &str,
+    tr: &Trained,
+    table: &driftfuse_features::FeatureTable,
+    grid_t: &[i64],
+    mask: &[bool],
+    dataset: &str,
+) -> Result<(Option<BTreeMap<String, f64>>, bool), PipelineError> {
+    let FittedModel::Fusion(f) = &tr.model else {
+        return Ok((None, false));
+    };
+    if f.gate().is_none() {
+        return Ok((Some(f.weights().into_iter().collect()), false));
+    }
+    let (x, t) = table
+        .to_matrix(&tr.names)
+        .map_err(feat_err(dataset, "feature matrix"))?;
+    let rw = f
+        .row_weights(x.view())
+        .map_err(model_err(name, "the gated weights"))?;
+    let mut sums = vec![0.0; f.members().len()];
+    let mut count = 0usize;
+    for (k, tk) in t.iter().enumerate() {
+        if grid_t.binary_search(tk).is_ok_and(|i| mask[i]) {
+            count += 1;
+            for (j, s) in sums.iter_mut().enumerate() {
+                *s += rw[[k, j]];
+            }
+        }
+    }
+    let means = f
+        .members()
+        .iter()
+        .zip(sums)
+        .map(|(m, s)| (m.name.clone(), s / count.max(1) as f64))
+        .collect();
+    Ok((Some(means), true))
+}
+
 /// A fusion's grid predictions from its members' (`None` when `model` is no fusion, or a member
 /// was not predicted here or is not the model the pipeline fitted under its name). A fusion is
-/// defined where all of its members are, as its union of features is.
+/// defined where all of its members are, as its union of features is; a gated one reads its
+/// features from `table` (its own feature table on this grid).
 fn combine_members(
     model: &FittedModel,
     grid_t: &[i64],
     earlier: &[Predictions],
     done: &BTreeMap<String, Trained>,
+    table: &FeatureTable,
 ) -> Result<Option<Vec<f64>>, driftfuse_models::ModelError> {
     let FittedModel::Fusion(f) = model else {
         return Ok(None);
@@ -1789,11 +1862,29 @@ fn combine_members(
             _ => return Ok(None),
         }
     }
-    let rows: Vec<usize> = (0..grid_t.len())
-        .filter(|&i| cols.iter().all(|c| c[i].is_finite()))
-        .collect();
-    let mp = Array2::from_shape_fn((rows.len(), cols.len()), |(k, j)| cols[j][rows[k]]);
-    let y = f.combine(mp.view())?;
+    let (rows, y) = if f.gate().is_some() {
+        // The gated weights depend on the features: the rows where they are all defined.
+        let Ok((x, t)) = table.to_matrix(f.feature_names()) else {
+            return Ok(None);
+        };
+        let mut rows = Vec::with_capacity(t.len());
+        for tk in &t {
+            match grid_t.binary_search(tk) {
+                Ok(i) if cols.iter().all(|c| c[i].is_finite()) => rows.push(i),
+                _ => return Ok(None),
+            }
+        }
+        let mp = Array2::from_shape_fn((rows.len(), cols.len()), |(k, j)| cols[j][rows[k]]);
+        let y = f.combine_at(x.view(), mp.view())?;
+        (rows, y)
+    } else {
+        let rows: Vec<usize> = (0..grid_t.len())
+            .filter(|&i| cols.iter().all(|c| c[i].is_finite()))
+            .collect();
+        let mp = Array2::from_shape_fn((rows.len(), cols.len()), |(k, j)| cols[j][rows[k]]);
+        let y = f.combine(mp.view())?;
+        (rows, y)
+    };
     let mut full = vec![f64::NAN; grid_t.len()];
     for (k, &i) in rows.iter().enumerate() {
         full[i] = y[k];
@@ -1874,6 +1965,7 @@ fn error_row(p: &Pipeline, pl: &Plan, seg: &Segment, name: &str, why: &str) -> R
         oracle_ratio: None,
         rank: None,
         weights: None,
+        weights_gated: false,
         flags: vec!["error".into()],
         outside_training_range: BTreeMap::new(),
         allan: AllanReadings::default(),
@@ -2066,6 +2158,7 @@ fn evaluate(
         series: Vec<f64>,
         pred: Option<Vec<f64>>,
         weights: Option<BTreeMap<String, f64>>,
+        gated: bool,
         outside: BTreeMap<String, f64>,
     }
     let mut raws: Vec<Raw> = vec![Raw {
@@ -2074,6 +2167,7 @@ fn evaluate(
         series: regular(&|i| bias[i]),
         pred: Some(vec![0.0; n]),
         weights: None,
+        gated: false,
         outside: BTreeMap::new(),
     }];
     if let Some(tv) = &truth {
@@ -2083,15 +2177,13 @@ fn evaluate(
             series: regular(&|i| bias[i] - tv[i]),
             pred: Some(tv.clone()),
             weights: None,
+            gated: false,
             outside: BTreeMap::new(),
         });
     }
     for (name, pr, table) in &preds {
         let tr = &done[name];
-        let weights = match &tr.model {
-            FittedModel::Fusion(f) => Some(f.weights().into_iter().collect()),
-            _ => None,
-        };
+        let (weights, gated) = fusion_weights(name, tr, table, &grid_t, &mask, &seg.label)?;
         // Share of evaluated rows outside each feature's training range.
         let mut outside = BTreeMap::new();
         if pl.segment == "test" {
@@ -2131,6 +2223,7 @@ fn evaluate(
             series: regular(&|i| bias[i] - pr[i]),
             pred: Some(pr.clone()),
             weights,
+            gated,
             outside,
         });
     }
@@ -2208,6 +2301,7 @@ fn evaluate(
             oracle_ratio: None,
             rank: None,
             weights: r.weights.clone(),
+            weights_gated: r.gated,
             flags,
             outside_training_range: r.outside.clone(),
             allan,

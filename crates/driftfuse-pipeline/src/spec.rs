@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use driftfuse_features::{DeriveOptions, FeatureExpr, GapFill, SlopeWindow, TimeSpan};
-use driftfuse_models::{CvSpec, ModelSpec, WeightRuleSpec};
+use driftfuse_models::{fusion::GateSetting, CvSpec, ModelSpec, WeightRuleSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{did_you_mean, Location, PipelineError};
@@ -285,7 +285,7 @@ enum SlopeDoc {
 
 /// Schema of a `[models.NAME]` table. The keys after `features` depend on `kind`: `poly_ls`
 /// takes `terms`; `svr` takes `c`, `gamma`, `epsilon` (or `search`), `tol`, `solver`,
-/// `cache_mib`; `fusion` takes `members`, `rule`, `stacker`, `cv` and no `features`.
+/// `cache_mib`; `fusion` takes `members`, `rule`, `stacker`, `cv`, `gate` and no `features`.
 #[derive(schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 #[allow(dead_code)]
@@ -321,6 +321,27 @@ struct ModelTableDoc {
     stacker: Option<BTreeMap<String, serde_json::Value>>,
     /// `fusion`: out-of-fold folds, `{ folds = 5, guard = "30min" }`.
     cv: Option<BTreeMap<String, serde_json::Value>>,
+    /// `fusion` (weight rules, not `stacking`): the extrapolation gate. `"off"` (default),
+    /// `"auto"` (the scale, or none, of lowest out-of-fold RMSE) or a scale: the training-range
+    /// widths outside at which a member's weight on a row halves (e.g. 0.25).
+    gate: Option<GateDoc>,
+}
+
+#[derive(schemars::JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+enum GateDoc {
+    Named(GateNameDoc),
+    /// Training-range widths (> 0).
+    Scale(f64),
+}
+
+#[derive(schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+#[allow(dead_code)]
+enum GateNameDoc {
+    Off,
+    Auto,
 }
 
 #[derive(schemars::JsonSchema)]
@@ -403,6 +424,8 @@ pub enum ModelEntry {
         stacker: Option<ModelSpec>,
         /// Out-of-fold folds.
         cv: CvSpec,
+        /// The extrapolation gate on the weights (`"off"`, `"auto"` or a scale).
+        gate: GateSetting,
     },
 }
 
@@ -796,6 +819,8 @@ impl Pipeline {
                     stacker: Option<ModelSpec>,
                     #[serde(default)]
                     cv: Option<FusionCv>,
+                    #[serde(default)]
+                    gate: GateSetting,
                 }
                 let raw: RawFusion =
                     toml::Value::Table(t)
@@ -820,6 +845,7 @@ impl Pipeline {
                         rule: raw.rule,
                         stacker: raw.stacker,
                         cv,
+                        gate: raw.gate,
                     },
                 );
                 continue;
@@ -1220,6 +1246,7 @@ impl Pipeline {
                     rule,
                     stacker,
                     cv,
+                    gate,
                     ..
                 } => {
                     if members.is_empty() {
@@ -1298,6 +1325,13 @@ impl Pipeline {
                             &k(&["models", name, "stacker"]),
                             "a stacker cannot be a fusion",
                             Some("use poly_ls or svr over the member outputs".into()),
+                        ));
+                    }
+                    if stacker.is_some() && !gate.is_off() {
+                        return Err(self.err(
+                            &k(&["models", name, "gate"]),
+                            "a stacking fusion cannot be gated: its stacker is a model over the member outputs, not weights",
+                            Some("remove `gate`, or use a weight rule such as \"simplex_ls\" or \"auto\"".into()),
                         ));
                     }
                     if cv.folds > MAX_FOLDS {

@@ -205,6 +205,12 @@ fn malformed_files_give_their_exact_errors() {
         ("[evaluation]", "[evaluation]\nbootstrap = { block = \"100ms\" }", "(key `evaluation.bootstrap.block`)", "shorter than the evaluation period"),
         // 54. stacker term on a non-member
         ("rule = \"correlation\"", "rule = \"stacking\"\nstacker = { kind = \"poly_ls\", terms = [\"1\", \"eq2\"] }", "(key `models.fused.stacker.terms[1]`)", "multiply the member outputs"),
+        // 55. a gated stacking fusion
+        ("rule = \"correlation\"", "rule = \"stacking\"\nstacker = { kind = \"poly_ls\", terms = [\"1\", \"eq1\"] }\ngate = \"auto\"", "(key `models.fused.gate`)", "cannot be gated"),
+        // 56. a gate scale that is no positive number
+        ("rule = \"correlation\"", "rule = \"correlation\"\ngate = -0.5", "models.fused", "positive number of training-range widths"),
+        // 57. an unknown gate word
+        ("rule = \"correlation\"", "rule = \"correlation\"\ngate = \"on\"", "models.fused", "\"off\", \"auto\""),
         // 44. TOML syntax error
         ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
     ];

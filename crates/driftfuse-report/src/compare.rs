@@ -345,6 +345,7 @@ mod tests {
             oracle_ratio: None,
             rank: None,
             weights: None,
+            weights_gated: false,
             flags: vec![],
             outside_training_range: BTreeMap::new(),
             allan: AllanReadings::default(),

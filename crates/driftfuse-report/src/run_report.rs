@@ -153,8 +153,12 @@ pub struct Row {
     /// Rank by the evaluation's metric: 1 + the number of rows better beyond both intervals
     /// (rows whose intervals overlap share ranks).
     pub rank: Option<usize>,
-    /// Fusion weights by member.
+    /// Fusion weights by member (for a gated fusion, the mean of its per-row weights over the
+    /// evaluated rows).
     pub weights: Option<BTreeMap<String, f64>>,
+    /// `weights` are the means of a gated fusion's per-row weights, not fixed ones.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub weights_gated: bool,
     /// Flags: `over_fitted` (B below the oracle's), `extrapolating`, `b_at_window_edge`.
     pub flags: Vec<String>,
     /// Per feature: the share of evaluated rows outside the training range (held-out rows).
@@ -501,7 +505,12 @@ pub fn render_markdown(r: &RunReport) -> String {
             for row in weighted {
                 if let Some(w) = &row.weights {
                     let list: Vec<String> = w.iter().map(|(k, v)| format!("{k} {v:.3}")).collect();
-                    let _ = writeln!(s, "- {}: {}", row.name, list.join(", "));
+                    let how = if row.weights_gated {
+                        " (gated: the mean of its per-row weights over these rows)"
+                    } else {
+                        ""
+                    };
+                    let _ = writeln!(s, "- {}: {}{how}", row.name, list.join(", "));
                 }
             }
         }
@@ -582,7 +591,13 @@ pub fn render_markdown(r: &RunReport) -> String {
             let mt: Vec<String> = m
                 .metrics
                 .iter()
-                .filter(|(k, _)| !k.starts_with("weight.") && !k.starts_with("auto.cv_rmse."))
+                .filter(|(k, _)| {
+                    !k.starts_with("weight.")
+                        && !k.starts_with("auto.cv_rmse.")
+                        && !k.starts_with("gate.oof_rmse.")
+                        && !k.starts_with("gate.folds_better.")
+                        && !k.starts_with("gate.clears_one_se.")
+                })
                 .map(|(k, v)| format!("{k} = {}", sig(Some(*v))))
                 .collect();
             let _ = writeln!(
@@ -597,8 +612,70 @@ pub fn render_markdown(r: &RunReport) -> String {
         }
         let _ = writeln!(s);
         auto_rule_section(&mut s, models);
+        gate_section(&mut s, models);
     }
     s
+}
+
+/// For each gated fusion (`gate = "auto"` or a scale): the scale it carries, each scale's
+/// out-of-fold RMSE against the fixed weights', and how many out-of-fold rows left a range.
+fn gate_section(s: &mut String, models: &BTreeMap<String, ModelSummary>) {
+    for (name, m) in models {
+        let Some(setting) = m.hyperparameters.get("gate") else {
+            continue;
+        };
+        let chosen = m
+            .hyperparameters
+            .get("gate_halve_at")
+            .and_then(|v| v.as_f64());
+        let fixed = m.metrics.get("gate.oof_rmse.fixed").copied();
+        let mut scales: Vec<(f64, f64)> = m
+            .metrics
+            .iter()
+            .filter_map(|(k, v)| {
+                k.strip_prefix("gate.oof_rmse.")
+                    .and_then(|h| h.parse::<f64>().ok())
+                    .map(|h| (h, *v))
+            })
+            .collect();
+        scales.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let verdict = match chosen {
+            Some(h) => format!("gates its weights at **{}** training-range widths", sig(Some(h))),
+            None => "keeps its **fixed weights** (no scale beat them out of fold by more than one standard error of the per-fold gain)".into(),
+        };
+        let folds = m.metrics.get("gate.folds").copied().unwrap_or(0.0);
+        let share = m
+            .metrics
+            .get("gate.oof_share_outside")
+            .copied()
+            .unwrap_or(0.0);
+        let _ = writeln!(
+            s,
+            "`{name}` (gate = {setting}) {verdict}. Out of fold, with each row's excess measured against the range of the fold that predicted it ({:.1} % of the rows left some weighted member's range):\n",
+            share * 100.0
+        );
+        let _ = writeln!(s, "- fixed weights: {}", sig(fixed));
+        for (h, v) in &scales {
+            let rel = match fixed {
+                Some(f) if f > 0.0 => format!(" ({:+.1} %)", (v / f - 1.0) * 100.0),
+                _ => String::new(),
+            };
+            let better = m
+                .metrics
+                .get(&format!("gate.folds_better.{h}"))
+                .copied()
+                .unwrap_or(0.0);
+            let clears = m.metrics.get(&format!("gate.clears_one_se.{h}")).copied() == Some(1.0);
+            let _ = writeln!(
+                s,
+                "- gate at {} widths: {}{rel}, better on {better:.0} of {folds:.0} folds{}",
+                sig(Some(*h)),
+                sig(Some(*v)),
+                if clears { ", clears one SE" } else { "" }
+            );
+        }
+        let _ = writeln!(s);
+    }
 }
 
 /// For each `rule = "auto"` fusion: the rule it chose, every candidate's out-of-fold RMSE
