@@ -283,6 +283,11 @@ enum SlopeDoc {
     Centred,
 }
 
+/// A key path of plain keys (`["models", "fused", "rule"]`).
+fn key(v: &[&str]) -> Vec<Seg> {
+    v.iter().map(|x| Seg::Key(x.to_string())).collect()
+}
+
 /// Schema of a `[models.NAME]` table. The keys after `features` depend on `kind`: `poly_ls`
 /// takes `terms`; `svr` takes `c`, `gamma`, `epsilon` (or `search`), `tol`, `solver`,
 /// `cache_mib`; `fusion` takes `members`, `rule`, `stacker`, `cv`, `gate` and no `features`.
@@ -902,12 +907,20 @@ impl Pipeline {
     }
 
     fn validate(&self) -> Result<(), PipelineError> {
+        self.check_names()?;
+        self.check_gyro()?;
+        self.check_grid()?;
+        self.check_signals()?;
+        self.check_models()?;
+        self.check_fusion_cycles()?;
+        self.check_protocols()?;
+        self.check_evaluation()
+    }
+
+    /// The pipeline's, datasets' and models' names, and each dataset's source.
+    fn check_names(&self) -> Result<(), PipelineError> {
         let s = &self.spec;
-        let k = |v: &[&str]| {
-            v.iter()
-                .map(|x| Seg::Key(x.to_string()))
-                .collect::<Vec<_>>()
-        };
+        let k = key;
         if s.name.trim().is_empty() || s.name.contains(['/', '\\']) || s.name.starts_with('.') {
             return Err(self.err(
                 &k(&["name"]),
@@ -1023,6 +1036,13 @@ impl Pipeline {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// `[gyro]`: its unit or pulse equivalent, and what each dataset needs of it.
+    fn check_gyro(&self) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let k = key;
         if s.gyro.unit.is_some() && s.gyro.pulse_equivalent_arcsec.is_some() {
             return Err(self.err(
                 &k(&["gyro", "unit"]),
@@ -1077,6 +1097,13 @@ impl Pipeline {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// `[grid]` and `[derive]`.
+    fn check_grid(&self) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let k = key;
         let g = &s.grid;
         if g.fit.is_zero() || g.evaluation.is_zero() {
             return Err(self.err(&k(&["grid"]), "grid periods must be longer than 0s", None));
@@ -1105,6 +1132,13 @@ impl Pipeline {
                 None,
             ));
         }
+        Ok(())
+    }
+
+    /// `[signals]` and `[define]`: names, what definitions read, no definition cycles.
+    fn check_signals(&self) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let k = key;
         // Signal names: unique, not reserved.
         let reserved = ["gyro", "truth", "t_ns", "value", "rate_dph", "bias_dph"];
         for name in s.signals.keys() {
@@ -1125,38 +1159,8 @@ impl Pipeline {
                 ));
             }
         }
-        // Features name declared signals (through definitions), never the truth or the gyro.
-        let known: Vec<&str> = s
-            .signals
-            .keys()
-            .chain(s.define.keys())
-            .map(String::as_str)
-            .collect();
-        let check_expr = |path: Vec<Seg>, f: &FeatureExpr| -> Result<(), PipelineError> {
-            for sig in f.signals() {
-                if sig == "truth" || sig == "gyro" {
-                    return Err(self.err(&path, format!("feature `{}` reads `{sig}`", f.name()), Some("models may read only sensor signals, never the gyro output or the true drift".into())));
-                }
-                if !known.contains(&sig.as_str()) {
-                    return Err(self.err(
-                        &path,
-                        format!("feature `{}` reads unknown signal `{sig}`", f.name()),
-                        Some(match did_you_mean(&sig, known.iter().copied()) {
-                            Some(m) => {
-                                format!("did you mean `{m}`? declared: {}", known.join(", "))
-                            }
-                            None => format!(
-                                "declare it under [signals] or [define]; declared: {}",
-                                known.join(", ")
-                            ),
-                        }),
-                    ));
-                }
-            }
-            Ok(())
-        };
         for (name, d) in &s.define {
-            check_expr(k(&["define", name]), d)?;
+            self.check_feature(k(&["define", name]), d)?;
         }
         // Definition cycles.
         for name in s.define.keys() {
@@ -1179,6 +1183,44 @@ impl Pipeline {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// A feature reads declared signals (through definitions), never the truth or the gyro.
+    fn check_feature(&self, path: Vec<Seg>, f: &FeatureExpr) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let known: Vec<&str> = s
+            .signals
+            .keys()
+            .chain(s.define.keys())
+            .map(String::as_str)
+            .collect();
+        for sig in f.signals() {
+            if sig == "truth" || sig == "gyro" {
+                return Err(self.err(&path, format!("feature `{}` reads `{sig}`", f.name()), Some("models may read only sensor signals, never the gyro output or the true drift".into())));
+            }
+            if !known.contains(&sig.as_str()) {
+                return Err(self.err(
+                    &path,
+                    format!("feature `{}` reads unknown signal `{sig}`", f.name()),
+                    Some(match did_you_mean(&sig, known.iter().copied()) {
+                        Some(m) => {
+                            format!("did you mean `{m}`? declared: {}", known.join(", "))
+                        }
+                        None => format!(
+                            "declare it under [signals] or [define]; declared: {}",
+                            known.join(", ")
+                        ),
+                    }),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// `[models]`: at least one, and each entry's own checks.
+    fn check_models(&self) -> Result<(), PipelineError> {
+        let k = key;
         if self.models.is_empty() {
             return Err(self.err(
                 &k(&["models"]),
@@ -1190,56 +1232,7 @@ impl Pipeline {
         for (name, m) in &self.models {
             match m {
                 ModelEntry::Single { features, spec, .. } => {
-                    for (i, f) in features.iter().enumerate() {
-                        let mut p = k(&["models", name, "features"]);
-                        p.push(Seg::Index(i));
-                        check_expr(p, f)?;
-                        if features[..i].iter().any(|g| g.name() == f.name()) {
-                            let mut p = k(&["models", name, "features"]);
-                            p.push(Seg::Index(i));
-                            return Err(self.err(
-                                &p,
-                                format!("feature `{}` is listed twice", f.name()),
-                                None,
-                            ));
-                        }
-                    }
-                    if let ModelSpec::PolyLs(pl) = spec {
-                        let fnames: Vec<String> =
-                            features.iter().map(|f| f.name().to_string()).collect();
-                        for (i, term) in pl.terms.iter().enumerate() {
-                            if let Err(e) = driftfuse_models::poly_ls::parse_term(term, &fnames) {
-                                let mut p = k(&["models", name, "terms"]);
-                                p.push(Seg::Index(i));
-                                return Err(self.err(
-                                    &p,
-                                    e.to_string(),
-                                    Some(format!(
-                                        "terms multiply the model's features: {}",
-                                        fnames.join(", ")
-                                    )),
-                                ));
-                            }
-                        }
-                    }
-                    if let ModelSpec::Svr(svr) = spec {
-                        if let Some(search) = &svr.search {
-                            if !(2..=MAX_FOLDS).contains(&search.cv.folds) {
-                                return Err(self.err(
-                                    &k(&["models", name, "search", "cv", "folds"]),
-                                    format!("{} folds; use 2 to {MAX_FOLDS}", search.cv.folds),
-                                    None,
-                                ));
-                            }
-                        }
-                    }
-                    if matches!(spec, ModelSpec::Fusion(_)) {
-                        return Err(self.err(
-                            &k(&["models", name, "kind"]),
-                            "nested fusion specs are written as separate [models.NAME] entries",
-                            None,
-                        ));
-                    }
+                    self.check_single(name, features, spec)?
                 }
                 ModelEntry::Fusion {
                     members,
@@ -1249,109 +1242,183 @@ impl Pipeline {
                     gate,
                     ..
                 } => {
-                    if members.is_empty() {
-                        return Err(self.err(
-                            &k(&["models", name, "members"]),
-                            "a fusion needs at least one member",
-                            None,
-                        ));
-                    }
-                    for (i, mem) in members.iter().enumerate() {
-                        let mut p = k(&["models", name, "members"]);
-                        p.push(Seg::Index(i));
-                        if !self.models.contains_key(mem) {
-                            return Err(self.err(
-                                &p,
-                                format!("member `{mem}` is not a model"),
-                                Some(match did_you_mean(mem, names.iter().copied()) {
-                                    Some(m) => format!("did you mean `{m}`?"),
-                                    None => format!("models: {}", names.join(", ")),
-                                }),
-                            ));
-                        }
-                        if members[..i].contains(mem) {
-                            return Err(self.err(
-                                &p,
-                                format!("member `{mem}` is listed twice"),
-                                None,
-                            ));
-                        }
-                    }
-                    match (rule, stacker) {
-                        (WeightRuleSpec::Stacking, None) => {
-                            return Err(self.err(
-                                &k(&["models", name, "rule"]),
-                                "rule = \"stacking\" needs a `stacker` model",
-                                Some(format!(
-                                    "add stacker = {{ kind = \"poly_ls\", terms = [\"1\", {}] }}",
-                                    members
-                                        .iter()
-                                        .map(|m| format!("\"{m}\""))
-                                        .collect::<Vec<_>>()
-                                        .join(", ")
-                                )),
-                            ))
-                        }
-                        (r, Some(_)) if *r != WeightRuleSpec::Stacking => {
-                            return Err(self.err(
-                                &k(&["models", name, "stacker"]),
-                                format!(
-                                    "a stacker is only used with rule = \"stacking\", not \"{}\"",
-                                    r.name()
-                                ),
-                                Some("remove it".into()),
-                            ))
-                        }
-                        _ => {}
-                    }
-                    if let Some(ModelSpec::PolyLs(pl)) = stacker {
-                        for (i, term) in pl.terms.iter().enumerate() {
-                            if let Err(e) = driftfuse_models::poly_ls::parse_term(term, members) {
-                                let mut p = k(&["models", name, "stacker", "terms"]);
-                                p.push(Seg::Index(i));
-                                return Err(self.err(
-                                    &p,
-                                    e.to_string(),
-                                    Some(format!(
-                                        "a stacker's terms multiply the member outputs: {}",
-                                        members.join(", ")
-                                    )),
-                                ));
-                            }
-                        }
-                    }
-                    if matches!(stacker, Some(ModelSpec::Fusion(_))) {
-                        return Err(self.err(
-                            &k(&["models", name, "stacker"]),
-                            "a stacker cannot be a fusion",
-                            Some("use poly_ls or svr over the member outputs".into()),
-                        ));
-                    }
-                    if stacker.is_some() && !gate.is_off() {
-                        return Err(self.err(
-                            &k(&["models", name, "gate"]),
-                            "a stacking fusion cannot be gated: its stacker is a model over the member outputs, not weights",
-                            Some("remove `gate`, or use a weight rule such as \"simplex_ls\" or \"auto\"".into()),
-                        ));
-                    }
-                    if cv.folds > MAX_FOLDS {
-                        return Err(self.err(
-                            &k(&["models", name, "cv", "folds"]),
-                            format!("{} folds; at most {MAX_FOLDS}", cv.folds),
-                            None,
-                        ));
-                    }
-                    if cv.folds < 2 {
-                        return Err(self.err(
-                            &k(&["models", name, "cv", "folds"]),
-                            format!("need at least 2 folds, got {}", cv.folds),
-                            None,
-                        ));
-                    }
+                    self.check_fusion(name, members, *rule, stacker.as_ref(), cv, *gate, &names)?
                 }
             }
         }
-        // Fusion cycles.
+        Ok(())
+    }
+
+    /// A `poly_ls` or `svr` entry: its features, terms and search folds.
+    fn check_single(
+        &self,
+        name: &str,
+        features: &[FeatureExpr],
+        spec: &ModelSpec,
+    ) -> Result<(), PipelineError> {
+        let k = key;
+        for (i, f) in features.iter().enumerate() {
+            let mut p = k(&["models", name, "features"]);
+            p.push(Seg::Index(i));
+            self.check_feature(p, f)?;
+            if features[..i].iter().any(|g| g.name() == f.name()) {
+                let mut p = k(&["models", name, "features"]);
+                p.push(Seg::Index(i));
+                return Err(self.err(&p, format!("feature `{}` is listed twice", f.name()), None));
+            }
+        }
+        if let ModelSpec::PolyLs(pl) = spec {
+            let fnames: Vec<String> = features.iter().map(|f| f.name().to_string()).collect();
+            for (i, term) in pl.terms.iter().enumerate() {
+                if let Err(e) = driftfuse_models::poly_ls::parse_term(term, &fnames) {
+                    let mut p = k(&["models", name, "terms"]);
+                    p.push(Seg::Index(i));
+                    return Err(self.err(
+                        &p,
+                        e.to_string(),
+                        Some(format!(
+                            "terms multiply the model's features: {}",
+                            fnames.join(", ")
+                        )),
+                    ));
+                }
+            }
+        }
+        if let ModelSpec::Svr(svr) = spec {
+            if let Some(search) = &svr.search {
+                if !(2..=MAX_FOLDS).contains(&search.cv.folds) {
+                    return Err(self.err(
+                        &k(&["models", name, "search", "cv", "folds"]),
+                        format!("{} folds; use 2 to {MAX_FOLDS}", search.cv.folds),
+                        None,
+                    ));
+                }
+            }
+        }
+        if matches!(spec, ModelSpec::Fusion(_)) {
+            return Err(self.err(
+                &k(&["models", name, "kind"]),
+                "nested fusion specs are written as separate [models.NAME] entries",
+                None,
+            ));
+        }
+        Ok(())
+    }
+
+    /// A fusion entry: its members, rule, stacker, folds and gate.
+    #[allow(clippy::too_many_arguments)]
+    fn check_fusion(
+        &self,
+        name: &str,
+        members: &[String],
+        rule: WeightRuleSpec,
+        stacker: Option<&ModelSpec>,
+        cv: &CvSpec,
+        gate: GateSetting,
+        names: &[&str],
+    ) -> Result<(), PipelineError> {
+        let k = key;
+        if members.is_empty() {
+            return Err(self.err(
+                &k(&["models", name, "members"]),
+                "a fusion needs at least one member",
+                None,
+            ));
+        }
+        for (i, mem) in members.iter().enumerate() {
+            let mut p = k(&["models", name, "members"]);
+            p.push(Seg::Index(i));
+            if !self.models.contains_key(mem) {
+                return Err(self.err(
+                    &p,
+                    format!("member `{mem}` is not a model"),
+                    Some(match did_you_mean(mem, names.iter().copied()) {
+                        Some(m) => format!("did you mean `{m}`?"),
+                        None => format!("models: {}", names.join(", ")),
+                    }),
+                ));
+            }
+            if members[..i].contains(mem) {
+                return Err(self.err(&p, format!("member `{mem}` is listed twice"), None));
+            }
+        }
+        match (rule, stacker) {
+            (WeightRuleSpec::Stacking, None) => {
+                return Err(self.err(
+                    &k(&["models", name, "rule"]),
+                    "rule = \"stacking\" needs a `stacker` model",
+                    Some(format!(
+                        "add stacker = {{ kind = \"poly_ls\", terms = [\"1\", {}] }}",
+                        members
+                            .iter()
+                            .map(|m| format!("\"{m}\""))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )),
+                ))
+            }
+            (r, Some(_)) if r != WeightRuleSpec::Stacking => {
+                return Err(self.err(
+                    &k(&["models", name, "stacker"]),
+                    format!(
+                        "a stacker is only used with rule = \"stacking\", not \"{}\"",
+                        r.name()
+                    ),
+                    Some("remove it".into()),
+                ))
+            }
+            _ => {}
+        }
+        if let Some(ModelSpec::PolyLs(pl)) = stacker {
+            for (i, term) in pl.terms.iter().enumerate() {
+                if let Err(e) = driftfuse_models::poly_ls::parse_term(term, members) {
+                    let mut p = k(&["models", name, "stacker", "terms"]);
+                    p.push(Seg::Index(i));
+                    return Err(self.err(
+                        &p,
+                        e.to_string(),
+                        Some(format!(
+                            "a stacker's terms multiply the member outputs: {}",
+                            members.join(", ")
+                        )),
+                    ));
+                }
+            }
+        }
+        if matches!(stacker, Some(ModelSpec::Fusion(_))) {
+            return Err(self.err(
+                &k(&["models", name, "stacker"]),
+                "a stacker cannot be a fusion",
+                Some("use poly_ls or svr over the member outputs".into()),
+            ));
+        }
+        if stacker.is_some() && !gate.is_off() {
+            return Err(self.err(
+                &k(&["models", name, "gate"]),
+                "a stacking fusion cannot be gated: its stacker is a model over the member outputs, not weights",
+                Some("remove `gate`, or use a weight rule such as \"simplex_ls\" or \"auto\"".into()),
+            ));
+        }
+        if cv.folds > MAX_FOLDS {
+            return Err(self.err(
+                &k(&["models", name, "cv", "folds"]),
+                format!("{} folds; at most {MAX_FOLDS}", cv.folds),
+                None,
+            ));
+        }
+        if cv.folds < 2 {
+            return Err(self.err(
+                &k(&["models", name, "cv", "folds"]),
+                format!("need at least 2 folds, got {}", cv.folds),
+                None,
+            ));
+        }
+        Ok(())
+    }
+
+    /// No fusion contains itself, directly or through other fusions.
+    fn check_fusion_cycles(&self) -> Result<(), PipelineError> {
+        let k = key;
         for name in self.models.keys() {
             let mut stack = vec![(name.clone(), vec![name.clone()])];
             while let Some((n, trail)) = stack.pop() {
@@ -1373,6 +1440,13 @@ impl Pipeline {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// `[evaluation] protocols`: at least one, each naming datasets that exist.
+    fn check_protocols(&self) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let k = key;
         let ev = &s.evaluation;
         if ev.protocols.is_empty() {
             return Err(self.err(
@@ -1449,6 +1523,14 @@ impl Pipeline {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The rest of `[evaluation]`: ranking, bootstrap, Allan and filter settings.
+    fn check_evaluation(&self) -> Result<(), PipelineError> {
+        let s = &self.spec;
+        let ev = &s.evaluation;
+        let k = key;
         if matches!(ev.rank_by, Some(RankBy::Rmse | RankBy::RmseCentred)) && s.truth.is_none() {
             return Err(self.err(
                 &k(&["evaluation", "rank_by"]),
