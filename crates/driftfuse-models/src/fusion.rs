@@ -33,7 +33,9 @@
 //!   are the member names (e.g. `poly_ls` with terms `["1", "optical", "thermal"]`).
 //! - `auto`: the rule of [`AUTO_CANDIDATES`] with the lowest out-of-fold score on the training
 //!   rows, chosen over the same folds and guard and itself scored nested ([`auto`]); the fitted
-//!   fusion carries the chosen rule and [`FusionModel::selection`] says why.
+//!   fusion carries the chosen rule and [`FusionModel::selection`] says why. Its candidates
+//!   include `stacking` with a linear stacker ([`auto::linear_stacker`]). A stacking fusion,
+//!   also one `auto` chose, is not gated ([`gate`]).
 //!
 //! A new rule implements [`WeightRule`] and gets a [`WeightRuleSpec`] variant.
 
@@ -600,6 +602,10 @@ pub fn fuse(
     };
     let rule = selection.as_ref().map_or(rule, |s| s.chosen);
     let names: Vec<String> = members.iter().map(|(n, _)| n.clone()).collect();
+    // `auto` chose stacking: with the stacker it scored, over the member names.
+    let auto_stacker = (selection.is_some() && rule == WeightRuleSpec::Stacking)
+        .then(|| auto::linear_stacker(&names));
+    let stacker = stacker.or(auto_stacker.as_ref());
     let (weights, fitted_stacker) = match (rule.rule(), stacker) {
         (Some(r), None) => (r.weights(oof, y)?, None),
         (Some(_), Some(_)) => {
@@ -824,6 +830,10 @@ impl FusionModel {
             return Ok(self);
         }
         if self.stacker.is_some() {
+            if self.selection.is_some() {
+                // `auto` chose stacking: there are no weights to gate.
+                return Ok(self);
+            }
             return Err(ModelError::InvalidParam {
                 name: "fusion.gate".into(),
                 value: "stacking".into(),

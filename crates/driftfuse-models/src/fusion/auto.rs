@@ -14,24 +14,42 @@
 //! That figure, against [`RuleSelection::best_member_oof_rmse`], says whether choosing pays.
 //!
 //! `best_single` is a candidate, so in expectation the chosen fusion is no worse than its best
-//! member; `stacking` is not (it needs a stacker model, which `auto` does not invent).
+//! member. `stacking` is the last candidate, with the one stacker `auto` writes itself: the
+//! **linear stacker** ([`linear_stacker`]), `poly_ls` over `["1", <members>]`, an intercept and
+//! one unconstrained coefficient per member fitted by least squares. It undoes a shrinkage all
+//! members share (an ε-insensitive SVR's outputs are pulled towards the mean) that weights
+//! summing to 1 cannot; where members are collinear its fit fails on a fold and it is skipped
+//! with its error, like any candidate that cannot be fitted.
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
 use serde::{Deserialize, Serialize};
 
 use super::WeightRuleSpec;
 use crate::cv::{blocked_folds, CvSpec, Fold};
-use crate::ModelError;
+use crate::{Model, ModelError, ModelSpec, PolyLsParams};
 
-/// The rules `auto` chooses among, in tie-break order.
-pub const AUTO_CANDIDATES: [WeightRuleSpec; 6] = [
+/// The rules `auto` chooses among, in tie-break order (`stacking` with [`linear_stacker`]).
+pub const AUTO_CANDIDATES: [WeightRuleSpec; 7] = [
     WeightRuleSpec::BestSingle,
     WeightRuleSpec::SimplexLs,
     WeightRuleSpec::InverseVariance,
     WeightRuleSpec::CorrelationSquared,
     WeightRuleSpec::Correlation,
     WeightRuleSpec::Equal,
+    WeightRuleSpec::Stacking,
 ];
+
+/// The stacker `auto` fits when it chooses `stacking`: `poly_ls` over `["1", <members>]`.
+pub fn linear_stacker(members: &[String]) -> ModelSpec {
+    let mut terms = vec!["1".to_string()];
+    terms.extend(members.iter().cloned());
+    ModelSpec::PolyLs(PolyLsParams { terms })
+}
+
+/// Column names the fold fits give the members (the stacker's features there).
+fn placeholder_names(m: usize) -> Vec<String> {
+    (0..m).map(|j| format!("m{j}")).collect()
+}
 
 /// One candidate's out-of-fold score.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,18 +89,26 @@ fn fold_sse(
     train: &[usize],
     valid: &[usize],
 ) -> Result<f64, ModelError> {
-    let Some(r) = rule.rule() else {
-        return Err(ModelError::InvalidParam {
-            name: "fusion.rule".into(),
-            value: rule.name().into(),
-            why: "not a weight rule `auto` can choose".into(),
-        });
+    let ot = oof.select(Axis(0), train);
+    let yt = y.select(Axis(0), train);
+    let pred = match rule.rule() {
+        Some(r) => {
+            let w = Array1::from(r.weights(ot.view(), yt.view())?);
+            oof.select(Axis(0), valid).dot(&w)
+        }
+        None if rule == WeightRuleSpec::Stacking => {
+            let names = placeholder_names(oof.ncols());
+            let stacker = linear_stacker(&names).fit(ot.view(), &names, yt.view())?;
+            stacker.predict(oof.select(Axis(0), valid).view())?
+        }
+        None => {
+            return Err(ModelError::InvalidParam {
+                name: "fusion.rule".into(),
+                value: rule.name().into(),
+                why: "not a weight rule `auto` can choose".into(),
+            })
+        }
     };
-    let w = Array1::from(r.weights(
-        oof.select(Axis(0), train).view(),
-        y.select(Axis(0), train).view(),
-    )?);
-    let pred = oof.select(Axis(0), valid).dot(&w);
     Ok(valid
         .iter()
         .zip(pred.iter())
@@ -274,6 +300,59 @@ mod tests {
         // The nested score is honest: never below what the chosen rule scored un-nested by
         // much, and within reach of the best member.
         assert!(s.nested_cv_rmse.unwrap() <= 1.2 * s.best_member_oof_rmse);
+    }
+
+    #[test]
+    fn members_that_all_shrink_the_target_are_won_by_the_linear_stacker() {
+        // Both members see the target at 60 % of its size (as an ε-insensitive SVR's outputs are
+        // pulled towards the mean): no weights summing to 1 can undo that, a linear stacker can.
+        let n = 600;
+        let y = target(n);
+        let mut p = Array2::zeros((n, 2));
+        for i in 0..n {
+            p[[i, 0]] = 0.6 * y[i] + 0.05 * noise(i, 1);
+            p[[i, 1]] = 0.6 * y[i] + 0.05 * noise(i, 2);
+        }
+        let s = select_rule(p.view(), y.view(), None, &CvSpec::default()).unwrap();
+        assert_eq!(s.chosen, WeightRuleSpec::Stacking, "{s:?}");
+        assert!(
+            s.nested_cv_rmse.unwrap() < 0.5 * s.best_member_oof_rmse,
+            "{s:?}"
+        );
+        // Fitted through `fuse`, the fusion carries the linear stacker over the member names.
+        let members = vec![
+            ("a".to_string(), constant_member()),
+            ("b".to_string(), constant_member()),
+        ];
+        let f = super::super::fuse(
+            members,
+            p.view(),
+            y.view(),
+            None,
+            WeightRuleSpec::Auto,
+            None,
+            &CvSpec::default(),
+        )
+        .unwrap();
+        assert_eq!(f.rule(), WeightRuleSpec::Stacking);
+        let st = f.stacker().expect("a stacker");
+        assert_eq!(st.feature_names(), ["a".to_string(), "b".to_string()]);
+        let back = crate::FittedModel::from_json(
+            &crate::FittedModel::Fusion(f.clone()).to_json().unwrap(),
+        )
+        .unwrap();
+        assert_eq!(back, crate::FittedModel::Fusion(f));
+    }
+
+    /// A fitted member (its predictions are not used by `fuse`'s weights).
+    fn constant_member() -> crate::FittedModel {
+        let x = Array2::from_shape_fn((10, 1), |(i, _)| i as f64);
+        let y = Array1::from_iter((0..10).map(|i| i as f64));
+        crate::ModelSpec::PolyLs(PolyLsParams {
+            terms: vec!["1".into(), "x".into()],
+        })
+        .fit(x.view(), &["x".to_string()], y.view())
+        .unwrap()
     }
 
     #[test]
