@@ -2063,85 +2063,247 @@ fn allan_readings(
     (readings, slope)
 }
 
-fn evaluate(
+/// One evaluation's grid: its times, the measured bias, the truth where there is one, and the
+/// rows every model is defined on (`mask`), with the regular Allan series drawn from them.
+struct EvalGrid {
+    t_ns: Vec<i64>,
+    bias: Vec<f64>,
+    truth: Option<Vec<f64>>,
+    mask: Vec<bool>,
+    first: usize,
+    last: usize,
+    period_ns: i64,
+    period_s: f64,
+}
+
+impl EvalGrid {
+    /// The grid's times, bias and truth columns of `seg`.
+    fn read(p: &Pipeline, seg: &Segment) -> Result<EvalGrid, PipelineError> {
+        let frame = &seg.eval.frame;
+        let t_ns: Vec<i64> = frame
+            .column(TIME_COLUMN)
+            .and_then(|c| c.i64().map(|ca| ca.into_no_null_iter().collect()))
+            .map_err(|e| PipelineError::Data {
+                what: format!("reading the evaluation grid of {}: {e}", seg.label),
+                hint: "this is a bug".into(),
+            })?;
+        let bias = column(frame, BIAS_COLUMN).ok_or_else(|| PipelineError::Data {
+            what: format!("no bias column on {}", seg.label),
+            hint: "this is a bug".into(),
+        })?;
+        let truth = if p.spec.truth.is_some() {
+            column(frame, "truth")
+        } else {
+            None
+        };
+        Ok(EvalGrid {
+            mask: vec![true; t_ns.len()],
+            t_ns,
+            bias,
+            truth,
+            first: 0,
+            last: 0,
+            period_ns: p.spec.grid.evaluation.as_ns(),
+            period_s: p.spec.grid.evaluation.as_secs_f64(),
+        })
+    }
+
+    /// Keeps the rows where the bias, the truth and every prediction are defined; at least 16.
+    fn restrict(&mut self, preds: &[Predictions], label: &str) -> Result<(), PipelineError> {
+        let n = self.t_ns.len();
+        self.mask = (0..n)
+            .map(|i| {
+                self.bias[i].is_finite()
+                    && preds.iter().all(|(_, v, _)| v[i].is_finite())
+                    && self.truth.as_ref().is_none_or(|t| t[i].is_finite())
+            })
+            .collect();
+        let rows = self.rows_evaluated();
+        if rows < 16 {
+            return Err(PipelineError::Data {
+                what: format!("{label}: only {rows} evaluation rows where every model is defined"),
+                hint: "use a longer run, shorter feature windows, or a looser gap policy".into(),
+            });
+        }
+        self.first = self.mask.iter().position(|m| *m).unwrap_or(0);
+        self.last = self.mask.iter().rposition(|m| *m).unwrap_or(0);
+        Ok(())
+    }
+
+    fn rows_evaluated(&self) -> usize {
+        self.mask.iter().filter(|m| **m).count()
+    }
+
+    /// `vals(i)` on the evaluated rows, in order.
+    fn masked(&self, vals: impl Fn(usize) -> f64) -> Vec<f64> {
+        (0..self.t_ns.len())
+            .filter(|&i| self.mask[i])
+            .map(vals)
+            .collect()
+    }
+
+    /// The evaluated rows' times.
+    fn masked_t(&self) -> Vec<i64> {
+        (0..self.t_ns.len())
+            .filter(|&i| self.mask[i])
+            .map(|i| self.t_ns[i])
+            .collect()
+    }
+
+    /// `vals(i)` on a regular grid from the first to the last evaluated row, NaN in between
+    /// (the Allan analysis splits at the gaps).
+    fn regular(&self, vals: impl Fn(usize) -> f64) -> Vec<f64> {
+        let t0 = self.t_ns[self.first];
+        let len = ((self.t_ns[self.last] - t0) / self.period_ns) as usize + 1;
+        let mut out = vec![f64::NAN; len];
+        for i in self.first..=self.last {
+            if self.mask[i] {
+                out[((self.t_ns[i] - t0) / self.period_ns) as usize] = vals(i);
+            }
+        }
+        out
+    }
+
+    /// Seconds from the first to the last evaluated row, plus one period.
+    fn duration_s(&self) -> f64 {
+        (self.t_ns[self.last] - self.t_ns[self.first]) as f64 * 1e-9 + self.period_s
+    }
+}
+
+/// A row of an evaluation before its figures: the series the Allan analysis reads (the
+/// residual rate), the prediction it came from, and what the report says beside it.
+struct RowSeries {
+    name: String,
+    kind: String,
+    series: Vec<f64>,
+    pred: Vec<f64>,
+    weights: Option<BTreeMap<String, f64>>,
+    gated: bool,
+    outside: BTreeMap<String, f64>,
+}
+
+/// Every model's grid predictions, in `order`, and the models without any (failed to fit,
+/// skipped, or failed to predict here) with why.
+#[allow(clippy::type_complexity)]
+fn predict_models(
     p: &Pipeline,
-    pl: &Plan,
-    ei: usize,
     seg: &Segment,
     models: &TrainingSetFit,
     order: &[String],
+    grid_t: &[i64],
     opts: &driftfuse_features::DeriveOptions,
-) -> Result<(Evaluation, EvalTables), PipelineError> {
-    let done = &models.done;
-    let ev = &p.spec.evaluation;
-    let frame = &seg.eval.frame;
-    let grid_t: Vec<i64> = frame
-        .column(TIME_COLUMN)
-        .and_then(|c| c.i64().map(|ca| ca.into_no_null_iter().collect()))
-        .map_err(|e| PipelineError::Data {
-            what: format!("reading the evaluation grid of {}: {e}", seg.label),
-            hint: "this is a bug".into(),
-        })?;
-    let bias = column(frame, BIAS_COLUMN).ok_or_else(|| PipelineError::Data {
-        what: format!("no bias column on {}", seg.label),
-        hint: "this is a bug".into(),
-    })?;
-    let truth = if p.spec.truth.is_some() {
-        column(frame, "truth")
-    } else {
-        None
-    };
-    let n = grid_t.len();
-    // Predictions of every model on the grid (NaN where undefined).
+) -> (Vec<Predictions>, Vec<(String, String)>) {
     let mut preds: Vec<Predictions> = Vec::new();
-    // Models without a row of figures here: failed to fit (or skipped), or to predict.
     let mut failures: Vec<(String, String)> = Vec::new();
     for name in order {
         if let Some(why) = models.failed.get(name) {
             failures.push((name.clone(), why.clone()));
             continue;
         }
-        let Some(tr) = done.get(name) else {
+        let Some(tr) = models.done.get(name) else {
             failures.push((name.clone(), "was not fitted".into()));
             continue;
         };
-        match predict_on_grid(p, seg, name, tr, &grid_t, opts, &preds, done) {
+        match predict_on_grid(p, seg, name, tr, grid_t, opts, &preds, &models.done) {
             Ok((full, table)) => preds.push((name.clone(), full, table)),
             Err(e) => failures.push((name.clone(), error_chain(&e))),
         }
     }
-    let mask: Vec<bool> = (0..n)
-        .map(|i| {
-            bias[i].is_finite()
-                && preds.iter().all(|(_, v, _)| v[i].is_finite())
-                && truth.as_ref().is_none_or(|t| t[i].is_finite())
-        })
-        .collect();
-    let rows_evaluated = mask.iter().filter(|m| **m).count();
-    if rows_evaluated < 16 {
-        return Err(PipelineError::Data {
-            what: format!(
-                "{}: only {rows_evaluated} evaluation rows where every model is defined",
-                seg.label
-            ),
-            hint: "use a longer run, shorter feature windows, or a looser gap policy".into(),
-        });
-    }
-    let first = mask.iter().position(|m| *m).unwrap_or(0);
-    let last = mask.iter().rposition(|m| *m).unwrap_or(0);
-    let period_ns = p.spec.grid.evaluation.as_ns();
-    let period_s = p.spec.grid.evaluation.as_secs_f64();
-    let t0 = grid_t[first];
-    let len = ((grid_t[last] - t0) / period_ns) as usize + 1;
-    let regular = |vals: &dyn Fn(usize) -> f64| -> Vec<f64> {
-        let mut out = vec![f64::NAN; len];
-        for i in first..=last {
-            if mask[i] {
-                out[((grid_t[i] - t0) / period_ns) as usize] = vals(i);
+    (preds, failures)
+}
+
+/// Per feature of `tr`, the share of the evaluated rows of `table` outside its training range.
+fn outside_shares(
+    tr: &Trained,
+    table: &FeatureTable,
+    g: &EvalGrid,
+    label: &str,
+) -> Result<BTreeMap<String, f64>, PipelineError> {
+    let (xe, te) = table
+        .to_matrix(&tr.names)
+        .map_err(feat_err(label, "feature matrix"))?;
+    let ranges = driftfuse_models::fusion::gate::training_ranges(tr.x.view());
+    let mut outside = BTreeMap::new();
+    for (j, (fname, &[lo, hi])) in tr.names.iter().zip(&ranges).enumerate() {
+        let (mut tot, mut out) = (0usize, 0usize);
+        for (k, tk) in te.iter().enumerate() {
+            if g.t_ns.binary_search(tk).is_ok_and(|i| g.mask[i]) {
+                tot += 1;
+                let v = xe[[k, j]];
+                if v < lo || v > hi {
+                    out += 1;
+                }
             }
         }
-        out
+        let share = if tot > 0 {
+            out as f64 / tot as f64
+        } else {
+            0.0
+        };
+        outside.insert(fname.clone(), share);
+    }
+    Ok(outside)
+}
+
+/// The rows' series: raw, the oracle (with a truth), and each predicted model.
+fn row_series(
+    p: &Pipeline,
+    pl: &Plan,
+    seg: &Segment,
+    g: &EvalGrid,
+    preds: &[Predictions],
+    done: &BTreeMap<String, Trained>,
+) -> Result<Vec<RowSeries>, PipelineError> {
+    let n = g.t_ns.len();
+    let plain = |name: &str, series: Vec<f64>, pred: Vec<f64>| RowSeries {
+        name: name.into(),
+        kind: name.into(),
+        series,
+        pred,
+        weights: None,
+        gated: false,
+        outside: BTreeMap::new(),
     };
+    let mut out = vec![plain("raw", g.regular(|i| g.bias[i]), vec![0.0; n])];
+    if let Some(tv) = &g.truth {
+        out.push(plain(
+            "oracle",
+            g.regular(|i| g.bias[i] - tv[i]),
+            tv.clone(),
+        ));
+    }
+    for (name, pr, table) in preds {
+        let tr = &done[name];
+        let (weights, gated) = fusion_weights(name, tr, table, &g.t_ns, &g.mask, &seg.label)?;
+        let outside = if pl.segment == "test" {
+            outside_shares(tr, table, g, &seg.label)?
+        } else {
+            BTreeMap::new()
+        };
+        out.push(RowSeries {
+            name: name.clone(),
+            kind: p.models[name].role().name().into(),
+            series: g.regular(|i| g.bias[i] - pr[i]),
+            pred: pr.clone(),
+            weights,
+            gated,
+            outside,
+        });
+    }
+    Ok(out)
+}
+
+/// One row's figures: its Allan curve and readings, its error against the truth and its
+/// residual against the measured bias (on fit-grid periods, needing no truth), its flags.
+fn row_figures(
+    p: &Pipeline,
+    pl: &Plan,
+    seg: &Segment,
+    g: &EvalGrid,
+    r: &RowSeries,
+) -> Result<(Row, AllanCurve), PipelineError> {
+    let ev = &p.spec.evaluation;
+    let period_ns = g.period_ns;
     let allan_opts = AllanOptions {
         ci: CiOptions {
             confidence: ev.allan.confidence,
@@ -2150,186 +2312,96 @@ fn evaluate(
         gaps: GapPolicy::Split,
         ..Default::default()
     };
-    let fit_opts = ev.allan.fit_options();
-    let filter_opts = ev.allan.filter_options();
-    struct Raw {
-        name: String,
-        kind: String,
-        series: Vec<f64>,
-        pred: Option<Vec<f64>>,
-        weights: Option<BTreeMap<String, f64>>,
-        gated: bool,
-        outside: BTreeMap<String, f64>,
-    }
-    let mut raws: Vec<Raw> = vec![Raw {
-        name: "raw".into(),
-        kind: "raw".into(),
-        series: regular(&|i| bias[i]),
-        pred: Some(vec![0.0; n]),
-        weights: None,
-        gated: false,
-        outside: BTreeMap::new(),
-    }];
-    if let Some(tv) = &truth {
-        raws.push(Raw {
-            name: "oracle".into(),
-            kind: "oracle".into(),
-            series: regular(&|i| bias[i] - tv[i]),
-            pred: Some(tv.clone()),
-            weights: None,
-            gated: false,
-            outside: BTreeMap::new(),
-        });
-    }
-    for (name, pr, table) in &preds {
-        let tr = &done[name];
-        let (weights, gated) = fusion_weights(name, tr, table, &grid_t, &mask, &seg.label)?;
-        // Share of evaluated rows outside each feature's training range.
-        let mut outside = BTreeMap::new();
-        if pl.segment == "test" {
-            let (xe, te) = table
-                .to_matrix(&tr.names)
-                .map_err(feat_err(&seg.label, "feature matrix"))?;
-            for (j, fname) in tr.names.iter().enumerate() {
-                let col = tr.x.column(j);
-                let lo = col.iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = col.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let mut tot = 0usize;
-                let mut out = 0usize;
-                for (k, tk) in te.iter().enumerate() {
-                    if let Ok(i) = grid_t.binary_search(tk) {
-                        if mask[i] {
-                            tot += 1;
-                            let v = xe[[k, j]];
-                            if v < lo || v > hi {
-                                out += 1;
-                            }
-                        }
-                    }
-                }
-                outside.insert(
-                    fname.clone(),
-                    if tot > 0 {
-                        out as f64 / tot as f64
-                    } else {
-                        0.0
-                    },
-                );
+    let curve =
+        analyze(&r.series, DataKind::Rate, 1.0 / g.period_s, &allan_opts).map_err(|source| {
+            PipelineError::Allan {
+                row: r.name.clone(),
+                dataset: seg.label.clone(),
+                source: Box::new(source),
             }
-        }
-        raws.push(Raw {
-            name: name.clone(),
-            kind: p.models[name].role().name().into(),
-            series: regular(&|i| bias[i] - pr[i]),
-            pred: Some(pr.clone()),
-            weights,
-            gated,
-            outside,
-        });
-    }
-    let mut rows = Vec::new();
-    let mut curves = Vec::new();
+        })?;
+    let (allan, slope) =
+        allan_readings(&curve, &ev.allan.fit_options(), &ev.allan.filter_options());
     let block_rows = (ev.bootstrap.block.as_ns() / period_ns).max(1) as usize;
+    let truth_err = match &g.truth {
+        Some(tv) => error_stats(ev, &g.masked(|i| r.pred[i] - tv[i]), block_rows),
+        None => ErrorStats::default(),
+    };
     let fit_period_ns = p.spec.grid.fit.as_ns().max(period_ns);
     let block_bins = (ev.bootstrap.block.as_ns() / fit_period_ns).max(1) as usize;
-    let masked_t: Vec<i64> = (0..n).filter(|&i| mask[i]).map(|i| grid_t[i]).collect();
-    for r in &raws {
-        let curve =
-            analyze(&r.series, DataKind::Rate, 1.0 / period_s, &allan_opts).map_err(|source| {
-                PipelineError::Allan {
-                    row: r.name.clone(),
-                    dataset: seg.label.clone(),
-                    source: Box::new(source),
-                }
-            })?;
-        let (allan, slope) = allan_readings(&curve, &fit_opts, &filter_opts);
-        let truth_err = match (&truth, &r.pred) {
-            (Some(tv), Some(pr)) => {
-                let err: Vec<f64> = (0..n).filter(|&i| mask[i]).map(|i| pr[i] - tv[i]).collect();
-                error_stats(ev, &err, block_rows)
-            }
-            _ => ErrorStats::default(),
-        };
-        // The residual against the measured bias, on fit-grid periods: needs no truth.
-        let resid_err = match &r.pred {
-            Some(pr) => {
-                let resid: Vec<f64> = (0..n)
-                    .filter(|&i| mask[i])
-                    .map(|i| bias[i] - pr[i])
-                    .collect();
-                let bins = period_means(&masked_t, &resid, grid_t[first], fit_period_ns, period_ns);
-                error_stats(ev, &bins, block_bins)
-            }
-            None => ErrorStats::default(),
-        };
-        let adev_at_dph: BTreeMap<String, f64> = ev
-            .allan
-            .adev_at
-            .iter()
-            .filter_map(|tau| dev_at(&curve, tau.as_secs_f64()).map(|d| (tau.to_string(), d)))
-            .collect();
-        let mut flags = Vec::new();
-        if slope.b_at_window_edge {
-            flags.push("b_at_window_edge".to_string());
-        }
-        if r.outside
-            .values()
-            .any(|v| *v > ev.extrapolation_flag_fraction)
-        {
-            flags.push("extrapolating".to_string());
-        }
-        rows.push(Row {
-            name: r.name.clone(),
-            kind: r.kind.clone(),
-            dataset: seg.label.clone(),
-            protocol: pl.protocol.into(),
-            segment: pl.segment.into(),
-            b_deg_h: slope.b_deg_h,
-            b_ci_deg_h: slope.b_ci_deg_h,
-            b_tau_s: slope.tau_read_s[2],
-            rmse_dph: truth_err.rmse,
-            rmse_ci_dph: truth_err.rmse_ci,
-            rmse_centred_dph: truth_err.rmse_centred,
-            rmse_centred_ci_dph: truth_err.rmse_centred_ci,
-            residual_rmse_dph: resid_err.rmse,
-            residual_rmse_ci_dph: resid_err.rmse_ci,
-            residual_rmse_centred_dph: resid_err.rmse_centred,
-            residual_rmse_centred_ci_dph: resid_err.rmse_centred_ci,
-            adev_at_dph,
-            error: None,
-            b_improvement: None,
-            oracle_ratio: None,
-            rank: None,
-            weights: r.weights.clone(),
-            weights_gated: r.gated,
-            flags,
-            outside_training_range: r.outside.clone(),
-            allan,
-        });
-        curves.push((r.name.clone(), curve));
+    let resid = g.masked(|i| g.bias[i] - r.pred[i]);
+    let bins = period_means(
+        &g.masked_t(),
+        &resid,
+        g.t_ns[g.first],
+        fit_period_ns,
+        period_ns,
+    );
+    let resid_err = error_stats(ev, &bins, block_bins);
+    let adev_at_dph: BTreeMap<String, f64> = ev
+        .allan
+        .adev_at
+        .iter()
+        .filter_map(|tau| dev_at(&curve, tau.as_secs_f64()).map(|d| (tau.to_string(), d)))
+        .collect();
+    let mut flags = Vec::new();
+    if slope.b_at_window_edge {
+        flags.push("b_at_window_edge".to_string());
     }
-    for (name, why) in &failures {
-        rows.push(error_row(p, pl, seg, name, why));
+    if r.outside
+        .values()
+        .any(|v| *v > ev.extrapolation_flag_fraction)
+    {
+        flags.push("extrapolating".to_string());
     }
-    rank_rows(&mut rows, pl, ev, p.spec.truth.is_some());
-    let mut columns = vec![(
-        "bias_dph".to_string(),
-        (0..n)
-            .filter(|&i| mask[i])
-            .map(|i| bias[i])
-            .collect::<Vec<_>>(),
-    )];
-    if let Some(tv) = &truth {
-        columns.push((
-            "truth_dph".into(),
-            (0..n).filter(|&i| mask[i]).map(|i| tv[i]).collect(),
-        ));
+    let row = Row {
+        name: r.name.clone(),
+        kind: r.kind.clone(),
+        dataset: seg.label.clone(),
+        protocol: pl.protocol.into(),
+        segment: pl.segment.into(),
+        b_deg_h: slope.b_deg_h,
+        b_ci_deg_h: slope.b_ci_deg_h,
+        b_tau_s: slope.tau_read_s[2],
+        rmse_dph: truth_err.rmse,
+        rmse_ci_dph: truth_err.rmse_ci,
+        rmse_centred_dph: truth_err.rmse_centred,
+        rmse_centred_ci_dph: truth_err.rmse_centred_ci,
+        residual_rmse_dph: resid_err.rmse,
+        residual_rmse_ci_dph: resid_err.rmse_ci,
+        residual_rmse_centred_dph: resid_err.rmse_centred,
+        residual_rmse_centred_ci_dph: resid_err.rmse_centred_ci,
+        adev_at_dph,
+        error: None,
+        b_improvement: None,
+        oracle_ratio: None,
+        rank: None,
+        weights: r.weights.clone(),
+        weights_gated: r.gated,
+        flags,
+        outside_training_range: r.outside.clone(),
+        allan,
+    };
+    Ok((row, curve))
+}
+
+/// The evaluation's tables for the run directory: the bias, truth and predictions on the
+/// evaluated rows, the signals there, and the rows' Allan curves.
+fn eval_tables(
+    p: &Pipeline,
+    pl: &Plan,
+    ei: usize,
+    seg: &Segment,
+    g: &EvalGrid,
+    preds: &[Predictions],
+    curves: Vec<(String, AllanCurve)>,
+) -> EvalTables {
+    let mut columns = vec![("bias_dph".to_string(), g.masked(|i| g.bias[i]))];
+    if let Some(tv) = &g.truth {
+        columns.push(("truth_dph".into(), g.masked(|i| tv[i])));
     }
-    for (name, pr, _) in &preds {
-        columns.push((
-            format!("{name}_dph"),
-            (0..n).filter(|&i| mask[i]).map(|i| pr[i]).collect(),
-        ));
+    for (name, pr, _) in preds {
+        columns.push((format!("{name}_dph"), g.masked(|i| pr[i])));
     }
     let safe: String = seg
         .label
@@ -2342,43 +2414,66 @@ fn evaluate(
             }
         })
         .collect();
-    let stem = format!("e{:02}-{}-{}", ei + 1, pl.protocol, safe);
-    let e = Evaluation {
-        protocol: pl.protocol.into(),
-        train: pl.train.clone(),
-        dataset: seg.label.clone(),
-        segment: pl.segment.into(),
-        tests: pl.tests.clone(),
-        rows_evaluated,
-        period_s,
-        duration_s: (grid_t[last] - t0) as f64 * 1e-9 + period_s,
-        damaged_inputs: Vec::new(),
-        rows,
-    };
-    let tb = EvalTables {
-        stem,
+    let frame = &seg.eval.frame;
+    EvalTables {
+        stem: format!("e{:02}-{}-{}", ei + 1, pl.protocol, safe),
         title: format!(
             "{} on {} (trained on {})",
             pl.protocol,
             seg.label,
             pl.train.join(", ")
         ),
-        t_ns: (0..n).filter(|&i| mask[i]).map(|i| grid_t[i]).collect(),
+        t_ns: g.masked_t(),
         columns,
         curves,
         signals: p
             .spec
             .signals
             .keys()
-            .filter_map(|name| {
-                column(frame, name).map(|v| {
-                    (
-                        name.clone(),
-                        (0..n).filter(|&i| mask[i]).map(|i| v[i]).collect(),
-                    )
-                })
-            })
+            .filter_map(|name| column(frame, name).map(|v| (name.clone(), g.masked(|i| v[i]))))
             .collect(),
+    }
+}
+
+/// One evaluation: every model predicted on the segment, each row's figures, the failures as
+/// error rows, the ranks, and the tables for the run directory.
+fn evaluate(
+    p: &Pipeline,
+    pl: &Plan,
+    ei: usize,
+    seg: &Segment,
+    models: &TrainingSetFit,
+    order: &[String],
+    opts: &driftfuse_features::DeriveOptions,
+) -> Result<(Evaluation, EvalTables), PipelineError> {
+    let mut g = EvalGrid::read(p, seg)?;
+    let (preds, failures) = predict_models(p, seg, models, order, &g.t_ns, opts);
+    g.restrict(&preds, &seg.label)?;
+    let series = row_series(p, pl, seg, &g, &preds, &models.done)?;
+    let mut rows = Vec::with_capacity(series.len() + failures.len());
+    let mut curves = Vec::with_capacity(series.len());
+    for r in &series {
+        let (row, curve) = row_figures(p, pl, seg, &g, r)?;
+        rows.push(row);
+        curves.push((r.name.clone(), curve));
+    }
+    for (name, why) in &failures {
+        rows.push(error_row(p, pl, seg, name, why));
+    }
+    let ev = &p.spec.evaluation;
+    rank_rows(&mut rows, pl, ev, p.spec.truth.is_some());
+    let e = Evaluation {
+        protocol: pl.protocol.into(),
+        train: pl.train.clone(),
+        dataset: seg.label.clone(),
+        segment: pl.segment.into(),
+        tests: pl.tests.clone(),
+        rows_evaluated: g.rows_evaluated(),
+        period_s: g.period_s,
+        duration_s: g.duration_s(),
+        damaged_inputs: Vec::new(),
+        rows,
     };
+    let tb = eval_tables(p, pl, ei, seg, &g, &preds, curves);
     Ok((e, tb))
 }
