@@ -926,18 +926,7 @@ pub fn run(
         timings.push((what.to_string(), clock.elapsed().as_secs_f64()));
         clock = Instant::now();
     };
-    for name in opts.dataset_overrides.keys() {
-        if !p.spec.datasets.contains_key(name) {
-            let names: Vec<&str> = p.spec.datasets.keys().map(String::as_str).collect();
-            return Err(PipelineError::Data {
-                what: format!("--dataset names `{name}`, which the pipeline does not declare"),
-                hint: match crate::did_you_mean(name, names.iter().copied()) {
-                    Some(m) => format!("did you mean `{m}`?"),
-                    None => format!("datasets: {}", names.join(", ")),
-                },
-            });
-        }
-    }
+    check_overrides(p, opts)?;
     let used = used_datasets(p);
     simulate_side_by_side(p, &used, opts, progress)?;
     let mut infos = Vec::new();
@@ -945,241 +934,31 @@ pub fn run(
         infos.push(resolve_dataset(p, d, opts, progress)?);
     }
     lap("datasets", &mut timings);
-
-    // Ingest.
-    let mut specs = vec![SignalSpec::new(
-        "gyro",
-        &p.spec.gyro.topic,
-        &p.spec.gyro.field,
-    )];
-    for (n, s) in &p.spec.signals {
-        specs.push(SignalSpec::new(n, &s.topic, &s.field));
-    }
-    if let Some(t) = &p.spec.truth {
-        specs.push(SignalSpec::new("truth", &t.topic, &t.field));
-    }
-    // The files are read side by side (each reader is one thread); results are applied in
-    // dataset order, so the first error reported is the first dataset's.
-    progress(Stage::Step(format!(
-        "reading {}",
-        infos
-            .iter()
-            .map(|i| i.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    )));
-    let read: Vec<Result<Ingested, PipelineError>> = {
-        use rayon::prelude::*;
-        infos
-            .par_iter()
-            .map(|info| ingest_one(p, info, &specs))
-            .collect()
-    };
-    let mut frames: BTreeMap<String, Vec<(String, DataFrame)>> = BTreeMap::new();
-    for (info, r) in infos.iter_mut().zip(read) {
-        let got = r?;
-        if got.damage.is_some() {
-            info.damage = got.damage;
-        }
-        info.channel_units.extend(got.units);
-        frames.insert(info.name.clone(), got.frames);
-    }
+    let frames = ingest_all(p, &mut infos, progress)?;
     lap("ingest", &mut timings);
-
-    // Plans and segments.
-    let mut plans: Vec<Plan> = Vec::new();
-    let mut seg_sources: BTreeMap<String, SegmentSource> = BTreeMap::new();
-    let whole = |d: &String, s: &mut BTreeMap<String, SegmentSource>| {
-        s.entry(d.clone()).or_insert((d.clone(), None));
-        d.clone()
-    };
-    for (group, pr) in p.spec.evaluation.protocols.iter().enumerate() {
-        match pr {
-            ProtocolSpec::InSample { datasets } => {
-                for d in datasets {
-                    let l = whole(d, &mut seg_sources);
-                    plans.push(Plan { group, protocol: pr.name(), train: vec![l.clone()], test: l, segment: "train", tests: "the training rows themselves (in-sample: flatters, as the fit absorbs noise)".into() });
-                }
-            }
-            ProtocolSpec::Chronological {
-                dataset,
-                train_fraction,
-            } => {
-                let (lo, hi) = frame_span(&frames[dataset]).ok_or_else(|| PipelineError::Data {
-                    what: format!("dataset `{dataset}` has no samples"),
-                    hint: "check the topics in [gyro] and [signals]".into(),
-                })?;
-                let at = lo + ((hi - lo) as f64 * train_fraction) as i64;
-                let a = format!("{dataset}[..{train_fraction}]");
-                let b = format!("{dataset}[{train_fraction}..]");
-                seg_sources.insert(a.clone(), (dataset.clone(), Some((at, true))));
-                seg_sources.insert(b.clone(), (dataset.clone(), Some((at, false))));
-                plans.push(Plan { group, protocol: pr.name(), train: vec![a], test: b, segment: "test", tests: "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into() });
-            }
-            ProtocolSpec::CrossDataset { train, test } => {
-                let tr: Vec<String> = train.iter().map(|d| whole(d, &mut seg_sources)).collect();
-                for d in test {
-                    let l = whole(d, &mut seg_sources);
-                    let tests = unit_relation(&infos, &seg_sources, &tr, &l);
-                    plans.push(Plan {
-                        group,
-                        protocol: pr.name(),
-                        train: tr.clone(),
-                        test: l,
-                        segment: "test",
-                        tests,
-                    });
-                }
-            }
-            ProtocolSpec::LeaveOneDatasetOut { datasets } => {
-                for d in datasets {
-                    let l = whole(d, &mut seg_sources);
-                    let tr: Vec<String> = datasets
-                        .iter()
-                        .filter(|x| *x != d)
-                        .map(|x| whole(x, &mut seg_sources))
-                        .collect();
-                    let tests = unit_relation(&infos, &seg_sources, &tr, &l);
-                    plans.push(Plan {
-                        group,
-                        protocol: pr.name(),
-                        train: tr,
-                        test: l,
-                        segment: "test",
-                        tests,
-                    });
-                }
-            }
-        }
-    }
-
-    let grid = &p.spec.grid;
-    let mut segments: BTreeMap<String, Segment> = BTreeMap::new();
-    for (label, (dataset, split)) in &seg_sources {
-        progress(Stage::Step(format!("resampling {label}")));
-        let info =
-            infos
-                .iter()
-                .find(|i| &i.name == dataset)
-                .ok_or_else(|| PipelineError::Data {
-                    what: format!("dataset `{dataset}` was not read"),
-                    hint: "this is a bug in the runner".into(),
-                })?;
-        let mut fr = frames[dataset].clone();
-        if let Some((at, before)) = split {
-            for (_, f) in fr.iter_mut() {
-                *f = split_frame(f, *at, *before).map_err(|e| PipelineError::Data {
-                    what: format!("splitting `{dataset}`: {e}"),
-                    hint: "this is a bug in the runner".into(),
-                })?;
-            }
-        }
-        let gyro = GyroSpec {
-            signal: "gyro".into(),
-            scale: info.scale,
-            reference_rate_dph: info.reference_rate_dph,
-        };
-        let rs = |period: TimeSpan| ResampleSpec {
-            period,
-            coverage_min_fraction: grid.coverage_min_fraction,
-            max_gap: grid.max_gap,
-            fill: grid.fill,
-            gyro: gyro.clone(),
-        };
-        let fit =
-            resample(&fr, &rs(grid.fit)).map_err(feat_err(label, "resampling the fit grid"))?;
-        let eval = resample(&fr, &rs(grid.evaluation))
-            .map_err(feat_err(label, "resampling the evaluation grid"))?;
-        if let Some(info) = infos.iter_mut().find(|i| &i.name == dataset) {
-            for (name, g) in &eval.gap_report.per_signal {
-                info.sample_interval_ns
-                    .entry(name.clone())
-                    .or_insert(g.sample_interval_ns);
-            }
-        }
-        segments.insert(
-            label.clone(),
-            Segment {
-                label: label.clone(),
-                fit,
-                eval,
-            },
-        );
-    }
+    let (plans, seg_sources) = expand_protocols(p, &frames, &infos)?;
+    let segments = resample_segments(p, &seg_sources, &frames, &mut infos, progress)?;
     lap("resample", &mut timings);
-
-    // Fit every model on every training set.
     let derive_opts = p.derive_options();
     let order = p.model_order();
-    let mut trained: BTreeMap<String, BTreeMap<String, Trained>> = BTreeMap::new();
-    let mut train_sets: Vec<Vec<String>> = Vec::new();
-    for pl in &plans {
-        if !train_sets.contains(&pl.train) {
-            train_sets.push(pl.train.clone());
-        }
-    }
-    let mut failed: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
-    for ts in &train_sets {
-        let key = ts.join("+");
-        progress(Stage::Step(format!("fitting on {key}")));
-        let fitted = fit_training_set(p, &segments, ts, &order, &derive_opts, progress)?;
-        trained.insert(key.clone(), fitted.done);
-        failed.insert(key, fitted.failed);
-    }
+    let mut fits = fit_all(p, &plans, &segments, &order, &derive_opts, progress)?;
     lap("fit", &mut timings);
-
-    // Evaluate.
     let mut evaluations = Vec::new();
     let mut tables = Vec::new();
     for (ei, pl) in plans.iter().enumerate() {
-        let key = pl.train.join("+");
         progress(Stage::Step(format!(
             "evaluating {} on {}",
             pl.protocol, pl.test
         )));
         let seg = &segments[&pl.test];
-        let models = TrainingSetFit {
-            done: trained.remove(&key).unwrap_or_default(),
-            failed: failed.get(&key).cloned().unwrap_or_default(),
-        };
-        let result = evaluate(p, pl, ei, seg, &models, &order, &derive_opts);
-        trained.insert(key.clone(), models.done);
-        let (mut e, tb) = result?;
+        let models = fits.entry(pl.train.join("+")).or_default();
+        let (mut e, tb) = evaluate(p, pl, ei, seg, models, &order, &derive_opts)?;
         note_damage(&mut e, pl, &seg_sources, &infos);
         evaluations.push(e);
         tables.push(tb);
     }
     lap("evaluate", &mut timings);
-
-    let mut models_report = BTreeMap::new();
-    let mut models_out = BTreeMap::new();
-    for (key, done) in &trained {
-        let mut rep = BTreeMap::new();
-        let mut out = BTreeMap::new();
-        for (name, tr) in done {
-            let d = tr.model.describe();
-            rep.insert(
-                name.clone(),
-                ModelSummary {
-                    role: p.models[name].role().name().into(),
-                    kind: d.kind,
-                    features: tr.names.clone(),
-                    hyperparameters: d.hyperparameters,
-                    // JSON has no NaN: a metric that is not finite (r2 of a constant target) is
-                    // left out rather than written as null where a number is promised.
-                    metrics: d
-                        .metrics
-                        .into_iter()
-                        .filter(|(_, v)| v.is_finite())
-                        .collect(),
-                    training_rows: tr.y.len(),
-                },
-            );
-            out.insert(name.clone(), (tr.names.clone(), tr.model.clone()));
-        }
-        models_report.insert(key.clone(), rep);
-        models_out.insert(key.clone(), out);
-    }
+    let (models_report, models_out) = model_summaries(p, &fits);
     let rank_by = p
         .spec
         .evaluation
@@ -1205,7 +984,266 @@ pub fn run(
     })
 }
 
+/// Every `--dataset` override names a dataset the pipeline declares.
+fn check_overrides(p: &Pipeline, opts: &RunOptions) -> Result<(), PipelineError> {
+    for name in opts.dataset_overrides.keys() {
+        if !p.spec.datasets.contains_key(name) {
+            let names: Vec<&str> = p.spec.datasets.keys().map(String::as_str).collect();
+            return Err(PipelineError::Data {
+                what: format!("--dataset names `{name}`, which the pipeline does not declare"),
+                hint: match crate::did_you_mean(name, names.iter().copied()) {
+                    Some(m) => format!("did you mean `{m}`?"),
+                    None => format!("datasets: {}", names.join(", ")),
+                },
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Each dataset's files read into one frame per channel (gyro, signals, truth). The files are
+/// read side by side (each reader is one thread); results are applied in dataset order, so
+/// the first error reported is the first dataset's. Damage and channel units go into `infos`.
+fn ingest_all(
+    p: &Pipeline,
+    infos: &mut [DatasetInfo],
+    progress: &mut dyn FnMut(Stage),
+) -> Result<BTreeMap<String, Vec<(String, DataFrame)>>, PipelineError> {
+    let mut specs = vec![SignalSpec::new(
+        "gyro",
+        &p.spec.gyro.topic,
+        &p.spec.gyro.field,
+    )];
+    for (n, s) in &p.spec.signals {
+        specs.push(SignalSpec::new(n, &s.topic, &s.field));
+    }
+    if let Some(t) = &p.spec.truth {
+        specs.push(SignalSpec::new("truth", &t.topic, &t.field));
+    }
+    progress(Stage::Step(format!(
+        "reading {}",
+        infos
+            .iter()
+            .map(|i| i.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    )));
+    let read: Vec<Result<Ingested, PipelineError>> = {
+        use rayon::prelude::*;
+        infos
+            .par_iter()
+            .map(|info| ingest_one(p, info, &specs))
+            .collect()
+    };
+    let mut frames = BTreeMap::new();
+    for (info, r) in infos.iter_mut().zip(read) {
+        let got = r?;
+        if got.damage.is_some() {
+            info.damage = got.damage;
+        }
+        info.channel_units.extend(got.units);
+        frames.insert(info.name.clone(), got.frames);
+    }
+    Ok(frames)
+}
+
+/// The evaluation protocols expanded into plans (a training set, a test segment) and the
+/// segments they name (a whole dataset, or one side of a chronological split). A new protocol
+/// is one arm here.
+fn expand_protocols(
+    p: &Pipeline,
+    frames: &BTreeMap<String, Vec<(String, DataFrame)>>,
+    infos: &[DatasetInfo],
+) -> Result<(Vec<Plan>, BTreeMap<String, SegmentSource>), PipelineError> {
+    let mut plans: Vec<Plan> = Vec::new();
+    let mut seg_sources: BTreeMap<String, SegmentSource> = BTreeMap::new();
+    let whole = |d: &String, s: &mut BTreeMap<String, SegmentSource>| {
+        s.entry(d.clone()).or_insert((d.clone(), None));
+        d.clone()
+    };
+    for (group, pr) in p.spec.evaluation.protocols.iter().enumerate() {
+        let plan = |train: Vec<String>, test: String, segment: &'static str, tests: String| Plan {
+            group,
+            protocol: pr.name(),
+            train,
+            test,
+            segment,
+            tests,
+        };
+        match pr {
+            ProtocolSpec::InSample { datasets } => {
+                for d in datasets {
+                    let l = whole(d, &mut seg_sources);
+                    plans.push(plan(vec![l.clone()], l, "train", "the training rows themselves (in-sample: flatters, as the fit absorbs noise)".into()));
+                }
+            }
+            ProtocolSpec::Chronological {
+                dataset,
+                train_fraction,
+            } => {
+                let (lo, hi) = frame_span(&frames[dataset]).ok_or_else(|| PipelineError::Data {
+                    what: format!("dataset `{dataset}` has no samples"),
+                    hint: "check the topics in [gyro] and [signals]".into(),
+                })?;
+                let at = lo + ((hi - lo) as f64 * train_fraction) as i64;
+                let a = format!("{dataset}[..{train_fraction}]");
+                let b = format!("{dataset}[{train_fraction}..]");
+                seg_sources.insert(a.clone(), (dataset.clone(), Some((at, true))));
+                seg_sources.insert(b.clone(), (dataset.clone(), Some((at, false))));
+                plans.push(plan(vec![a], b, "test", "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into()));
+            }
+            ProtocolSpec::CrossDataset { train, test } => {
+                let tr: Vec<String> = train.iter().map(|d| whole(d, &mut seg_sources)).collect();
+                for d in test {
+                    let l = whole(d, &mut seg_sources);
+                    let tests = unit_relation(infos, &seg_sources, &tr, &l);
+                    plans.push(plan(tr.clone(), l, "test", tests));
+                }
+            }
+            ProtocolSpec::LeaveOneDatasetOut { datasets } => {
+                for d in datasets {
+                    let l = whole(d, &mut seg_sources);
+                    let tr: Vec<String> = datasets
+                        .iter()
+                        .filter(|x| *x != d)
+                        .map(|x| whole(x, &mut seg_sources))
+                        .collect();
+                    let tests = unit_relation(infos, &seg_sources, &tr, &l);
+                    plans.push(plan(tr, l, "test", tests));
+                }
+            }
+        }
+    }
+    Ok((plans, seg_sources))
+}
+
+/// Each segment resampled onto the fit grid and the evaluation grid; the signals' sample
+/// intervals seen there go into `infos`.
+fn resample_segments(
+    p: &Pipeline,
+    seg_sources: &BTreeMap<String, SegmentSource>,
+    frames: &BTreeMap<String, Vec<(String, DataFrame)>>,
+    infos: &mut [DatasetInfo],
+    progress: &mut dyn FnMut(Stage),
+) -> Result<BTreeMap<String, Segment>, PipelineError> {
+    let grid = &p.spec.grid;
+    let mut segments: BTreeMap<String, Segment> = BTreeMap::new();
+    for (label, (dataset, split)) in seg_sources {
+        progress(Stage::Step(format!("resampling {label}")));
+        let info = infos
+            .iter_mut()
+            .find(|i| &i.name == dataset)
+            .ok_or_else(|| PipelineError::Data {
+                what: format!("dataset `{dataset}` was not read"),
+                hint: "this is a bug in the runner".into(),
+            })?;
+        let mut fr = frames[dataset].clone();
+        if let Some((at, before)) = split {
+            for (_, f) in fr.iter_mut() {
+                *f = split_frame(f, *at, *before).map_err(|e| PipelineError::Data {
+                    what: format!("splitting `{dataset}`: {e}"),
+                    hint: "this is a bug in the runner".into(),
+                })?;
+            }
+        }
+        let gyro = GyroSpec {
+            signal: "gyro".into(),
+            scale: info.scale,
+            reference_rate_dph: info.reference_rate_dph,
+        };
+        let rs = |period: TimeSpan| ResampleSpec {
+            period,
+            coverage_min_fraction: grid.coverage_min_fraction,
+            max_gap: grid.max_gap,
+            fill: grid.fill,
+            gyro: gyro.clone(),
+        };
+        let fit =
+            resample(&fr, &rs(grid.fit)).map_err(feat_err(label, "resampling the fit grid"))?;
+        let eval = resample(&fr, &rs(grid.evaluation))
+            .map_err(feat_err(label, "resampling the evaluation grid"))?;
+        for (name, g) in &eval.gap_report.per_signal {
+            info.sample_interval_ns
+                .entry(name.clone())
+                .or_insert(g.sample_interval_ns);
+        }
+        segments.insert(
+            label.clone(),
+            Segment {
+                label: label.clone(),
+                fit,
+                eval,
+            },
+        );
+    }
+    Ok(segments)
+}
+
+/// Every model fitted on every training set the plans name, keyed `train+sets`.
+fn fit_all(
+    p: &Pipeline,
+    plans: &[Plan],
+    segments: &BTreeMap<String, Segment>,
+    order: &[String],
+    derive_opts: &driftfuse_features::DeriveOptions,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<BTreeMap<String, TrainingSetFit>, PipelineError> {
+    let mut fits = BTreeMap::new();
+    for pl in plans {
+        let key = pl.train.join("+");
+        if fits.contains_key(&key) {
+            continue;
+        }
+        progress(Stage::Step(format!("fitting on {key}")));
+        let fitted = fit_training_set(p, segments, &pl.train, order, derive_opts, progress)?;
+        fits.insert(key, fitted);
+    }
+    Ok(fits)
+}
+
+/// report.json's model summaries and model.json's models, per training set.
+#[allow(clippy::type_complexity)]
+fn model_summaries(
+    p: &Pipeline,
+    fits: &BTreeMap<String, TrainingSetFit>,
+) -> (
+    BTreeMap<String, BTreeMap<String, ModelSummary>>,
+    BTreeMap<String, BTreeMap<String, (Vec<String>, FittedModel)>>,
+) {
+    let mut models_report = BTreeMap::new();
+    let mut models_out = BTreeMap::new();
+    for (key, fit) in fits {
+        let mut rep = BTreeMap::new();
+        let mut out = BTreeMap::new();
+        for (name, tr) in &fit.done {
+            let d = tr.model.describe();
+            rep.insert(
+                name.clone(),
+                ModelSummary {
+                    role: p.models[name].role().name().into(),
+                    kind: d.kind,
+                    features: tr.names.clone(),
+                    hyperparameters: d.hyperparameters,
+                    // JSON has no NaN: a metric that is not finite (r2 of a constant target) is
+                    // left out rather than written as null where a number is promised.
+                    metrics: d
+                        .metrics
+                        .into_iter()
+                        .filter(|(_, v)| v.is_finite())
+                        .collect(),
+                    training_rows: tr.y.len(),
+                },
+            );
+            out.insert(name.clone(), (tr.names.clone(), tr.model.clone()));
+        }
+        models_report.insert(key.clone(), rep);
+        models_out.insert(key.clone(), out);
+    }
+    (models_report, models_out)
+}
+
 /// The models of one training set: those fitted, and those that failed with why.
+#[derive(Default)]
 struct TrainingSetFit {
     done: BTreeMap<String, Trained>,
     /// Model → the error that stopped it (a fit, a feature or a fusion's weights), or the
