@@ -17,7 +17,44 @@ use std::sync::Arc;
 
 use mcap::records::{op, ChunkIndex, Statistics};
 
-use crate::reader::{ChannelInfo, SchemaInfo};
+/// A schema record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SchemaInfo {
+    /// Schema id.
+    pub id: u16,
+    /// Schema name, e.g. `sensor_msgs/msg/Imu`.
+    pub name: String,
+    /// Schema encoding, e.g. `ros2msg`.
+    pub encoding: String,
+    /// Schema data (text or a serialized descriptor).
+    pub data: Vec<u8>,
+}
+
+/// A channel record, linked to its schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelInfo {
+    /// Channel id.
+    pub id: u16,
+    /// Topic.
+    pub topic: String,
+    /// Message encoding, e.g. `cdr`.
+    pub message_encoding: String,
+    /// The schema, `None` for schema id 0.
+    pub schema: Option<Arc<SchemaInfo>>,
+    /// The channel's metadata map (e.g. `unit`), as stored.
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl ChannelInfo {
+    /// The schema's name, or empty.
+    pub fn schema_name(&self) -> &str {
+        self.schema.as_ref().map_or("", |s| s.name.as_str())
+    }
+    /// The schema's encoding, or empty for a schemaless channel.
+    pub fn schema_encoding(&self) -> &str {
+        self.schema.as_ref().map_or("", |s| s.encoding.as_str())
+    }
+}
 
 /// A cursor over one record body; every read checks the bytes that remain.
 pub(crate) struct Cursor<'a> {

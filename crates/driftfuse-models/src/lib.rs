@@ -234,7 +234,7 @@ impl Model for SvrSpec {
             });
         }
         let report =
-            search::run_search(&base, spec, x, feature_names, y, t_ns, defaults, observer)?;
+            search::engine::run_search(&base, spec, x, feature_names, y, t_ns, defaults, observer)?;
         let chosen = report.table[report.chosen].candidate;
         let params = SvrParams {
             c: chosen.c,

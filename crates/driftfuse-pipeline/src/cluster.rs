@@ -357,8 +357,8 @@ i="${{SLURM_ARRAY_TASK_ID:?run under sbatch, or set SLURM_ARRAY_TASK_ID}}"
         last = n.saturating_sub(1),
         par = c.max_parallel,
         res = sbatch_resources(c),
-        dir_q = crate::matrix::sh_quote(dir),
-        exe_q = crate::matrix::sh_quote(exe),
+        dir_q = sh_quote(dir),
+        exe_q = sh_quote(exe),
         body = task_lines(true, true, tool),
     )
 }
@@ -381,8 +381,8 @@ fi
 exec "$DRIFTFUSE" compare --prepare "$PLAN" -j "${{SLURM_CPUS_PER_TASK:-1}}"
 "#,
         res = sbatch_resources(c),
-        dir_q = crate::matrix::sh_quote(dir),
-        exe_q = crate::matrix::sh_quote(exe),
+        dir_q = sh_quote(dir),
+        exe_q = sh_quote(exe),
     )
 }
 
@@ -400,7 +400,7 @@ datasets=${{datasets%%;*}}
 cells=$(sbatch --parsable --dependency=afterok:"$datasets" "$@" "$PLAN/slurm.sh")
 echo "datasets job $datasets; cell array ${{cells%%;*}} after it; logs in $PLAN/logs"
 "#,
-        dir_q = crate::matrix::sh_quote(dir),
+        dir_q = sh_quote(dir),
     )
 }
 
@@ -419,8 +419,8 @@ pub(crate) fn k8s_manifest(
 ) -> String {
     let head = format!(
         "set -eu\nPLAN={}\nDRIFTFUSE={}\ni=\"$JOB_COMPLETION_INDEX\"\n",
-        crate::matrix::sh_quote(dir),
-        crate::matrix::sh_quote(exe)
+        sh_quote(dir),
+        sh_quote(exe)
     );
     let init = format!("{head}{}", task_lines(true, false, tool));
     let cell = format!("{head}{}", task_lines(false, true, tool));
@@ -495,6 +495,18 @@ spec:
         init = yaml_str(&init),
         cell = yaml_str(&cell),
     )
+}
+
+/// POSIX shell quoting of one word.
+pub fn sh_quote(s: &str) -> String {
+    let safe = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_./=@:+-,%".contains(c));
+    if safe {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@ mod cluster;
 mod error;
 pub mod matrix;
 mod output;
+mod parallel;
 mod run;
 pub mod spec;
 

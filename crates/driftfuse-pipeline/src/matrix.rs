@@ -20,15 +20,14 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 use driftfuse_report::{compare, CompareReport, RunReport};
 use serde::{Deserialize, Serialize};
 use sha2::Digest;
 
 use crate::cluster;
-pub use crate::cluster::{ClusterParams, ClusterSpec};
+pub use crate::cluster::{sh_quote, ClusterParams, ClusterSpec};
+use crate::parallel::par_map;
 use crate::run::{
     dataset_input, hex, sha256_file, used_datasets, DatasetInput, DatasetOverride, RunOptions,
 };
@@ -361,34 +360,6 @@ pub enum MatrixEvent<'a> {
     Started(&'a Cell),
     /// A cell is done.
     Done(&'a Cell, &'a CellStatus),
-}
-
-/// Runs `f` on every item with `jobs` worker threads (items are taken in order; each result is
-/// stored at its item's index, so the output does not depend on scheduling).
-pub(crate) fn par_map<T: Sync, R: Send>(
-    items: &[T],
-    jobs: usize,
-    f: impl Fn(&T) -> R + Sync,
-) -> Vec<R> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..jobs.clamp(1, items.len().max(1)) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                let Some(item) = items.get(i) else { break };
-                let r = f(item);
-                if let Ok(mut o) = out.lock() {
-                    o[i] = Some(r);
-                }
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap_or_default()
-        .into_iter()
-        .flatten()
-        .collect()
 }
 
 fn chain(e: &dyn std::error::Error) -> String {
@@ -773,18 +744,6 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
     Ok(c)
 }
 
-/// POSIX shell quoting of one word.
-pub fn sh_quote(s: &str) -> String {
-    let safe = !s.is_empty()
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || "_./=@:+-,%".contains(c));
-    if safe {
-        s.to_string()
-    } else {
-        format!("'{}'", s.replace('\'', "'\\''"))
-    }
-}
-
 /// One job of a written plan (a line of jobs.jsonl).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Job {
@@ -1086,15 +1045,5 @@ protocols = [{ kind = "cross_dataset", train = ["train"], test = ["other"] }]
         std::fs::write(d.join("p.toml"), PIPE.replace("seed = 1", "seed = 9")).expect("edit");
         let e = prepare(&jobs, &ds, 1, &quiet).expect_err("changed");
         assert!(e.to_string().contains("changed since"), "{e}");
-    }
-
-    #[test]
-    fn par_map_keeps_order() {
-        let v: Vec<usize> = (0..50).collect();
-        assert_eq!(
-            par_map(&v, 3, |x| x * 2),
-            (0..50).map(|x| x * 2).collect::<Vec<_>>()
-        );
-        assert!(par_map(&Vec::<usize>::new(), 2, |x| *x).is_empty());
     }
 }

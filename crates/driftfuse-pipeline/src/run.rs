@@ -504,7 +504,7 @@ fn simulate_side_by_side(
     let index: Vec<usize> = (0..jobs.len()).collect();
     let results = forward_progress(
         |tx| {
-            crate::matrix::par_map(&index, workers, |&i| {
+            crate::parallel::par_map(&index, workers, |&i| {
                 let (_, _, spec, seed, options) = &jobs[i];
                 driftfuse_sim::ensure_cached(&opts.cache_dir, spec, *seed, options, &mut |f| {
                     let _ = tx.send((i, f));

@@ -22,6 +22,7 @@ mod walk;
 
 use crate::error::{Damage, IngestError};
 use crate::wire::{self, frame, ChunkRec, Summary};
+pub use crate::wire::{ChannelInfo, SchemaInfo};
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// Default [`ReadOptions::record_length_limit`]: 1 GiB.
@@ -89,45 +90,6 @@ impl Default for ReadOptions {
             end_ns: None,
             record_length_limit: DEFAULT_RECORD_LENGTH_LIMIT,
         }
-    }
-}
-
-/// A schema record.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SchemaInfo {
-    /// Schema id.
-    pub id: u16,
-    /// Schema name, e.g. `sensor_msgs/msg/Imu`.
-    pub name: String,
-    /// Schema encoding, e.g. `ros2msg`.
-    pub encoding: String,
-    /// Schema data (text or a serialized descriptor).
-    pub data: Vec<u8>,
-}
-
-/// A channel record, linked to its schema.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ChannelInfo {
-    /// Channel id.
-    pub id: u16,
-    /// Topic.
-    pub topic: String,
-    /// Message encoding, e.g. `cdr`.
-    pub message_encoding: String,
-    /// The schema, `None` for schema id 0.
-    pub schema: Option<Arc<SchemaInfo>>,
-    /// The channel's metadata map (e.g. `unit`), as stored.
-    pub metadata: BTreeMap<String, String>,
-}
-
-impl ChannelInfo {
-    /// The schema's name, or empty.
-    pub fn schema_name(&self) -> &str {
-        self.schema.as_ref().map_or("", |s| s.name.as_str())
-    }
-    /// The schema's encoding, or empty for a schemaless channel.
-    pub fn schema_encoding(&self) -> &str {
-        self.schema.as_ref().map_or("", |s| s.encoding.as_str())
     }
 }
 

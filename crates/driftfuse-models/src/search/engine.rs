@@ -1,4 +1,5 @@
-//! The search's scoring engine: every (candidate, fold) validation error, computed per
+//! The search's engine: [`run_search`] (folds, candidates, successive halving, the grid's
+//! growth past its edges) over every (candidate, fold) validation error, computed per
 //! (fold, gamma) task.
 //!
 //! The Gaussian kernel of a fold's training rows depends on gamma only, so one task owns one
@@ -17,10 +18,15 @@
 
 use std::collections::BTreeMap;
 
-use ndarray::{Array2, ArrayView1};
+use ndarray::{Array2, ArrayView1, ArrayView2, Axis};
 use rayon::prelude::*;
 
-use super::{Candidate, Fold, PreparedFold};
+use super::{
+    blocked_folds, candidates, cross, grid_axes, grow_at_edges, rung_folds, Candidate, CvRow, Fold,
+    FoldSummary, Pruning, SearchMethod, SearchReport, SearchSpec, SvrDefaults,
+    PRUNE_MIN_CANDIDATES,
+};
+use crate::standardize::Standardizer;
 use crate::svr::smo::{self, RbfKernel, SmoSettings};
 use crate::svr::{SolverChoice, SvrParams, AUTO_SMO_MIN_ROWS};
 use crate::ModelError;
@@ -379,6 +385,157 @@ fn run_fit_task(
         .collect()
 }
 
+/// A fold's standardized training rows, training targets, standardized validation rows and
+/// the standardizer fitted on its training rows.
+type PreparedFold = (Array2<f64>, Vec<f64>, Array2<f64>, Standardizer);
+
+fn select_rows(x: ArrayView2<f64>, rows: &[usize]) -> Array2<f64> {
+    x.select(Axis(0), rows)
+}
+
+/// Per-fold standardized data, the standardizer fitted on the fold's training rows only.
+fn prepare_folds(
+    folds: &[Fold],
+    x: ArrayView2<f64>,
+    feature_names: &[String],
+    y: ArrayView1<f64>,
+) -> Result<Vec<PreparedFold>, ModelError> {
+    folds
+        .iter()
+        .map(|f| {
+            let xt = select_rows(x, &f.train);
+            let st = Standardizer::fit(xt.view(), feature_names)?;
+            let zt = st.transform(xt.view());
+            let yt: Vec<f64> = f.train.iter().map(|&i| y[i]).collect();
+            let zv = st.transform(x.slice(ndarray::s![f.valid.clone(), ..]));
+            Ok((zt, yt, zv, st))
+        })
+        .collect()
+}
+
+/// Runs the search and returns the report (the caller refits the chosen candidate on all rows).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_search(
+    base: &SvrParams,
+    spec: &SearchSpec,
+    x: ArrayView2<f64>,
+    feature_names: &[String],
+    y: ArrayView1<f64>,
+    t_ns: Option<&[i64]>,
+    defaults: SvrDefaults,
+    observer: &dyn crate::FitObserver,
+) -> Result<SearchReport, ModelError> {
+    let folds = blocked_folds(x.nrows(), &spec.cv, t_ns)?;
+    let cands = candidates(spec, &defaults)?;
+    let prepared = prepare_folds(&folds, x, feature_names, y)?;
+    let mut warm = WarmStarts::default();
+    let mut counts = Counts::default();
+    let k = folds.len();
+    let all: Vec<usize> = (0..k).collect();
+    let mut score_on = |cands: &[Candidate], ids: &[usize]| {
+        score(
+            base,
+            cands,
+            &folds,
+            &prepared,
+            ids,
+            y,
+            &mut warm,
+            &mut counts,
+            observer,
+        )
+    };
+    let row = |cand: &Candidate, sse: &[f64], ids: &[usize]| {
+        let (mut tot, mut cnt) = (0.0, 0usize);
+        let mut fold_rmse = Vec::with_capacity(ids.len());
+        for &f in ids {
+            let len = folds[f].valid.len();
+            fold_rmse.push((sse[f] / len as f64).sqrt());
+            tot += sse[f];
+            cnt += len;
+        }
+        CvRow {
+            candidate: *cand,
+            fold_rmse,
+            rmse: (tot / cnt.max(1) as f64).sqrt(),
+            scored_folds: ids.to_vec(),
+        }
+    };
+    let mut evaluate = |cands: &[Candidate]| -> Result<Vec<CvRow>, ModelError> {
+        if !(spec.pruning == Pruning::Halving && cands.len() >= PRUNE_MIN_CANDIDATES && k >= 3) {
+            let sse = score_on(cands, &all)?;
+            return Ok(cands
+                .iter()
+                .zip(&sse)
+                .map(|(c, s)| row(c, s, &all))
+                .collect());
+        }
+        // The rung: every candidate on two folds; then the best third on the rest.
+        let rung = rung_folds(k);
+        let rest: Vec<usize> = all.iter().copied().filter(|f| !rung.contains(f)).collect();
+        let sse0 = score_on(cands, &rung)?;
+        let mut table: Vec<CvRow> = cands
+            .iter()
+            .zip(&sse0)
+            .map(|(c, s)| row(c, s, &rung))
+            .collect();
+        let mut order: Vec<usize> = (0..cands.len()).collect();
+        order.sort_by(|&a, &b| table[a].rmse.total_cmp(&table[b].rmse).then(a.cmp(&b)));
+        let mut keep: Vec<usize> = order[..cands.len().div_ceil(3).max(3)].to_vec();
+        keep.sort_unstable();
+        let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
+        let sse1 = score_on(&kept, &rest)?;
+        for (&i, s1) in keep.iter().zip(&sse1) {
+            let mut sse = sse0[i].clone();
+            for &f in &rest {
+                sse[f] = s1[f];
+            }
+            table[i] = row(&cands[i], &sse, &all);
+        }
+        Ok(table)
+    };
+    let best = |table: &[CvRow]| {
+        table
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.complete(k))
+            .min_by(|a, b| a.1.rmse.total_cmp(&b.1.rmse).then(a.0.cmp(&b.0)))
+            .map(|(i, _)| i)
+            .unwrap_or(0)
+    };
+    let mut table = evaluate(&cands)?;
+    if spec.method == SearchMethod::Grid {
+        // Default axes grow while the best candidate sits on their edge; each round scores
+        // only the combinations not scored yet, appended in generation order.
+        let mut axes = grid_axes(spec, &defaults);
+        while let Some(b) = table.get(best(&table)).map(|r| r.candidate) {
+            if !grow_at_edges(&mut axes, &b) {
+                break;
+            }
+            let new: Vec<Candidate> = cross(&axes)
+                .into_iter()
+                .filter(|c| !table.iter().any(|r| r.candidate == *c))
+                .collect();
+            table.extend(evaluate(&new)?);
+        }
+    }
+    let chosen = best(&table);
+    Ok(SearchReport {
+        spec: spec.clone(),
+        defaults,
+        folds: folds
+            .iter()
+            .map(|f| FoldSummary {
+                valid_start: f.valid.start,
+                valid_end: f.valid.end,
+                train_rows: f.train.len(),
+            })
+            .collect(),
+        table,
+        chosen,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -421,7 +578,7 @@ mod tests {
     fn run(tol: f64, warm: &mut WarmStarts) -> Vec<Vec<f64>> {
         let (x, y, names) = data();
         let folds = blocked_folds(x.nrows(), &CvSpec::default(), None).unwrap();
-        let prepared = super::super::prepare_folds(&folds, x.view(), &names, y.view()).unwrap();
+        let prepared = super::prepare_folds(&folds, x.view(), &names, y.view()).unwrap();
         let mut base = SvrParams::new(1.0, 0.01, 0.5);
         base.tol = tol;
         let ids: Vec<usize> = (0..folds.len()).collect();
