@@ -128,7 +128,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     // Baseline: the ingest of the model's signals, then copying every message to a new file.
-    let run = driftfuse_export::RunModels::load(&opts.model)?;
+    let run = driftfuse_runfile::RunModels::load(&opts.model)?;
     let inputs = run.inputs.ok_or("model.json has no inputs")?;
     let mut specs = vec![SignalSpec::new(
         "gyro",

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 pub enum ApplyError {
     /// Loading model.json or picking the row failed.
     #[error(transparent)]
-    Model(#[from] driftfuse_export::ExportError),
+    Model(#[from] driftfuse_runfile::RunFileError),
     /// model.json predates `driftfuse apply`: it does not say which channels the model reads.
     #[error("{}: this model file does not list the channels its models read (no `inputs`: it was written before `driftfuse apply` existed); re-run the pipeline with this driftfuse (`driftfuse run PIPELINE.toml`) and apply the new model.json", path.display())]
     NoInputs {

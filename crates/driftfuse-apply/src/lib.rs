@@ -1,6 +1,6 @@
 //! driftfuse-apply: a fitted model applied to an MCAP log, in bounded memory.
 //!
-//! [`apply`] reads a run's `model.json` (through [`driftfuse_export::RunModels`]: the same loader
+//! [`apply`] reads a run's `model.json` (through [`driftfuse_runfile::RunModels`]: the same loader
 //! and row choice as `driftfuse export`), checks that the log carries what the model was trained
 //! on (topics, fields, units, sample rates, the gyro's scale), then walks the log once in log-time
 //! order and writes a new MCAP beside it:
@@ -43,7 +43,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use driftfuse_export::{DatasetInput, Inputs, RunModels, Selected};
 use driftfuse_features::{
     DeriveOptions, FeatureExpr, GapFill, GyroScale, GyroSpec, ResampleSpec, TimeSpan,
 };
@@ -53,6 +52,7 @@ use driftfuse_mcap::{
     ChannelInfo, IngestError, MessageSink, RawMessage, ReadMode, ReadOptions, SignalDecoder,
     SignalSpec,
 };
+use driftfuse_runfile::{DatasetInput, Inputs, RunModels, Selected};
 use ndarray::Array2;
 use sha2::Digest;
 
@@ -161,7 +161,7 @@ pub fn apply(
         });
     }
     let model_bytes = std::fs::read(&opts.model).map_err(|source| {
-        ApplyError::Model(driftfuse_export::ExportError::Io {
+        ApplyError::Model(driftfuse_runfile::RunFileError::Io {
             what: "cannot read",
             path: opts.model.clone(),
             hint: "; pass the model.json of a run directory (`driftfuse run PIPELINE.toml` writes runs/NAME/model.json)",

@@ -42,16 +42,16 @@ mod emit_rust;
 mod error;
 pub mod lower;
 pub mod num;
-mod runfile;
 
 use std::path::Path;
 
+/// The run's model file is read through driftfuse-runfile, its one definition.
+pub use driftfuse_runfile::{
+    DatasetInput, DeriveInfo, Entry, GridInfo, GyroInput, Inputs, RunFileError, RunModels,
+    Selected, SignalInput, RUN_MODELS_FORMAT, RUN_MODELS_FORMAT_VERSION,
+};
 pub use error::ExportError;
 pub use lower::{FeatureDag, ModelIr, Ops};
-pub use runfile::{
-    DatasetInput, DeriveInfo, Entry, GridInfo, GyroInput, Inputs, RunModels, Selected, SignalInput,
-    RUN_MODELS_FORMAT, RUN_MODELS_FORMAT_VERSION,
-};
 
 /// Output language.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

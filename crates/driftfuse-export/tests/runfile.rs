@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use driftfuse_export::{export, ExportError, ExportOptions, Grid, Lang, RunModels};
+use driftfuse_export::{export, ExportOptions, Grid, Lang, RunFileError, RunModels};
 use driftfuse_models::{FittedModel, Model, ModelSpec};
 
 fn poly(terms: &[&str], names: &[&str]) -> FittedModel {
@@ -59,7 +59,7 @@ fn file(
     .to_string()
 }
 
-fn load(text: &str) -> Result<RunModels, ExportError> {
+fn load(text: &str) -> Result<RunModels, RunFileError> {
     RunModels::from_json(text, Path::new("run/model.json"))
 }
 
@@ -134,7 +134,7 @@ fn other_formats_and_versions_are_refused_with_what_to_do() {
     assert!(
         matches!(
             e,
-            ExportError::FormatVersion {
+            RunFileError::FormatVersion {
                 found: 0,
                 supported: 1,
                 ..
@@ -151,7 +151,7 @@ fn other_formats_and_versions_are_refused_with_what_to_do() {
     assert!(
         matches!(
             e,
-            ExportError::ArtifactVersion {
+            RunFileError::ArtifactVersion {
                 found: 2,
                 supported: 1,
                 ..

@@ -5,13 +5,16 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use driftfuse_runfile::{
+    DatasetInput, DeriveInfo, Entry, GridInfo, GyroInput, Inputs, RunModelsFile, SignalInput,
+};
 use serde::Serialize;
 
 use crate::run::{hex, RunOutcome};
 use crate::{Pipeline, PipelineError};
 
 /// `format` of model.json.
-pub const MODELS_FORMAT: &str = "driftfuse-run-models";
+pub use driftfuse_runfile::RUN_MODELS_FORMAT as MODELS_FORMAT;
 
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> PipelineError {
     let path = path.to_path_buf();
@@ -40,59 +43,6 @@ fn num(v: f64) -> String {
     } else {
         String::new()
     }
-}
-
-#[derive(Serialize)]
-struct ModelsFile<'a> {
-    format: &'a str,
-    format_version: u32,
-    pipeline: &'a str,
-    grid: &'a crate::spec::GridSpec,
-    define: BTreeMap<String, String>,
-    derive: &'a crate::spec::DeriveSettings,
-    /// training-set label → model name → { role, features, artifact }
-    training_sets: BTreeMap<String, BTreeMap<String, ModelEntryOut<'a>>>,
-    /// What the models read from a log, for `driftfuse apply` to check a new log against.
-    inputs: InputsOut<'a>,
-}
-
-/// model.json `inputs`: the gyro and signal channels and, per dataset, what its log held.
-#[derive(Serialize)]
-struct InputsOut<'a> {
-    gyro: GyroOut<'a>,
-    signals: BTreeMap<&'a str, SignalOut<'a>>,
-    datasets: BTreeMap<&'a str, DatasetOut<'a>>,
-}
-
-#[derive(Serialize)]
-struct GyroOut<'a> {
-    topic: &'a str,
-    field: &'a str,
-    /// `rad/s`, `deg/s`, `deg/h` for a rate; null for pulse counts.
-    unit: Option<&'a str>,
-}
-
-#[derive(Serialize)]
-struct SignalOut<'a> {
-    topic: &'a str,
-    field: &'a str,
-}
-
-#[derive(Serialize)]
-struct DatasetOut<'a> {
-    pulse_equivalent_arcsec: Option<f64>,
-    reference_rate_dph: f64,
-    /// Signal (`gyro` included) → nominal sample interval, ns.
-    sample_interval_ns: &'a BTreeMap<String, i64>,
-    /// Signal → the channel's `unit` metadata, where the log has it.
-    channel_units: &'a BTreeMap<String, String>,
-}
-
-#[derive(Serialize)]
-struct ModelEntryOut<'a> {
-    role: &'a str,
-    features: &'a [String],
-    artifact: driftfuse_models::Artifact,
 }
 
 #[derive(Serialize)]
@@ -256,6 +206,87 @@ fn extra_figures(
     Ok(out)
 }
 
+/// model.json: the run's grids, definitions and derivation settings, every fitted model per
+/// training set, and what the models read from a log (driftfuse-runfile's one definition).
+fn run_models_file(p: &Pipeline, outcome: &RunOutcome) -> RunModelsFile {
+    let training_sets = outcome
+        .models
+        .iter()
+        .map(|(key, models)| {
+            let rows = models
+                .iter()
+                .map(|(name, (features, model))| {
+                    let entry = Entry {
+                        role: p.models[name].role().name().to_string(),
+                        features: features.clone(),
+                        artifact: model.to_artifact(),
+                    };
+                    (name.clone(), entry)
+                })
+                .collect();
+            (key.clone(), rows)
+        })
+        .collect();
+    let g = &p.spec.grid;
+    let fill = serde_json::to_value(g.fill)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default();
+    let inputs = Inputs {
+        gyro: GyroInput {
+            topic: p.spec.gyro.topic.clone(),
+            field: p.spec.gyro.field.clone(),
+            unit: p.spec.gyro.unit,
+        },
+        signals: p
+            .spec
+            .signals
+            .iter()
+            .map(|(n, s)| {
+                let input = SignalInput {
+                    topic: s.topic.clone(),
+                    field: s.field.clone(),
+                };
+                (n.clone(), input)
+            })
+            .collect(),
+        datasets: outcome
+            .datasets
+            .iter()
+            .map(|d| {
+                let input = DatasetInput {
+                    pulse_equivalent_arcsec: d.pulse_equivalent_arcsec,
+                    reference_rate_dph: d.reference_rate_dph,
+                    sample_interval_ns: d.sample_interval_ns.clone(),
+                    channel_units: d.channel_units.clone(),
+                };
+                (d.name.clone(), input)
+            })
+            .collect(),
+    };
+    RunModelsFile::new(
+        &p.spec.name,
+        GridInfo::new(
+            g.fit,
+            g.evaluation,
+            g.coverage_min_fraction,
+            g.max_gap,
+            &fill,
+        ),
+        p.spec
+            .define
+            .iter()
+            .map(|(k, v)| (k.clone(), v.name().to_string()))
+            .collect(),
+        DeriveInfo {
+            slope: p.spec.derive.slope,
+            min_window_fraction: p.spec.derive.min_window_fraction,
+        },
+        training_sets,
+        Some(inputs),
+    )
+}
+
 /// Writes the run directory `out` (replacing an earlier one only once the new one is complete).
 /// Returns the files written (relative names).
 pub fn write_run_dir(
@@ -301,72 +332,7 @@ pub fn write_run_dir(
     )?;
     files.push("report.md".to_string());
 
-    let mut sets = BTreeMap::new();
-    for (key, models) in &outcome.models {
-        let mut m = BTreeMap::new();
-        for (name, (features, model)) in models {
-            m.insert(
-                name.clone(),
-                ModelEntryOut {
-                    role: p.models[name].role().name(),
-                    features,
-                    artifact: model.to_artifact(),
-                },
-            );
-        }
-        sets.insert(key.clone(), m);
-    }
-    let mf = ModelsFile {
-        format: MODELS_FORMAT,
-        format_version: 1,
-        pipeline: &p.spec.name,
-        grid: &p.spec.grid,
-        define: p
-            .spec
-            .define
-            .iter()
-            .map(|(k, v)| (k.clone(), v.name().to_string()))
-            .collect(),
-        derive: &p.spec.derive,
-        training_sets: sets,
-        inputs: InputsOut {
-            gyro: GyroOut {
-                topic: &p.spec.gyro.topic,
-                field: &p.spec.gyro.field,
-                unit: p.spec.gyro.unit.map(|u| u.as_str()),
-            },
-            signals: p
-                .spec
-                .signals
-                .iter()
-                .map(|(n, s)| {
-                    (
-                        n.as_str(),
-                        SignalOut {
-                            topic: &s.topic,
-                            field: &s.field,
-                        },
-                    )
-                })
-                .collect(),
-            datasets: outcome
-                .datasets
-                .iter()
-                .map(|d| {
-                    (
-                        d.name.as_str(),
-                        DatasetOut {
-                            pulse_equivalent_arcsec: d.pulse_equivalent_arcsec,
-                            reference_rate_dph: d.reference_rate_dph,
-                            sample_interval_ns: &d.sample_interval_ns,
-                            channel_units: &d.channel_units,
-                        },
-                    )
-                })
-                .collect(),
-        },
-    };
-    write(dir, "model.json", &json(&mf)?)?;
+    write(dir, "model.json", &json(&run_models_file(p, outcome))?)?;
     files.push("model.json".to_string());
 
     let mut figures: Vec<Vec<driftfuse_report::Figure>> = Vec::new();

@@ -1,14 +1,43 @@
-//! Reading a run's `model.json` (`format = "driftfuse-run-models"`) and picking one model in it.
+//! driftfuse-runfile: a driftfuse run's model file, `model.json`.
+//!
+//! `format = "driftfuse-run-models"`, `format_version = 1`: the run's grids ([`GridInfo`]),
+//! `define`d names, derivation settings ([`DeriveInfo`]), every fitted model per training set
+//! ([`Entry`], the model as a `driftfuse_models::Artifact`) and what the models read from a log
+//! ([`Inputs`]). This crate is the one definition of that file: the pipeline writes a
+//! [`RunModelsFile`], export and apply read a [`RunModels`] and pick one model with
+//! [`RunModels::select`].
+//!
+//! ```
+//! use std::collections::BTreeMap;
+//! use driftfuse_runfile::{DeriveInfo, GridInfo, RunModels, RunModelsFile};
+//!
+//! let file: RunModelsFile<serde_json::Value> = RunModelsFile::new(
+//!     "demo",
+//!     GridInfo::new("30s".parse()?, "1s".parse()?, 0.5, "30s".parse()?, "hold"),
+//!     BTreeMap::new(),
+//!     DeriveInfo::default(),
+//!     BTreeMap::new(),
+//!     None,
+//! );
+//! let text = serde_json::to_string_pretty(&file)?;
+//! let back = RunModels::from_json(&text, std::path::Path::new("model.json"))?;
+//! assert_eq!(back.pipeline, "demo");
+//! assert!(back.select(None, None).is_err(), "no training set to pick from");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+mod error;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use driftfuse_features::{SlopeWindow, TimeSpan};
 use driftfuse_models::{Artifact, FittedModel, ARTIFACT_FORMAT_VERSION};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use sha2::Digest;
 
-use crate::ExportError;
+pub use error::RunFileError;
 
 /// `format` of a run's model file (what `driftfuse run` writes as `model.json`).
 pub const RUN_MODELS_FORMAT: &str = "driftfuse-run-models";
@@ -16,7 +45,7 @@ pub const RUN_MODELS_FORMAT: &str = "driftfuse-run-models";
 pub const RUN_MODELS_FORMAT_VERSION: u32 = 1;
 
 /// The grids and gap policy of the run (`grid` in model.json).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GridInfo {
     /// Fit grid period (training rows).
     pub fit: TimeSpan,
@@ -31,7 +60,7 @@ pub struct GridInfo {
 }
 
 /// Derivation settings of the run (`derive` in model.json).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DeriveInfo {
     /// Window placement of every `d/dt`.
     pub slope: SlopeWindow,
@@ -41,7 +70,7 @@ pub struct DeriveInfo {
 
 /// What the run's models read from a log (`inputs` in model.json; absent from files written
 /// before `driftfuse apply` existed).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Inputs {
     /// The gyro channel.
     pub gyro: GyroInput,
@@ -53,7 +82,7 @@ pub struct Inputs {
 }
 
 /// The gyro channel of a run.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GyroInput {
     /// Topic.
     pub topic: String,
@@ -64,7 +93,7 @@ pub struct GyroInput {
 }
 
 /// A signal's channel.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SignalInput {
     /// Topic.
     pub topic: String,
@@ -73,7 +102,7 @@ pub struct SignalInput {
 }
 
 /// What one dataset's log held.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetInput {
     /// Pulse equivalent used, arcsec (`None` for a gyro logged as a rate).
     pub pulse_equivalent_arcsec: Option<f64>,
@@ -87,15 +116,88 @@ pub struct DatasetInput {
     pub channel_units: BTreeMap<String, String>,
 }
 
-/// One model row of a training set, as stored (the artifact not yet loaded).
-#[derive(Debug, Clone, Deserialize)]
-pub struct Entry {
+/// One model row of a training set: read, its artifact is JSON not yet loaded (`A =
+/// serde_json::Value`); written, a `driftfuse_models::Artifact`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Entry<A = serde_json::Value> {
     /// `baseline`, `submodel`, `fusion`.
     pub role: String,
     /// Feature names, in column order.
     pub features: Vec<String>,
     /// The artifact (`driftfuse_models::Artifact` JSON).
-    pub artifact: serde_json::Value,
+    pub artifact: A,
+}
+
+/// The file as written: `format`, `format_version`, then the body, in this field order.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunModelsFile<A = Artifact> {
+    format: &'static str,
+    format_version: u32,
+    /// Pipeline name.
+    pub pipeline: String,
+    /// Grids and gap policy.
+    pub grid: GridInfo,
+    /// `define`d names → expressions.
+    pub define: BTreeMap<String, String>,
+    /// Derivation settings.
+    pub derive: DeriveInfo,
+    /// Training-set label → model name → entry.
+    pub training_sets: BTreeMap<String, BTreeMap<String, Entry<A>>>,
+    /// What the models read from a log, for `driftfuse apply` to check a new log against.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<Inputs>,
+}
+
+impl<A: Serialize> RunModelsFile<A> {
+    /// A file of this format and version.
+    pub fn new(
+        pipeline: &str,
+        grid: GridInfo,
+        define: BTreeMap<String, String>,
+        derive: DeriveInfo,
+        training_sets: BTreeMap<String, BTreeMap<String, Entry<A>>>,
+        inputs: Option<Inputs>,
+    ) -> Self {
+        Self {
+            format: RUN_MODELS_FORMAT,
+            format_version: RUN_MODELS_FORMAT_VERSION,
+            pipeline: pipeline.to_string(),
+            grid,
+            define,
+            derive,
+            training_sets,
+            inputs,
+        }
+    }
+}
+
+impl GridInfo {
+    /// The grids of a run (`fill`: `hold` or `linear`).
+    pub fn new(
+        fit: TimeSpan,
+        evaluation: TimeSpan,
+        coverage_min_fraction: f64,
+        max_gap: TimeSpan,
+        fill: &str,
+    ) -> Self {
+        Self {
+            fit,
+            evaluation,
+            coverage_min_fraction,
+            max_gap,
+            fill: fill.to_string(),
+        }
+    }
+}
+
+impl Default for DeriveInfo {
+    fn default() -> Self {
+        let d = driftfuse_features::DeriveOptions::default();
+        Self {
+            slope: d.slope,
+            min_window_fraction: d.min_window_fraction,
+        }
+    }
 }
 
 /// A run's model file.
@@ -152,9 +254,9 @@ impl RunModels {
     /// Reads and parses `path`.
     ///
     /// # Errors
-    /// [`ExportError::Io`], or those of [`RunModels::from_json`].
-    pub fn load(path: &Path) -> Result<Self, ExportError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ExportError::Io {
+    /// [`RunFileError::Io`], or those of [`RunModels::from_json`].
+    pub fn load(path: &Path) -> Result<Self, RunFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RunFileError::Io {
             what: "cannot read",
             path: path.to_path_buf(),
             hint: "; pass the model.json of a run directory (`driftfuse run PIPELINE.toml` writes runs/NAME/model.json)",
@@ -166,10 +268,10 @@ impl RunModels {
     /// Parses a model file's text; `path` is only used in messages.
     ///
     /// # Errors
-    /// [`ExportError::NotRunModels`] when it is not JSON or not a run model file,
-    /// [`ExportError::FormatVersion`] for a file of another format version.
-    pub fn from_json(text: &str, path: &Path) -> Result<Self, ExportError> {
-        let not = |reason: String| ExportError::NotRunModels {
+    /// [`RunFileError::NotRunModels`] when it is not JSON or not a run model file,
+    /// [`RunFileError::FormatVersion`] for a file of another format version.
+    pub fn from_json(text: &str, path: &Path) -> Result<Self, RunFileError> {
+        let not = |reason: String| RunFileError::NotRunModels {
             path: path.to_path_buf(),
             reason,
         };
@@ -194,7 +296,7 @@ impl RunModels {
             .and_then(|f| f.as_u64())
             .ok_or_else(|| not("no integer `format_version`".into()))?;
         if version != u64::from(RUN_MODELS_FORMAT_VERSION) {
-            return Err(ExportError::FormatVersion {
+            return Err(RunFileError::FormatVersion {
                 path: path.to_path_buf(),
                 found: version,
                 supported: RUN_MODELS_FORMAT_VERSION,
@@ -215,17 +317,17 @@ impl RunModels {
     /// Picks a model: `training_set` defaults to the only one, `row` to the only fusion.
     ///
     /// # Errors
-    /// [`ExportError::TrainingSet`] / [`ExportError::Row`] listing the choices,
-    /// [`ExportError::ArtifactVersion`] for an artifact of another format version,
-    /// [`ExportError::Artifact`] for one that does not load, [`ExportError::FeatureList`] when
+    /// [`RunFileError::TrainingSet`] / [`RunFileError::Row`] listing the choices,
+    /// [`RunFileError::ArtifactVersion`] for an artifact of another format version,
+    /// [`RunFileError::Artifact`] for one that does not load, [`RunFileError::FeatureList`] when
     /// the entry's feature list disagrees with the artifact.
     pub fn select(
         &self,
         training_set: Option<&str>,
         row: Option<&str>,
-    ) -> Result<Selected, ExportError> {
+    ) -> Result<Selected, RunFileError> {
         let sets: Vec<String> = self.training_sets.keys().cloned().collect();
-        let ts_err = |problem: String| ExportError::TrainingSet {
+        let ts_err = |problem: String| RunFileError::TrainingSet {
             path: self.path.clone(),
             problem,
             available: sets.clone(),
@@ -260,7 +362,7 @@ impl RunModels {
             .iter()
             .map(|(n, e)| format!("{n} ({})", kind(e)))
             .collect();
-        let row_err = |problem: String| ExportError::Row {
+        let row_err = |problem: String| RunFileError::Row {
             path: self.path.clone(),
             problem,
             available: listing.clone(),
@@ -294,7 +396,7 @@ impl RunModels {
             .and_then(|v| v.as_u64());
         if let Some(found) = found {
             if found != u64::from(ARTIFACT_FORMAT_VERSION) {
-                return Err(ExportError::ArtifactVersion {
+                return Err(RunFileError::ArtifactVersion {
                     path: self.path.clone(),
                     training_set: ts.clone(),
                     row: name.clone(),
@@ -303,7 +405,7 @@ impl RunModels {
                 });
             }
         }
-        let art_err = |source| ExportError::Artifact {
+        let art_err = |source| RunFileError::Artifact {
             path: self.path.clone(),
             training_set: ts.clone(),
             row: name.clone(),
@@ -320,7 +422,7 @@ impl RunModels {
             .map(|b| format!("{b:02x}"))
             .collect();
         if entry.features != model.feature_names() {
-            return Err(ExportError::FeatureList {
+            return Err(RunFileError::FeatureList {
                 path: self.path.clone(),
                 row: name.clone(),
                 listed: entry.features.join(", "),
