@@ -40,7 +40,9 @@ pub struct ChannelReport {
     pub end_ns: Option<u64>,
     /// Mean rate: (count - 1) / span, Hz (null with fewer than 2 messages or a zero span).
     pub rate_hz: Option<f64>,
-    /// Numeric field paths found by decoding the channel's first message.
+    /// Numeric field paths found by decoding a sample of the channel's messages (see
+    /// [`SAMPLED_MESSAGES`]): the first message's, then any field a later sampled message adds
+    /// (a field that is `null` or absent in the first message of a schemaless channel).
     pub fields: Vec<String>,
     /// Why `fields` is empty, if it is for a reason (no decoder, bad schema). Not in the JSON.
     #[serde(skip)]
@@ -71,12 +73,20 @@ pub struct InspectReport {
     pub summary_note: Option<String>,
 }
 
+/// Messages of a channel decoded for its field list: the first this many, then the 2^k-th
+/// (so a long log adds about log2 of its length), each at most [`SAMPLE_MAX_BYTES`] after the
+/// first.
+pub const SAMPLED_MESSAGES: u64 = 8;
+
+/// Largest message, after the first, kept for the field list.
+pub const SAMPLE_MAX_BYTES: usize = 1 << 20;
+
 struct Acc {
     info: Option<Arc<ChannelInfo>>,
     count: u64,
     start: Option<u64>,
     end: Option<u64>,
-    sample: Option<Vec<u8>>,
+    samples: Vec<Vec<u8>>,
 }
 
 #[derive(Default)]
@@ -91,7 +101,7 @@ impl InspectSink {
             count: 0,
             start: None,
             end: None,
-            sample: None,
+            samples: Vec::new(),
         })
     }
 }
@@ -110,11 +120,49 @@ impl MessageSink for InspectSink {
         acc.count += 1;
         acc.start = Some(acc.start.map_or(m.log_time, |s| s.min(m.log_time)));
         acc.end = Some(acc.end.map_or(m.log_time, |e| e.max(m.log_time)));
-        if acc.sample.is_none() {
-            acc.sample = Some(m.data.to_vec());
+        let sampled = acc.count <= SAMPLED_MESSAGES || acc.count.is_power_of_two();
+        if sampled && (acc.samples.is_empty() || m.data.len() <= SAMPLE_MAX_BYTES) {
+            acc.samples.push(m.data.to_vec());
         }
         Ok(())
     }
+}
+
+/// The union of the numeric fields of the sampled messages, in first-seen order (the schema's
+/// fields for a channel without messages); a note when none decodes.
+fn sampled_fields(
+    dec: &dyn crate::decode::MessageDecoder,
+    samples: &[Vec<u8>],
+) -> (Vec<String>, Option<String>) {
+    if samples.is_empty() {
+        return match dec.numeric_fields(None) {
+            Ok(f) => (f, None),
+            Err(e) => (Vec::new(), Some(format!("no fields from the schema: {e}"))),
+        };
+    }
+    let mut fields: Vec<String> = Vec::new();
+    let mut first_error = None;
+    let mut decoded = 0usize;
+    for sample in samples {
+        match dec.numeric_fields(Some(sample)) {
+            Ok(f) => {
+                decoded += 1;
+                for name in f {
+                    if !fields.contains(&name) {
+                        fields.push(name);
+                    }
+                }
+            }
+            Err(e) => {
+                first_error.get_or_insert(e.to_string());
+            }
+        }
+    }
+    let note = match (decoded, first_error) {
+        (0, Some(e)) => Some(format!("no sampled message decodes: {e}")),
+        _ => None,
+    };
+    (fields, note)
 }
 
 /// Reads the whole file (streamed, so every message counts, in chunks or not) and reports it.
@@ -169,13 +217,7 @@ pub fn inspect_with(
                 )),
             ),
             Some(Err(e)) => (Vec::new(), Some(format!("schema does not parse: {e}"))),
-            Some(Ok(dec)) => match dec.numeric_fields(acc.sample.as_deref()) {
-                Ok(f) => (f, None),
-                Err(e) => (
-                    Vec::new(),
-                    Some(format!("first message does not decode: {e}")),
-                ),
-            },
+            Some(Ok(dec)) => sampled_fields(dec.as_ref(), &acc.samples),
         };
         let rate_hz = match (acc.start, acc.end) {
             (Some(s), Some(e)) if e > s && acc.count > 1 => {
@@ -222,4 +264,36 @@ pub fn inspect_with(
         damage: report.damage,
         summary_note,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::write::{McapFileWriter, WriterOptions};
+
+    #[test]
+    fn fields_are_the_union_over_sampled_messages() {
+        // A schemaless JSON channel whose first message has `b` null and no `c`: `b` appears
+        // in the second message, `c` only in the 16th (a power of two, so it is sampled).
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("j.mcap");
+        let mut w = McapFileWriter::create(&path, &WriterOptions::default()).expect("create");
+        let ch = w
+            .add_channel("/j", "json", None, &BTreeMap::new())
+            .expect("channel");
+        for i in 1..=40u64 {
+            let msg = match i {
+                1 => r#"{"a": 1, "b": null}"#.to_string(),
+                16 => r#"{"a": 16, "b": 2.0, "c": {"d": 5}}"#.to_string(),
+                _ => format!(r#"{{"a": {i}, "b": 1.5}}"#),
+            };
+            w.write(ch, i * 1_000_000, i * 1_000_000, msg.as_bytes())
+                .expect("write");
+        }
+        w.finish().expect("finish");
+        let r = inspect(&path, &InspectOptions::default()).expect("inspect");
+        assert_eq!(r.channels.len(), 1);
+        assert_eq!(r.channels[0].fields, ["a", "b", "c.d"]);
+        assert_eq!(r.channels[0].fields_note, None);
+    }
 }
