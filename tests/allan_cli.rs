@@ -395,6 +395,31 @@ fn mcap_input() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--topic"));
 }
 
+/// Several fields of one MCAP topic are read in one pass; each axis gives what the same field
+/// alone gives.
+#[test]
+fn mcap_axes_read_together_match_each_field_alone() {
+    let path = format!("{DATA}/mcap/rlg-fixtures/rlg_ros2_cdr.mcap");
+    let base = [
+        "--input", &path, "--rate", "100", "--topic", "/rlg/imu", "--unit", "rad/s", "--json",
+    ];
+    let with = |field: &str| {
+        let mut a = base.to_vec();
+        a.extend(["--field", field]);
+        json_of(&driftfuse(&a))
+    };
+    let all = with("angular_velocity.x,angular_velocity.z");
+    assert_eq!(
+        all["axis_order"],
+        serde_json::json!(["angular_velocity.x", "angular_velocity.z"])
+    );
+    for f in ["angular_velocity.x", "angular_velocity.z"] {
+        let one = with(f);
+        assert_eq!(all["axes"][f]["n_samples"], one["n_samples"], "{f}");
+        assert_eq!(all["axes"][f]["points"], one["points"], "{f}");
+    }
+}
+
 #[test]
 fn a_pulse_equivalent_turns_counts_into_deg_per_h() {
     let input = format!("{DATA}/allan/nbs14/nbs14_1000pt_freq.txt");

@@ -201,6 +201,15 @@ impl Analysis {
 /// Loads and analyses the one series `args` names.
 fn analyze_series(args: &Args) -> anyhow::Result<Analysis> {
     let scale = Scale::resolve(args)?;
+    for note in &scale.notes {
+        eprintln!("note: {note}");
+    }
+    let data = load(args, scale.rate_hz)?;
+    analyze_loaded(args, scale, data)
+}
+
+/// Analyses `data`, the series `args` names, read at `scale`.
+fn analyze_loaded(args: &Args, scale: Scale, mut data: Vec<f64>) -> anyhow::Result<Analysis> {
     let rate_hz = scale.rate_hz;
     let unit = scale.unit;
     let kind = if args.kind == "angle" {
@@ -217,10 +226,6 @@ fn analyze_series(args: &Args) -> anyhow::Result<Analysis> {
         GapPolicy::Error
     };
 
-    for note in &scale.notes {
-        eprintln!("note: {note}");
-    }
-    let mut data = load(args, rate_hz)?;
     if let Some(q) = scale.pulse_equivalent {
         let dph_per_pulse = q.dph_per_pulse_at_hz(rate_hz);
         data.iter_mut().for_each(|v| *v *= dph_per_pulse);
@@ -387,9 +392,16 @@ fn axis_args(args: &Args) -> Vec<(String, Args)> {
 /// Several axes of one gyro: each analysed as one series; the JSON has them under `axes` and
 /// the worst of each filter figure under `filter_worst_axis`, which the YAML carries.
 fn run_axes(args: &Args, axes: &[(String, Args)]) -> anyhow::Result<()> {
+    let scale = Scale::resolve(&axes[0].1)?;
+    for note in &scale.notes {
+        eprintln!("note: {note}");
+    }
+    // Every axis from one pass over the file.
+    let data = load_axes(args, axes, scale.rate_hz)?;
     let mut results = Vec::with_capacity(axes.len());
-    for (name, a) in axes {
-        let r = analyze_series(a).with_context(|| format!("axis {name}"))?;
+    for ((name, a), series) in axes.iter().zip(data) {
+        let r = analyze_loaded(a, Scale::resolve(a)?, series)
+            .with_context(|| format!("axis {name}"))?;
         results.push((name.clone(), r));
     }
     let with_filter: Vec<(&str, &FilterParams)> = results
@@ -882,6 +894,42 @@ impl Scale {
             pulse_equivalent,
             notes,
         })
+    }
+}
+
+/// The series of every axis, read in one pass for MCAP and text tables (Parquet is columnar:
+/// each column is read on its own).
+fn load_axes(args: &Args, axes: &[(String, Args)], rate_hz: f64) -> anyhow::Result<Vec<Vec<f64>>> {
+    let path = &args.input;
+    match extension(path).as_str() {
+        "mcap" => {
+            let Some(topic) = &args.topic else {
+                bail!(
+                    "{} is MCAP: give --topic and --field (see `driftfuse inspect {}`)",
+                    path.display(),
+                    path.display()
+                );
+            };
+            let fields: Vec<&str> = axes
+                .iter()
+                .filter_map(|(_, a)| a.field.as_deref())
+                .collect();
+            driftfuse_mcap::read_series_many(path, topic, &fields, rate_hz).with_context(|| {
+                format!(
+                    "reading {topic} {} as series at --rate {rate_hz} Hz",
+                    fields.join(", ")
+                )
+            })
+        }
+        "parquet" | "pq" => axes.iter().map(|(_, a)| load(a, rate_hz)).collect(),
+        _ => {
+            if args.topic.is_some() {
+                bail!("--topic/--field are for MCAP input; use --column for CSV");
+            }
+            let columns: Vec<Option<&str>> =
+                axes.iter().map(|(_, a)| a.column.as_deref()).collect();
+            Ok(driftfuse_allan::text::read_columns(path, &columns)?)
+        }
     }
 }
 

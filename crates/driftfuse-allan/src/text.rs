@@ -25,31 +25,48 @@ pub const TIME_COLUMNS: [&str; 6] = ["t", "t_s", "t_ns", "time", "time_s", "time
 
 /// Reads one numeric column of the text table at `path` ([module rules](self)).
 pub fn read_column(path: &Path, column: Option<&str>) -> Result<Vec<f64>> {
+    let mut all = read_columns(path, &[column])?;
+    Ok(all.pop().unwrap_or_default())
+}
+
+/// Reads several columns of the text table at `path` in one pass (the axes of a gyro), one
+/// series per entry of `columns`, each picked as [`read_column`] picks its one.
+pub fn read_columns(path: &Path, columns: &[Option<&str>]) -> Result<Vec<Vec<f64>>> {
     let file = File::open(path).map_err(|e| AllanError::Input {
         source_name: path.display().to_string(),
         message: format!("cannot open it ({e}); check the path"),
     })?;
-    read_column_from(
+    read_columns_from(
         BufReader::with_capacity(1 << 20, file),
         &path.display().to_string(),
-        column,
+        columns,
     )
 }
 
-/// [`read_column`] over any reader; `source_name` names it in errors.
+/// [`read_column`] from any buffered reader; `source_name` is used in messages.
 pub fn read_column_from<R: BufRead>(
-    mut reader: R,
+    reader: R,
     source_name: &str,
     column: Option<&str>,
 ) -> Result<Vec<f64>> {
+    let mut all = read_columns_from(reader, source_name, &[column])?;
+    Ok(all.pop().unwrap_or_default())
+}
+
+/// [`read_columns`] from any buffered reader; `source_name` is used in messages.
+pub fn read_columns_from<R: BufRead>(
+    mut reader: R,
+    source_name: &str,
+    columns: &[Option<&str>],
+) -> Result<Vec<Vec<f64>>> {
     let err = |message: String| AllanError::Input {
         source_name: source_name.to_string(),
         message,
     };
     let mut delim: Option<char> = None;
     let mut names: Vec<String> = Vec::new();
-    let mut col: Option<usize> = None;
-    let mut out = Vec::new();
+    let mut cols: Option<Vec<usize>> = None;
+    let mut out: Vec<Vec<f64>> = vec![Vec::new(); columns.len()];
     let mut buf = String::new();
     let mut lineno = 0usize;
     loop {
@@ -76,39 +93,44 @@ pub fn read_column_from<R: BufRead>(
                 ' '
             }
         });
-        let c = match col {
-            Some(c) => c,
-            None => {
-                let first: Vec<&str> = cells(line, d).collect();
-                let header = first.iter().any(|c| parse_cell(c).is_none());
-                names = if header {
-                    first
-                        .iter()
-                        .map(|c| c.trim_matches('"').to_string())
-                        .collect()
-                } else {
-                    (0..first.len()).map(|i| i.to_string()).collect()
-                };
-                let c = pick_column(&names, column).map_err(err)?;
-                col = Some(c);
-                if header {
-                    continue;
-                }
-                c
+        if cols.is_none() {
+            let first: Vec<&str> = cells(line, d).collect();
+            let header = first.iter().any(|c| parse_cell(c).is_none());
+            names = if header {
+                first
+                    .iter()
+                    .map(|c| c.trim_matches('"').to_string())
+                    .collect()
+            } else {
+                (0..first.len()).map(|i| i.to_string()).collect()
+            };
+            let picked: Vec<usize> = columns
+                .iter()
+                .map(|c| pick_column(&names, *c))
+                .collect::<std::result::Result<_, _>>()
+                .map_err(err)?;
+            cols = Some(picked);
+            if header {
+                continue;
             }
+        }
+        let Some(picked) = cols.as_ref() else {
+            continue;
         };
-        let cell = cells(line, d)
-            .nth(c)
-            .ok_or_else(|| err(format!("line {lineno} has no column {c}")))?;
-        let v = parse_cell(cell).ok_or_else(|| {
-            let name = names.get(c).cloned().unwrap_or_default();
-            err(format!(
-                "line {lineno}, column `{name}`: `{cell}` is not a number"
-            ))
-        })?;
-        out.push(v);
+        for (series, &c) in out.iter_mut().zip(picked) {
+            let cell = cells(line, d)
+                .nth(c)
+                .ok_or_else(|| err(format!("line {lineno} has no column {c}")))?;
+            let v = parse_cell(cell).ok_or_else(|| {
+                let name = names.get(c).cloned().unwrap_or_default();
+                err(format!(
+                    "line {lineno}, column `{name}`: `{cell}` is not a number"
+                ))
+            })?;
+            series.push(v);
+        }
     }
-    if out.is_empty() {
+    if out.iter().any(Vec::is_empty) {
         return Err(err("no data rows".into()));
     }
     Ok(out)

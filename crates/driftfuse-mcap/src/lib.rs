@@ -80,4 +80,6 @@ pub use signals::{
 mod metadata;
 pub use attachments::{for_each_attachment, AttachmentRef};
 pub use metadata::{read_metadata, read_metadata_readable, MetadataRecord};
-pub use series::{read_series, GAP_FILL_CEILING, GAP_FILL_FACTOR, GAP_FILL_FLOOR};
+pub use series::{
+    read_series, read_series_many, GAP_FILL_CEILING, GAP_FILL_FACTOR, GAP_FILL_FLOOR,
+};

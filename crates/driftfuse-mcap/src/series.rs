@@ -30,38 +30,77 @@ pub fn read_series(
     field: &str,
     rate_hz: f64,
 ) -> Result<Vec<f64>, IngestError> {
-    let err = |reason: String| IngestError::Series {
+    let mut all = read_series_many(path, topic, &[field], rate_hz)?;
+    all.pop().ok_or_else(|| IngestError::Series {
+        path: path.into(),
+        topic: topic.into(),
+        field: field.into(),
+        reason: "no such signal was read".into(),
+    })
+}
+
+/// [`read_series`] for several fields of one topic (the axes of a gyro), read in one pass over
+/// the file; one series per field, in `fields` order.
+pub fn read_series_many(
+    path: &Path,
+    topic: &str,
+    fields: &[&str],
+    rate_hz: f64,
+) -> Result<Vec<Vec<f64>>, IngestError> {
+    let err = |field: &str, reason: String| IngestError::Series {
         path: path.into(),
         topic: topic.into(),
         field: field.into(),
         reason,
     };
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(err(format!(
-            "the sample rate {rate_hz} Hz is not a positive number; give the topic's rate"
-        )));
+        return Err(err(
+            fields.first().copied().unwrap_or(""),
+            format!("the sample rate {rate_hz} Hz is not a positive number; give the topic's rate"),
+        ));
     }
-    let spec = SignalSpec::new("series", topic, field);
-    let set = read_signals(path, &[spec], &ReadOptions::default())?;
-    let sig = set
-        .get("series")
-        .ok_or_else(|| err("no such signal was read".into()))?;
-    let frame_err = |source| IngestError::Frame {
-        signal: "series".into(),
-        source,
-    };
-    let t = sig
-        .frame
+    let names: Vec<String> = (0..fields.len()).map(|i| format!("series{i}")).collect();
+    let specs: Vec<SignalSpec> = names
+        .iter()
+        .zip(fields)
+        .map(|(n, f)| SignalSpec::new(n, topic, f))
+        .collect();
+    let set = read_signals(path, &specs, &ReadOptions::default())?;
+    names
+        .iter()
+        .zip(fields)
+        .map(|(name, field)| {
+            let sig = set
+                .get(name)
+                .ok_or_else(|| err(field, "no such signal was read".into()))?;
+            even_series(&sig.frame, rate_hz).map_err(|e| match e {
+                SeriesProblem::Frame(source) => IngestError::Frame {
+                    signal: (*field).to_string(),
+                    source,
+                },
+                SeriesProblem::Reason(r) => err(field, r),
+            })
+        })
+        .collect()
+}
+
+enum SeriesProblem {
+    Frame(polars::error::PolarsError),
+    Reason(String),
+}
+
+/// One signal's frame (`t_ns`, `value`) as an even series at `rate_hz`, NaN in the gaps.
+fn even_series(frame: &polars::frame::DataFrame, rate_hz: f64) -> Result<Vec<f64>, SeriesProblem> {
+    let t = frame
         .column("t_ns")
         .and_then(|c| c.i64().cloned())
-        .map_err(frame_err)?;
-    let v = sig
-        .frame
+        .map_err(SeriesProblem::Frame)?;
+    let v = frame
         .column("value")
         .and_then(|c| c.f64().cloned())
-        .map_err(frame_err)?;
+        .map_err(SeriesProblem::Frame)?;
     if v.is_empty() {
-        return Err(err("the topic has no messages".into()));
+        return Err(SeriesProblem::Reason("the topic has no messages".into()));
     }
     let dt_ns = 1e9 / rate_hz;
     let stamps: Vec<i64> = t.iter().map(|ti| ti.unwrap_or(i64::MIN)).collect();
@@ -84,7 +123,7 @@ pub fn read_series(
         + n as f64;
     let limit = max_filled_len(n);
     if filled > limit as f64 {
-        return Err(err(format!(
+        return Err(SeriesProblem::Reason(format!(
             "the timestamps have huge gaps: filling them with NaN at {rate_hz} Hz would make \
              {filled:.0} samples from {n} messages (at most {limit}, {GAP_FILL_FACTOR}x the \
              message count or {GAP_FILL_FLOOR}); check that the rate is the topic's real rate, \
