@@ -67,6 +67,11 @@ seed-study:
 gate-study:
     cargo run --release -- run pipelines/extrapolation-gate.toml
 
+# How often the Gauss-Markov confidence intervals of the filter parameters hold the truth on
+# synthetic gyros (the calibration of FilterOptions::gm_ci_octave_correlation).
+gm-coverage SEEDS="13-52":
+    cargo run --release -p driftfuse-allan --example gm_coverage -- --seeds {{SEEDS}} --r 0,0.7
+
 # Validate a pipeline without running it.
 check PIPELINE:
     cargo run --release -- check {{PIPELINE}}

@@ -48,8 +48,15 @@
 //! * Gauss-Markov, fitted: the curve's own intervals propagated by a seeded parametric
 //!   resampling: each point's variance is redrawn from its chi-square distribution (its EDF,
 //!   Wilson-Hilferty), the fit rerun ([`GM_CI_DRAWS`] draws), and the interval is the draws'
-//!   quantiles. Neighbouring overlapping-ADEV points are correlated and the draws treat them as
-//!   independent, so take the interval as indicative (it is too narrow rather than too wide);
+//!   quantiles. Neighbouring overlapping-ADEV points share most of their data, so the draws
+//!   are correlated across tau: a Gaussian copula with correlation `r^d` between points `d`
+//!   octaves apart ([`FilterOptions::gm_ci_octave_correlation`], default
+//!   [`GM_CI_OCTAVE_CORRELATION`] = 0.7). Calibrated with `examples/gm_coverage.rs` on the
+//!   white + random walk + Gauss-Markov series of the unit tests (sigma 1 deg/h, tau_c 300 s):
+//!   independent draws held sigma on 8 of 12 seeds (1-12) and 34 of 40 (13-52); r = 0.7 on 11
+//!   of 12 and 39 of 40, tau_c on 11 of 12 and 40 of 40, the sigma interval 55 % wider. With
+//!   tau_c 60 s or 1000 s (seeds 13-36) independent draws already held sigma on 23 and 24 of
+//!   24; r = 0.7 holds as many and is about 30 % wider there, the safe side for a filter;
 //! * Gauss-Markov, fallback: sigma from the chi-square interval of the minimum point (its EDF),
 //!   `tau_c` between the neighbouring taus over 1.8926 (the resolution of the tau grid).
 //!
@@ -89,6 +96,9 @@ pub const GM_PEAK_DEV_RATIO: f64 = 0.617_364_283_144_441_4;
 /// Resampling draws behind the Gauss-Markov confidence interval (seeded, so the interval is
 /// the same on every run).
 pub const GM_CI_DRAWS: usize = 200;
+/// Default [`FilterOptions::gm_ci_octave_correlation`] (calibrated: see its docs and
+/// `examples/gm_coverage.rs`).
+pub const GM_CI_OCTAVE_CORRELATION: f64 = 0.7;
 /// Points with fewer equivalent degrees of freedom are left out of the Gauss-Markov fit.
 const MIN_EDF: f64 = 2.0;
 /// tau_c grid points per decade.
@@ -116,6 +126,17 @@ pub struct FilterOptions {
     /// Fit a rate random walk `K^2 tau / 3` beside the white noise and the Gauss-Markov term
     /// (default true).
     pub gm_random_walk: bool,
+    /// Correlation, per octave of tau, between the chi-square draws of neighbouring points in
+    /// the Gauss-Markov interval's resampling: points `d` octaves apart are drawn with
+    /// correlation `r^d` (a Gaussian copula, AR(1) in log2 tau). Overlapping-ADEV estimates at
+    /// nearby taus share most of their data; drawing them independently made the 95 % sigma
+    /// interval hold the truth on 8 of 12 synthetic seeds. Default [`GM_CI_OCTAVE_CORRELATION`].
+    #[serde(default = "default_octave_correlation")]
+    pub gm_ci_octave_correlation: f64,
+}
+
+fn default_octave_correlation() -> f64 {
+    GM_CI_OCTAVE_CORRELATION
 }
 
 impl Default for FilterOptions {
@@ -126,6 +147,7 @@ impl Default for FilterOptions {
             gm_tau_min_s: None,
             gm_tau_max_s: None,
             gm_random_walk: true,
+            gm_ci_octave_correlation: GM_CI_OCTAVE_CORRELATION,
         }
     }
 }
@@ -359,6 +381,13 @@ fn check_options(opts: &FilterOptions) -> Result<()> {
             ),
         });
     }
+    let r = opts.gm_ci_octave_correlation;
+    if !(r.is_finite() && (0.0..1.0).contains(&r)) {
+        return Err(AllanError::BadOption {
+            name: "gm_ci_octave_correlation",
+            reason: format!("{r} is not in [0, 1)"),
+        });
+    }
     for (name, v) in [
         ("gm_tau_min_s", opts.gm_tau_min_s),
         ("gm_tau_max_s", opts.gm_tau_max_s),
@@ -441,7 +470,14 @@ fn gm_params(
     };
     match fitted {
         Ok(f) => {
-            let (s_ci, t_ci) = gm_ci(&taus, &y, &edf, with_k, opts.confidence);
+            let (s_ci, t_ci) = gm_ci(
+                &taus,
+                &y,
+                &edf,
+                with_k,
+                opts.confidence,
+                opts.gm_ci_octave_correlation,
+            );
             let sigma = f.s2.sqrt();
             // The draws' quantiles are of the draws, not of the point estimate; widen to hold it.
             let s_ci = [s_ci[0].min(sigma), s_ci[1].max(sigma)];
@@ -724,20 +760,39 @@ fn golden(mut a: f64, mut b: f64, at: &dyn Fn(f64) -> Option<GmFit>) -> Option<G
 /// Confidence intervals of sigma and tau_c by seeded parametric resampling of the points'
 /// chi-square distributions (Wilson-Hilferty): `([sigma_lo, sigma_hi], [tau_lo, tau_hi])`.
 /// Draws whose `tau_c` is not identified keep their grid-end value (they widen the interval).
-fn gm_ci(taus: &[f64], y: &[f64], edf: &[f64], with_k: bool, conf: f64) -> ([f64; 2], [f64; 2]) {
+fn gm_ci(
+    taus: &[f64],
+    y: &[f64],
+    edf: &[f64],
+    with_k: bool,
+    conf: f64,
+    octave_r: f64,
+) -> ([f64; 2], [f64; 2]) {
     use rayon::prelude::*;
+    // Per point, the copula's correlation with the previous point (taus ascending).
+    let rho: Vec<f64> = taus
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| match i {
+            0 => 0.0,
+            _ => octave_r.powf((t / taus[i - 1]).log2().abs()),
+        })
+        .collect();
     // One generator per draw, seeded from the draw's index: the draws run in parallel and the
     // interval is the same bytes for any thread count.
     let draws: Vec<Option<GmFit>> = (0..GM_CI_DRAWS as u64)
         .into_par_iter()
         .map(|d| {
             let mut rng = Rng::new(0x6a5_5ea4_c0de ^ d.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+            let mut z = 0.0f64;
             let yd: Vec<f64> = y
                 .iter()
                 .zip(edf)
-                .map(|(&v, &e)| {
+                .zip(&rho)
+                .map(|((&v, &e), &r_prev)| {
+                    z = r_prev * z + (1.0 - r_prev * r_prev).sqrt() * rng.normal_polar();
                     let a = 2.0 / (9.0 * e);
-                    let r = (1.0 - a + rng.normal_polar() * a.sqrt()).max(0.0).powi(3);
+                    let r = (1.0 - a + z * a.sqrt()).max(0.0).powi(3);
                     // The model error the weights allow for: a relative 5 % on top.
                     let m = (MODEL_ERROR_FLOOR * rng.normal_polar()).exp();
                     v * (r * m).max(1e-12)

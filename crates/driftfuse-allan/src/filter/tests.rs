@@ -165,8 +165,9 @@ fn white_noise_and_random_walk_are_recovered() {
 fn a_gauss_markov_bias_is_fitted() {
     // sigma within 20 % and tau_c within a factor 1.5; the joint white term within 5 %.
     // Seeds 1-12 gave sigma -10..+10 %, tau_c 236..364 s (truth 300), joint white within
-    // 0.6 %, misfit under 4 %; the 95 % intervals held the truth on 8 of 12 seeds for sigma
-    // and 11 of 12 for tau_c (too narrow: the draws treat correlated points as independent).
+    // 0.6 %, misfit under 4 %. The 95 % intervals held the truth on 11 of 12 seeds for sigma
+    // and for tau_c with the draws correlated across tau (independent draws: 8 of 12 for
+    // sigma; `examples/gm_coverage.rs` measures it).
     for seed in [1, 2, 3] {
         let (_, c, f) = params_of(&white_rw_gm(seed), &FilterOptions::default());
         let gm = &f.gauss_markov;
@@ -189,6 +190,42 @@ fn a_gauss_markov_bias_is_fitted() {
         // The window is the coefficients'.
         assert!(gm.tau_min_s >= c.window.tau_min_s && gm.tau_max_s <= c.window.tau_max_s);
         assert_eq!(gm.fallback_reason, None);
+    }
+}
+
+#[test]
+fn correlated_draws_widen_the_gauss_markov_interval_and_bad_correlations_are_refused() {
+    let y = white_rw_gm(5);
+    let (curve, c, f) = params_of(&y, &FilterOptions::default());
+    let independent = FilterOptions {
+        gm_ci_octave_correlation: 0.0,
+        ..FilterOptions::default()
+    };
+    let f0 = filter_params(&curve, &c, RateUnit::DEG_PER_H, &independent).unwrap();
+    let width = |f: &FilterParams| {
+        let s = f.gauss_markov.sigma_rad_s;
+        s.ci_high - s.ci_low
+    };
+    assert!(
+        width(&f) > 1.2 * width(&f0),
+        "{} vs {}",
+        width(&f),
+        width(&f0)
+    );
+    // The point estimate does not depend on the draws.
+    assert_eq!(
+        f.gauss_markov.sigma_rad_s.value,
+        f0.gauss_markov.sigma_rad_s.value
+    );
+    for r in [-0.1, 1.0, f64::NAN] {
+        let o = FilterOptions {
+            gm_ci_octave_correlation: r,
+            ..FilterOptions::default()
+        };
+        assert!(
+            filter_params(&curve, &c, RateUnit::DEG_PER_H, &o).is_err(),
+            "{r}"
+        );
     }
 }
 
