@@ -62,6 +62,7 @@ use driftfuse_allan::{
     Deviation, EdfMethod, FitOptions, FitWeighting, GapPolicy, Point, RateUnit, Segments,
     SlopeCoefficients, StopRule, TauSet, WindowSource,
 };
+use driftfuse_core::simmeta::{self, SimMetadata};
 use driftfuse_core::units::PulseEquivalent;
 use serde::Serialize;
 
@@ -821,21 +822,21 @@ impl Scale {
     fn resolve(args: &Args) -> anyhow::Result<Self> {
         let mut notes = Vec::new();
         // The metadata applies only to the simulator's gyro topic of this file.
-        let meta = match (&args.topic, extension(&args.input).as_str()) {
-            (Some(topic), "mcap") => driftfuse_mcap::read_metadata(&args.input)
+        let record = match (&args.topic, extension(&args.input).as_str()) {
+            (Some(_), "mcap") => driftfuse_mcap::read_metadata(&args.input)
                 .ok()
-                .and_then(|records| records.into_iter().find(|m| m.name == "driftfuse.sim"))
-                .filter(|m| m.entries.get("gyro_topic") == Some(topic)),
+                .and_then(|records| records.into_iter().find(|m| m.name == simmeta::RECORD)),
             _ => None,
         };
-        let entry = |key: &str| meta.as_ref().and_then(|m| m.entries.get(key).cloned());
+        let meta = match record {
+            Some(r) => Some(SimMetadata::from_entries(&r.entries)?),
+            None => None,
+        }
+        .filter(|m| m.gyro_topic.is_some() && m.gyro_topic == args.topic);
         let field = args.field.as_deref().unwrap_or_default();
-        let rate_hz = match (args.rate, entry("gyro_rate_hz")) {
+        let rate_hz = match (args.rate, meta.as_ref().and_then(|m| m.gyro_rate_hz)) {
             (Some(r), _) => r,
-            (None, Some(text)) => {
-                let r: f64 = text.parse().with_context(|| {
-                    format!("the driftfuse.sim metadata's gyro_rate_hz `{text}` is not a number")
-                })?;
+            (None, Some(r)) => {
                 notes.push(format!("--rate {r} Hz from the file's driftfuse.sim metadata"));
                 r
             }
@@ -849,12 +850,9 @@ impl Scale {
         let pulse_equivalent = match args.pulse_equivalent_arcsec {
             Some(q) => Some(PulseEquivalent::from_arcsec(q).context("--pulse-equivalent-arcsec")?),
             // The simulator's pulse form: the field is `pulses` and no unit is recorded.
-            None if field == "pulses" && entry("gyro_unit").is_none() => {
-                match entry("pulse_equivalent_arcsec") {
-                    Some(text) => {
-                        let q: f64 = text.parse().with_context(|| {
-                            format!("the driftfuse.sim metadata's pulse_equivalent_arcsec `{text}` is not a number")
-                        })?;
+            None if field == "pulses" && meta.as_ref().is_some_and(|m| m.gyro_unit.is_none()) => {
+                match meta.as_ref().and_then(|m| m.pulse_equivalent_arcsec) {
+                    Some(q) => {
                         let q = PulseEquivalent::from_arcsec(q)
                             .context("the driftfuse.sim metadata's pulse_equivalent_arcsec")?;
                         notes.push(format!(
@@ -879,9 +877,8 @@ impl Scale {
             }
             (Some(u), None) => u.parse()?,
             (None, Some(_)) => RateUnit::DEG_PER_H,
-            (None, None) => match entry("gyro_unit") {
-                Some(text) if entry("gyro_field").as_deref() == Some(field) => {
-                    let u: RateUnit = text.parse()?;
+            (None, None) => match meta.as_ref().and_then(|m| m.gyro_unit) {
+                Some(u) if meta.as_ref().and_then(|m| m.gyro_field.as_deref()) == Some(field) => {
                     notes.push(format!("--unit {u} from the file's driftfuse.sim metadata"));
                     u
                 }

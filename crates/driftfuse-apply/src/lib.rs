@@ -43,6 +43,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use driftfuse_core::simmeta::{SimMetadata, RECORD as SIM_RECORD};
 use driftfuse_features::{
     DeriveOptions, FeatureExpr, GapFill, GyroScale, GyroSpec, ResampleSpec, TimeSpan,
 };
@@ -587,10 +588,18 @@ impl Plan {
             }
         }
         // The gyro's scale, where the log says it (files from `driftfuse sim`).
-        let sim = metadata.iter().find(|m| m.name == "driftfuse.sim");
-        let log_gyro_unit = sim.and_then(|m| m.entries.get("gyro_unit"));
+        let sim = match metadata.iter().find(|m| m.name == SIM_RECORD) {
+            Some(m) => Some(SimMetadata::from_entries(&m.entries).map_err(|e| {
+                self.mismatch(
+                    e.to_string(),
+                    "the log's simulator metadata is damaged: simulate it again".into(),
+                )
+            })?),
+            None => None,
+        };
+        let log_gyro_unit = sim.as_ref().and_then(|m| m.gyro_unit);
         match (self.inputs.gyro.unit, log_gyro_unit) {
-            (Some(u), Some(lu)) if u.as_str() != lu => {
+            (Some(u), Some(lu)) if u != lu => {
                 return Err(self.mismatch(
                     format!("the gyro is logged in {lu} (driftfuse.sim metadata), the model was trained on a gyro in {u}"),
                     "apply a model trained on logs with this gyro unit".into(),
@@ -609,10 +618,7 @@ impl Plan {
         } = self.resample.gyro.scale
         {
             let q = pulse_equivalent_deg * 3600.0;
-            match sim
-                .and_then(|m| m.entries.get("pulse_equivalent_arcsec"))
-                .and_then(|v| v.parse::<f64>().ok())
-            {
+            match sim.as_ref().and_then(|m| m.pulse_equivalent_arcsec) {
                 Some(lq) if (lq - q).abs() > 1e-9 * q.abs() => {
                     return Err(self.mismatch(
                         format!("the log's gyro pulse equivalent is {lq} arcsec (driftfuse.sim metadata), the model's {q} arcsec"),

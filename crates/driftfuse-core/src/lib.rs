@@ -5,7 +5,9 @@
 //!   command;
 //! * [`duration`]: durations written as strings (`"90s"`, `"1.5h"`), exact to the nanosecond;
 //! * [`rng`]: seeded generators whose streams this source alone fixes;
-//! * [`atomic`]: output that appears whole or not at all.
+//! * [`atomic`]: output that appears whole or not at all;
+//! * [`simmeta`]: the `driftfuse.sim` metadata record a simulated MCAP carries, one type for
+//!   its writer and its three readers.
 //!
 //! # Key decision: one light crate
 //! These pieces were written two or three times across the stages (xoshiro256++ in the
@@ -28,4 +30,5 @@
 pub mod atomic;
 pub mod duration;
 pub mod rng;
+pub mod simmeta;
 pub mod units;

@@ -21,6 +21,7 @@ use driftfuse_allan::{
     analyze, fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, CiOptions, DataKind, GapPolicy,
     RateUnit,
 };
+use driftfuse_core::simmeta::{SimMetadata, RECORD as SIM_RECORD};
 use driftfuse_features::{
     derive, resample, Aligned, FeatureExpr, FeatureTable, GyroSpec, ResampleSpec, TimeSpan,
     BIAS_COLUMN, TIME_COLUMN,
@@ -597,16 +598,27 @@ fn resolve_dataset(
             }
         }
     };
-    // The record name `driftfuse sim` writes (driftfuse-sim's output.rs).
-    let sim_meta = meta.iter().find(|m| m.name == "driftfuse.sim");
-    let sim_spec = match (sim_spec, sim_meta.and_then(|m| m.entries.get("spec_toml"))) {
+    // The record `driftfuse sim` writes, read through its one type.
+    let sim_meta = match meta.iter().find(|m| m.name == SIM_RECORD) {
+        Some(m) => {
+            Some(
+                SimMetadata::from_entries(&m.entries).map_err(|e| PipelineError::Data {
+                    what: format!("dataset `{name}` ({}): {e}", file.display()),
+                    hint: "the file's simulator metadata is damaged: simulate it again".into(),
+                })?,
+            )
+        }
+        None => None,
+    };
+    let sim_spec = match (
+        sim_spec,
+        sim_meta.as_ref().and_then(|m| m.spec_toml.as_ref()),
+    ) {
         (Some(s), _) => Some(s),
         (None, Some(text)) => driftfuse_sim::DatasetSpec::from_toml_str(text).ok(),
         (None, None) => None,
     };
-    let meta_unit = sim_meta
-        .and_then(|m| m.entries.get("gyro_unit"))
-        .map(String::as_str);
+    let meta_unit = sim_meta.as_ref().and_then(|m| m.gyro_unit);
     let source = if sim_meta.is_some() && simulated_from.is_none() {
         "the file's driftfuse.sim metadata"
     } else {
@@ -615,7 +627,7 @@ fn resolve_dataset(
     let (scale, pulse_equivalent_arcsec) = match g.unit {
         Some(unit) => {
             if let Some(mu) = meta_unit {
-                if mu != unit.as_str() {
+                if mu != unit {
                     return Err(PipelineError::Data {
                         what: format!("gyro.unit = \"{}\" but dataset `{name}` logs the gyro in {mu} ({source})", unit.as_str()),
                         hint: format!("set gyro.unit = \"{mu}\""),

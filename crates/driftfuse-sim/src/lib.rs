@@ -85,6 +85,8 @@ mod thermal;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use driftfuse_core::simmeta::keys;
+
 pub use error::SimError;
 pub use model::{
     reference_rate_dph, run_model, GyroSample, MemoryRecorder, RunSummary, SampleSink, Thermometer,
@@ -126,7 +128,8 @@ pub fn quantization_q_rad(spec: &DatasetSpec) -> f64 {
     spec.noise.pulse_equivalent_arcsec / 3600.0 * core::f64::consts::PI / 180.0 / libm::sqrt(6.0)
 }
 
-/// The metadata record's entries for a run.
+/// The `driftfuse.sim` metadata record's entries for a run (`driftfuse_core::simmeta` reads
+/// them back).
 pub fn metadata_entries(
     spec: &DatasetSpec,
     seed: u64,
@@ -142,7 +145,7 @@ pub fn metadata_entries(
         format!("driftfuse-sim {}", env!("CARGO_PKG_VERSION")),
     );
     put("dataset", spec.name.clone());
-    put("spec_toml", spec.to_toml_string());
+    put(keys::SPEC_TOML, spec.to_toml_string());
     put("seed", seed.to_string());
     put("unit_seed", spec.unit.seed.to_string());
     put("encoding", options.encoding.as_str().to_string());
@@ -159,15 +162,15 @@ pub fn metadata_entries(
     put("axis_azimuth_deg", fmt_f64(spec.site.axis_azimuth_deg));
     put("axis_elevation_deg", fmt_f64(spec.site.axis_elevation_deg));
     put(
-        "pulse_equivalent_arcsec",
+        keys::PULSE_EQUIVALENT_ARCSEC,
         fmt_f64(spec.noise.pulse_equivalent_arcsec),
     );
     put(
         "pulse_equivalent_deg",
         fmt_f64(spec.noise.pulse_equivalent_arcsec / 3600.0),
     );
-    put("gyro_topic", options.gyro_format.topic().into());
-    put("gyro_rate_hz", fmt_f64(spec.rates.gyro_hz));
+    put(keys::GYRO_TOPIC, options.gyro_format.topic().into());
+    put(keys::GYRO_RATE_HZ, fmt_f64(spec.rates.gyro_hz));
     match options.gyro_format {
         // Unchanged keys: the default file keeps its bytes.
         GyroFormat::Pulses => put(
@@ -176,8 +179,8 @@ pub fn metadata_entries(
         ),
         GyroFormat::Imu => {
             put("gyro_format", GyroFormat::Imu.as_str().into());
-            put("gyro_field", GyroFormat::Imu.field().into());
-            put("gyro_unit", GyroFormat::Imu.unit().into());
+            put(keys::GYRO_FIELD, GyroFormat::Imu.field().into());
+            put(keys::GYRO_UNIT, GyroFormat::Imu.unit().into());
             put(
                 "gyro_interval_ns",
                 spec::period_ns(spec.rates.gyro_hz).to_string(),

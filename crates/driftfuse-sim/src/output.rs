@@ -249,7 +249,8 @@ impl McapSink {
         &mut self,
         entries: &BTreeMap<String, String>,
     ) -> Result<(), SimError> {
-        self.w.write_metadata("driftfuse.sim", entries)?;
+        self.w
+            .write_metadata(driftfuse_core::simmeta::RECORD, entries)?;
         Ok(())
     }
 
