@@ -84,6 +84,7 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
     let opts = RunOptions {
         cache_dir: args.cache.clone(),
         dataset_overrides: overrides(&args.datasets)?,
+        ..Default::default()
     };
     let out = args
         .out

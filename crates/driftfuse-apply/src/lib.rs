@@ -93,6 +93,9 @@ pub struct ApplyOptions {
     pub compensated_topic: String,
     /// Chunk of the log resampled at once (whole grid periods); bounds memory.
     pub chunk: TimeSpan,
+    /// The message decoders the log is read with (default: the built-in ones); a log in an
+    /// encoding of one's own reads with its decoder registered here.
+    pub decoders: DecoderRegistry,
 }
 
 impl ApplyOptions {
@@ -107,6 +110,7 @@ impl ApplyOptions {
             bias_topic: DEFAULT_BIAS_TOPIC.into(),
             compensated_topic: DEFAULT_COMPENSATED_TOPIC.into(),
             chunk: TimeSpan::from_secs(3600),
+            decoders: DecoderRegistry::builtin(),
         }
     }
 }
@@ -294,12 +298,12 @@ pub fn apply(
             input: opts.input.clone(),
             source: Box::new(source),
         })?;
-    let registry = DecoderRegistry::builtin();
+    let registry = &opts.decoders;
     let file_len = std::fs::metadata(&opts.input)
         .map(|m| m.len().max(1))
         .unwrap_or(1);
     let known = ids.keys().copied().collect();
-    let decoder = SignalDecoder::new(&opts.input, &plan.specs, &registry).map_err(ingest)?;
+    let decoder = SignalDecoder::new(&opts.input, &plan.specs, registry).map_err(ingest)?;
     let (out, writer) = output::pair(w, ids);
     // The writer compresses on its own thread while this one reads, decodes and predicts
     // (`output` explains why; the file is the same bytes as one thread would write).

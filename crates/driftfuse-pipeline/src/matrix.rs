@@ -274,6 +274,7 @@ pub fn plan(spec: &MatrixSpec) -> Result<MatrixPlan, PipelineError> {
             let opts = RunOptions {
                 cache_dir: PathBuf::new(),
                 dataset_overrides: overrides.clone(),
+                ..Default::default()
             };
             let mut key_text = format!(
                 "driftfuse compare cell v1\ntool {}\npipeline {pipeline_sha256}\n",
@@ -389,6 +390,7 @@ pub fn run_cell(cell: &Cell, out: &Path, dataset_cache: &Path) -> Result<(), Pip
     let opts = RunOptions {
         cache_dir: dataset_cache.to_path_buf(),
         dataset_overrides: cell.overrides.clone(),
+        ..Default::default()
     };
     let outcome = crate::run(&p, &opts, &mut |_| {})?;
     crate::write_run_dir(&p, &outcome, out)?;
@@ -489,6 +491,7 @@ pub fn cell_sims(cells: &[&Cell]) -> Result<BTreeMap<String, SimInput>, Pipeline
         let opts = RunOptions {
             cache_dir: PathBuf::new(),
             dataset_overrides: c.overrides.clone(),
+            ..Default::default()
         };
         for name in used_datasets(p) {
             if let DatasetInput::Sim {

@@ -2,7 +2,7 @@
 //!
 //! Data flow of one run:
 //! 1. every dataset the protocols name is simulated into the cache (or read from its file) and
-//!    ingested once ([`driftfuse_mcap::read_signals`]);
+//!    ingested once ([`driftfuse_mcap::read_signals_with`], [`RunOptions::decoders`]);
 //! 2. protocols are expanded into *evaluations*: a training set (one or more dataset segments)
 //!    and a test segment. A chronological split cuts the signals themselves at the split time,
 //!    so no window or lag on either side reads across it;
@@ -26,7 +26,8 @@ use driftfuse_features::{
     derive, resample, Aligned, FeatureExpr, FeatureTable, GyroSpec, ResampleSpec, TimeSpan,
     BIAS_COLUMN, TIME_COLUMN,
 };
-use driftfuse_mcap::{read_signals, ReadOptions, SignalSpec};
+use driftfuse_mcap::decode::DecoderRegistry;
+use driftfuse_mcap::{read_signals_with, ReadOptions, SignalSpec};
 use driftfuse_models::{fuse, out_of_fold, FittedModel, Model};
 use driftfuse_report::{tie_ranks, AllanReadings, Evaluation, ModelSummary, Row, RunReport};
 use ndarray::{Array1, Array2, Axis};
@@ -42,6 +43,9 @@ pub struct RunOptions {
     pub cache_dir: PathBuf,
     /// Dataset sources replaced from the command line: name → an MCAP file or a dataset spec.
     pub dataset_overrides: BTreeMap<String, DatasetOverride>,
+    /// The message decoders the datasets' MCAP files are read with (default: the built-in
+    /// json, cdr + ros2msg and protobuf); a caller with its own encoding registers it here.
+    pub decoders: DecoderRegistry,
 }
 
 /// What replaces a pipeline's dataset (`driftfuse run --dataset NAME=PATH|SPEC.toml[@SEED]`).
@@ -755,6 +759,7 @@ fn ingest_one(
     p: &Pipeline,
     info: &DatasetInfo,
     specs: &[SignalSpec],
+    decoders: &DecoderRegistry,
 ) -> Result<Ingested, PipelineError> {
     if driftfuse_table::is_table_path(&info.file) {
         let settings = p.spec.datasets[&info.name].table.as_ref();
@@ -764,13 +769,13 @@ fn ingest_one(
             units: BTreeMap::new(),
         });
     }
-    let set = read_signals(&info.file, specs, &ReadOptions::default()).map_err(|source| {
-        PipelineError::Ingest {
+    let set = read_signals_with(&info.file, specs, &ReadOptions::default(), decoders).map_err(
+        |source| PipelineError::Ingest {
             dataset: info.name.clone(),
             path: info.file.clone(),
             source: Box::new(source),
-        }
-    })?;
+        },
+    )?;
     let damage = match &set.damage {
         Some(d) => Some(damage_note(p, info, d, &set)?),
         None => None,
@@ -946,7 +951,7 @@ pub fn run(
         infos.push(resolve_dataset(p, d, opts, progress)?);
     }
     lap("datasets", &mut timings);
-    let frames = ingest_all(p, &mut infos, progress)?;
+    let frames = ingest_all(p, &mut infos, &opts.decoders, progress)?;
     lap("ingest", &mut timings);
     let (plans, seg_sources) = expand_protocols(p, &frames, &infos)?;
     let segments = resample_segments(p, &seg_sources, &frames, &mut infos, progress)?;
@@ -1019,6 +1024,7 @@ fn check_overrides(p: &Pipeline, opts: &RunOptions) -> Result<(), PipelineError>
 fn ingest_all(
     p: &Pipeline,
     infos: &mut [DatasetInfo],
+    decoders: &DecoderRegistry,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<BTreeMap<String, Vec<(String, DataFrame)>>, PipelineError> {
     let mut specs = vec![SignalSpec::new(
@@ -1044,7 +1050,7 @@ fn ingest_all(
         use rayon::prelude::*;
         infos
             .par_iter()
-            .map(|info| ingest_one(p, info, &specs))
+            .map(|info| ingest_one(p, info, &specs, decoders))
             .collect()
     };
     let mut frames = BTreeMap::new();

@@ -142,6 +142,13 @@ impl DecoderRegistry {
         r
     }
 
+    /// A registry without decoders, for a caller that registers only its own.
+    pub fn empty() -> Self {
+        DecoderRegistry {
+            factories: BTreeMap::new(),
+        }
+    }
+
     /// Adds or replaces the decoder for an encoding pair (`schema_encoding` empty: no schema).
     pub fn register(
         &mut self,
