@@ -202,6 +202,7 @@ pub enum IngestError {
     #[error("invalid signal selection: {0}")]
     InvalidSpec(String),
     /// Building the output frame failed.
+    #[cfg(feature = "frames")]
     #[error("building the frame of signal `{signal}`")]
     Frame {
         /// The signal.

@@ -62,7 +62,9 @@ pub mod decode;
 mod error;
 mod inspect;
 mod reader;
+#[cfg(feature = "frames")]
 mod series;
+#[cfg(feature = "frames")]
 mod signals;
 mod wire;
 pub mod write;
@@ -73,6 +75,7 @@ pub use reader::{
     read_channels, read_messages, ChannelInfo, MessageSink, RawMessage, ReadMode, ReadOptions,
     ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
 };
+#[cfg(feature = "frames")]
 pub use signals::{
     read_signals, read_signals_with, Signal, SignalDecoder, SignalSet, SignalSpec, SignalStats,
     TimeBase,
@@ -80,6 +83,7 @@ pub use signals::{
 mod metadata;
 pub use attachments::{for_each_attachment, AttachmentRef};
 pub use metadata::{read_metadata, read_metadata_readable, MetadataRecord};
+#[cfg(feature = "frames")]
 pub use series::{
     read_series, read_series_many, GAP_FILL_CEILING, GAP_FILL_FACTOR, GAP_FILL_FLOOR,
 };
