@@ -828,11 +828,14 @@ impl Scale {
                 .and_then(|records| records.into_iter().find(|m| m.name == simmeta::RECORD)),
             _ => None,
         };
+        // The record describes the simulator's gyro topic only: another topic's analysis
+        // neither reads it nor fails on it.
         let meta = match record {
-            Some(r) => Some(SimMetadata::from_entries(&r.entries)?),
-            None => None,
-        }
-        .filter(|m| m.gyro_topic.is_some() && m.gyro_topic == args.topic);
+            Some(r) if r.entries.get(simmeta::keys::GYRO_TOPIC) == args.topic.as_ref() => {
+                Some(SimMetadata::from_entries(&r.entries)?)
+            }
+            _ => None,
+        };
         let field = args.field.as_deref().unwrap_or_default();
         let rate_hz = match (args.rate, meta.as_ref().and_then(|m| m.gyro_rate_hz)) {
             (Some(r), _) => r,

@@ -759,10 +759,7 @@ impl FusionModel {
             let v: Vec<f64> = w
                 .iter()
                 .zip(e.iter())
-                .map(|(&wk, &ek)| {
-                    let r = ek / g.halve_at;
-                    wk * (1.0 / (1.0 + r * r))
-                })
+                .map(|(&wk, &ek)| gate::gated_weight(wk, ek, g.halve_at))
                 .collect();
             let den: f64 = v.iter().sum();
             for j in 0..w.len() {

@@ -202,14 +202,20 @@ pub fn excess(ranges: &[[f64; 2]], x: impl IntoIterator<Item = f64>) -> f64 {
     e
 }
 
+/// A member's gated, not yet renormalised weight: `w / (1 + (e / h)²)`, as the exported code
+/// computes it.
+pub fn gated_weight(w: f64, e: f64, halve_at: f64) -> f64 {
+    let r = e / halve_at;
+    w * (1.0 / (1.0 + r * r))
+}
+
 /// The gated weighted sum of one row: `weights` (fixed), the members' predictions `p`, their
 /// excesses `e` and the scale `halve_at`. The one definition that prediction, the out-of-fold
 /// score and the exported code follow, operation for operation.
 pub fn gated_sum(weights: &[f64], p: &[f64], e: &[f64], halve_at: f64) -> f64 {
     let (mut num, mut den) = (0.0f64, 0.0f64);
     for ((&w, &pk), &ek) in weights.iter().zip(p).zip(e) {
-        let r = ek / halve_at;
-        let v = w * (1.0 / (1.0 + r * r));
+        let v = gated_weight(w, ek, halve_at);
         num += v * pk;
         den += v;
     }
