@@ -393,16 +393,18 @@ fn axis_args(args: &Args) -> Vec<(String, Args)> {
 /// Several axes of one gyro: each analysed as one series; the JSON has them under `axes` and
 /// the worst of each filter figure under `filter_worst_axis`, which the YAML carries.
 fn run_axes(args: &Args, axes: &[(String, Args)]) -> anyhow::Result<()> {
-    let scale = Scale::resolve(&axes[0].1)?;
-    for note in &scale.notes {
+    let scales = axes
+        .iter()
+        .map(|(_, a)| Scale::resolve(a))
+        .collect::<anyhow::Result<Vec<Scale>>>()?;
+    for note in &scales[0].notes {
         eprintln!("note: {note}");
     }
     // Every axis from one pass over the file.
-    let data = load_axes(args, axes, scale.rate_hz)?;
+    let data = load_axes(args, axes, scales[0].rate_hz)?;
     let mut results = Vec::with_capacity(axes.len());
-    for ((name, a), series) in axes.iter().zip(data) {
-        let r = analyze_loaded(a, Scale::resolve(a)?, series)
-            .with_context(|| format!("axis {name}"))?;
+    for (((name, a), scale), series) in axes.iter().zip(scales).zip(data) {
+        let r = analyze_loaded(a, scale, series).with_context(|| format!("axis {name}"))?;
         results.push((name.clone(), r));
     }
     let with_filter: Vec<(&str, &FilterParams)> = results

@@ -1854,44 +1854,49 @@ fn predict_on_grid(
     Ok((full, table))
 }
 
+/// A model's features on the evaluated rows of the grid (columns `tr.names`), for the
+/// figures read from them: the gated weights and the shares outside the training ranges.
+fn evaluated_features(
+    tr: &Trained,
+    table: &FeatureTable,
+    g: &EvalGrid,
+    label: &str,
+) -> Result<Array2<f64>, PipelineError> {
+    let (x, t) = table
+        .to_matrix(&tr.names)
+        .map_err(feat_err(label, "feature matrix"))?;
+    let rows: Vec<usize> = t
+        .iter()
+        .enumerate()
+        .filter(|(_, tk)| g.t_ns.binary_search(tk).is_ok_and(|i| g.mask[i]))
+        .map(|(k, _)| k)
+        .collect();
+    Ok(x.select(Axis(0), &rows))
+}
+
 /// A fusion's weights for its evaluation row: the fixed ones, or for a gated fusion the mean
-/// of its per-row weights over the evaluated rows (`true`); `None` for a model that is no
+/// of its per-row weights over the evaluated rows `xe` (`true`); `None` for a model that is no
 /// fusion.
 fn fusion_weights(
     name: &str,
     tr: &Trained,
-    table: &driftfuse_features::FeatureTable,
-    grid_t: &[i64],
-    mask: &[bool],
-    dataset: &str,
+    xe: Option<&Array2<f64>>,
 ) -> Result<(Option<BTreeMap<String, f64>>, bool), PipelineError> {
     let FittedModel::Fusion(f) = &tr.model else {
         return Ok((None, false));
     };
-    if f.gate().is_none() {
+    let (Some(_), Some(xe)) = (f.gate(), xe) else {
         return Ok((Some(f.weights().into_iter().collect()), false));
-    }
-    let (x, t) = table
-        .to_matrix(&tr.names)
-        .map_err(feat_err(dataset, "feature matrix"))?;
+    };
     let rw = f
-        .row_weights(x.view())
+        .row_weights(xe.view())
         .map_err(model_err(name, "the gated weights"))?;
-    let mut sums = vec![0.0; f.members().len()];
-    let mut count = 0usize;
-    for (k, tk) in t.iter().enumerate() {
-        if grid_t.binary_search(tk).is_ok_and(|i| mask[i]) {
-            count += 1;
-            for (j, s) in sums.iter_mut().enumerate() {
-                *s += rw[[k, j]];
-            }
-        }
-    }
+    let count = rw.nrows().max(1) as f64;
     let means = f
         .members()
         .iter()
-        .zip(sums)
-        .map(|(m, s)| (m.name.clone(), s / count.max(1) as f64))
+        .zip(rw.axis_iter(Axis(1)))
+        .map(|(m, col)| (m.name.clone(), col.iter().sum::<f64>() / count))
         .collect();
     Ok((Some(means), true))
 }
@@ -2268,37 +2273,24 @@ fn predict_models(
     (preds, failures)
 }
 
-/// Per feature of `tr`, the share of the evaluated rows of `table` outside its training range.
-fn outside_shares(
-    tr: &Trained,
-    table: &FeatureTable,
-    g: &EvalGrid,
-    label: &str,
-) -> Result<BTreeMap<String, f64>, PipelineError> {
-    let (xe, te) = table
-        .to_matrix(&tr.names)
-        .map_err(feat_err(label, "feature matrix"))?;
+/// Per feature of `tr`, the share of the evaluated rows `xe` outside its training range.
+fn outside_shares(tr: &Trained, xe: &Array2<f64>) -> BTreeMap<String, f64> {
     let ranges = driftfuse_models::fusion::gate::training_ranges(tr.x.view());
-    let mut outside = BTreeMap::new();
-    for (j, (fname, &[lo, hi])) in tr.names.iter().zip(&ranges).enumerate() {
-        let (mut tot, mut out) = (0usize, 0usize);
-        for (k, tk) in te.iter().enumerate() {
-            if g.t_ns.binary_search(tk).is_ok_and(|i| g.mask[i]) {
-                tot += 1;
-                let v = xe[[k, j]];
-                if v < lo || v > hi {
-                    out += 1;
-                }
-            }
-        }
-        let share = if tot > 0 {
-            out as f64 / tot as f64
-        } else {
-            0.0
-        };
-        outside.insert(fname.clone(), share);
-    }
-    Ok(outside)
+    let rows = xe.nrows();
+    tr.names
+        .iter()
+        .zip(&ranges)
+        .zip(xe.axis_iter(Axis(1)))
+        .map(|((fname, &[lo, hi]), col)| {
+            let out = col.iter().filter(|&&v| v < lo || v > hi).count();
+            let share = if rows > 0 {
+                out as f64 / rows as f64
+            } else {
+                0.0
+            };
+            (fname.clone(), share)
+        })
+        .collect()
 }
 
 /// The rows' series: raw, the oracle (with a truth), and each predicted model.
@@ -2330,11 +2322,16 @@ fn row_series(
     }
     for (name, pr, table) in preds {
         let tr = &done[name];
-        let (weights, gated) = fusion_weights(name, tr, table, &g.t_ns, &g.mask, &seg.label)?;
-        let outside = if pl.segment == "test" {
-            outside_shares(tr, table, g, &seg.label)?
+        let gated = matches!(&tr.model, FittedModel::Fusion(f) if f.gate().is_some());
+        let xe = if gated || pl.segment == "test" {
+            Some(evaluated_features(tr, table, g, &seg.label)?)
         } else {
-            BTreeMap::new()
+            None
+        };
+        let (weights, gated) = fusion_weights(name, tr, xe.as_ref())?;
+        let outside = match (&xe, pl.segment) {
+            (Some(xe), "test") => outside_shares(tr, xe),
+            _ => BTreeMap::new(),
         };
         out.push(RowSeries {
             name: name.clone(),
