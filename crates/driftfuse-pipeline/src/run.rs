@@ -628,6 +628,36 @@ fn resolve_dataset(
     } else {
         "the simulator spec"
     };
+    let (scale, pulse_equivalent_arcsec, reference_rate_dph) =
+        gyro_calibration(g, name, meta_unit, sim_spec.as_ref(), source)?;
+    let sha256 = sha256_file(&file)?;
+    Ok(DatasetInfo {
+        name: name.into(),
+        file,
+        sha256,
+        simulated_from,
+        scale,
+        pulse_equivalent_arcsec,
+        reference_rate_dph,
+        damage: None,
+        unit: sim_spec
+            .as_ref()
+            .map(|s| format!("sim unit {} (spread {})", s.unit.seed, s.unit.spread)),
+        sample_interval_ns: BTreeMap::new(),
+        channel_units: BTreeMap::new(),
+    })
+}
+
+/// The gyro's scale (a rate unit, or pulse counts and their pulse equivalent, arcsec) and its
+/// reference rate (deg/h), from `[gyro]`, checked against what the file's simulator metadata
+/// (`meta_unit`) or the simulator spec says (`source` names which, for messages).
+fn gyro_calibration(
+    g: &crate::spec::GyroSignal,
+    name: &str,
+    meta_unit: Option<driftfuse_features::RateUnit>,
+    sim_spec: Option<&driftfuse_sim::DatasetSpec>,
+    source: &str,
+) -> Result<(driftfuse_features::GyroScale, Option<f64>, f64), PipelineError> {
     let (scale, pulse_equivalent_arcsec) = match g.unit {
         Some(unit) => {
             if let Some(mu) = meta_unit {
@@ -701,22 +731,7 @@ fn resolve_dataset(
             })
         }
     };
-    let sha256 = sha256_file(&file)?;
-    Ok(DatasetInfo {
-        name: name.into(),
-        file,
-        sha256,
-        simulated_from,
-        scale,
-        pulse_equivalent_arcsec,
-        reference_rate_dph,
-        damage: None,
-        unit: sim_spec
-            .as_ref()
-            .map(|s| format!("sim unit {} (spread {})", s.unit.seed, s.unit.spread)),
-        sample_interval_ns: BTreeMap::new(),
-        channel_units: BTreeMap::new(),
-    })
+    Ok((scale, pulse_equivalent_arcsec, reference_rate_dph))
 }
 
 /// Names, on an evaluation and each of its rows, the damaged datasets it was trained or
