@@ -77,8 +77,8 @@ pub use reader::{
 };
 #[cfg(feature = "frames")]
 pub use signals::{
-    read_signals, read_signals_with, Signal, SignalDecoder, SignalSet, SignalSpec, SignalStats,
-    TimeBase,
+    read_signals, read_signals_with, Signal, SignalCollector, SignalDecoder, SignalSet, SignalSpec,
+    SignalStats, TimeBase,
 };
 mod metadata;
 pub use attachments::{for_each_attachment, AttachmentRef};

@@ -112,27 +112,9 @@ pub fn read_signals_with(
     registry: &DecoderRegistry,
 ) -> Result<SignalSet, IngestError> {
     let file = McapFile::open(path)?;
-    let mut sink = SignalSink {
-        dec: SignalDecoder::new(path, signals, registry)?,
-        columns: vec![Columns::default(); signals.len()],
-    };
+    let mut sink = SignalCollector::new(path, signals, registry)?;
     let report = file.read(options, Order::File, &mut sink)?;
-    sink.dec.check_topics(report.damage.as_ref())?;
-    let mut out = Vec::with_capacity(signals.len());
-    for (spec, cols) in signals.iter().zip(sink.columns) {
-        let (frame, stats) = cols.into_frame(&spec.name)?;
-        out.push(Signal {
-            spec: spec.clone(),
-            frame,
-            stats,
-        });
-    }
-    Ok(SignalSet {
-        signals: out,
-        path: report.path,
-        fallback_reason: report.fallback_reason,
-        damage: report.damage,
-    })
+    sink.finish(report.path, report.fallback_reason, report.damage)
 }
 
 #[derive(Debug, Clone, Default)]
@@ -216,9 +198,59 @@ pub struct SignalDecoder<'a> {
     plans: HashMap<u16, ChannelPlan>,
 }
 
-struct SignalSink<'a> {
+/// Collects the requested signals from messages fed to it as a [`MessageSink`], and makes the
+/// [`SignalSet`] at the end: what [`read_signals_with`] does with an MCAP file, for a caller that
+/// reads another container of the same messages (a ROS 2 bag's SQLite rows) and feeds its
+/// channels and messages itself.
+pub struct SignalCollector<'a> {
     dec: SignalDecoder<'a>,
     columns: Vec<Columns>,
+}
+
+impl<'a> SignalCollector<'a> {
+    /// A collector of `signals` (unique names); `path` names the source in errors.
+    ///
+    /// # Errors
+    /// [`IngestError::InvalidSpec`] when two signals share a name.
+    pub fn new(
+        path: &'a Path,
+        signals: &'a [SignalSpec],
+        registry: &'a DecoderRegistry,
+    ) -> Result<Self, IngestError> {
+        Ok(SignalCollector {
+            dec: SignalDecoder::new(path, signals, registry)?,
+            columns: vec![Columns::default(); signals.len()],
+        })
+    }
+
+    /// The signals read, one per request in request order, each sorted by time.
+    ///
+    /// # Errors
+    /// [`IngestError::TopicNotFound`] when a requested topic was never seen (see
+    /// [`SignalDecoder::check_topics`]); [`IngestError::Frame`] if a frame cannot be built.
+    pub fn finish(
+        self,
+        path: ReadPath,
+        fallback_reason: Option<String>,
+        damage: Option<Damage>,
+    ) -> Result<SignalSet, IngestError> {
+        self.dec.check_topics(damage.as_ref())?;
+        let mut out = Vec::with_capacity(self.columns.len());
+        for (spec, cols) in self.dec.signals.iter().zip(self.columns) {
+            let (frame, stats) = cols.into_frame(&spec.name)?;
+            out.push(Signal {
+                spec: spec.clone(),
+                frame,
+                stats,
+            });
+        }
+        Ok(SignalSet {
+            signals: out,
+            path,
+            fallback_reason,
+            damage,
+        })
+    }
 }
 
 /// The field list an error message shows: the first [`ERROR_FIELDS_SHOWN`] paths, then a count
@@ -468,7 +500,7 @@ impl<'a> SignalDecoder<'a> {
     }
 }
 
-impl MessageSink for SignalSink<'_> {
+impl MessageSink for SignalCollector<'_> {
     fn channel(&mut self, channel: &Arc<ChannelInfo>) -> Result<(), IngestError> {
         self.dec.channel(channel)
     }

@@ -334,9 +334,10 @@ fn cdr_f64_after_empty() -> Vec<u8> {
 
 #[test]
 fn huge_fixed_array_of_an_empty_type_decodes_at_once() {
-    // `p/E` has no fields: a billion billion of them take no bytes.
+    // `p/E` holds only a zero-length array: a billion billion of them take no bytes. (A type
+    // with no fields at all is not empty on the wire: rosidl gives it a one-byte member.)
     let dir = tempfile::tempdir().unwrap();
-    let text = "p/E[1000000000000000] e\nfloat64 x\n===\nMSG: p/E\n";
+    let text = "p/E[1000000000000000] e\nfloat64 x\n===\nMSG: p/E\nfloat32[0] z\n";
     let path = save(
         &dir,
         "empty.mcap",
@@ -349,7 +350,7 @@ fn huge_fixed_array_of_an_empty_type_decodes_at_once() {
     assert!(matches!(err, IngestError::BadSchema { .. }), "{err}");
     assert!(err.to_string().contains("fixed array"), "{err}");
     // Within the bound, zero-size elements are skipped in O(1).
-    let text = "p/E[16000000] e\nfloat64 x\n===\nMSG: p/E\n";
+    let text = "p/E[16000000] e\nfloat64 x\n===\nMSG: p/E\nfloat32[0] z\n";
     let path = save(
         &dir,
         "empty2.mcap",

@@ -5,6 +5,9 @@ use std::collections::HashMap;
 
 use super::DecodeError;
 
+/// The member rosidl adds to a message type that has no fields.
+pub(crate) const EMPTY_MEMBER: &str = "structure_needs_at_least_one_member";
+
 /// Deepest nesting of message types accepted (the decoders recurse once per level).
 const MAX_DEPTH: usize = 64;
 /// Largest fixed array size accepted (`T[N]`): 16 Mi elements. Fixed arrays in real messages
@@ -69,7 +72,8 @@ pub(crate) struct MsgDef {
     pub(crate) name: String,
     pub(crate) fields: Vec<Field>,
     /// A lower bound of the encoded size in bytes (no padding counted), saturating. Zero means
-    /// the type always encodes to nothing (only empty types and zero-length fixed arrays).
+    /// the type always encodes to nothing (only zero-length fixed arrays: a type without
+    /// fields has rosidl's one-byte member).
     pub(crate) min_size: usize,
 }
 
@@ -286,6 +290,16 @@ pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> 
                 arr: f.arr,
             });
         }
+        if fields.is_empty() {
+            // rosidl gives a type without fields (std_msgs/Empty, a constants-only type) one
+            // member, so every typesupport serializes it as one byte: rosbag2 records
+            // std_msgs/Empty as 4 + 1 bytes.
+            fields.push(Field {
+                name: EMPTY_MEMBER.into(),
+                ty: Ty::Prim(Prim::U8),
+                arr: Arr::Scalar,
+            });
+        }
         msgs.push(MsgDef {
             name: own.clone(),
             fields,
@@ -433,8 +447,10 @@ builtin_interfaces/Time stamp\nstring frame_id\n\
              ===\nMSG: p/V\nint16 a\nfloat32[0] z\n",
         )
         .unwrap();
-        assert_eq!(set.msgs[0].min_size, 8 + 4 + 4 + 2 * 2);
-        assert_eq!(set.msgs[1].min_size, 0);
+        // p/E has no fields: rosidl's one-byte member.
+        assert_eq!(set.msgs[0].min_size, 1000 + 8 + 4 + 4 + 2 * 2);
+        assert_eq!(set.msgs[1].min_size, 1);
+        assert_eq!(set.msgs[1].fields[0].name, EMPTY_MEMBER);
     }
 
     #[test]
