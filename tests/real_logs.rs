@@ -5,7 +5,7 @@
 //! and the fusion over it become error rows of a partial run, not an abort.
 
 mod common;
-use common::driftfuse;
+use common::{driftfuse, report, rov_pipeline, run_pipeline as run, ROV_TABLE};
 
 use std::path::{Path, PathBuf};
 
@@ -15,85 +15,13 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// A pipeline over `path` (a dataset `rov`), the gyro's z axis in mrad/s, the IMU temperature
-/// as the one signal; `table` is the dataset's table section (empty for MCAP).
+/// The pipeline of tests/common over the table (or its MCAP); `table` is the dataset's table
+/// section (empty for MCAP).
 fn pipeline(path: &Path, table: &str, extra_models: &str) -> String {
-    format!(
-        r#"name = "rov"
-[datasets.rov]
-path = "{}"
-{table}
-
-[gyro]
-topic = "/table"
-field = "gyro_z_mrad_s"
-unit = "mrad/s"
-reference_rate_dph = 0.0
-
-[signals]
-T = {{ topic = "/table", field = "temp_c" }}
-
-[grid]
-fit = "10s"
-evaluation = "2s"
-
-[models.temp_ls]
-role = "baseline"
-kind = "poly_ls"
-features = ["T"]
-terms = ["1", "T"]
-
-[models.temp_svr]
-role = "submodel"
-kind = "svr"
-features = ["T"]
-c = 10.0
-gamma = 0.5
-epsilon = 1.0
-solver = "smo"
-
-[models.fused]
-role = "fusion"
-kind = "fusion"
-members = ["temp_ls", "temp_svr"]
-rule = "simplex_ls"
-cv = {{ folds = 3, guard = "10s" }}
-{extra_models}
-[evaluation]
-bootstrap = {{ replicates = 20, block = "20s", seed = 7 }}
-allan = {{ adev_at = ["10s"] }}
-protocols = [
-  {{ kind = "chronological", dataset = "rov", train_fraction = 0.6 }},
-]
-"#,
-        path.display()
-    )
+    rov_pipeline(path, &ROV_TABLE, table, extra_models)
 }
 
 const CSV_TABLE: &str = "[datasets.rov.table]\ntime = \"t_s\"";
-
-fn run(dir: &Path, name: &str, text: &str) -> (std::process::Output, PathBuf) {
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).unwrap();
-    let out = dir.join(name);
-    let o = driftfuse(
-        &[
-            "run",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--cache",
-            dir.join("cache").to_str().unwrap(),
-            "-q",
-        ],
-        dir,
-    );
-    (o, out)
-}
-
-fn report(out: &Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
-}
 
 #[test]
 fn a_mavlink_table_in_mrad_per_s_runs_from_csv_from_a_european_export_and_from_its_import() {

@@ -44,6 +44,13 @@ pub struct Args {
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let chunk = TimeSpan::parse(&args.chunk).map_err(|e| anyhow::anyhow!("--chunk: {e}"))?;
+    if driftfuse_rosbag2::is_bag_path(&args.input) {
+        anyhow::bail!(
+            "{} is a ROS 2 bag: apply copies an MCAP log record for record; copy the bag first with `driftfuse import {} --out LOG.mcap`, then apply to LOG.mcap",
+            args.input.display(),
+            args.input.display()
+        );
+    }
     if args.out == args.input {
         anyhow::bail!(
             "--out is the input file {}; write the compensated log to another path",

@@ -1,4 +1,6 @@
 //! `driftfuse inspect FILE [--json] [--strict] [--verify] [--record-length-limit BYTES]`: what an MCAP file holds, field-aware.
+//! `driftfuse inspect BAG [--json] [--msg-path DIR]...`: the same for a ROS 2 SQLite3 bag, with
+//! where each topic's definition comes from.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -9,7 +11,7 @@ use driftfuse_mcap::{inspect, InspectOptions, InspectReport};
 /// Flags of `driftfuse inspect`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The MCAP file.
+    /// The MCAP file, or a ROS 2 bag (its directory, a `.db3` or its `metadata.yaml`).
     pub file: PathBuf,
     /// Print the stable JSON contract instead of text.
     #[arg(long)]
@@ -24,10 +26,68 @@ pub struct Args {
     /// against corrupt length fields. Raise it only for a genuine file with huge records.
     #[arg(long, value_name = "BYTES", value_parser = clap::value_parser!(u64).range(1..))]
     pub record_length_limit: Option<u64>,
+    /// Bags: a directory holding `PKG/msg/TYPE.msg` definitions of custom types (repeatable).
+    #[arg(long = "msg-path")]
+    pub msg_paths: Vec<PathBuf>,
+}
+
+/// `inspect` of a ROS 2 bag.
+fn run_bag(args: &Args) -> anyhow::Result<()> {
+    let bag = driftfuse_rosbag2::Bag::open(&args.file, &args.msg_paths)
+        .with_context(|| format!("cannot inspect {}", args.file.display()))?;
+    let report =
+        driftfuse_rosbag2::inspect(&bag, &driftfuse_mcap::decode::DecoderRegistry::builtin())
+            .with_context(|| format!("cannot inspect {}", args.file.display()))?;
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).context("serialising the report")?;
+        println!("{text}");
+        return Ok(());
+    }
+    let mut s = String::new();
+    let _ = writeln!(s, "bag:         {} (ROS 2, sqlite3)", report.path);
+    let _ = writeln!(s, "files:       {}", report.files.len());
+    for f in &report.files {
+        let _ = writeln!(s, "  {f}");
+    }
+    if let Some(d) = &report.ros_distro {
+        let _ = writeln!(s, "ros_distro:  {d}");
+    }
+    let _ = writeln!(s, "topics:      {}", report.topics.len());
+    for t in &report.topics {
+        let span = match (t.start_ns, t.end_ns) {
+            (Some(a), Some(b)) => format!(
+                "{} .. {} s ({} s)",
+                seconds(a.max(0) as u64),
+                seconds(b.max(0) as u64),
+                seconds((b - a).max(0) as u64)
+            ),
+            _ => "no messages".into(),
+        };
+        let rate = t
+            .rate_hz
+            .map_or_else(|| "-".into(), |h| format!("{h:.3} Hz"));
+        let def = t.definition.as_deref().unwrap_or("no definition");
+        let _ = writeln!(
+            s,
+            "  {}  [{}]  {}  {} msgs  {}  {}  definition: {}",
+            t.topic, t.type_name, t.serialization_format, t.messages, span, rate, def
+        );
+        if let Some(p) = &t.problem {
+            let _ = writeln!(s, "      problem: {p}");
+        }
+        if !t.fields.is_empty() {
+            let _ = writeln!(s, "      fields: {}", t.fields.join(", "));
+        }
+    }
+    print!("{s}");
+    Ok(())
 }
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if driftfuse_rosbag2::is_bag_path(&args.file) {
+        return run_bag(&args);
+    }
     let options = InspectOptions {
         strict: args.strict,
         verify_crc: args.verify,

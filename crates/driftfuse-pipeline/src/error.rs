@@ -77,6 +77,14 @@ pub enum PipelineError {
         /// The table reader's error (it names the file, line and column).
         source: Box<driftfuse_table::TableError>,
     },
+    /// A dataset given as a ROS 2 bag could not be read.
+    #[error("dataset `{dataset}`: reading the ROS 2 bag")]
+    Bag {
+        /// Dataset name.
+        dataset: String,
+        /// The bag reader's error (it names the file, topic, type or row).
+        source: Box<driftfuse_rosbag2::BagError>,
+    },
     /// A dataset could not be read.
     #[error("dataset `{dataset}`: reading {}", .path.display())]
     Ingest {

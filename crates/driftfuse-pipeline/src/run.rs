@@ -326,7 +326,35 @@ fn model_err(
     }
 }
 
+/// The content id of a dataset file; of a bag directory, the hash of its `.db3` files' names
+/// and hashes in name order (the metadata.yaml is left out: rosbag2 rewrites it on reindex).
 pub(crate) fn sha256_file(path: &Path) -> Result<String, PipelineError> {
+    use sha2::Digest;
+    if path.is_dir() {
+        let entries = std::fs::read_dir(path).map_err(|source| PipelineError::Io {
+            what: "listing",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut files: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|f| f.extension().is_some_and(|e| e.eq_ignore_ascii_case("db3")))
+            .collect();
+        files.sort();
+        let mut h = sha2::Sha256::new();
+        for f in &files {
+            let name = f
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+            h.update(format!("{name} {}\n", sha256_one_file(f)?).as_bytes());
+        }
+        return Ok(hex(&h.finalize()));
+    }
+    sha256_one_file(path)
+}
+
+fn sha256_one_file(path: &Path) -> Result<String, PipelineError> {
     use sha2::Digest;
     use std::io::Read;
     let mut f = std::fs::File::open(path).map_err(|source| PipelineError::Io {
@@ -577,7 +605,7 @@ fn resolve_dataset(
     // A table has no metadata records: [gyro] says everything. A damaged file's metadata may
     // be in the lost part: with `damaged = "use_readable"` it is then read as having none.
     let use_readable = p.spec.datasets[name].damaged == crate::spec::DamagedPolicy::UseReadable;
-    let meta = if driftfuse_table::is_table_path(&file) {
+    let meta = if driftfuse_table::is_table_path(&file) || driftfuse_rosbag2::is_bag_path(&file) {
         Vec::new()
     } else {
         let read = if use_readable {
@@ -784,6 +812,13 @@ fn ingest_one(
             units: BTreeMap::new(),
         });
     }
+    if driftfuse_rosbag2::is_bag_path(&info.file) {
+        return Ok(Ingested {
+            frames: read_bag_signals(p, info, specs, decoders)?,
+            damage: None,
+            units: BTreeMap::new(),
+        });
+    }
     let set = read_signals_with(&info.file, specs, &ReadOptions::default(), decoders).map_err(
         |source| PipelineError::Ingest {
             dataset: info.name.clone(),
@@ -857,6 +892,31 @@ fn damage_note(
         "`{}` is damaged at byte {} ({}): {} messages read{lost}, {} chunk(s) and {} bytes unread; {span}",
         info.name, d.offset, d.reason, d.messages_read, d.chunks_lost, d.bytes_unread
     ))
+}
+
+/// The signals of a ROS 2 bag dataset, its custom definitions under the dataset's `msg_paths`.
+fn read_bag_signals(
+    p: &Pipeline,
+    info: &DatasetInfo,
+    specs: &[SignalSpec],
+    decoders: &DecoderRegistry,
+) -> Result<Vec<(String, DataFrame)>, PipelineError> {
+    let msg_paths: Vec<PathBuf> = p.spec.datasets[&info.name]
+        .msg_paths
+        .iter()
+        .map(|d| p.resolve(d))
+        .collect();
+    let bag_err = |source| PipelineError::Bag {
+        dataset: info.name.clone(),
+        source: Box::new(source),
+    };
+    let bag = driftfuse_rosbag2::Bag::open(&info.file, &msg_paths).map_err(bag_err)?;
+    let set = driftfuse_rosbag2::read_signals(&bag, specs, decoders).map_err(bag_err)?;
+    Ok(set
+        .signals
+        .into_iter()
+        .map(|s| (s.spec.name, s.frame))
+        .collect())
 }
 
 /// The signals of a table dataset: each spec's field a column of the table, read as the

@@ -60,10 +60,17 @@ pub struct DatasetSource {
     /// cache.
     #[serde(default)]
     pub sim: Option<String>,
-    /// An MCAP file, or a table (`.csv`, `.tsv`, `.txt`, read as `table` says), relative to
-    /// the pipeline file.
+    /// An MCAP file, a ROS 2 SQLite3 bag (its directory, a `.db3` file or its
+    /// `metadata.yaml`), or a table (`.csv`, `.tsv`, `.txt`, read as `table` says), relative
+    /// to the pipeline file.
     #[serde(default)]
     pub path: Option<String>,
+    /// For a ROS 2 bag `path`: directories holding `PKG/msg/TYPE.msg` definitions of the
+    /// bag's custom message types (relative to the pipeline file), searched before the
+    /// built-in std_msgs, geometry_msgs, sensor_msgs, nav_msgs and builtin_interfaces ones.
+    /// Humble's bags carry no definitions; a newer rosbag2's bag brings its own, used first.
+    #[serde(default)]
+    pub msg_paths: Vec<String>,
     /// How to read a table `path`: its time column; its other columns are the fields of
     /// `table.topic` (default `/table`), so `[gyro]` and `[signals]` name them as `topic` +
     /// `field` exactly as in the MCAP `driftfuse import` writes from the same table.
@@ -980,6 +987,7 @@ impl Pipeline {
                 }
                 (None, Some(p)) => {
                     let table = driftfuse_table::is_table_path(std::path::Path::new(p));
+                    self.check_msg_paths(name, p, &d.msg_paths)?;
                     if table && d.table.is_none() {
                         return Err(self.err(
                             &k(&["datasets", name, "path"]),
@@ -1040,6 +1048,39 @@ impl Pipeline {
     }
 
     /// `[gyro]`: its unit or pulse equivalent, and what each dataset needs of it.
+    /// `msg_paths` of a dataset read from `path`: only for a ROS 2 bag, each a directory.
+    fn check_msg_paths(
+        &self,
+        name: &str,
+        path: &str,
+        dirs: &[String],
+    ) -> Result<(), PipelineError> {
+        if dirs.is_empty() {
+            return Ok(());
+        }
+        let k = key;
+        if !driftfuse_rosbag2::is_bag_path(&self.resolve(path)) {
+            return Err(self.err(
+                &k(&["datasets", name, "msg_paths"]),
+                format!("`msg_paths` applies to a ROS 2 bag (a .db3 file or a bag directory), not {path}"),
+                Some("remove msg_paths; an MCAP file carries its own schemas".into()),
+            ));
+        }
+        for (i, d) in dirs.iter().enumerate() {
+            let at = self.resolve(d);
+            if !at.is_dir() {
+                let mut seg = k(&["datasets", name, "msg_paths"]);
+                seg.push(Seg::Index(i));
+                return Err(self.err(
+                    &seg,
+                    format!("message path {} is not a directory", at.display()),
+                    Some("give a directory holding PKG/msg/TYPE.msg files (relative to the pipeline file)".into()),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn check_gyro(&self) -> Result<(), PipelineError> {
         let s = &self.spec;
         let k = key;
