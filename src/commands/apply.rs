@@ -27,12 +27,14 @@ pub struct Args {
     /// Output MCAP (written to a temporary file, renamed when complete).
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Topic of the predicted bias.
-    #[arg(long, default_value = DEFAULT_BIAS_TOPIC)]
-    pub bias_topic: String,
-    /// Topic of the compensated rate.
-    #[arg(long, default_value = DEFAULT_COMPENSATED_TOPIC)]
-    pub compensated_topic: String,
+    /// Topic of the predicted bias (default /driftfuse/bias_dph; for one axis of a
+    /// multi-axis run, `--training-set rov@x`, /driftfuse/x/bias_dph).
+    #[arg(long)]
+    pub bias_topic: Option<String>,
+    /// Topic of the compensated rate (default /driftfuse/compensated_rate_dph, or
+    /// /driftfuse/x/compensated_rate_dph for axis x).
+    #[arg(long)]
+    pub compensated_topic: Option<String>,
     /// Span of log resampled at once, a whole number of grid periods (bounds memory).
     #[arg(long, default_value = "1h")]
     pub chunk: String,
@@ -57,11 +59,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.input.display()
         );
     }
+    // One axis of a multi-axis run publishes under its own namespace, so the axes of one log
+    // can be applied one after the other into one file.
+    let axis = args
+        .training_set
+        .as_deref()
+        .and_then(|t| driftfuse_runfile::split_axis(t).1)
+        .map(str::to_string);
+    let topic = |given: Option<String>, default: &str| {
+        given.unwrap_or_else(|| match &axis {
+            Some(a) => default.replacen("/driftfuse/", &format!("/driftfuse/{a}/"), 1),
+            None => default.to_string(),
+        })
+    };
     let opts = ApplyOptions {
+        bias_topic: topic(args.bias_topic, DEFAULT_BIAS_TOPIC),
+        compensated_topic: topic(args.compensated_topic, DEFAULT_COMPENSATED_TOPIC),
         training_set: args.training_set,
         row: args.row,
-        bias_topic: args.bias_topic,
-        compensated_topic: args.compensated_topic,
         chunk,
         ..ApplyOptions::new(args.model, args.input, args.out)
     };

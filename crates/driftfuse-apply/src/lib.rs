@@ -424,11 +424,21 @@ impl Plan {
             .map(|f| FeatureExpr::parse(f).map_err(|e| bad(format!("feature `{f}`: {e}"))))
             .collect::<Result<_, _>>()?;
         let signals = derive.signals_of(&features);
-        let mut specs = vec![SignalSpec::new(
-            "gyro",
-            &inputs.gyro.topic,
-            &inputs.gyro.field,
-        )];
+        // A multi-axis run's training set `LABEL@AXIS` reads that axis's field.
+        let gyro_field = inputs.gyro.field_for(&sel.training_set).ok_or_else(|| {
+            bad(format!(
+                "training set `{}` names an axis that inputs.gyro.axes does not list ({})",
+                sel.training_set,
+                inputs
+                    .gyro
+                    .axes
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
+        let mut specs = vec![SignalSpec::new("gyro", &inputs.gyro.topic, gyro_field)];
         for s in &signals {
             let c = inputs.signals.get(s).ok_or_else(|| {
                 bad(format!(
@@ -437,9 +447,11 @@ impl Plan {
             })?;
             specs.push(SignalSpec::new(s, &c.topic, &c.field));
         }
-        // The training set's datasets: its label is `a+b`, a split side `a[..0.5]`.
+        // The training set's datasets: its label is `a+b`, a split side `a[..0.5]`, one axis of
+        // several `a@x`.
         let mut datasets = Vec::new();
         for part in sel.training_set.split('+') {
+            let part = driftfuse_runfile::split_axis(part).0;
             let name = part.split('[').next().unwrap_or(part);
             if let Some(d) = inputs.datasets.get(name) {
                 datasets.push((name.to_string(), d.clone()));

@@ -237,6 +237,13 @@ fn run_models_file(p: &Pipeline, outcome: &RunOutcome) -> RunModelsFile {
             topic: p.spec.gyro.topic.clone(),
             field: p.spec.gyro.field.clone(),
             unit: p.spec.gyro.unit,
+            axes: p
+                .spec
+                .gyro
+                .axis_fields()
+                .into_iter()
+                .filter_map(|(a, f)| a.map(|a| (a, f)))
+                .collect(),
         },
         signals: p
             .spec

@@ -872,12 +872,13 @@ fn damage_note(
             hint: format!("to use the readable part, add damaged = \"use_readable\" to [datasets.{}] (every evaluation that uses it then says what was lost); or repair the file (driftfuse inspect shows the damage)", info.name),
         });
     }
-    let gyro_end = set
-        .get("gyro")
-        .and_then(|s| s.frame.column(TIME_COLUMN).ok()?.i64().ok()?.last());
-    let gyro_start = set
-        .get("gyro")
-        .and_then(|s| s.frame.column(TIME_COLUMN).ok()?.i64().ok()?.first());
+    // The gyro (its first axis, for a multi-axis gyro).
+    let gyro = set
+        .signals
+        .iter()
+        .find(|s| driftfuse_runfile::split_axis(&s.spec.name).0 == GYRO);
+    let gyro_end = gyro.and_then(|s| s.frame.column(TIME_COLUMN).ok()?.i64().ok()?.last());
+    let gyro_start = gyro.and_then(|s| s.frame.column(TIME_COLUMN).ok()?.i64().ok()?.first());
     let span = match (gyro_start, gyro_end) {
         (Some(a), Some(b)) => format!(
             "the gyro is readable for {:.2} h from its first sample; what followed is lost",
@@ -1014,8 +1015,13 @@ pub fn run(
 ) -> Result<RunOutcome, PipelineError> {
     let mut timings: Vec<(String, f64)> = Vec::new();
     let mut clock = Instant::now();
+    // A stage met again (once per gyro axis) adds to its first entry.
     let mut lap = |what: &str, timings: &mut Vec<(String, f64)>| {
-        timings.push((what.to_string(), clock.elapsed().as_secs_f64()));
+        let dt = clock.elapsed().as_secs_f64();
+        match timings.iter_mut().find(|(w, _)| w == what) {
+            Some((_, t)) => *t += dt,
+            None => timings.push((what.to_string(), dt)),
+        }
         clock = Instant::now();
     };
     check_overrides(p, opts)?;
@@ -1028,28 +1034,40 @@ pub fn run(
     lap("datasets", &mut timings);
     let frames = ingest_all(p, &mut infos, &opts.decoders, progress)?;
     lap("ingest", &mut timings);
-    let (plans, seg_sources) = expand_protocols(p, &frames, &infos)?;
-    let segments = resample_segments(p, &seg_sources, &frames, &mut infos, progress)?;
-    lap("resample", &mut timings);
     let derive_opts = p.derive_options();
     let order = p.model_order();
-    let mut fits = fit_all(p, &plans, &segments, &order, &derive_opts, progress)?;
-    lap("fit", &mut timings);
+    let mut fits = BTreeMap::new();
     let mut evaluations = Vec::new();
     let mut tables = Vec::new();
-    for (ei, pl) in plans.iter().enumerate() {
-        progress(Stage::Step(format!(
-            "evaluating {} on {}",
-            pl.protocol, pl.test
-        )));
-        let seg = &segments[&pl.test];
-        let models = fits.entry(pl.train.join("+")).or_default();
-        let (mut e, tb) = evaluate(p, pl, ei, seg, models, &order, &derive_opts)?;
-        note_damage(&mut e, pl, &seg_sources, &infos);
-        evaluations.push(e);
-        tables.push(tb);
+    let mut pooled_rows = Vec::new();
+    // Each gyro axis is a run of its own through the same stages (one pass without axes).
+    for (axis, _) in p.spec.gyro.axis_fields() {
+        let axis = axis.as_deref();
+        let frames = frames_for_axis(&frames, axis);
+        let (plans, seg_sources) = expand_protocols(p, &frames, &infos, axis)?;
+        let segments = resample_segments(p, &seg_sources, &frames, &mut infos, progress)?;
+        lap("resample", &mut timings);
+        let mut axis_fits = fit_all(p, &plans, &segments, &order, &derive_opts, progress)?;
+        lap("fit", &mut timings);
+        let first = evaluations.len();
+        for pl in &plans {
+            progress(Stage::Step(format!(
+                "evaluating {} on {}",
+                pl.protocol, pl.test
+            )));
+            let seg = &segments[&pl.test];
+            let models = axis_fits.entry(pl.train.join("+")).or_default();
+            let (mut e, tb) =
+                evaluate(p, pl, evaluations.len(), seg, models, &order, &derive_opts)?;
+            note_damage(&mut e, pl, &seg_sources, &infos);
+            e.axis = axis.map(str::to_string);
+            evaluations.push(e);
+            tables.push(tb);
+        }
+        lap("evaluate", &mut timings);
+        pooled_rows.extend(pooled(p, &plans, &evaluations[first..], &tables[first..])?);
+        fits.extend(axis_fits);
     }
-    lap("evaluate", &mut timings);
     let (models_report, models_out) = model_summaries(p, &fits);
     let rank_by = p
         .spec
@@ -1063,7 +1081,7 @@ pub fn run(
         description: p.spec.description.clone(),
         rank_by: rank_by.into(),
         method_notes: method_notes(p),
-        pooled: pooled(p, &plans, &evaluations, &tables)?,
+        pooled: pooled_rows,
         evaluations,
         models: models_report,
     };
@@ -1102,11 +1120,17 @@ fn ingest_all(
     decoders: &DecoderRegistry,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<BTreeMap<String, Vec<(String, DataFrame)>>, PipelineError> {
-    let mut specs = vec![SignalSpec::new(
-        "gyro",
-        &p.spec.gyro.topic,
-        &p.spec.gyro.field,
-    )];
+    // One gyro signal per axis: `gyro`, or `gyro@x`, `gyro@y`, ... (see frames_for_axis).
+    let mut specs: Vec<SignalSpec> = p
+        .spec
+        .gyro
+        .axis_fields()
+        .iter()
+        .map(|(axis, field)| {
+            let name = driftfuse_runfile::with_axis(GYRO, axis.as_deref());
+            SignalSpec::new(&name, &p.spec.gyro.topic, field)
+        })
+        .collect();
     for (n, s) in &p.spec.signals {
         specs.push(SignalSpec::new(n, &s.topic, &s.field));
     }
@@ -1140,6 +1164,26 @@ fn ingest_all(
     Ok(frames)
 }
 
+/// The name of the gyro signal every stage reads (`gyro@AXIS` per axis as ingested).
+const GYRO: &str = "gyro";
+
+/// The frames one axis's run reads: that axis's gyro as `gyro`, the other axes' left out;
+/// everything for a one-axis run.
+fn frames_for_axis(
+    frames: &BTreeMap<String, Vec<(String, DataFrame)>>,
+    axis: Option<&str>,
+) -> BTreeMap<String, Vec<(String, DataFrame)>> {
+    let pick = |(name, f): &(String, DataFrame)| match driftfuse_runfile::split_axis(name) {
+        (GYRO, Some(a)) if Some(a) == axis => Some((GYRO.to_string(), f.clone())),
+        (GYRO, Some(_)) => None,
+        _ => Some((name.clone(), f.clone())),
+    };
+    frames
+        .iter()
+        .map(|(d, signals)| (d.clone(), signals.iter().filter_map(pick).collect()))
+        .collect()
+}
+
 /// The evaluation protocols expanded into plans (a training set, a test segment) and the
 /// segments they name (a whole dataset, or one side of a chronological split). A new protocol
 /// is one arm here.
@@ -1147,12 +1191,16 @@ fn expand_protocols(
     p: &Pipeline,
     frames: &BTreeMap<String, Vec<(String, DataFrame)>>,
     infos: &[DatasetInfo],
+    axis: Option<&str>,
 ) -> Result<(Vec<Plan>, BTreeMap<String, SegmentSource>), PipelineError> {
     let mut plans: Vec<Plan> = Vec::new();
     let mut seg_sources: BTreeMap<String, SegmentSource> = BTreeMap::new();
+    // A segment's label: the dataset (or its split side), `@axis` for one axis of several.
+    let label = |l: String| driftfuse_runfile::with_axis(&l, axis);
     let whole = |d: &String, s: &mut BTreeMap<String, SegmentSource>| {
-        s.entry(d.clone()).or_insert((d.clone(), None));
-        d.clone()
+        let l = label(d.clone());
+        s.entry(l.clone()).or_insert((d.clone(), None));
+        l
     };
     for (group, pr) in p.spec.evaluation.protocols.iter().enumerate() {
         let plan = |train: Vec<String>, test: String, segment: &'static str, tests: String| Plan {
@@ -1179,8 +1227,8 @@ fn expand_protocols(
                     hint: "check the topics in [gyro] and [signals]".into(),
                 })?;
                 let at = lo + ((hi - lo) as f64 * train_fraction) as i64;
-                let a = format!("{dataset}[..{train_fraction}]");
-                let b = format!("{dataset}[{train_fraction}..]");
+                let a = label(format!("{dataset}[..{train_fraction}]"));
+                let b = label(format!("{dataset}[{train_fraction}..]"));
                 seg_sources.insert(a.clone(), (dataset.clone(), Some((at, true))));
                 seg_sources.insert(b.clone(), (dataset.clone(), Some((at, false))));
                 plans.push(plan(vec![a], b, "test", "the later part of the same run (same unit, same turn-on; the temperature envelope may differ)".into()));
@@ -1240,7 +1288,7 @@ fn resample_segments(
             }
         }
         let gyro = GyroSpec {
-            signal: "gyro".into(),
+            signal: GYRO.into(),
             scale: info.scale,
             reference_rate_dph: info.reference_rate_dph,
         };
@@ -2594,6 +2642,7 @@ fn evaluate(
         protocol: pl.protocol.into(),
         train: pl.train.clone(),
         dataset: seg.label.clone(),
+        axis: None,
         segment: pl.segment.into(),
         tests: pl.tests.clone(),
         rows_evaluated: g.rows_evaluated(),

@@ -185,8 +185,16 @@ pub enum SimGyro {
 pub struct GyroSignal {
     /// Topic.
     pub topic: String,
-    /// Field holding the pulse count (or the rate, with `unit`).
+    /// Field holding the pulse count (or the rate, with `unit`). With `axes`, a pattern
+    /// holding `{axis}` (`angular_velocity.{axis}`, `gyro_{axis}_mrad_s`).
     pub field: String,
+    /// The axes of a multi-axis gyro (a MEMS IMU's or an INS triad's `["x", "y", "z"]`): each
+    /// axis is the gyro of its own run through the same datasets, protocols and models, with
+    /// its own fitted models; its segments, training sets and rows are labelled `LABEL@AXIS`
+    /// (`rov[0.6..]@x`), and one model.json serves every axis (`apply --training-set
+    /// rov@y`). Left out: one axis, `field` as written.
+    #[serde(default)]
+    pub axes: Vec<String>,
     /// The gyro is logged as a rate in this unit (`"rad/s"`, `"deg/s"`, `"deg/h"`), e.g.
     /// `sensor_msgs/msg/Imu` `angular_velocity.z` in rad/s; left out: pulse counts.
     #[serde(default)]
@@ -203,6 +211,23 @@ pub struct GyroSignal {
     /// Site latitude, deg (for the Earth-rate reference of a vertical axis).
     #[serde(default)]
     pub latitude_deg: Option<f64>,
+}
+
+/// What `[gyro] field` holds where each axis label goes.
+pub const AXIS_PLACEHOLDER: &str = "{axis}";
+
+impl GyroSignal {
+    /// The gyro's axes with their fields: `[(None, field)]` for one axis, else one
+    /// `(Some(label), field with the label in place of {axis})` per axis.
+    pub fn axis_fields(&self) -> Vec<(Option<String>, String)> {
+        if self.axes.is_empty() {
+            return vec![(None, self.field.clone())];
+        }
+        self.axes
+            .iter()
+            .map(|a| (Some(a.clone()), self.field.replace(AXIS_PLACEHOLDER, a)))
+            .collect()
+    }
 }
 
 /// A numeric field of a topic.
@@ -1048,6 +1073,48 @@ impl Pipeline {
     }
 
     /// `[gyro]`: its unit or pulse equivalent, and what each dataset needs of it.
+    /// `[gyro] axes` and the `{axis}` pattern of `field` go together; labels are short names.
+    fn check_axes(&self) -> Result<(), PipelineError> {
+        let g = &self.spec.gyro;
+        let k = key;
+        let pattern = g.field.contains(AXIS_PLACEHOLDER);
+        if g.axes.is_empty() {
+            if pattern {
+                return Err(self.err(
+                    &k(&["gyro", "field"]),
+                    format!("`{}` holds {AXIS_PLACEHOLDER} but [gyro] names no axes", g.field),
+                    Some("add axes = [\"x\", \"y\", \"z\"] (the labels that replace {axis}), or write the field out".into()),
+                ));
+            }
+            return Ok(());
+        }
+        if !pattern {
+            return Err(self.err(
+                &k(&["gyro", "field"]),
+                format!("[gyro] names axes but `{}` has no {AXIS_PLACEHOLDER} to put them in", g.field),
+                Some("write the field as a pattern, e.g. \"angular_velocity.{axis}\" or \"gyro_{axis}_mrad_s\"".into()),
+            ));
+        }
+        for (i, a) in g.axes.iter().enumerate() {
+            let mut at = k(&["gyro", "axes"]);
+            at.push(Seg::Index(i));
+            let ok = !a.is_empty()
+                && a.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !ok {
+                return Err(self.err(
+                    &at,
+                    format!("axis label `{a}` must be letters, digits, `_` or `-`"),
+                    Some("labels name training sets and files, e.g. \"x\"".into()),
+                ));
+            }
+            if g.axes[..i].contains(a) {
+                return Err(self.err(&at, format!("axis `{a}` is named twice"), None));
+            }
+        }
+        Ok(())
+    }
+
     /// `msg_paths` of a dataset read from `path`: only for a ROS 2 bag, each a directory.
     fn check_msg_paths(
         &self,
@@ -1084,6 +1151,7 @@ impl Pipeline {
     fn check_gyro(&self) -> Result<(), PipelineError> {
         let s = &self.spec;
         let k = key;
+        self.check_axes()?;
         if s.gyro.unit.is_some() && s.gyro.pulse_equivalent_arcsec.is_some() {
             return Err(self.err(
                 &k(&["gyro", "unit"]),

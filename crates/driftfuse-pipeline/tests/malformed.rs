@@ -211,6 +211,14 @@ fn malformed_files_give_their_exact_errors() {
         ("rule = \"correlation\"", "rule = \"correlation\"\ngate = -0.5", "models.fused", "positive number of training-range widths"),
         // 57. an unknown gate word
         ("rule = \"correlation\"", "rule = \"correlation\"\ngate = \"on\"", "models.fused", "\"off\", \"auto\""),
+        // 58. a field pattern without axes
+        ("field = \"pulses\"", "field = \"pulses_{axis}\"", "(key `gyro.field`)", "but [gyro] names no axes"),
+        // 59. axes without a pattern
+        ("field = \"pulses\"", "field = \"pulses\"\naxes = [\"x\"]", "(key `gyro.field`)", "has no {axis} to put them in"),
+        // 60. an axis label that cannot name a training set
+        ("field = \"pulses\"", "field = \"pulses_{axis}\"\naxes = [\"x\", \"y z\"]", "(key `gyro.axes[1]`)", "must be letters, digits"),
+        // 61. an axis named twice
+        ("field = \"pulses\"", "field = \"pulses_{axis}\"\naxes = [\"x\", \"x\"]", "(key `gyro.axes[1]`)", "named twice"),
         // 44. TOML syntax error
         ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
     ];

@@ -366,6 +366,7 @@ mod tests {
                     protocol: "cross_dataset".into(),
                     train: vec!["train".into()],
                     dataset: ds.into(),
+                    axis: None,
                     segment: seg.into(),
                     tests: String::new(),
                     rows_evaluated: 100,

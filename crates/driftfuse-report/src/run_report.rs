@@ -42,6 +42,9 @@ pub struct Evaluation {
     pub train: Vec<String>,
     /// The evaluated dataset (segment) label.
     pub dataset: String,
+    /// The gyro axis (`[gyro] axes`) this evaluation judges; absent for a one-axis gyro.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<String>,
     /// `train` (in-sample) or `test` (held out).
     pub segment: String,
     /// What the protocol tests, in words (same run, same unit other run, other unit).

@@ -88,8 +88,46 @@ pub struct GyroInput {
     pub topic: String,
     /// Field path.
     pub field: String,
-    /// `rad/s`, `deg/s` or `deg/h` for a gyro logged as a rate; `None` for pulse counts.
+    /// The rate unit of a gyro logged as a rate (`mrad/s`, `deg/h`, ...); `None` for pulse counts.
     pub unit: Option<driftfuse_features::RateUnit>,
+    /// A multi-axis gyro: axis label → that axis's field (`field` is then the pattern). A
+    /// training set `LABEL@AXIS` reads its axis's field ([`split_axis`]).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub axes: BTreeMap<String, String>,
+}
+
+impl GyroInput {
+    /// The field the gyro of `training_set` is read from: its axis's for a `LABEL@AXIS` set,
+    /// else `field`. `None` when the set names an axis the file does not list.
+    pub fn field_for(&self, training_set: &str) -> Option<&str> {
+        match split_axis(training_set).1 {
+            Some(axis) => self.axes.get(axis).map(String::as_str),
+            None => Some(&self.field),
+        }
+    }
+}
+
+/// The separator of a segment or training-set label and its gyro axis: `rov[0.6..]@x`.
+pub const AXIS_SEPARATOR: char = '@';
+
+/// A label and the gyro axis it belongs to: `("rov[..0.6]", Some("x"))` for `rov[..0.6]@x`,
+/// `(label, None)` for a one-axis run. A training set of several segments (`a@x+b@x`) is one
+/// axis throughout; its last segment's axis is returned with everything before it.
+pub fn split_axis(label: &str) -> (&str, Option<&str>) {
+    match label.rsplit_once(AXIS_SEPARATOR) {
+        Some((base, axis)) if !axis.is_empty() && !axis.contains(['+', '[', ']']) => {
+            (base, Some(axis))
+        }
+        _ => (label, None),
+    }
+}
+
+/// `label@axis`, or `label` for a one-axis run.
+pub fn with_axis(label: &str, axis: Option<&str>) -> String {
+    match axis {
+        Some(a) => format!("{label}{AXIS_SEPARATOR}{a}"),
+        None => label.to_string(),
+    }
 }
 
 /// A signal's channel.
@@ -438,5 +476,32 @@ impl RunModels {
             artifact_format_version: artifact.format_version,
             sha256,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_labels_round_trip_and_choose_the_axis_field() {
+        assert_eq!(split_axis("rov[0.6..]@x"), ("rov[0.6..]", Some("x")));
+        assert_eq!(split_axis("a@y+b@y"), ("a@y+b", Some("y")));
+        assert_eq!(split_axis("rov[..0.6]"), ("rov[..0.6]", None));
+        assert_eq!(split_axis("rov@"), ("rov@", None));
+        assert_eq!(with_axis("rov", Some("z")), "rov@z");
+        assert_eq!(with_axis("rov", None), "rov");
+        let g = GyroInput {
+            topic: "/imu".into(),
+            field: "angular_velocity.{axis}".into(),
+            unit: None,
+            axes: [("x", "angular_velocity.x"), ("y", "angular_velocity.y")]
+                .into_iter()
+                .map(|(a, f)| (a.to_string(), f.to_string()))
+                .collect(),
+        };
+        assert_eq!(g.field_for("rov@y"), Some("angular_velocity.y"));
+        assert_eq!(g.field_for("rov@q"), None);
+        assert_eq!(g.field_for("rov"), Some("angular_velocity.{axis}"));
     }
 }
