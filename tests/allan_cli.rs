@@ -34,6 +34,23 @@ fn point(v: &serde_json::Value, m: u64) -> &serde_json::Value {
         .unwrap_or_else(|| panic!("no point m={m}"))
 }
 
+/// The top-level keys of a YAML file as PyYAML's `safe_load` reads them, each with its Python
+/// type (`key:float ...`, sorted); `None` where python3 or its yaml module is missing.
+fn pyyaml_types(path: &std::path::Path) -> Option<String> {
+    let script = "import sys, yaml\nd = yaml.safe_load(open(sys.argv[1]))\nprint(' '.join(f'{k}:{type(v).__name__}' for k, v in sorted(d.items())))";
+    let out = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(path)
+        .output()
+        .ok()?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() && stderr.contains("No module named") {
+        return None;
+    }
+    assert!(out.status.success(), "PyYAML refused the file: {stderr}");
+    Some(String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -751,6 +768,14 @@ fn filter_parameters_in_json_and_kalibr_yaml() {
     assert!(v["filter_note"].is_null());
 
     let text = std::fs::read_to_string(&yaml).unwrap();
+    // What Kalibr and OpenVINS do with it: PyYAML's safe_load, every figure a float.
+    match pyyaml_types(&yaml) {
+        Some(types) => assert_eq!(
+            types,
+            "gyroscope_noise_density:float gyroscope_random_walk:float rostopic:str update_rate:float"
+        ),
+        None => eprintln!("skipped the PyYAML check: no python3 with yaml"),
+    }
     let mut keys = std::collections::BTreeMap::new();
     for line in text
         .lines()
