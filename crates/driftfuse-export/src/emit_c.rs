@@ -2,9 +2,10 @@
 
 use std::fmt::Write as _;
 
-use crate::lower::{Body, Combine, FNode, FeatureDag, Func, ModelIr};
+use crate::lower::{op_char, powi_exponent, Body, Combine, FeatureDag, Func, ModelIr};
 use crate::num::{approx, c_hex, rust_lit};
 use crate::Header;
+use driftfuse_features::GraphNode;
 
 /// Powers up to this are written as inline multiplications; higher ones call a helper loop.
 const INLINE_POWER: u32 = 16;
@@ -421,13 +422,13 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
         o.push_str("    int64_t k; /* grid bins since the first present bin, -1 before it */\n");
         for (i, n) in d.nodes.iter().enumerate() {
             match n {
-                FNode::Slope { width, .. } => {
+                GraphNode::Slope { bins: width, .. } => {
                     let _ = writeln!(o, "    df_{id}_sums sums{i};\n    double ring{i}[{width}];");
                 }
-                FNode::Lag { m, .. } => {
+                GraphNode::Lag { bins: m, .. } => {
                     let _ = writeln!(o, "    double lag{i}[{m}];");
                 }
-                FNode::FromStart(_) => {
+                GraphNode::FromStart(_) => {
                     let _ = writeln!(
                         o,
                         "    double ref{i}; /* first defined value, NaN before */"
@@ -496,13 +497,12 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
 }
 
 fn emit_state(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
-    let has_slope = d.nodes.iter().any(|n| matches!(n, FNode::Slope { .. }));
-    let has_lag = d.nodes.iter().any(|n| matches!(n, FNode::Lag { .. }));
-    let has_from_start = d.nodes.iter().any(|n| matches!(n, FNode::FromStart(_)));
-    let big_pow = d
-        .nodes
-        .iter()
-        .any(|n| matches!(n, FNode::Powi(_, p) if p.unsigned_abs() > INLINE_POWER));
+    let has_slope = d.nodes.iter().any(|n| matches!(n, GraphNode::Slope { .. }));
+    let has_lag = d.nodes.iter().any(|n| matches!(n, GraphNode::Lag { .. }));
+    let has_from_start = d.nodes.iter().any(|n| matches!(n, GraphNode::FromStart(_)));
+    let big_pow = d.nodes.iter().any(
+        |n| matches!(n, GraphNode::Pow(_, p) if powi_exponent(*p).unsigned_abs() > INLINE_POWER),
+    );
     o.push_str("\n/* ---- feature derivation ---- */\n\n");
     if big_pow {
         let _ = writeln!(
@@ -620,8 +620,8 @@ static double df_{id}_from_start(double *ref, double a)
         .iter()
         .enumerate()
         .filter_map(|(i, n)| match n {
-            FNode::Slope { width, .. } => Some((format!("ring{i}"), *width)),
-            FNode::Lag { m, .. } => Some((format!("lag{i}"), *m)),
+            GraphNode::Slope { bins: width, .. } => Some((format!("ring{i}"), *width)),
+            GraphNode::Lag { bins: m, .. } => Some((format!("lag{i}"), *m)),
             _ => None,
         })
         .collect();
@@ -631,10 +631,10 @@ static double df_{id}_from_start(double *ref, double a)
     o.push_str("    st->k = -1;\n");
     for (i, n) in d.nodes.iter().enumerate() {
         match n {
-            FNode::Slope { .. } => {
+            GraphNode::Slope { .. } => {
                 let _ = writeln!(o, "    st->sums{i} = df_{id}_sums0;");
             }
-            FNode::FromStart(_) => {
+            GraphNode::FromStart(_) => {
                 let _ = writeln!(o, "    st->ref{i} = NAN;");
             }
             _ => {}
@@ -666,11 +666,12 @@ static double df_{id}_from_start(double *ref, double a)
     for (i, n) in d.nodes.iter().enumerate() {
         let v = |k: &usize| format!("v{k}");
         let rhs = match n {
-            FNode::Signal(j) => format!("hole ? NAN : s[{j}]; /* {} */", d.signals[*j]),
-            FNode::Const(x) => format!("{};", c_hex(*x)),
-            FNode::Neg(a) => format!("-{};", v(a)),
-            FNode::Bin(op, a, b) => format!("{} {op} {};", v(a), v(b)),
-            FNode::Powi(a, p) => {
+            GraphNode::Signal(j) => format!("hole ? NAN : s[{j}]; /* {} */", d.signals[*j]),
+            GraphNode::Const(x) => format!("{};", c_hex(*x)),
+            GraphNode::Neg(a) => format!("-{};", v(a)),
+            GraphNode::Bin(op, a, b) => format!("{} {} {};", v(a), op_char(*op), v(b)),
+            GraphNode::Pow(a, p) => {
+                let p = &powi_exponent(*p);
                 let m = p.unsigned_abs();
                 if m > INLINE_POWER {
                     format!("df_{id}_powi({}, {p});", v(a))
@@ -682,17 +683,18 @@ static double df_{id}_from_start(double *ref, double a)
                     format!("{};", powi_expr(&v(a), m))
                 }
             }
-            FNode::Mean(args) => {
+            GraphNode::Mean(args) => {
                 let mut acc = "0.0".to_string();
                 for a in args {
                     acc = format!("({acc} + {})", v(a));
                 }
                 format!("{acc} / {};", c_hex(args.len() as f64))
             }
-            FNode::Lag { arg, m } => format!("df_{id}_lag(st->lag{i}, {m}, st->k, {});", v(arg)),
-            FNode::FromStart(a) => format!("df_{id}_from_start(&st->ref{i}, {});", v(a)),
-            FNode::Slope { arg, width, need } => format!(
-                "df_{id}_slope(&st->sums{i}, st->ring{i}, {width}, {need}, {}, st->k, {}); /* period {} */",
+            GraphNode::Lag { arg, bins: m } => format!("df_{id}_lag(st->lag{i}, {m}, st->k, {});", v(arg)),
+            GraphNode::FromStart(a) => format!("df_{id}_from_start(&st->ref{i}, {});", v(a)),
+            GraphNode::Slope { arg, bins: width } => format!(
+                "df_{id}_slope(&st->sums{i}, st->ring{i}, {width}, {}, {}, st->k, {}); /* period {} */",
+                d.slope_need(*width),
                 c_hex(d.period_s),
                 v(arg),
                 d.period

@@ -3,9 +3,10 @@
 use std::fmt::Write as _;
 
 use crate::emit_c::{dot_lines, gate_lines, powi_expr, Lang};
-use crate::lower::{Body, Combine, FNode, FeatureDag, ModelIr};
+use crate::lower::{op_char, powi_exponent, Body, Combine, FeatureDag, ModelIr};
 use crate::num::{approx, rust_lit};
 use crate::Header;
+use driftfuse_features::GraphNode;
 
 fn list(out: &mut String, decl: &str, values: &[f64], per_line: usize) {
     let _ = writeln!(out, "{decl} = [");
@@ -201,8 +202,8 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
 }
 
 fn emit_state(o: &mut String, d: &FeatureDag) {
-    let has_slope = d.nodes.iter().any(|n| matches!(n, FNode::Slope { .. }));
-    let has_lag = d.nodes.iter().any(|n| matches!(n, FNode::Lag { .. }));
+    let has_slope = d.nodes.iter().any(|n| matches!(n, GraphNode::Slope { .. }));
+    let has_lag = d.nodes.iter().any(|n| matches!(n, GraphNode::Lag { .. }));
     let ns = d.signals.len();
     let names: Vec<String> = d.signals.iter().map(|s| format!("{s:?}")).collect();
     let _ = writeln!(
@@ -280,7 +281,7 @@ fn slope(s: &mut Sums, ring: &mut [f64], need: i64, period_s: f64, k: i64, a: f6
 ",
         );
     }
-    if d.nodes.iter().any(|n| matches!(n, FNode::FromStart(_))) {
+    if d.nodes.iter().any(|n| matches!(n, GraphNode::FromStart(_))) {
         o.push_str(
             "/// `a` minus its first defined value (NaN before it).
 fn from_start(r: &mut f64, a: f64) -> f64 {
@@ -314,13 +315,13 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
     o.push_str("/// The feature derivation's state: one per gyro.\n#[derive(Clone, Debug)]\npub struct FeatureState {\n    /// Grid bins since the first present bin, -1 before it.\n    k: i64,\n");
     for (i, n) in d.nodes.iter().enumerate() {
         match n {
-            FNode::Slope { width, .. } => {
+            GraphNode::Slope { bins: width, .. } => {
                 let _ = writeln!(o, "    sums{i}: Sums,\n    ring{i}: [f64; {width}],");
             }
-            FNode::Lag { m, .. } => {
+            GraphNode::Lag { bins: m, .. } => {
                 let _ = writeln!(o, "    lag{i}: [f64; {m}],");
             }
-            FNode::FromStart(_) => {
+            GraphNode::FromStart(_) => {
                 let _ = writeln!(o, "    ref{i}: f64,");
             }
             _ => {}
@@ -329,16 +330,16 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
     o.push_str("}\n\nimpl Default for FeatureState {\n    fn default() -> Self {\n        Self::new()\n    }\n}\n\nimpl FeatureState {\n    /// A fresh state (before the first bin).\n    pub fn new() -> Self {\n        Self {\n            k: -1,\n");
     for (i, n) in d.nodes.iter().enumerate() {
         match n {
-            FNode::Slope { width, .. } => {
+            GraphNode::Slope { bins: width, .. } => {
                 let _ = writeln!(
                     o,
                     "            sums{i}: SUMS0,\n            ring{i}: [f64::NAN; {width}],"
                 );
             }
-            FNode::Lag { m, .. } => {
+            GraphNode::Lag { bins: m, .. } => {
                 let _ = writeln!(o, "            lag{i}: [f64::NAN; {m}],");
             }
-            FNode::FromStart(_) => {
+            GraphNode::FromStart(_) => {
                 let _ = writeln!(o, "            ref{i}: f64::NAN,");
             }
             _ => {}
@@ -357,25 +358,26 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
     for (i, n) in d.nodes.iter().enumerate() {
         let v = |k: &usize| format!("v{k}");
         let rhs = match n {
-            FNode::Signal(j) => format!(
+            GraphNode::Signal(j) => format!(
                 "if hole {{ f64::NAN }} else {{ s[{j}] }}; // {}",
                 d.signals[*j]
             ),
-            FNode::Const(x) => format!("{}f64;", rust_lit(*x)),
-            FNode::Neg(a) => format!("-{};", v(a)),
-            FNode::Bin(op, a, b) => format!("{} {op} {};", v(a), v(b)),
-            FNode::Powi(a, p) => format!("{}.powi({p});", v(a)),
-            FNode::Mean(args) => {
+            GraphNode::Const(x) => format!("{}f64;", rust_lit(*x)),
+            GraphNode::Neg(a) => format!("-{};", v(a)),
+            GraphNode::Bin(op, a, b) => format!("{} {} {};", v(a), op_char(*op), v(b)),
+            GraphNode::Pow(a, p) => format!("{}.powi({});", v(a), powi_exponent(*p)),
+            GraphNode::Mean(args) => {
                 let mut acc = "0.0f64".to_string();
                 for a in args {
                     acc = format!("({acc} + {})", v(a));
                 }
                 format!("{acc} / {};", rust_lit(args.len() as f64))
             }
-            FNode::Lag { arg, .. } => format!("lag(&mut self.lag{i}, k, {});", v(arg)),
-            FNode::FromStart(a) => format!("from_start(&mut self.ref{i}, {});", v(a)),
-            FNode::Slope { arg, need, .. } => format!(
-                "slope(&mut self.sums{i}, &mut self.ring{i}, {need}, {}, k, {}); // period {}",
+            GraphNode::Lag { arg, .. } => format!("lag(&mut self.lag{i}, k, {});", v(arg)),
+            GraphNode::FromStart(a) => format!("from_start(&mut self.ref{i}, {});", v(a)),
+            GraphNode::Slope { arg, bins } => format!(
+                "slope(&mut self.sums{i}, &mut self.ring{i}, {}, {}, k, {}); // period {}",
+                d.slope_need(*bins),
                 rust_lit(d.period_s),
                 v(arg),
                 d.period

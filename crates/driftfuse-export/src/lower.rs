@@ -6,10 +6,13 @@
 //! the emitted code reproduces `FittedModel::predict` and `driftfuse_features::derive` bit for
 //! bit when compiled without floating-point contraction.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
-use driftfuse_features::expr::{BinOp, Node};
-use driftfuse_features::{DeriveOptions, FeatureExpr, SlopeWindow, TimeSpan};
+use driftfuse_features::expr::BinOp;
+use driftfuse_features::{
+    slope_need, DeriveOptions, FeatureError, FeatureExpr, FeatureGraph, GraphNode, SlopeWindow,
+    TimeSpan,
+};
 use driftfuse_models::{FittedModel, WeightRuleSpec};
 
 use crate::ExportError;
@@ -447,52 +450,20 @@ fn lower_into(
     Ok(ir.funcs.len() - 1)
 }
 
-/// One per-bin node of the feature derivation.
-#[derive(Debug, Clone, PartialEq)]
-pub enum FNode {
-    /// Signal `j` of the input (NaN in a hole).
-    Signal(usize),
-    /// A number literal.
-    Const(f64),
-    /// `-a`.
-    Neg(usize),
-    /// `a + b` (`'+'`), `a - b` (`'-'`, also `grad`), `a * b`, `a / b`.
-    Bin(char, usize, usize),
-    /// `a^p`, `powi` order.
-    Powi(usize, i32),
-    /// `mean(args)`: `((0 + a) + b ...) / n`.
-    Mean(Vec<usize>),
-    /// The value `m` bins earlier.
-    Lag {
-        /// Argument node.
-        arg: usize,
-        /// Bins.
-        m: usize,
-    },
-    /// `a` minus its first defined value.
-    FromStart(usize),
-    /// Causal least-squares slope per second over `width` bins.
-    Slope {
-        /// Argument node.
-        arg: usize,
-        /// Window, bins.
-        width: usize,
-        /// Fewest finite bins for a defined slope.
-        need: usize,
-    },
+/// The symbol of a binary operator in both emitted languages.
+pub fn op_char(op: BinOp) -> char {
+    match op {
+        BinOp::Add => '+',
+        BinOp::Sub => '-',
+        BinOp::Mul => '*',
+        BinOp::Div => '/',
+    }
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-enum Key {
-    Signal(usize),
-    Const(u64),
-    Neg(usize),
-    Bin(char, usize, usize),
-    Powi(usize, i32),
-    Mean(Vec<usize>),
-    Lag(usize, usize),
-    FromStart(usize),
-    Slope(usize, usize, usize),
+/// The integral exponent of a [`GraphNode::Pow`] (checked integral within `i32` by
+/// [`lower_features`]).
+pub fn powi_exponent(p: f64) -> i32 {
+    p as i32
 }
 
 /// The feature derivation as a DAG: nodes in evaluation order, one output node per feature.
@@ -500,8 +471,8 @@ enum Key {
 pub struct FeatureDag {
     /// Input signals, in the order the caller passes them (driftfuse's `signals_of` order).
     pub signals: Vec<String>,
-    /// Nodes; every argument comes before its user.
-    pub nodes: Vec<FNode>,
+    /// Nodes (driftfuse-features' one lowering); every argument comes before its user.
+    pub nodes: Vec<GraphNode>,
     /// Output node of each feature, in the model's column order.
     pub outputs: Vec<usize>,
     /// Grid period.
@@ -510,6 +481,8 @@ pub struct FeatureDag {
     pub period_s: f64,
     /// `define`d names used, with their expressions.
     pub defines: BTreeMap<String, String>,
+    /// The run's `min_window_fraction` (a slope's fewest finite bins, [`slope_need`]).
+    pub min_window_fraction: f64,
 }
 
 impl FeatureDag {
@@ -519,24 +492,25 @@ impl FeatureDag {
         let mut o = Ops::default();
         for n in &self.nodes {
             match n {
-                FNode::Signal(_) | FNode::Const(_) | FNode::Lag { .. } => {}
-                FNode::Neg(_) | FNode::FromStart(_) => o.add += 1,
-                FNode::Bin(c, ..) => match c {
-                    '*' => o.mul += 1,
-                    '/' => o.div += 1,
-                    _ => o.add += 1,
+                GraphNode::Signal(_) | GraphNode::Const(_) | GraphNode::Lag { .. } => {}
+                GraphNode::Neg(_) | GraphNode::FromStart(_) => o.add += 1,
+                GraphNode::Bin(op, ..) => match op {
+                    BinOp::Mul => o.mul += 1,
+                    BinOp::Div => o.div += 1,
+                    BinOp::Add | BinOp::Sub => o.add += 1,
                 },
-                FNode::Powi(_, p) => {
+                GraphNode::Pow(_, p) => {
+                    let p = powi_exponent(*p);
                     o.mul += powi_muls(p.unsigned_abs());
-                    if *p < 0 {
+                    if p < 0 {
                         o.div += 1;
                     }
                 }
-                FNode::Mean(args) => {
+                GraphNode::Mean(args) => {
                     o.add += args.len() as u64;
                     o.div += 1;
                 }
-                FNode::Slope { .. } => {
+                GraphNode::Slope { .. } => {
                     // slide: 2 add (out) + 1 add (sxy) + add (in): 4 add, 1 mul; slope: 2 mul,
                     // 1 add, 2 div.
                     o.add += 5;
@@ -553,167 +527,22 @@ impl FeatureDag {
         self.nodes
             .iter()
             .map(|n| match n {
-                FNode::Lag { m, .. } => *m,
-                FNode::Slope { width, .. } => *width + 3,
-                FNode::FromStart(_) => 1,
-                _ => 0,
+                GraphNode::Lag { bins, .. } => *bins,
+                GraphNode::Slope { bins, .. } => *bins + 3,
+                GraphNode::FromStart(_) => 1,
+                GraphNode::Const(_)
+                | GraphNode::Signal(_)
+                | GraphNode::Neg(_)
+                | GraphNode::Bin(..)
+                | GraphNode::Pow(..)
+                | GraphNode::Mean(_) => 0,
             })
             .sum()
     }
-}
 
-struct DagBuilder<'a> {
-    options: &'a DeriveOptions,
-    period_ns: i64,
-    signals: Vec<String>,
-    nodes: Vec<FNode>,
-    seen: HashMap<Key, usize>,
-    active: Vec<String>,
-    used_defines: BTreeMap<String, String>,
-}
-
-impl DagBuilder<'_> {
-    fn intern(&mut self, key: Key, node: FNode) -> usize {
-        if let Some(&i) = self.seen.get(&key) {
-            return i;
-        }
-        self.nodes.push(node);
-        self.seen.insert(key, self.nodes.len() - 1);
-        self.nodes.len() - 1
-    }
-
-    fn bins(
-        &self,
-        feature: &str,
-        what: &str,
-        span: TimeSpan,
-        min: i64,
-    ) -> Result<usize, ExportError> {
-        let n = span.as_ns() / self.period_ns;
-        if span.as_ns() % self.period_ns != 0 || n < min {
-            return Err(ExportError::Feature {
-                feature: feature.into(),
-                reason: format!(
-                    "its {what} {span} is not a whole number (at least {min}) of grid periods of {}",
-                    TimeSpan::from_ns(self.period_ns).map_or_else(|| format!("{}ns", self.period_ns), |t| t.to_string())
-                ),
-                hint: "export for the other grid (--grid fit|evaluation), or export the model alone (--model-only)".into(),
-            });
-        }
-        Ok(n as usize)
-    }
-
-    fn node(&mut self, feature: &str, n: &Node) -> Result<usize, ExportError> {
-        Ok(match n {
-            Node::Number(x) => self.intern(Key::Const(x.to_bits()), FNode::Const(*x)),
-            Node::Signal { name, .. } => {
-                if let Some(def) = self.options.define.get(name) {
-                    if self.active.contains(name) {
-                        return Err(ExportError::Feature {
-                            feature: feature.into(),
-                            reason: format!("definition `{name}` refers back to itself"),
-                            hint: "break the cycle in the pipeline's `define`".into(),
-                        });
-                    }
-                    self.used_defines
-                        .insert(name.clone(), def.name().to_string());
-                    self.active.push(name.clone());
-                    let r = self.node(feature, def.root());
-                    self.active.pop();
-                    return r;
-                }
-                if name == driftfuse_features::BIAS_COLUMN
-                    || name == driftfuse_features::RATE_COLUMN
-                {
-                    return Err(ExportError::Feature {
-                        feature: feature.into(),
-                        reason: format!("`{name}` is the gyro output, not an input signal"),
-                        hint: "a feature may not read the target; fix the pipeline".into(),
-                    });
-                }
-                let j = self
-                    .signals
-                    .iter()
-                    .position(|s| s == name)
-                    .expect("signals_of lists every signal");
-                self.intern(Key::Signal(j), FNode::Signal(j))
-            }
-            Node::Neg(a) => {
-                let a = self.node(feature, a)?;
-                self.intern(Key::Neg(a), FNode::Neg(a))
-            }
-            Node::Binary(op, a, b) => {
-                let (a, b) = (self.node(feature, a)?, self.node(feature, b)?);
-                let c = match op {
-                    BinOp::Add => '+',
-                    BinOp::Sub => '-',
-                    BinOp::Mul => '*',
-                    BinOp::Div => '/',
-                };
-                self.intern(Key::Bin(c, a, b), FNode::Bin(c, a, b))
-            }
-            Node::Grad(a, b) => {
-                let (a, b) = (self.node(feature, a)?, self.node(feature, b)?);
-                self.intern(Key::Bin('-', a, b), FNode::Bin('-', a, b))
-            }
-            Node::Pow(a, p) => {
-                // driftfuse: `powi` for an integral exponent within i32, else `powf`.
-                if !(p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX)) {
-                    return Err(ExportError::Feature {
-                        feature: feature.into(),
-                        reason: format!("the exponent {p} is not an integer, and the exported code uses no libm beyond exp"),
-                        hint: "use an integer power in the pipeline, or export the model alone (--model-only)".into(),
-                    });
-                }
-                let a = self.node(feature, a)?;
-                let p = *p as i32;
-                self.intern(Key::Powi(a, p), FNode::Powi(a, p))
-            }
-            Node::Mean(args) => {
-                let mut ids = Vec::with_capacity(args.len());
-                for a in args {
-                    ids.push(self.node(feature, a)?);
-                }
-                self.intern(Key::Mean(ids.clone()), FNode::Mean(ids))
-            }
-            Node::Lag { arg, by, .. } => {
-                let m = self.bins(feature, "lag", *by, 1)?;
-                let a = self.node(feature, arg)?;
-                self.intern(Key::Lag(a, m), FNode::Lag { arg: a, m })
-            }
-            Node::FromStart(arg) => {
-                let a = self.node(feature, arg)?;
-                self.intern(Key::FromStart(a), FNode::FromStart(a))
-            }
-            Node::Slope { arg, window, .. } => {
-                if self.options.slope != SlopeWindow::Causal {
-                    return Err(ExportError::Feature {
-                        feature: feature.into(),
-                        reason: "the run's slope windows are centred: they read bins after the current one, which a real-time state machine cannot".into(),
-                        hint: "fit with `slope = \"causal\"` (the default) for firmware, or export the model alone (--model-only)".into(),
-                    });
-                }
-                let width = self.bins(feature, "window", *window, 2)?;
-                if width > MAX_WINDOW_BINS {
-                    return Err(ExportError::Feature {
-                        feature: feature.into(),
-                        reason: format!("its window spans {width} bins, more than the {MAX_WINDOW_BINS} the exported integer sums allow"),
-                        hint: "export for the coarser fit grid (--grid fit), or shorten the window".into(),
-                    });
-                }
-                let need =
-                    ((self.options.min_window_fraction * width as f64).ceil() as usize).max(2);
-                let a = self.node(feature, arg)?;
-                self.intern(
-                    Key::Slope(a, width, need),
-                    FNode::Slope {
-                        arg: a,
-                        width,
-                        need,
-                    },
-                )
-            }
-        })
+    /// Fewest finite bins of a slope over `width` bins ([`slope_need`]).
+    pub fn slope_need(&self, width: usize) -> usize {
+        slope_need(width, self.min_window_fraction)
     }
 }
 
@@ -754,25 +583,81 @@ pub fn lower_features(
         .map(|f| parse(f, f))
         .collect::<Result<_, _>>()?;
     let signals = options.signals_of(&exprs);
-    let mut b = DagBuilder {
-        options: &options,
-        period_ns: period.as_ns(),
-        signals,
-        nodes: Vec::new(),
-        seen: HashMap::new(),
-        active: Vec::new(),
-        used_defines: BTreeMap::new(),
-    };
-    let mut outputs = Vec::with_capacity(exprs.len());
-    for e in &exprs {
-        outputs.push(b.node(e.name(), e.root())?);
-    }
+    let graph = FeatureGraph::lower(&exprs, &options, period, &signals).map_err(|e| match e {
+        FeatureError::NotGridMultiple {
+            feature,
+            what,
+            span,
+            period,
+            min_periods,
+        } => ExportError::Feature {
+            feature,
+            reason: format!("its {what} {span} is not a whole number (at least {min_periods}) of grid periods of {period}"),
+            hint: "export for the other grid (--grid fit|evaluation), or export the model alone (--model-only)".into(),
+        },
+        other => ExportError::Feature {
+            feature: "(features)".into(),
+            reason: other.to_string(),
+            hint: "the model file is inconsistent; re-run the pipeline".into(),
+        },
+    })?;
+    check_exportable(&graph, &exprs, &options)?;
     Ok(FeatureDag {
-        signals: b.signals,
-        nodes: b.nodes,
-        outputs,
+        signals: graph.signals().to_vec(),
+        nodes: graph.nodes().to_vec(),
+        outputs: graph.outputs().to_vec(),
         period,
         period_s: period.as_secs_f64(),
-        defines: b.used_defines,
+        defines: graph.defines().clone(),
+        min_window_fraction,
     })
+}
+
+/// What a real-time state machine in plain C or Rust cannot evaluate as driftfuse does: a
+/// centred slope (it reads later bins), a non-integral power (no libm beyond `exp`), a window
+/// wider than the exact integer position sums allow.
+fn check_exportable(
+    graph: &FeatureGraph,
+    exprs: &[FeatureExpr],
+    options: &DeriveOptions,
+) -> Result<(), ExportError> {
+    for (i, n) in graph.nodes().iter().enumerate() {
+        let feature = || exprs[graph.origin(i)].name().to_string();
+        match n {
+            GraphNode::Slope { bins, .. } => {
+                if options.slope != SlopeWindow::Causal {
+                    return Err(ExportError::Feature {
+                        feature: feature(),
+                        reason: "the run's slope windows are centred: they read bins after the current one, which a real-time state machine cannot".into(),
+                        hint: "fit with `slope = \"causal\"` (the default) for firmware, or export the model alone (--model-only)".into(),
+                    });
+                }
+                if *bins > MAX_WINDOW_BINS {
+                    return Err(ExportError::Feature {
+                        feature: feature(),
+                        reason: format!("its window spans {bins} bins, more than the {MAX_WINDOW_BINS} the exported integer sums allow"),
+                        hint: "export for the coarser fit grid (--grid fit), or shorten the window".into(),
+                    });
+                }
+            }
+            GraphNode::Pow(_, p) => {
+                // driftfuse: `powi` for an integral exponent within i32, else `powf`.
+                if !(p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX)) {
+                    return Err(ExportError::Feature {
+                        feature: feature(),
+                        reason: format!("the exponent {p} is not an integer, and the exported code uses no libm beyond exp"),
+                        hint: "use an integer power in the pipeline, or export the model alone (--model-only)".into(),
+                    });
+                }
+            }
+            GraphNode::Const(_)
+            | GraphNode::Signal(_)
+            | GraphNode::Neg(_)
+            | GraphNode::Bin(..)
+            | GraphNode::Mean(_)
+            | GraphNode::Lag { .. }
+            | GraphNode::FromStart(_) => {}
+        }
+    }
+    Ok(())
 }

@@ -29,6 +29,7 @@ const FEATURES: &[&str] = &[
     "mean(T_a, T_b, I)",
     "pow(I, -2)",
     "d/dt(lag(I, 1min))@3min",
+    "from_start(I)",
 ];
 
 fn frame(t: &[i64], v: &[f64]) -> DataFrame {
@@ -148,9 +149,10 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
             "(T_a - 20)^3 / 1000 + -T_b * I",
             "pow(I, -2)",
             "d/dt(lag(I, 1min))@3min",
+            "from_start(I)",
         ]),
         spec(
-            serde_json::json!({"kind": "poly_ls", "terms": ["1", "(T_a - 20)^3 / 1000 + -T_b * I", "pow(I, -2)", "d/dt(lag(I, 1min))@3min"]}),
+            serde_json::json!({"kind": "poly_ls", "terms": ["1", "(T_a - 20)^3 / 1000 + -T_b * I", "pow(I, -2)", "d/dt(lag(I, 1min))@3min", "from_start(I)"]}),
         ),
     );
     let member = |name: &str, m: &(Vec<String>, ModelSpec)| serde_json::json!({"name": name, "features": m.0, "model": m.1});
@@ -551,4 +553,60 @@ fn exported_c_and_rust_reproduce_driftfuse_bit_for_bit() {
     }
     // --model-only builds without the state machine, too.
     build(&root, &run, "fused", true, cc.as_deref());
+}
+
+/// The features the bit-for-bit test above exports hold every kind of graph node the emitters
+/// accept (all but a non-integral power, which export refuses), so that test walks each kind
+/// through both emitters. Matched without a wildcard: a new node kind does not compile here.
+#[test]
+fn the_exported_features_hold_every_node_kind() {
+    use driftfuse_features::expr::BinOp;
+    use driftfuse_features::GraphNode;
+    let kind = |n: &GraphNode| match n {
+        GraphNode::Const(_) => "const",
+        GraphNode::Signal(_) => "signal",
+        GraphNode::Neg(_) => "neg",
+        GraphNode::Bin(BinOp::Add, ..) => "add",
+        GraphNode::Bin(BinOp::Sub, ..) => "sub",
+        GraphNode::Bin(BinOp::Mul, ..) => "mul",
+        GraphNode::Bin(BinOp::Div, ..) => "div",
+        GraphNode::Pow(_, p) if *p < 0.0 => "powi_negative",
+        GraphNode::Pow(..) => "powi",
+        GraphNode::Mean(_) => "mean",
+        GraphNode::Lag { .. } => "lag",
+        GraphNode::FromStart(_) => "from_start",
+        GraphNode::Slope { .. } => "slope",
+    };
+    let define: BTreeMap<String, String> = DEFINE
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    let o = options();
+    let dag = driftfuse_export::lower::lower_features(
+        &strings(FEATURES),
+        &define,
+        o.slope,
+        o.min_window_fraction,
+        aligned().period,
+    )
+    .expect("lower");
+    let kinds: std::collections::BTreeSet<&str> = dag.nodes.iter().map(kind).collect();
+    assert_eq!(
+        kinds.into_iter().collect::<Vec<_>>(),
+        [
+            "add",
+            "const",
+            "div",
+            "from_start",
+            "lag",
+            "mean",
+            "mul",
+            "neg",
+            "powi",
+            "powi_negative",
+            "signal",
+            "slope",
+            "sub"
+        ]
+    );
 }

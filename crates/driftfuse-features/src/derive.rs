@@ -1,6 +1,5 @@
 //! Evaluate feature expressions over an aligned table into a feature table.
 
-use std::cell::RefCell;
 use std::collections::BTreeMap;
 
 use ndarray::{Array1, Array2};
@@ -9,7 +8,8 @@ use polars::series::IsSorted;
 use serde::{Deserialize, Serialize};
 
 use crate::error::closest;
-use crate::expr::{BinOp, Node};
+use crate::expr::BinOp;
+use crate::graph::{FeatureGraph, GraphNode};
 use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
 use crate::{Aligned, FeatureError, FeatureExpr, TimeSpan};
 
@@ -247,13 +247,10 @@ pub fn derive(
     }
     let index: Vec<usize> = t.iter().map(|&x| ((x - t0) / period_ns) as usize).collect();
     let len = index.last().map_or(0, |k| k + 1);
-    let ctx = Ctx {
+    let grid = Grid {
         aligned,
         index: &index,
         len,
-        period: aligned.period,
-        options,
-        active: RefCell::new(Vec::new()),
     };
     for name in options.define.keys() {
         if aligned.signals.iter().any(|s| s == name)
@@ -266,10 +263,9 @@ pub fn derive(
         }
     }
 
-    let mut values = Vec::with_capacity(features.len());
-    for f in features {
-        values.push(ctx.eval(f, f.root())?);
-    }
+    let graph = FeatureGraph::lower(features, options, aligned.period, &aligned.signals)?;
+    let nodes = grid.evaluate(&graph, options)?;
+    let values: Vec<&Vec<f64>> = graph.outputs().iter().map(|&o| &nodes[o]).collect();
     let mut keep = Vec::with_capacity(index.len());
     let mut undefined = vec![0usize; features.len()];
     for &k in &index {
@@ -325,7 +321,7 @@ pub fn derive(
         columns.push(Column::new(f.name().into(), col));
     }
     for name in [RATE_COLUMN, BIAS_COLUMN] {
-        let src = ctx.column(name)?;
+        let src = grid.column(name)?;
         let col: Vec<f64> = keep.iter().map(|&k| src[k]).collect();
         columns.push(Column::new(name.into(), col));
     }
@@ -339,19 +335,15 @@ pub fn derive(
     })
 }
 
-struct Ctx<'a> {
+/// The aligned table on its full grid: row `r` of the table is grid position `index[r]`.
+struct Grid<'a> {
     aligned: &'a Aligned,
-    /// Grid position of each aligned row.
     index: &'a [usize],
     /// Grid length.
     len: usize,
-    period: TimeSpan,
-    options: &'a DeriveOptions,
-    /// Definitions being expanded, to catch cycles.
-    active: RefCell<Vec<String>>,
 }
 
-impl Ctx<'_> {
+impl Grid<'_> {
     /// A column of the aligned table spread onto the full grid, NaN in the holes.
     fn column(&self, name: &str) -> Result<Vec<f64>, FeatureError> {
         let ca = self
@@ -370,119 +362,70 @@ impl Ctx<'_> {
         Ok(out)
     }
 
-    /// Whole periods in `span`, at least `min`.
-    fn periods(
+    /// Every node of `graph` over the whole grid, in node order: the batch walker.
+    fn evaluate(
         &self,
-        f: &FeatureExpr,
-        what: &'static str,
-        span: TimeSpan,
-        min: i64,
-    ) -> Result<usize, FeatureError> {
-        whole_periods(self.period, f, what, span, min)
-    }
-
-    fn eval(&self, f: &FeatureExpr, node: &Node) -> Result<Vec<f64>, FeatureError> {
-        Ok(match node {
-            Node::Number(x) => vec![*x; self.len],
-            Node::Signal { name, pos } => {
-                if name == BIAS_COLUMN || name == RATE_COLUMN {
-                    return Err(f.error_at(
-                        *pos,
-                        format!(
-                            "`{name}` is the gyro output (the target); a feature may not read it"
-                        ),
-                        None,
-                    ));
-                }
-                if let Some(def) = self.options.define.get(name) {
-                    if self.active.borrow().contains(name) {
-                        let chain = self.active.borrow().join(" -> ");
-                        return Err(f.error_at(
-                            *pos,
-                            format!(
-                                "definition `{name}` refers back to itself ({chain} -> {name})"
-                            ),
-                            Some("break the cycle in `define`".into()),
-                        ));
-                    }
-                    self.active.borrow_mut().push(name.clone());
-                    let out = self.eval(def, def.root());
-                    self.active.borrow_mut().pop();
-                    return out;
-                }
-                if !self.aligned.signals.iter().any(|s| s == name) {
-                    let known = self
-                        .aligned
-                        .signals
+        graph: &FeatureGraph,
+        options: &DeriveOptions,
+    ) -> Result<Vec<Vec<f64>>, FeatureError> {
+        let period_s = graph.period().as_secs_f64();
+        let mut v: Vec<Vec<f64>> = Vec::with_capacity(graph.nodes().len());
+        for n in graph.nodes() {
+            let out = match n {
+                GraphNode::Const(x) => vec![*x; self.len],
+                GraphNode::Signal(j) => self.column(&graph.signals()[*j])?,
+                GraphNode::Neg(a) => v[*a].iter().map(|x| -x).collect(),
+                GraphNode::Bin(op, a, b) => {
+                    let op = *op;
+                    v[*a]
                         .iter()
-                        .chain(self.options.define.keys())
-                        .map(String::as_str);
-                    let hint = closest(name, known)
-                        .map(|s| format!("did you mean `{s}`?"))
-                        .unwrap_or_else(|| format!("signals: {}", self.aligned.signals.join(", ")));
-                    return Err(f.error_at(*pos, format!("unknown signal `{name}`"), Some(hint)));
+                        .zip(&v[*b])
+                        .map(|(x, y)| match op {
+                            BinOp::Add => x + y,
+                            BinOp::Sub => x - y,
+                            BinOp::Mul => x * y,
+                            BinOp::Div => x / y,
+                        })
+                        .collect()
                 }
-                self.column(name)?
-            }
-            Node::Neg(a) => self.eval(f, a)?.into_iter().map(|x| -x).collect(),
-            Node::Binary(op, a, b) => {
-                let (a, b) = (self.eval(f, a)?, self.eval(f, b)?);
-                let op = *op;
-                a.iter()
-                    .zip(&b)
-                    .map(|(x, y)| match op {
-                        BinOp::Add => x + y,
-                        BinOp::Sub => x - y,
-                        BinOp::Mul => x * y,
-                        BinOp::Div => x / y,
-                    })
-                    .collect()
-            }
-            Node::Grad(a, b) => {
-                let (a, b) = (self.eval(f, a)?, self.eval(f, b)?);
-                a.iter().zip(&b).map(|(x, y)| x - y).collect()
-            }
-            Node::Pow(a, p) => {
-                let a = self.eval(f, a)?;
-                let p = *p;
-                if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
-                    let n = p as i32;
-                    a.into_iter().map(|x| x.powi(n)).collect()
-                } else {
-                    a.into_iter().map(|x| x.powf(p)).collect()
-                }
-            }
-            Node::Mean(args) => {
-                let mut acc = vec![0.0; self.len];
-                for a in args {
-                    for (s, x) in acc.iter_mut().zip(self.eval(f, a)?) {
-                        *s += x;
+                GraphNode::Pow(a, p) => {
+                    let p = *p;
+                    if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
+                        let n = p as i32;
+                        v[*a].iter().map(|x| x.powi(n)).collect()
+                    } else {
+                        v[*a].iter().map(|x| x.powf(p)).collect()
                     }
                 }
-                let n = args.len() as f64;
-                acc.into_iter().map(|s| s / n).collect()
-            }
-            Node::Lag { arg, by, .. } => {
-                let m = self.periods(f, "lag", *by, 1)?;
-                let a = self.eval(f, arg)?;
-                (0..self.len)
-                    .map(|k| if k >= m { a[k - m] } else { f64::NAN })
-                    .collect()
-            }
-            Node::FromStart(arg) => {
-                let a = self.eval(f, arg)?;
-                // Rows before the first finite one are not finite themselves.
-                match a.iter().copied().find(|x| x.is_finite()) {
-                    Some(first) => a.into_iter().map(|x| x - first).collect(),
-                    None => vec![f64::NAN; self.len],
+                GraphNode::Mean(args) => {
+                    let mut acc = vec![0.0; self.len];
+                    for a in args {
+                        for (s, x) in acc.iter_mut().zip(&v[*a]) {
+                            *s += x;
+                        }
+                    }
+                    let n = args.len() as f64;
+                    acc.into_iter().map(|s| s / n).collect()
                 }
-            }
-            Node::Slope { arg, window, .. } => {
-                let n = self.periods(f, "window", *window, 2)?;
-                let a = self.eval(f, arg)?;
-                slope(&a, n, self.options, self.period.as_secs_f64())
-            }
-        })
+                GraphNode::Lag { arg, bins } => {
+                    let (a, m) = (&v[*arg], *bins);
+                    (0..self.len)
+                        .map(|k| if k >= m { a[k - m] } else { f64::NAN })
+                        .collect()
+                }
+                GraphNode::FromStart(arg) => {
+                    let a = &v[*arg];
+                    // Rows before the first finite one are not finite themselves.
+                    match a.iter().copied().find(|x| x.is_finite()) {
+                        Some(first) => a.iter().map(|x| x - first).collect(),
+                        None => vec![f64::NAN; self.len],
+                    }
+                }
+                GraphNode::Slope { arg, bins } => slope(&v[*arg], *bins, options, period_s),
+            };
+            v.push(out);
+        }
+        Ok(v)
     }
 }
 

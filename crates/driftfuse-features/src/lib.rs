@@ -107,6 +107,7 @@
 mod derive;
 mod error;
 pub mod expr;
+mod graph;
 mod resample;
 mod stream;
 mod timespan;
@@ -114,6 +115,7 @@ mod timespan;
 pub use derive::{derive, DeriveOptions, DeriveReport, FeatureTable, SlopeWindow};
 pub use error::FeatureError;
 pub use expr::FeatureExpr;
+pub use graph::{slope_need, FeatureGraph, GraphNode};
 pub use resample::{
     resample, Aligned, GapFill, GapReport, GyroScale, GyroSpec, RateUnit, ResampleSpec, SignalGaps,
     BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN, VALUE_COLUMN,

@@ -15,9 +15,9 @@
 
 use std::collections::VecDeque;
 
-use crate::derive::{whole_periods, WindowSums};
-use crate::error::closest;
-use crate::expr::{BinOp, Node};
+use crate::derive::WindowSums;
+use crate::expr::BinOp;
+use crate::graph::{slope_need, FeatureGraph, GraphNode};
 use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
 use crate::{DeriveOptions, FeatureError, FeatureExpr, SlopeWindow, TimeSpan};
 
@@ -32,7 +32,6 @@ enum Op {
     Input(usize),
     Neg(usize),
     Bin(BinOp, usize, usize),
-    Grad(usize, usize),
     Pow(usize, f64),
     Mean(Vec<usize>),
     /// `from_start`: the argument minus its first finite value, once seen (NaN before).
@@ -55,6 +54,37 @@ enum Op {
         /// The series' first finite value, once seen (derive's `y0`).
         y0: Option<f64>,
     },
+}
+
+impl Op {
+    /// The stream's state machine for one node of the graph: the per-row walker.
+    fn of(n: &GraphNode, options: &DeriveOptions) -> Op {
+        match n {
+            GraphNode::Const(x) => Op::Const(*x),
+            GraphNode::Signal(j) => Op::Input(*j),
+            GraphNode::Neg(a) => Op::Neg(*a),
+            GraphNode::Bin(op, a, b) => Op::Bin(*op, *a, *b),
+            GraphNode::Pow(a, p) => Op::Pow(*a, *p),
+            GraphNode::Mean(args) => Op::Mean(args.clone()),
+            GraphNode::FromStart(arg) => Op::FromStart {
+                arg: *arg,
+                first: None,
+            },
+            GraphNode::Lag { arg, bins } => Op::Lag {
+                arg: *arg,
+                bins: *bins,
+                ring: VecDeque::with_capacity(bins + 1),
+            },
+            GraphNode::Slope { arg, bins } => Op::Slope {
+                arg: *arg,
+                width: *bins,
+                need: slope_need(*bins, options.min_window_fraction) as i64,
+                ring: VecDeque::with_capacity(bins + 2),
+                sums: WindowSums::default(),
+                y0: None,
+            },
+        }
+    }
 }
 
 /// Streaming, bit-identical counterpart of [`derive()`](crate::derive()) for causal features.
@@ -130,24 +160,16 @@ impl FeatureStream {
                 });
             }
         }
-        let mut c = Compiler {
-            signals,
-            options,
-            period,
-            nodes: Vec::new(),
-            hist: Vec::new(),
-            active: Vec::new(),
-        };
-        let mut roots = Vec::with_capacity(features.len());
-        for f in features {
-            roots.push(c.compile(f, f.root())?);
-        }
-        let history_bins = roots.iter().map(|&r| c.hist[r]).max().unwrap_or(0);
-        let n = c.nodes.len();
+        let graph = FeatureGraph::lower(features, options, period, signals)?;
+        let nodes: Vec<Op> = graph.nodes().iter().map(|n| Op::of(n, options)).collect();
+        let hist = graph.history_bins();
+        let roots = graph.outputs().to_vec();
+        let history_bins = roots.iter().map(|&r| hist[r]).max().unwrap_or(0);
+        let n = nodes.len();
         Ok(FeatureStream {
             signals: signals.to_vec(),
             features: features.iter().map(|f| f.name().to_string()).collect(),
-            nodes: c.nodes,
+            nodes,
             roots,
             values: vec![f64::NAN; n],
             period_ns: period.as_ns(),
@@ -246,7 +268,6 @@ impl FeatureStream {
                         BinOp::Div => x / y,
                     }
                 }
-                Op::Grad(a, b) => done[*a] - done[*b],
                 Op::Pow(a, p) => {
                     let x = done[*a];
                     let p = *p;
@@ -318,144 +339,5 @@ impl FeatureStream {
             };
             rest[0] = v;
         }
-    }
-}
-
-struct Compiler<'a> {
-    signals: &'a [String],
-    options: &'a DeriveOptions,
-    period: TimeSpan,
-    nodes: Vec<Op>,
-    /// Per node: bins of history its value reads (windows and lags along the path, summed).
-    hist: Vec<usize>,
-    active: Vec<String>,
-}
-
-impl Compiler<'_> {
-    fn push(&mut self, op: Op) -> usize {
-        let h = match &op {
-            Op::Const(_) | Op::Input(_) => 0,
-            Op::Neg(a) | Op::Pow(a, _) | Op::FromStart { arg: a, .. } => self.hist[*a],
-            Op::Bin(_, a, b) | Op::Grad(a, b) => self.hist[*a].max(self.hist[*b]),
-            Op::Mean(args) => args.iter().map(|a| self.hist[*a]).max().unwrap_or(0),
-            Op::Lag { arg, bins, .. } => self.hist[*arg] + bins,
-            Op::Slope { arg, width, .. } => self.hist[*arg] + width - 1,
-        };
-        self.hist.push(h);
-        self.nodes.push(op);
-        self.nodes.len() - 1
-    }
-
-    fn periods(
-        &self,
-        f: &FeatureExpr,
-        what: &'static str,
-        span: TimeSpan,
-        min: i64,
-    ) -> Result<usize, FeatureError> {
-        whole_periods(self.period, f, what, span, min)
-    }
-
-    fn compile(&mut self, f: &FeatureExpr, node: &Node) -> Result<usize, FeatureError> {
-        Ok(match node {
-            Node::Number(x) => self.push(Op::Const(*x)),
-            Node::Signal { name, pos } => {
-                if name == BIAS_COLUMN || name == RATE_COLUMN {
-                    return Err(f.error_at(
-                        *pos,
-                        format!(
-                            "`{name}` is the gyro output (the target); a feature may not read it"
-                        ),
-                        None,
-                    ));
-                }
-                if let Some(def) = self.options.define.get(name) {
-                    if self.active.contains(name) {
-                        let chain = self.active.join(" -> ");
-                        return Err(f.error_at(
-                            *pos,
-                            format!(
-                                "definition `{name}` refers back to itself ({chain} -> {name})"
-                            ),
-                            Some("break the cycle in `define`".into()),
-                        ));
-                    }
-                    self.active.push(name.clone());
-                    let out = self.compile(def, def.root());
-                    self.active.pop();
-                    return out;
-                }
-                match self.signals.iter().position(|s| s == name) {
-                    Some(j) => self.push(Op::Input(j)),
-                    None => {
-                        let known = self
-                            .signals
-                            .iter()
-                            .chain(self.options.define.keys())
-                            .map(String::as_str);
-                        let hint = closest(name, known)
-                            .map(|s| format!("did you mean `{s}`?"))
-                            .unwrap_or_else(|| format!("signals: {}", self.signals.join(", ")));
-                        return Err(f.error_at(
-                            *pos,
-                            format!("unknown signal `{name}`"),
-                            Some(hint),
-                        ));
-                    }
-                }
-            }
-            Node::Neg(a) => {
-                let a = self.compile(f, a)?;
-                self.push(Op::Neg(a))
-            }
-            Node::Binary(op, a, b) => {
-                let a = self.compile(f, a)?;
-                let b = self.compile(f, b)?;
-                self.push(Op::Bin(*op, a, b))
-            }
-            Node::Grad(a, b) => {
-                let a = self.compile(f, a)?;
-                let b = self.compile(f, b)?;
-                self.push(Op::Grad(a, b))
-            }
-            Node::Pow(a, p) => {
-                let a = self.compile(f, a)?;
-                self.push(Op::Pow(a, *p))
-            }
-            Node::Mean(args) => {
-                let mut ids = Vec::with_capacity(args.len());
-                for a in args {
-                    ids.push(self.compile(f, a)?);
-                }
-                self.push(Op::Mean(ids))
-            }
-            Node::FromStart(a) => {
-                let arg = self.compile(f, a)?;
-                self.push(Op::FromStart { arg, first: None })
-            }
-            Node::Lag { arg, by, .. } => {
-                let bins = self.periods(f, "lag", *by, 1)?;
-                let arg = self.compile(f, arg)?;
-                self.push(Op::Lag {
-                    arg,
-                    bins,
-                    ring: VecDeque::with_capacity(bins + 1),
-                })
-            }
-            Node::Slope { arg, window, .. } => {
-                let width = self.periods(f, "window", *window, 2)?;
-                let arg = self.compile(f, arg)?;
-                let need = ((self.options.min_window_fraction * width as f64).ceil() as usize)
-                    .max(2) as i64;
-                self.push(Op::Slope {
-                    arg,
-                    width,
-                    need,
-                    ring: VecDeque::with_capacity(width + 2),
-                    sums: WindowSums::default(),
-                    y0: None,
-                })
-            }
-        })
     }
 }

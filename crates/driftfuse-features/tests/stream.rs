@@ -3,8 +3,10 @@
 
 use std::collections::BTreeMap;
 
+use driftfuse_features::expr::BinOp;
 use driftfuse_features::{
-    derive, Aligned, DeriveOptions, FeatureExpr, FeatureStream, GapReport, SlopeWindow, TimeSpan,
+    derive, Aligned, DeriveOptions, FeatureExpr, FeatureGraph, FeatureStream, GapReport, GraphNode,
+    SlopeWindow, TimeSpan,
 };
 use polars::prelude::{Column, DataFrame};
 
@@ -57,9 +59,9 @@ fn col(frame: &DataFrame, name: &str) -> Vec<f64> {
         .collect()
 }
 
-#[test]
-fn stream_gives_derives_bits_row_for_row() {
-    let features: Vec<FeatureExpr> = [
+/// Features holding every kind of graph node (checked by `every_node_kind_is_walked`).
+fn every_kind() -> Vec<FeatureExpr> {
+    [
         "T",
         "T^2",
         "d/dt(T)@5min",
@@ -73,15 +75,85 @@ fn stream_gives_derives_bits_row_for_row() {
         "I^0.5",
         "from_start(I)",
         "from_start(lag(T, 2min)) * 2",
+        "3.5",
     ]
     .iter()
     .map(|s| FeatureExpr::parse(s).expect("parse"))
-    .collect();
+    .collect()
+}
+
+fn define_t() -> BTreeMap<String, FeatureExpr> {
     let mut define = BTreeMap::new();
     define.insert(
         "T".to_string(),
         FeatureExpr::parse("mean(T_a, T_b)").expect("T"),
     );
+    define
+}
+
+/// The kind of a node, matched without a wildcard: a new kind of node does not compile here
+/// until this test (and so every walker it runs) knows it.
+fn kind(n: &GraphNode) -> &'static str {
+    match n {
+        GraphNode::Const(_) => "const",
+        GraphNode::Signal(_) => "signal",
+        GraphNode::Neg(_) => "neg",
+        GraphNode::Bin(BinOp::Add, ..) => "add",
+        GraphNode::Bin(BinOp::Sub, ..) => "sub",
+        GraphNode::Bin(BinOp::Mul, ..) => "mul",
+        GraphNode::Bin(BinOp::Div, ..) => "div",
+        GraphNode::Pow(_, p) if p.fract() == 0.0 => "powi",
+        GraphNode::Pow(..) => "powf",
+        GraphNode::Mean(_) => "mean",
+        GraphNode::Lag { .. } => "lag",
+        GraphNode::FromStart(_) => "from_start",
+        GraphNode::Slope { .. } => "slope",
+    }
+}
+
+/// The graph of `every_kind` holds every node kind, so the bit-for-bit comparison below walks
+/// each kind through both walkers (batch and stream).
+#[test]
+fn every_node_kind_is_walked() {
+    let options = DeriveOptions {
+        define: define_t(),
+        ..DeriveOptions::default()
+    };
+    let signals = ["T_a".to_string(), "T_b".to_string(), "I".to_string()];
+    let period = TimeSpan::parse("1s").expect("1s");
+    let graph = FeatureGraph::lower(&every_kind(), &options, period, &signals).expect("lower");
+    let kinds: std::collections::BTreeSet<&str> = graph.nodes().iter().map(kind).collect();
+    let all = [
+        "add",
+        "const",
+        "div",
+        "from_start",
+        "lag",
+        "mean",
+        "mul",
+        "neg",
+        "powf",
+        "powi",
+        "signal",
+        "slope",
+        "sub",
+    ];
+    assert_eq!(kinds.into_iter().collect::<Vec<_>>(), all);
+    // Identical subexpressions are one node: `T` (the definition) and `lag(T, 2min)` appear in
+    // several features, each once in the graph.
+    let lags = graph
+        .nodes()
+        .iter()
+        .filter(|n| matches!(n, GraphNode::Lag { bins: 120, .. }))
+        .count();
+    assert_eq!(lags, 1);
+    assert_eq!(graph.outputs().len(), every_kind().len());
+}
+
+#[test]
+fn stream_gives_derives_bits_row_for_row() {
+    let features = every_kind();
+    let define = define_t();
     for (start, min_window_fraction) in [(0, 0.75), (123_457, 0.5), (-5000, 0.9)] {
         let options = DeriveOptions {
             slope: SlopeWindow::Causal,
