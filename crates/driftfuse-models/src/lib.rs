@@ -71,6 +71,7 @@
 //! `predict` is the weighted sum of member predictions.
 #![deny(missing_docs)]
 
+mod check;
 pub mod cv;
 mod error;
 pub mod fusion;
@@ -85,6 +86,7 @@ use std::collections::BTreeMap;
 use ndarray::{Array1, ArrayView1, ArrayView2};
 use serde::{Deserialize, Serialize};
 
+pub use check::{check_fusion, SpecError, SpecKey, MAX_FOLDS};
 pub use error::ModelError;
 pub use fusion::{
     fuse, out_of_fold, FusedMember, FusionMemberSpec, FusionModel, FusionSpec, WeightRule,

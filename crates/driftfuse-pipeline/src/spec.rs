@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{did_you_mean, Location, PipelineError};
 
 /// Most folds a cross-validation may have.
-pub const MAX_FOLDS: usize = 1000;
+pub use driftfuse_models::MAX_FOLDS;
 
 /// The whole pipeline file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -762,6 +762,19 @@ fn locate(text: &str, path: &[Seg]) -> Option<usize> {
 }
 
 impl Pipeline {
+    /// A models-crate spec error at `prefix` + its own path (the pipeline only maps the path
+    /// to the file's span).
+    fn spec_err(&self, prefix: &[&str], e: driftfuse_models::SpecError) -> PipelineError {
+        let mut path = key(prefix);
+        for k in &e.path {
+            path.push(match k {
+                driftfuse_models::SpecKey::Key(s) => Seg::Key((*s).to_string()),
+                driftfuse_models::SpecKey::Index(n) => Seg::Index(*n),
+            });
+        }
+        self.err(&path, e.message, e.hint)
+    }
+
     fn err(&self, path: &[Seg], message: impl Into<String>, hint: Option<String>) -> PipelineError {
         spec_error(&self.file, &self.text, path, message, hint)
     }
@@ -1376,33 +1389,10 @@ impl Pipeline {
                 return Err(self.err(&p, format!("feature `{}` is listed twice", f.name()), None));
             }
         }
-        if let ModelSpec::PolyLs(pl) = spec {
+        if !matches!(spec, ModelSpec::Fusion(_)) {
             let fnames: Vec<String> = features.iter().map(|f| f.name().to_string()).collect();
-            for (i, term) in pl.terms.iter().enumerate() {
-                if let Err(e) = driftfuse_models::poly_ls::parse_term(term, &fnames) {
-                    let mut p = k(&["models", name, "terms"]);
-                    p.push(Seg::Index(i));
-                    return Err(self.err(
-                        &p,
-                        e.to_string(),
-                        Some(format!(
-                            "terms multiply the model's features: {}",
-                            fnames.join(", ")
-                        )),
-                    ));
-                }
-            }
-        }
-        if let ModelSpec::Svr(svr) = spec {
-            if let Some(search) = &svr.search {
-                if !(2..=MAX_FOLDS).contains(&search.cv.folds) {
-                    return Err(self.err(
-                        &k(&["models", name, "search", "cv", "folds"]),
-                        format!("{} folds; use 2 to {MAX_FOLDS}", search.cv.folds),
-                        None,
-                    ));
-                }
-            }
+            spec.check(&fnames)
+                .map_err(|e| self.spec_err(&["models", name], e))?;
         }
         if matches!(spec, ModelSpec::Fusion(_)) {
             return Err(self.err(
@@ -1451,78 +1441,8 @@ impl Pipeline {
                 return Err(self.err(&p, format!("member `{mem}` is listed twice"), None));
             }
         }
-        match (rule, stacker) {
-            (WeightRuleSpec::Stacking, None) => {
-                return Err(self.err(
-                    &k(&["models", name, "rule"]),
-                    "rule = \"stacking\" needs a `stacker` model",
-                    Some(format!(
-                        "add stacker = {{ kind = \"poly_ls\", terms = [\"1\", {}] }}",
-                        members
-                            .iter()
-                            .map(|m| format!("\"{m}\""))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    )),
-                ))
-            }
-            (r, Some(_)) if r != WeightRuleSpec::Stacking => {
-                return Err(self.err(
-                    &k(&["models", name, "stacker"]),
-                    format!(
-                        "a stacker is only used with rule = \"stacking\", not \"{}\"",
-                        r.name()
-                    ),
-                    Some("remove it".into()),
-                ))
-            }
-            _ => {}
-        }
-        if let Some(ModelSpec::PolyLs(pl)) = stacker {
-            for (i, term) in pl.terms.iter().enumerate() {
-                if let Err(e) = driftfuse_models::poly_ls::parse_term(term, members) {
-                    let mut p = k(&["models", name, "stacker", "terms"]);
-                    p.push(Seg::Index(i));
-                    return Err(self.err(
-                        &p,
-                        e.to_string(),
-                        Some(format!(
-                            "a stacker's terms multiply the member outputs: {}",
-                            members.join(", ")
-                        )),
-                    ));
-                }
-            }
-        }
-        if matches!(stacker, Some(ModelSpec::Fusion(_))) {
-            return Err(self.err(
-                &k(&["models", name, "stacker"]),
-                "a stacker cannot be a fusion",
-                Some("use poly_ls or svr over the member outputs".into()),
-            ));
-        }
-        if stacker.is_some() && !gate.is_off() {
-            return Err(self.err(
-                &k(&["models", name, "gate"]),
-                "a stacking fusion cannot be gated: its stacker is a model over the member outputs, not weights",
-                Some("remove `gate`, or use a weight rule such as \"simplex_ls\" or \"auto\"".into()),
-            ));
-        }
-        if cv.folds > MAX_FOLDS {
-            return Err(self.err(
-                &k(&["models", name, "cv", "folds"]),
-                format!("{} folds; at most {MAX_FOLDS}", cv.folds),
-                None,
-            ));
-        }
-        if cv.folds < 2 {
-            return Err(self.err(
-                &k(&["models", name, "cv", "folds"]),
-                format!("need at least 2 folds, got {}", cv.folds),
-                None,
-            ));
-        }
-        Ok(())
+        driftfuse_models::check_fusion(members, rule, stacker, cv, &gate)
+            .map_err(|e| self.spec_err(&["models", name], e))
     }
 
     /// No fusion contains itself, directly or through other fusions.

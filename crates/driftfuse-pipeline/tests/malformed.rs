@@ -219,6 +219,14 @@ fn malformed_files_give_their_exact_errors() {
         ("field = \"pulses\"", "field = \"pulses_{axis}\"\naxes = [\"x\", \"y z\"]", "(key `gyro.axes[1]`)", "must be letters, digits"),
         // 61. an axis named twice
         ("field = \"pulses\"", "field = \"pulses_{axis}\"\naxes = [\"x\", \"x\"]", "(key `gyro.axes[1]`)", "named twice"),
+        // 62. an SVR value out of range, refused at load by the models crate's own check
+        ("c = 10.0", "c = 0.0", "(key `models.opt.c`)", "c = 0 must be finite and > 0"),
+        // 63. a fixed value beside a search
+        ("c = 10.0", "c = 10.0\nsearch = { cv = { folds = 3 } }", "(key `models.opt.c`)", "`c` is given beside `search`"),
+        // 64. a search value that cannot be searched, at its index
+        ("c = 10.0", "search = { gamma = [0.1, -1.0] }", "(key `models.opt.search.gamma[1]`)", "-1 must be finite and > 0"),
+        // 65. a search with one fold
+        ("c = 10.0", "search = { cv = { folds = 1 } }", "(key `models.opt.search.cv.folds`)", "need at least 2 folds"),
         // 44. TOML syntax error
         ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
     ];
