@@ -94,6 +94,10 @@ lint:
     cargo fmt --all -- --check
     cargo clippy --workspace --all-targets -- -D warnings
 
+# The shape of the house: functions over 100/150 lines and public items per crate (a measure, not a test).
+house ROOT=".":
+    python3 bench/house.py {{ROOT}}
+
 # Field-aware summary of an MCAP file.
 inspect FILE:
     cargo run --release -- inspect {{FILE}}

@@ -583,7 +583,7 @@ pub fn lower_features(
         .map(|f| parse(f, f))
         .collect::<Result<_, _>>()?;
     let signals = options.signals_of(&exprs);
-    let graph = FeatureGraph::lower(&exprs, &options, period, &signals).map_err(|e| match e {
+    let graph = FeatureGraph::lower(&exprs, &options.define, period, &signals).map_err(|e| match e {
         FeatureError::NotGridMultiple {
             feature,
             what,

@@ -263,7 +263,7 @@ pub fn derive(
         }
     }
 
-    let graph = FeatureGraph::lower(features, options, aligned.period, &aligned.signals)?;
+    let graph = FeatureGraph::lower(features, &options.define, aligned.period, &aligned.signals)?;
     let nodes = grid.evaluate(&graph, options)?;
     let values: Vec<&Vec<f64>> = graph.outputs().iter().map(|&o| &nodes[o]).collect();
     let mut keep = Vec::with_capacity(index.len());
@@ -516,29 +516,6 @@ impl WindowSums {
         let den = i128::from(self.count) * self.sxx - i128::from(self.sx) * i128::from(self.sx);
         (n * self.sxy - self.sx as f64 * self.sy) / den as f64
     }
-}
-
-/// Whole grid periods in `span`, at least `min`, or the error naming the feature (the window
-/// rule `derive` and `FeatureStream` share).
-pub(crate) fn whole_periods(
-    period: TimeSpan,
-    f: &FeatureExpr,
-    what: &'static str,
-    span: TimeSpan,
-    min: i64,
-) -> Result<usize, FeatureError> {
-    let p = period.as_ns();
-    let n = span.as_ns() / p;
-    if span.as_ns() % p != 0 || n < min {
-        return Err(FeatureError::NotGridMultiple {
-            feature: f.name().to_string(),
-            what,
-            span: span.to_string(),
-            period: period.to_string(),
-            min_periods: min,
-        });
-    }
-    Ok(n as usize)
 }
 
 #[cfg(test)]

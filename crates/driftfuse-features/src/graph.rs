@@ -1,6 +1,6 @@
 //! The one lowering of feature expressions: [`FeatureGraph`], the per-bin node graph that batch
-//! derivation ([`derive()`](crate::derive())), streaming ([`FeatureStream`](crate::FeatureStream))
-//! and driftfuse-export's C and Rust emitters all walk.
+//! derivation (`derive`), streaming (`FeatureStream`) and driftfuse-export's C and Rust emitters
+//! all walk.
 //!
 //! Lowering resolves what every walker needs resolved the same way: `define`d names inlined (a
 //! cycle is an error), signals as indices into the input list, the target refused, windows and
@@ -14,11 +14,10 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use crate::derive::whole_periods;
 use crate::error::closest;
 use crate::expr::{BinOp, Node};
 use crate::resample::{BIAS_COLUMN, RATE_COLUMN};
-use crate::{DeriveOptions, FeatureError, FeatureExpr, TimeSpan};
+use crate::{FeatureError, FeatureExpr, TimeSpan};
 
 /// One per-bin node; its arguments are earlier nodes of [`FeatureGraph::nodes`].
 #[derive(Debug, Clone, PartialEq)]
@@ -45,7 +44,7 @@ pub enum GraphNode {
     /// The argument minus its first finite value (NaN before it).
     FromStart(usize),
     /// Least-squares slope per second of the argument over a window of `bins` grid periods
-    /// (causal: ending at the row; centred: see [`SlopeWindow`](crate::SlopeWindow)).
+    /// (causal: ending at the row; centred: around it, as the run's `SlopeWindow` says).
     Slope {
         /// Argument node.
         arg: usize,
@@ -90,8 +89,8 @@ pub struct FeatureGraph {
 }
 
 impl FeatureGraph {
-    /// Lowers `features` (with `options.define`) onto a grid of `period` whose rows carry
-    /// `signals`.
+    /// Lowers `features` (reading the definitions in `define`) onto a grid of `period` whose
+    /// rows carry `signals`.
     ///
     /// # Errors
     /// The first problem in feature order, each expression depth first: a feature reading the
@@ -100,7 +99,7 @@ impl FeatureGraph {
     /// not positive.
     pub fn lower(
         features: &[FeatureExpr],
-        options: &DeriveOptions,
+        define: &BTreeMap<String, FeatureExpr>,
         period: TimeSpan,
         signals: &[String],
     ) -> Result<Self, FeatureError> {
@@ -111,7 +110,7 @@ impl FeatureGraph {
             });
         }
         let mut l = Lowering {
-            options,
+            define,
             period,
             signals,
             nodes: Vec::new(),
@@ -213,7 +212,7 @@ impl Key {
 }
 
 struct Lowering<'a> {
-    options: &'a DeriveOptions,
+    define: &'a BTreeMap<String, FeatureExpr>,
     period: TimeSpan,
     signals: &'a [String],
     nodes: Vec<GraphNode>,
@@ -246,7 +245,7 @@ impl Lowering<'_> {
                 None,
             ));
         }
-        if let Some(def) = self.options.define.get(name) {
+        if let Some(def) = self.define.get(name) {
             if self.active.iter().any(|a| a == name) {
                 let chain = self.active.join(" -> ");
                 return Err(f.error_at(
@@ -268,7 +267,7 @@ impl Lowering<'_> {
                 let known = self
                     .signals
                     .iter()
-                    .chain(self.options.define.keys())
+                    .chain(self.define.keys())
                     .map(String::as_str);
                 let hint = closest(name, known)
                     .map(|s| format!("did you mean `{s}`?"))
@@ -317,4 +316,27 @@ impl Lowering<'_> {
         };
         Ok(self.intern(n))
     }
+}
+
+/// Whole grid periods in `span`, at least `min`, or the error naming the feature (the window
+/// and lag rule of every walker).
+fn whole_periods(
+    period: TimeSpan,
+    f: &FeatureExpr,
+    what: &'static str,
+    span: TimeSpan,
+    min: i64,
+) -> Result<usize, FeatureError> {
+    let p = period.as_ns();
+    let n = span.as_ns() / p;
+    if span.as_ns() % p != 0 || n < min {
+        return Err(FeatureError::NotGridMultiple {
+            feature: f.name().to_string(),
+            what,
+            span: span.to_string(),
+            period: period.to_string(),
+            min_periods: min,
+        });
+    }
+    Ok(n as usize)
 }

@@ -160,7 +160,7 @@ impl FeatureStream {
                 });
             }
         }
-        let graph = FeatureGraph::lower(features, options, period, signals)?;
+        let graph = FeatureGraph::lower(features, &options.define, period, signals)?;
         let nodes: Vec<Op> = graph.nodes().iter().map(|n| Op::of(n, options)).collect();
         let hist = graph.history_bins();
         let roots = graph.outputs().to_vec();

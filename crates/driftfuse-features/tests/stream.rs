@@ -121,7 +121,8 @@ fn every_node_kind_is_walked() {
     };
     let signals = ["T_a".to_string(), "T_b".to_string(), "I".to_string()];
     let period = TimeSpan::parse("1s").expect("1s");
-    let graph = FeatureGraph::lower(&every_kind(), &options, period, &signals).expect("lower");
+    let graph =
+        FeatureGraph::lower(&every_kind(), &options.define, period, &signals).expect("lower");
     let kinds: std::collections::BTreeSet<&str> = graph.nodes().iter().map(kind).collect();
     let all = [
         "add",
