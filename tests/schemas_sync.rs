@@ -48,8 +48,8 @@ fn shipped_pipelines_name_the_schema() {
     }
 }
 
-/// The schema's fusion rules are the models crate's rules, both ways (the schema mirror is
-/// written by hand; a new rule missing from it would otherwise pass every other test).
+/// The schema's fusion rules are the models crate's rules, both ways: the schema is generated
+/// from `WeightRuleSpec` itself, and `ALL` and `name()` must list every variant it serializes.
 #[test]
 fn schema_fusion_rules_are_the_real_rules() {
     let v: serde_json::Value = serde_json::from_str(&generated("pipeline")).expect("JSON");
@@ -57,11 +57,11 @@ fn schema_fusion_rules_are_the_real_rules() {
         .get("definitions")
         .or_else(|| v.get("$defs"))
         .expect("definitions");
-    let listed: Vec<String> = defs["RuleDoc"]["enum"]
+    let listed: Vec<String> = defs["WeightRuleSpec"]["oneOf"]
         .as_array()
-        .expect("RuleDoc enum")
+        .expect("WeightRuleSpec oneOf")
         .iter()
-        .map(|s| s.as_str().expect("name").to_string())
+        .map(|s| s["const"].as_str().expect("name").to_string())
         .collect();
     let real: Vec<String> = driftfuse_models::fusion::WeightRuleSpec::ALL
         .iter()

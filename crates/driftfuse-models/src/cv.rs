@@ -14,6 +14,7 @@ use crate::ModelError;
 
 /// Cross-validation settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct CvSpec {
     /// Number of contiguous folds (>= 2).

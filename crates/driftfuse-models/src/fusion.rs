@@ -70,6 +70,7 @@ pub trait WeightRule {
 
 /// The weight rules a pipeline can name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum WeightRuleSpec {

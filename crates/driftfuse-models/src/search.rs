@@ -30,6 +30,7 @@ use crate::ModelError;
 
 /// How candidates are generated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "lowercase")]
 #[non_exhaustive]
 pub enum SearchMethod {
@@ -42,6 +43,7 @@ pub enum SearchMethod {
 
 /// How a round's candidates are scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Pruning {
@@ -90,6 +92,7 @@ pub const MAX_EDGE_STEPS: [usize; 3] = [1, 2, 2];
 /// its edges as above) with
 /// 5 blocked folds and no guard.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct SearchSpec {
     /// Candidate generation (default grid).

@@ -344,16 +344,17 @@ struct ModelTableDoc {
     /// `svr`: solver tolerance (default 1e-3).
     tol: Option<f64>,
     /// `svr`: `auto` (default), `smo` or `linfa`.
-    solver: Option<String>,
+    solver: Option<driftfuse_models::SolverChoice>,
     /// `svr`: kernel cache of the own SMO, MiB.
     cache_mib: Option<usize>,
     /// `svr`: hyperparameter search (`method = "grid" | "random"`, `c`, `gamma`, `epsilon`
-    /// lists or ranges, `candidates`, `seed`, `cv = { folds, guard_rows, guard_ns }`).
-    search: Option<BTreeMap<String, serde_json::Value>>,
+    /// lists or ranges, `candidates`, `seed`, `cv = { folds, guard_rows, guard_ns }`,
+    /// `pruning`): the models crate's own `SearchSpec`.
+    search: Option<driftfuse_models::SearchSpec>,
     /// `fusion`: member model names.
     members: Option<Vec<String>>,
-    /// `fusion`: weight rule.
-    rule: Option<RuleDoc>,
+    /// `fusion`: weight rule (the models crate's own `WeightRuleSpec`).
+    rule: Option<WeightRuleSpec>,
     /// `fusion` with `rule = "stacking"`: the model over the members' outputs.
     stacker: Option<BTreeMap<String, serde_json::Value>>,
     /// `fusion`: out-of-fold folds, `{ folds = 5, guard = "30min" }`.
@@ -388,20 +389,6 @@ enum KindDoc {
     PolyLs,
     Svr,
     Fusion,
-}
-
-#[derive(schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-#[allow(dead_code)]
-enum RuleDoc {
-    Correlation,
-    CorrelationSquared,
-    InverseVariance,
-    SimplexLs,
-    Equal,
-    BestSingle,
-    Stacking,
-    Auto,
 }
 
 /// The JSON Schema of the pipeline file (for editors: `#:schema` in the TOML).

@@ -29,6 +29,7 @@ pub const AUTO_SMO_MIN_ROWS: usize = 64;
 
 /// Which SMO implementation fits the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "lowercase")]
 #[non_exhaustive]
 pub enum SolverChoice {
