@@ -418,10 +418,7 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
             assert_eq!(f.selection().is_some(), row == "chosen", "{row}");
             if let Some(s) = f.selection() {
                 assert_eq!(s.chosen, f.rule());
-                assert_eq!(
-                    s.candidates.len(),
-                    driftfuse_models::fusion::AUTO_CANDIDATES.len()
-                );
+                assert_eq!(s.candidates.len(), driftfuse_models::AUTO_CANDIDATES.len());
                 assert!(s.nested_cv_rmse.is_some(), "{row}: nested score");
             }
         }

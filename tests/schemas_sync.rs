@@ -63,13 +63,13 @@ fn schema_fusion_rules_are_the_real_rules() {
         .iter()
         .map(|s| s["const"].as_str().expect("name").to_string())
         .collect();
-    let real: Vec<String> = driftfuse_models::fusion::WeightRuleSpec::ALL
+    let real: Vec<String> = driftfuse_models::WeightRuleSpec::ALL
         .iter()
         .map(|r| r.name().to_string())
         .collect();
     assert_eq!(listed, real);
     for name in &listed {
-        let r: driftfuse_models::fusion::WeightRuleSpec =
+        let r: driftfuse_models::WeightRuleSpec =
             serde_json::from_value(serde_json::Value::String(name.clone())).expect(name);
         assert_eq!(r.name(), name);
     }

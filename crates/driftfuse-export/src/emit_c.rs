@@ -286,7 +286,7 @@ pub(crate) enum Lang {
 }
 
 /// Statements of a gated weighted sum (`lower::Combine::Gated`), operation for operation as
-/// `driftfuse_models::fusion::gate::gated_sum` and `excess` compute it: each member's excess
+/// `driftfuse_models::gate::gated_sum` and `excess` compute it: each member's excess
 /// over its ranges, its gated weight, the running numerator and denominator, and the fixed sum
 /// where the denominator is not positive. Reads `x` (the fusion's inputs) and `p` (member
 /// outputs); `s` is declared (0.0) by the caller; ends by returning the result.

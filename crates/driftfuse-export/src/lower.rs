@@ -39,7 +39,7 @@ pub enum Combine {
     Weights(Vec<f64>),
     /// A model (function index) over the member outputs.
     Stacker(usize),
-    /// The weights gated by each member's training ranges (`driftfuse_models::fusion::gate`):
+    /// The weights gated by each member's training ranges (`driftfuse_models::gate`):
     /// `Σ v_k p_k / Σ v_k`, `v_k = w_k / (1 + (e_k / halve_at)²)`, in member order; the fixed
     /// sum `Σ w_k p_k` (in order) where `Σ v_k` is not positive.
     Gated {
@@ -255,7 +255,7 @@ impl ModelIr {
 /// The gated combination of a fusion's fixed weights `w`.
 fn gated(
     row: &str,
-    g: &driftfuse_models::fusion::RangeGate,
+    g: &driftfuse_models::gate::RangeGate,
     members: &[Member],
     weights: Vec<f64>,
 ) -> Result<Combine, ExportError> {

@@ -123,7 +123,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     if let Some(n) = opt("--search").map(|v| v.parse::<usize>()).transpose()? {
-        use driftfuse_models::search::SearchMethod;
+        use driftfuse_models::SearchMethod;
         use driftfuse_models::{CvSpec, Model, SearchSpec, SvrSpec};
         let (x, y) = data(n, n as u64);
         let spec = SvrSpec {

@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use driftfuse_models::search::{data_driven_defaults, SearchReport};
+use driftfuse_models::{data_driven_defaults, SearchReport};
 use driftfuse_models::{FittedModel, Model, SearchSpec, Standardizer, SvrSpec};
 use ndarray::{Array1, Array2};
 
@@ -134,9 +134,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         d.epsilon
     );
     let pruning = if args.iter().any(|a| a == "--no-prune") {
-        driftfuse_models::search::Pruning::None
+        driftfuse_models::Pruning::None
     } else {
-        driftfuse_models::search::Pruning::Halving
+        driftfuse_models::Pruning::Halving
     };
     let default = SvrSpec {
         search: Some(SearchSpec {

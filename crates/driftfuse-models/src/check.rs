@@ -12,7 +12,8 @@
 use std::fmt;
 
 use crate::cv::CvSpec;
-use crate::fusion::{FusionSpec, GateSetting, WeightRuleSpec};
+use crate::fusion::gate::GateSetting;
+use crate::fusion::{FusionSpec, WeightRuleSpec};
 use crate::poly_ls::{parse_term, PolyLsParams};
 use crate::search::{SearchMethod, SearchSpec};
 use crate::{ModelSpec, SvrSpec};

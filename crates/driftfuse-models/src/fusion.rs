@@ -50,8 +50,8 @@ pub mod auto;
 pub mod gate;
 mod simplex;
 
-pub use auto::{select_rule, RuleScore, RuleSelection, AUTO_CANDIDATES};
-pub use gate::{GateSelection, GateSetting, RangeGate};
+use auto::{select_rule, RuleSelection};
+use gate::{GateSelection, GateSetting, RangeGate};
 
 /// Largest member count `simplex_ls` accepts (each of its few solver steps enumerates the
 /// 2^M − 1 faces of the simplex).

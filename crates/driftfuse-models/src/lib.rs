@@ -72,30 +72,46 @@
 #![deny(missing_docs)]
 
 mod check;
-pub mod cv;
+mod cv;
 mod error;
-pub mod fusion;
+mod fusion;
 mod linalg;
-pub mod poly_ls;
-pub mod search;
+mod poly_ls;
+mod search;
 mod standardize;
-pub mod svr;
+mod svr;
 
 use std::collections::BTreeMap;
 
 use ndarray::{Array1, ArrayView1, ArrayView2};
 use serde::{Deserialize, Serialize};
 
+// The one list of what this crate offers: its modules are private, so each item has one path.
 pub use check::{check_fusion, SpecError, SpecKey, MAX_FOLDS};
+pub use cv::{blocked_folds, CvSpec, Fold};
 pub use error::ModelError;
+/// The extrapolation gate of a fusion's weights: its setting, the arithmetic that predict,
+/// the out-of-fold score and export share, and the choice of its scale.
+pub use fusion::gate;
 pub use fusion::{
-    fuse, out_of_fold, FusedMember, FusionMemberSpec, FusionModel, FusionSpec, WeightRule,
-    WeightRuleSpec,
+    auto::{linear_stacker, select_rule, RuleScore, RuleSelection, AUTO_CANDIDATES},
+    fuse, out_of_fold, pearson, union_features, BestSingleRule, CorrelationRule, EqualRule,
+    FusedMember, FusionMemberSpec, FusionModel, FusionSpec, InverseVarianceRule, SimplexLsRule,
+    WeightRule, WeightRuleSpec, SIMPLEX_MAX_MEMBERS,
 };
-pub use poly_ls::{PolyLsModel, PolyLsParams};
-pub use search::{CvSpec, SearchSpec};
+pub use poly_ls::{
+    parse_term, Factor, FittedTerm, PolyLsMetrics, PolyLsModel, PolyLsParams, MAX_POWER,
+    RANK_TOLERANCE,
+};
+pub use search::{
+    candidates, data_driven_defaults, rung_folds, Candidate, CvRow, FoldSummary, Pruning,
+    SearchMethod, SearchReport, SearchSpec, SvrDefaults, MAX_EDGE_STEPS, PRUNE_MIN_CANDIDATES,
+};
 pub use standardize::Standardizer;
-pub use svr::{CheckedSvrParams, SolverChoice, SolverUsed, SvrModel, SvrParams};
+pub use svr::{
+    support_matrix, CheckedSvrParams, SolverChoice, SolverUsed, SvrFitInfo, SvrModel, SvrParams,
+    AUTO_SMO_MIN_ROWS,
+};
 
 /// Artifact format version written by this build.
 pub const ARTIFACT_FORMAT_VERSION: u32 = 1;
@@ -381,8 +397,8 @@ impl FittedModel {
                 rule: f.rule,
                 stacker: f.stacker.as_ref().map(|s| Box::new(s.refit_spec())),
                 cv: f.cv.clone(),
-                gate: f.gate.as_ref().map_or(fusion::GateSetting::Off, |g| {
-                    fusion::GateSetting::HalveAt(g.halve_at)
+                gate: f.gate.as_ref().map_or(fusion::gate::GateSetting::Off, |g| {
+                    fusion::gate::GateSetting::HalveAt(g.halve_at)
                 }),
             }),
         }

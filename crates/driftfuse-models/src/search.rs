@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 pub(crate) mod engine;
 
-pub use crate::cv::{blocked_folds, CvSpec, Fold};
+use crate::cv::{blocked_folds, CvSpec, Fold};
 use crate::ModelError;
 
 /// How candidates are generated.

@@ -2,8 +2,8 @@ mod common;
 
 use common::{names, nonlinear};
 use driftfuse_models::{
-    search::SearchMethod, CvSpec, FittedModel, Model, ModelError, ModelSpec, PolyLsParams,
-    SearchSpec, SolverChoice, SvrSpec,
+    CvSpec, FittedModel, Model, ModelError, ModelSpec, PolyLsParams, SearchMethod, SearchSpec,
+    SolverChoice, SvrSpec,
 };
 
 fn round_trip(m: &FittedModel, x: ndarray::ArrayView2<f64>) {

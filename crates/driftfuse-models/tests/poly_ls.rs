@@ -165,7 +165,7 @@ fn fits_through_the_model_trait() {
 
 #[test]
 fn powers_are_bounded_in_terms_and_artifacts() {
-    use driftfuse_models::poly_ls::{parse_term, MAX_POWER};
+    use driftfuse_models::{parse_term, MAX_POWER};
     let n = names(&["T", "I"]);
     // `T^4294967295*T` used to overflow u32 when the factors merged (a panic in debug builds).
     // Powers are checked per factor and after merging; the merge itself uses checked_add.

@@ -1,7 +1,7 @@
 mod common;
 
 use common::nonlinear;
-use driftfuse_models::search::{
+use driftfuse_models::{
     blocked_folds, candidates, data_driven_defaults, rung_folds, Pruning, SearchMethod, SvrDefaults,
 };
 use driftfuse_models::{CvSpec, FittedModel, Model, ModelError, SearchSpec, SolverChoice, SvrSpec};

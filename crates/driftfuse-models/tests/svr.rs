@@ -91,7 +91,7 @@ fn auto_picks_a_solver_and_reports_it() {
     let FittedModel::Svr(m) = spec.fit(x.view(), &n, y.view()).unwrap() else {
         panic!("not svr")
     };
-    let expect = if 120 < driftfuse_models::svr::AUTO_SMO_MIN_ROWS {
+    let expect = if 120 < driftfuse_models::AUTO_SMO_MIN_ROWS {
         SolverUsed::Linfa
     } else {
         SolverUsed::Smo

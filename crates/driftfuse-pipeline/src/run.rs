@@ -8,7 +8,7 @@
 //!    so no window or lag on either side reads across it;
 //! 3. each segment is resampled once on the fit grid and once on the evaluation grid;
 //! 4. each model is fitted once per training set (fusions reuse their fitted members and the
-//!    members' out-of-fold predictions, see [`driftfuse_models::fusion`]);
+//!    members' out-of-fold predictions, see `driftfuse_models::fuse`);
 //! 5. on the test segment's evaluation grid every model predicts where its features are
 //!    defined; rows are judged on the rows where *every* model is defined (and the truth, where
 //!    there is one), with holes left as gaps for the Allan analysis.
@@ -1592,9 +1592,8 @@ fn fit_fusion(
                 d.oof.insert(ck.clone(), o);
             }
             if !gate.is_off() && !d.oof_excess.contains_key(&ck) {
-                let e =
-                    driftfuse_models::fusion::gate::out_of_fold_excess(d.x.view(), Some(&d.t), cv)
-                        .map_err(model_err(m, format!("out-of-fold ranges on {key}")))?;
+                let e = driftfuse_models::gate::out_of_fold_excess(d.x.view(), Some(&d.t), cv)
+                    .map_err(model_err(m, format!("out-of-fold ranges on {key}")))?;
                 d.oof_excess.insert(ck.clone(), e);
             }
         }
@@ -2398,7 +2397,7 @@ fn predict_models(
 
 /// Per feature of `tr`, the share of the evaluated rows `xe` outside its training range.
 fn outside_shares(tr: &Trained, xe: &Array2<f64>) -> BTreeMap<String, f64> {
-    let ranges = driftfuse_models::fusion::gate::training_ranges(tr.x.view());
+    let ranges = driftfuse_models::gate::training_ranges(tr.x.view());
     let rows = xe.nrows();
     tr.names
         .iter()

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use driftfuse_features::{DeriveOptions, FeatureExpr, GapFill, SlopeWindow, TimeSpan};
-use driftfuse_models::{fusion::GateSetting, CvSpec, ModelSpec, WeightRuleSpec};
+use driftfuse_models::{gate::GateSetting, CvSpec, ModelSpec, WeightRuleSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{did_you_mean, Location, PipelineError};
