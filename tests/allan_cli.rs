@@ -97,7 +97,7 @@ fn csv_rate_input_matches_nbs14_and_keeps_the_contract() {
         .iter()
         .find(|p| p["tau_s"].as_f64() == Some(tau_b))
         .expect("B is read at a curve point");
-    let ff = driftfuse_allan::fit::FLICKER_FACTOR;
+    let ff = driftfuse_allan::FLICKER_FACTOR;
     assert!(rel(b, at["dev"].as_f64().unwrap() / ff) < 1e-12, "{s}");
     // It is the window's minimum.
     for p in v["points"].as_array().unwrap() {

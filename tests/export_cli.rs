@@ -302,11 +302,7 @@ fn build_row(dir: &Path, row: &str, cc: Option<&str>) -> Vec<(&'static str, Path
         "export rust",
     );
     assert!(say.contains("per prediction:"), "{say}");
-    std::fs::write(
-        d.join("main.rs"),
-        driftfuse_export::driver::rust_driver(true),
-    )
-    .expect("main");
+    std::fs::write(d.join("main.rs"), driftfuse_export::rust_driver(true)).expect("main");
     check(
         Command::new(std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into()))
             .args([
@@ -367,11 +363,7 @@ fn build_row(dir: &Path, row: &str, cc: Option<&str>) -> Vec<(&'static str, Path
                 assert_eq!(s, "exp", "{row}: the C file needs `{s}` ({syms})");
             }
         }
-        std::fs::write(
-            d.join("main.c"),
-            driftfuse_export::driver::c_driver(&id, true),
-        )
-        .expect("main");
+        std::fs::write(d.join("main.c"), driftfuse_export::c_driver(&id, true)).expect("main");
         check(
             Command::new(cc)
                 .args(flags)

@@ -5,7 +5,7 @@
 //! `cargo run --release -p driftfuse-allan --example bench_oadev [-- N ...]`
 
 use driftfuse_allan::synth::Rng;
-use driftfuse_allan::{analyze_phase, dev, AllanOptions, Deviation, Phase, StopRule, TauSet};
+use driftfuse_allan::{analyze_phase, raw_sums, AllanOptions, Deviation, Phase, StopRule, TauSet};
 use std::time::Instant;
 
 fn vm_hwm_bytes() -> Option<u64> {
@@ -30,7 +30,7 @@ fn raw_mode(path: &str, rate_hz: f64) {
         .map(|k| 1usize << k)
         .take_while(|&m| m <= (phase.len() - 1) / 4)
         .collect();
-    let sums = dev::raw_sums(phase.as_slice(), Deviation::Oadev, &ms);
+    let sums = raw_sums(phase.as_slice(), Deviation::Oadev, &ms);
     let t = t0.elapsed().as_secs_f64();
     println!(
         "raw n={n}: phase+OADEV at {} octave taus {:.4} s",
@@ -87,7 +87,7 @@ fn main() {
             .take_while(|&m| m <= (phase.len() - 1) / 4)
             .collect();
         let t1 = Instant::now();
-        let sums = dev::raw_sums(phase.as_slice(), Deviation::Oadev, &ms);
+        let sums = raw_sums(phase.as_slice(), Deviation::Oadev, &ms);
         let t_sums = t1.elapsed().as_secs_f64();
         std::hint::black_box(&sums);
 

@@ -23,7 +23,7 @@
 //! * [`Phase`]: a gap-free phase series. Rate input becomes `[0, cumsum(y - mean y)]` (mean
 //!   removed before integrating, as allantools, for precision); angle input is taken as is.
 //!   [`Phase::from_rate_vec`] converts in place so a 1e8-sample log needs no second array.
-//! * [`Deviation`] (adev, oadev, mdev, hdev, ohdev, tdev) and [`dev::raw_sums`], the kernels:
+//! * [`Deviation`] (adev, oadev, mdev, hdev, ohdev, tdev) and [`raw_sums`], the kernels:
 //!   every estimator is O(N) per tau on the phase; overlapping ADEV/HDEV run as **one blocked
 //!   pass serving all taus at once** (the small-lag streams stay in cache), parallel over fixed
 //!   chunks with rayon and summed in chunk order, so results are bit-identical for any thread
@@ -52,7 +52,7 @@
 //!   its ends came from the user ([`FitWindow`]), and the convention followed. It
 //!   describes the whole curve, but on drifting curves its K and R terms absorb the drift and
 //!   its B comes out too small and not comparable across compensations, so rank by the
-//!   slope-line B. See [`fit`] for the window and weighting rules.
+//!   slope-line B. See [`FitOptions`] for the window and weighting rules.
 //! * [`pool_curves`]: Allan variance pooled over several runs of the same unit (EDF-weighted
 //!   variances, EDFs added, the shortest run's T/10 window), so a campaign resolves B better
 //!   than one run.
@@ -61,7 +61,7 @@
 //!   first-order Gauss-Markov process (sigma, tau_c fitted to the curve, or read at its
 //!   minimum), each with a confidence interval and a conservative value (upper bound x a
 //!   documented inflation, default 1); [`imu_yaml`] writes the Kalibr / OpenVINS `imu.yaml`,
-//!   [`worst_axis`] the worst of several axes. See [`filter`].
+//!   [`worst_axis`] the worst of several axes. See [`filter_params`].
 //! * [`synth`]: seeded generators of the five noise terms and a Gauss-Markov bias, for tests
 //!   and calibration.
 //! * [`text`]: one numeric column of a CSV or whitespace table as a series (no CSV dependency).
@@ -72,14 +72,14 @@
 
 mod analyze;
 pub mod ci;
-pub mod dev;
+mod dev;
 mod error;
-pub mod filter;
-pub mod fit;
+mod filter;
+mod fit;
 #[cfg(feature = "parquet")]
 pub mod parquet;
 mod phase;
-pub mod pool;
+mod pool;
 pub mod synth;
 mod taus;
 pub mod text;
@@ -89,16 +89,19 @@ pub use analyze::{
     NoiseModel, Point, Segments,
 };
 pub use ci::EdfMethod;
-pub use dev::Deviation;
+// What this crate offers, in one list; `ci`, `synth`, `text` and `parquet` are namespaces of
+// their own (interval arithmetic, generators, readers), every other item has this one path.
+pub use dev::{raw_sums, Deviation, RawSum};
 pub use error::{AllanError, Result};
 pub use filter::{
-    filter_params, imu_yaml, worst_axis, AccelNoise, Estimate, FilterOptions, FilterParams,
-    GaussMarkov, GmMethod, GyroNoise, ImuYamlOptions, YamlLayout, YamlValues,
+    filter_params, gauss_markov_avar, imu_yaml, worst_axis, AccelNoise, Estimate, FilterOptions,
+    FilterParams, GaussMarkov, GmMethod, GyroNoise, ImuYamlOptions, YamlLayout, YamlValues,
+    GM_CI_DRAWS, GM_CI_OCTAVE_CORRELATION, GM_PEAK_DEV_RATIO, GM_PEAK_TAU_RATIO,
 };
 pub use fit::{
     fit_ieee, fit_ieee_points, fit_slope_lines, Coefficients, FitConvention, FitMethod, FitOptions,
     FitWeighting, FitWindow, RateUnit, SlopeCoefficients, WindowSource, FIT_POOR_REDUCED_CHI2,
-    FIT_POOR_RELATIVE_MISFIT,
+    FIT_POOR_RELATIVE_MISFIT, FLICKER_FACTOR, MODEL_ERROR_FLOOR,
 };
 pub use phase::{segments, GapPolicy, Phase};
 pub use pool::{pool_curves, pool_curves_at};

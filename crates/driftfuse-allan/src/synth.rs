@@ -11,7 +11,7 @@
 //! * R: a ramp `R t`: `R^2 tau^2 / 2`.
 //!
 //! [`gauss_markov`] adds a first-order Gauss-Markov process (correlated bias), the bias model
-//! navigation filters take ([`crate::filter`]).
+//! navigation filters take ([`crate::filter_params`]).
 //!
 //! The generator is xoshiro256++ seeded through splitmix64, with Marsaglia's polar method for
 //! normals: the same seed gives the same bytes on every platform.
@@ -152,7 +152,7 @@ pub fn rate_dph(spec: &NoiseSpec, rate_hz: f64, n: usize, seed: u64) -> Vec<f64>
 /// e[k]`, `phi = exp(-tau0 / tau_c)`, started from the stationary distribution, so every sample
 /// has variance `sigma^2` and the lag-`j` correlation is `phi^j`. Its Allan variance is
 /// [`crate::filter::gauss_markov_avar`] for `tau0 << tau_c` and `tau` of 10 samples or more
-/// (checked in the tests of [`crate::filter`]); at `tau = tau0` the point samples give
+/// (checked in the tests of [`crate::filter_params`]); at `tau = tau0` the point samples give
 /// `sigma^2 (1 - phi)`, 1.5 times the continuous process's average. Returns zeros when
 /// `sigma`, `tau_c_s` or `rate_hz` is not positive.
 pub fn gauss_markov(n: usize, sigma: f64, tau_c_s: f64, rate_hz: f64, seed: u64) -> Vec<f64> {

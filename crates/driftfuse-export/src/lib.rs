@@ -36,12 +36,12 @@
 //! the state machine when a feature cannot be streamed.
 #![deny(missing_docs)]
 
-pub mod driver;
+mod driver;
 mod emit_c;
 mod emit_rust;
 mod error;
-pub mod lower;
-pub mod num;
+mod lower;
+mod num;
 
 use std::path::Path;
 
@@ -50,8 +50,13 @@ pub use driftfuse_runfile::{
     DatasetInput, DeriveInfo, Entry, GridInfo, GyroInput, Inputs, RunFileError, RunModels,
     Selected, SignalInput, RUN_MODELS_FORMAT, RUN_MODELS_FORMAT_VERSION,
 };
+// The one list of what this crate offers: its modules are private, so each item has one path.
+pub use driver::{c_driver, rust_driver};
 pub use error::ExportError;
-pub use lower::{FeatureDag, ModelIr, Ops};
+pub use lower::{
+    lower_features, lower_model, Body, Combine, FeatureDag, Func, Member, ModelIr, Ops, Term,
+    MAX_WINDOW_BINS,
+};
 
 /// Output language.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -355,7 +355,7 @@ fn build(dir: &Path, run: &RunModels, row: &str, model_only: bool, cc: Option<&s
                 }
                 std::fs::write(
                     d.join("main.c"),
-                    driftfuse_export::driver::c_driver(&out.ident, !model_only),
+                    driftfuse_export::c_driver(&out.ident, !model_only),
                 )
                 .expect("write");
                 check(
@@ -371,7 +371,7 @@ fn build(dir: &Path, run: &RunModels, row: &str, model_only: bool, cc: Option<&s
                 std::fs::write(d.join("model.rs"), &out.source).expect("write");
                 std::fs::write(
                     d.join("main.rs"),
-                    driftfuse_export::driver::rust_driver(!model_only),
+                    driftfuse_export::rust_driver(!model_only),
                 )
                 .expect("write");
                 check(
@@ -582,7 +582,7 @@ fn the_exported_features_hold_every_node_kind() {
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
     let o = options();
-    let dag = driftfuse_export::lower::lower_features(
+    let dag = driftfuse_export::lower_features(
         &strings(FEATURES),
         &define,
         o.slope,

@@ -66,7 +66,7 @@
 //! }
 //! ```
 //! Fitting a fusion fits each member through [`Model::fit_timed`] (on the same rows, or with
-//! out-of-fold predictions from [`cv::blocked_folds`] so the weights are not fitted on
+//! out-of-fold predictions from [`blocked_folds`] so the weights are not fitted on
 //! in-sample predictions), stacks member predictions, and asks the rule for weights;
 //! `predict` is the weighted sum of member predictions.
 #![deny(missing_docs)]
@@ -172,7 +172,7 @@ pub trait Model {
 /// SVR specification: fixed hyperparameters, data-driven defaults for those left out, or a
 /// search.
 ///
-/// The defaults ([`search::SvrDefaults`]) are scale heuristics computed on all rows given
+/// The defaults ([`SvrDefaults`]) are scale heuristics computed on all rows given
 /// (features standardized on them); inside the search every fold refits its own standardizer
 /// on its training rows, and the chosen candidate is refitted on all rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -295,7 +295,7 @@ pub enum ModelSpec {
     PolyLs(PolyLsParams),
     /// Epsilon-SVR, Gaussian kernel.
     Svr(SvrSpec),
-    /// Weighted fusion of member models (see [`fusion`]).
+    /// Weighted fusion of member models (see [`FusionSpec`]).
     Fusion(FusionSpec),
 }
 

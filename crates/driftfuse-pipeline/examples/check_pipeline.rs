@@ -3,7 +3,7 @@
 //!
 //! `cargo run -p driftfuse-pipeline --example check_pipeline -- pipelines/paper.toml`
 
-use driftfuse_pipeline::spec::ModelEntry;
+use driftfuse_pipeline::ModelEntry;
 use driftfuse_pipeline::Pipeline;
 
 fn main() {

@@ -22,7 +22,7 @@ pub mod matrix;
 mod output;
 mod parallel;
 mod run;
-pub mod spec;
+mod spec;
 
 pub use error::{did_you_mean, Location, PipelineError};
 pub use output::{write_run_dir, MODELS_FORMAT};
@@ -30,4 +30,8 @@ pub use run::{
     dataset_input, hex, parse_named_override, run, DatasetInfo, DatasetInput, DatasetOverride,
     EvalTables, RunOptions, RunOutcome, Stage,
 };
-pub use spec::{pipeline_schema, Pipeline, PipelineSpec};
+pub use spec::{
+    pipeline_schema, AllanSettings, BootstrapSpec, DamagedPolicy, DatasetSource, DeriveSettings,
+    EvaluationSpec, GridSpec, GyroSignal, ModelEntry, Pipeline, PipelineSpec, ProtocolSpec, RankBy,
+    Role, SignalRef, SimEncoding, SimGyro, TableSettings, AXIS_PLACEHOLDER,
+};

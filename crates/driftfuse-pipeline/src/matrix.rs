@@ -836,7 +836,7 @@ fn write_file(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
 /// [`Job`] a line), jobs.txt (the same commands, one shell line each, e.g. for `xargs -P`),
 /// keys.txt, slurm.sh (a job array), slurm-datasets.sh (the datasets job it runs after),
 /// submit.sh (both, chained) and k8s-indexed-job.yaml, with `cluster`'s resources (see
-/// [`crate::cluster`] for how a task runs a cell); and the empty folders logs/, datasets/ and
+/// `cluster.rs` for how a task runs a cell); and the empty folders logs/, datasets/ and
 /// cells/. `exe` is the command that runs driftfuse on the workers (`driftfuse` on their PATH).
 /// Returns the file names.
 pub fn write_plan(

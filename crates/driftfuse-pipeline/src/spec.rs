@@ -13,9 +13,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{did_you_mean, Location, PipelineError};
 
-/// Most folds a cross-validation may have.
-pub use driftfuse_models::MAX_FOLDS;
-
 /// The whole pipeline file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]

@@ -3,7 +3,7 @@
 //!
 //! `cargo run -p driftfuse-report --example render_report -- runs/paper/report.json [OUT.html]`
 
-use driftfuse_report::{html::render_report_html, render_markdown, write_atomic, RunReport};
+use driftfuse_report::{render_markdown, render_report_html, write_atomic, RunReport};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);

@@ -43,15 +43,17 @@
 #![deny(missing_docs)]
 
 mod allan_plot;
-pub mod compare;
-pub mod figures;
-pub mod html;
+mod compare;
+mod figures;
+mod html;
 mod output;
-pub mod run_report;
+mod run_report;
 
+// The one list of what this crate offers: its modules are private, so each item has one path.
 pub use allan_plot::{allan_rows_svg, allan_svg, AllanPlotOptions, AllanSeries, RowMarks};
 pub use compare::{
-    compare, compare_schema, render_compare_csv, render_compare_markdown, CompareReport,
+    compare, compare_schema, render_compare_csv, render_compare_markdown, Cell, CompareReport,
+    StrategySummary, COMPARE_FORMAT,
 };
 pub use figures::{
     bias_vs_signals_svg, compare_svg, timeseries_svg, Line, ModelPanel, ScatterFigure, TimeFigure,

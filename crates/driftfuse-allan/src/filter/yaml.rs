@@ -199,7 +199,7 @@ fn yaml_rate(v: f64) -> String {
 }
 
 /// The Kalibr `imu.yaml` or OpenVINS `kalibr_imu_chain.yaml` text for `gyro` (see the module
-/// docs of [`crate::filter`]), with a comment block saying which values were written, their
+/// docs of [`crate::filter_params`]), with a comment block saying which values were written, their
 /// confidence and inflation, and the point estimates beside them.
 ///
 /// Errors: a non-finite or negative figure, a non-positive update rate, a `rostopic` that is
