@@ -88,7 +88,7 @@ pub enum WeightRuleSpec {
     BestSingle,
     /// A model (`stacker`) over the members' outputs.
     Stacking,
-    /// The candidate rule of lowest out-of-fold score ([`select_rule`](crate::select_rule)).
+    /// The candidate rule of lowest out-of-fold score (chosen by `select_rule`).
     Auto,
 }
 
