@@ -496,7 +496,16 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
     c.out
 }
 
+/// The feature derivation in C: the helpers its nodes need, the state's init and the per-bin
+/// update (with the step that predicts from it).
 fn emit_state(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
+    emit_helpers(o, id, d);
+    emit_init(o, id, d);
+    emit_update(o, id, up, d);
+}
+
+/// The static helpers the graph's nodes call (powi, slope sums, lag ring, from_start).
+fn emit_helpers(o: &mut String, id: &str, d: &FeatureDag) {
     let has_slope = d.nodes.iter().any(|n| matches!(n, GraphNode::Slope { .. }));
     let has_lag = d.nodes.iter().any(|n| matches!(n, GraphNode::Lag { .. }));
     let has_from_start = d.nodes.iter().any(|n| matches!(n, GraphNode::FromStart(_)));
@@ -613,7 +622,10 @@ static double df_{id}_from_start(double *ref, double a)
 "
         );
     }
-    // init
+}
+
+/// `driftfuse_ID_init`: every ring NaN, every slope's sums empty, `k = -1`.
+fn emit_init(o: &mut String, id: &str, d: &FeatureDag) {
     let _ = writeln!(o, "void driftfuse_{id}_init(driftfuse_{id}_state *st)\n{{");
     let rings: Vec<(String, usize)> = d
         .nodes
@@ -647,7 +659,10 @@ static double df_{id}_from_start(double *ref, double a)
         );
     }
     o.push_str("}\n\n");
-    // update
+}
+
+/// `driftfuse_ID_update` (one node per line, in graph order) and `driftfuse_ID_step`.
+fn emit_update(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
     let ns = d.signals.len();
     let _ = writeln!(
         o,

@@ -201,7 +201,16 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
     o
 }
 
+/// The feature derivation in Rust: constants and helpers, the `FeatureState` struct with its
+/// `new`, and its per-bin `update` and `step`.
 fn emit_state(o: &mut String, d: &FeatureDag) {
+    emit_helpers(o, d);
+    emit_state_new(o, d);
+    emit_update(o, d);
+}
+
+/// `N_SIGNALS`, `SIGNAL_NAMES`, `PERIOD_NS` and the helpers the graph's nodes call.
+fn emit_helpers(o: &mut String, d: &FeatureDag) {
     let has_slope = d.nodes.iter().any(|n| matches!(n, GraphNode::Slope { .. }));
     let has_lag = d.nodes.iter().any(|n| matches!(n, GraphNode::Lag { .. }));
     let ns = d.signals.len();
@@ -312,6 +321,10 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
 ",
         );
     }
+}
+
+/// `struct FeatureState` (a ring per lag and slope, a reference per `from_start`) and `new`.
+fn emit_state_new(o: &mut String, d: &FeatureDag) {
     o.push_str("/// The feature derivation's state: one per gyro.\n#[derive(Clone, Debug)]\npub struct FeatureState {\n    /// Grid bins since the first present bin, -1 before it.\n    k: i64,\n");
     for (i, n) in d.nodes.iter().enumerate() {
         match n {
@@ -346,6 +359,12 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
         }
     }
     o.push_str("        }\n    }\n\n");
+}
+
+/// `FeatureState::update` (one node per line, in graph order) and `step`.
+fn emit_update(o: &mut String, d: &FeatureDag) {
+    let has_slope = d.nodes.iter().any(|n| matches!(n, GraphNode::Slope { .. }));
+    let has_lag = d.nodes.iter().any(|n| matches!(n, GraphNode::Lag { .. }));
     o.push_str("    /// One grid bin: `s` = each signal's bin value (NaN: the bin was dropped by the gap\n    /// policy). Returns the features when every one is defined (not in warm-up or a hole).\n");
     let _ = writeln!(
         o,
