@@ -685,6 +685,17 @@ impl DatasetSpec {
     /// listed), then each field is checked against its own range.
     pub fn validate(&self) -> Result<(), SimError> {
         self.check_all_finite()?;
+        self.check_positive()?;
+        self.check_non_negative()?;
+        self.check_noise()?;
+        self.check_physics()?;
+        self.check_temperatures()?;
+        self.check_rates()?;
+        self.check_profile()
+    }
+
+    /// Time constants, rates and scales positive.
+    fn check_positive(&self) -> Result<(), SimError> {
         let positive = [
             ("rates.gyro_hz", self.rates.gyro_hz),
             ("rates.thermometer_hz", self.rates.thermometer_hz),
@@ -746,6 +757,11 @@ impl DatasetSpec {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// Noise levels, spreads and resolutions zero or positive.
+    fn check_non_negative(&self) -> Result<(), SimError> {
         let non_negative = [
             ("unit.spread", self.unit.spread),
             (
@@ -817,6 +833,11 @@ impl DatasetSpec {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// The flicker band and its component count.
+    fn check_noise(&self) -> Result<(), SimError> {
         if self.noise.flicker_max_tau_s < self.noise.flicker_min_tau_s {
             return Err(SimError::Invalid {
                 key: "noise.flicker_max_tau_s".into(),
@@ -847,6 +868,11 @@ impl DatasetSpec {
                 ),
             });
         }
+        Ok(())
+    }
+
+    /// The PZT's range, the block's layers and heat source, the unit spread.
+    fn check_physics(&self) -> Result<(), SimError> {
         if self.pzt.half_range_modes < 0.5 {
             return Err(SimError::Invalid {
                 key: "pzt.half_range_modes".into(),
@@ -892,6 +918,11 @@ impl DatasetSpec {
                 ),
             });
         }
+        Ok(())
+    }
+
+    /// Every temperature the spec sets, within the chamber's range.
+    fn check_temperatures(&self) -> Result<(), SimError> {
         let mut temperatures = vec![
             (
                 "chamber.start_celsius".to_string(),
@@ -920,6 +951,11 @@ impl DatasetSpec {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// The gyro's rate bounded, and no other stream faster than it.
+    fn check_rates(&self) -> Result<(), SimError> {
         let r = &self.rates;
         // Whole-ns sample periods need gyro_hz well below 1 GHz; 100 kHz is far above any RLG
         // pulse readout (the dither itself runs at a few hundred Hz), and keeps a day-long run
@@ -952,6 +988,11 @@ impl DatasetSpec {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// Each chamber segment one kind, the profile and `duration` within a run's length.
+    fn check_profile(&self) -> Result<(), SimError> {
         for (i, seg) in self.chamber.segments.iter().enumerate() {
             segment_kind(seg, i)?;
         }
