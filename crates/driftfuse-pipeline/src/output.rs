@@ -10,7 +10,7 @@ use driftfuse_runfile::{
 };
 use serde::Serialize;
 
-use crate::run::{hex, RunOutcome};
+use crate::run::{hex, EvalTables, RunOutcome};
 use crate::{Pipeline, PipelineError};
 
 /// `format` of model.json.
@@ -301,27 +301,7 @@ pub fn write_run_dir(
     outcome: &RunOutcome,
     out: &Path,
 ) -> Result<Vec<String>, PipelineError> {
-    let parent = match out.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent).map_err(io("creating", &parent))?;
-    // Replace only an earlier run (or an empty folder): never a folder of other things.
-    if out.exists() {
-        let is_run = out.join("manifest.json").is_file() && out.join("report.json").is_file();
-        let empty = std::fs::read_dir(out)
-            .map(|mut d| d.next().is_none())
-            .unwrap_or(false);
-        if !(is_run || empty) {
-            return Err(PipelineError::Data {
-                what: format!(
-                    "{} exists and is not a driftfuse run directory (no manifest.json and report.json)",
-                    out.display()
-                ),
-                hint: "pick another --out, or remove that folder yourself".into(),
-            });
-        }
-    }
+    let parent = replaceable_parent(out)?;
     let tmp = tempfile::Builder::new()
         .prefix(".driftfuse-run-")
         .tempdir_in(&parent)
@@ -344,96 +324,8 @@ pub fn write_run_dir(
 
     let mut figures: Vec<Vec<driftfuse_report::Figure>> = Vec::new();
     for (ei, t) in outcome.tables.iter().enumerate() {
-        let mut s = String::from("t_ns");
-        for (c, _) in &t.columns {
-            s.push(',');
-            s.push_str(c);
-        }
-        s.push('\n');
-        for (i, tn) in t.t_ns.iter().enumerate() {
-            let _ = write!(s, "{tn}");
-            for (_, v) in &t.columns {
-                s.push(',');
-                s.push_str(&num(v[i]));
-            }
-            s.push('\n');
-        }
-        let name = format!("{}-predictions.csv", t.stem);
-        write(dir, &name, s.as_bytes())?;
-        files.push(name);
-        let mut a = String::from("row,tau_s,m,n,dev_dph,ci_low_dph,ci_high_dph,edf\n");
-        for (row, c) in &t.curves {
-            for pt in &c.points {
-                let _ = writeln!(
-                    a,
-                    "{row},{},{},{},{},{},{},{}",
-                    num(pt.tau_s),
-                    pt.m,
-                    pt.n,
-                    num(pt.dev),
-                    num(pt.ci_low),
-                    num(pt.ci_high),
-                    num(pt.edf)
-                );
-            }
-        }
-        let name = format!("{}-allan.csv", t.stem);
-        write(dir, &name, a.as_bytes())?;
-        files.push(name);
         let eval = outcome.report.evaluations.get(ei);
-        let labels: Vec<String> = t
-            .curves
-            .iter()
-            .map(|(row, _)| {
-                let r = eval.and_then(|e| e.rows.iter().find(|r| &r.name == row));
-                match r.and_then(|r| r.b_deg_h.zip(r.b_tau_s)) {
-                    Some((b, tau)) => format!("{row}: B {b:.2e} deg/h read at tau {tau:.0} s"),
-                    None => row.clone(),
-                }
-            })
-            .collect();
-        let series: Vec<driftfuse_report::AllanSeries> = t
-            .curves
-            .iter()
-            .zip(&labels)
-            .map(|((_, c), label)| driftfuse_report::AllanSeries {
-                label,
-                curve: c,
-                unit: driftfuse_allan::RateUnit::DEG_PER_H,
-            })
-            .collect();
-        let marks: Vec<driftfuse_report::RowMarks> = t
-            .curves
-            .iter()
-            .map(|(row, _)| {
-                let r = eval.and_then(|e| e.rows.iter().find(|r| &r.name == row));
-                driftfuse_report::RowMarks {
-                    fit: r.and_then(|r| r.allan.ieee.as_ref()),
-                    b_read: r.and_then(|r| match (r.b_tau_s, r.b_deg_h) {
-                        (Some(tau), Some(b)) => Some((tau, b * 0.6643)),
-                        _ => None,
-                    }),
-                }
-            })
-            .collect();
-        let opts = driftfuse_report::AllanPlotOptions {
-            title: format!("Overlapping Allan deviation: {}", t.title),
-            show_terms: false,
-            ..Default::default()
-        };
-        let svg = driftfuse_report::allan_rows_svg(&series, &marks, &opts).map_err(Box::new)?;
-        let name = format!("{}-allan.svg", t.stem);
-        write(dir, &name, svg.as_bytes())?;
-        files.push(name);
-        let mut figs = vec![driftfuse_report::Figure {
-            caption: format!(
-                "Overlapping Allan deviation of every row ({}): CI bars, each row's IEEE fit dotted, the slope-line B read-off point as an open square",
-                t.title
-            ),
-            svg,
-        }];
-        figs.extend(extra_figures(p, t, dir, &mut files)?);
-        figures.push(figs);
+        figures.push(write_evaluation(p, t, eval, dir, &mut files)?);
     }
     write(
         dir,
@@ -453,14 +345,162 @@ pub fn write_run_dir(
     };
     write(dir, "manifest.json", &json(&manifest)?)?;
     files.push("manifest.json".to_string());
+    swap_in(tmp.keep(), out, &parent)?;
+    Ok(files)
+}
 
-    // Swap in: move an old run aside, rename the new one, remove the old one.
-    let done = tmp.keep();
+/// The folder `out` goes into (created), once `out` is known to be replaceable: absent, empty
+/// or an earlier run, never a folder of other things.
+fn replaceable_parent(out: &Path) -> Result<PathBuf, PipelineError> {
+    let parent = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(io("creating", &parent))?;
+    if out.exists() {
+        let is_run = out.join("manifest.json").is_file() && out.join("report.json").is_file();
+        let empty = std::fs::read_dir(out)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
+        if !(is_run || empty) {
+            return Err(PipelineError::Data {
+                what: format!(
+                    "{} exists and is not a driftfuse run directory (no manifest.json and report.json)",
+                    out.display()
+                ),
+                hint: "pick another --out, or remove that folder yourself".into(),
+            });
+        }
+    }
+    Ok(parent)
+}
+
+/// One evaluation's files (predictions and Allan CSVs, the Allan SVG and the extra figures),
+/// returning its figures for report.html.
+fn write_evaluation(
+    p: &Pipeline,
+    t: &EvalTables,
+    eval: Option<&driftfuse_report::Evaluation>,
+    dir: &Path,
+    files: &mut Vec<String>,
+) -> Result<Vec<driftfuse_report::Figure>, PipelineError> {
+    let name = format!("{}-predictions.csv", t.stem);
+    write(dir, &name, predictions_csv(t).as_bytes())?;
+    files.push(name);
+    let name = format!("{}-allan.csv", t.stem);
+    write(dir, &name, allan_csv(t).as_bytes())?;
+    files.push(name);
+    let svg = allan_figure(t, eval)?;
+    let name = format!("{}-allan.svg", t.stem);
+    write(dir, &name, svg.as_bytes())?;
+    files.push(name);
+    let mut figs = vec![driftfuse_report::Figure {
+        caption: format!(
+            "Overlapping Allan deviation of every row ({}): CI bars, each row's IEEE fit dotted, the slope-line B read-off point as an open square",
+            t.title
+        ),
+        svg,
+    }];
+    figs.extend(extra_figures(p, t, dir, files)?);
+    Ok(figs)
+}
+
+/// `t_ns` and every prediction column, one row per evaluated bin.
+fn predictions_csv(t: &EvalTables) -> String {
+    let mut s = String::from("t_ns");
+    for (c, _) in &t.columns {
+        s.push(',');
+        s.push_str(c);
+    }
+    s.push('\n');
+    for (i, tn) in t.t_ns.iter().enumerate() {
+        let _ = write!(s, "{tn}");
+        for (_, v) in &t.columns {
+            s.push(',');
+            s.push_str(&num(v[i]));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Every row's Allan points with their intervals and EDF.
+fn allan_csv(t: &EvalTables) -> String {
+    let mut a = String::from("row,tau_s,m,n,dev_dph,ci_low_dph,ci_high_dph,edf\n");
+    for (row, c) in &t.curves {
+        for pt in &c.points {
+            let _ = writeln!(
+                a,
+                "{row},{},{},{},{},{},{},{}",
+                num(pt.tau_s),
+                pt.m,
+                pt.n,
+                num(pt.dev),
+                num(pt.ci_low),
+                num(pt.ci_high),
+                num(pt.edf)
+            );
+        }
+    }
+    a
+}
+
+/// The Allan deviation of every row, with its IEEE fit and its B read-off point.
+fn allan_figure(
+    t: &EvalTables,
+    eval: Option<&driftfuse_report::Evaluation>,
+) -> Result<String, PipelineError> {
+    let row_of = |row: &str| eval.and_then(|e| e.rows.iter().find(|r| r.name == row));
+    let labels: Vec<String> = t
+        .curves
+        .iter()
+        .map(
+            |(row, _)| match row_of(row).and_then(|r| r.b_deg_h.zip(r.b_tau_s)) {
+                Some((b, tau)) => format!("{row}: B {b:.2e} deg/h read at tau {tau:.0} s"),
+                None => row.clone(),
+            },
+        )
+        .collect();
+    let series: Vec<driftfuse_report::AllanSeries> = t
+        .curves
+        .iter()
+        .zip(&labels)
+        .map(|((_, c), label)| driftfuse_report::AllanSeries {
+            label,
+            curve: c,
+            unit: driftfuse_allan::RateUnit::DEG_PER_H,
+        })
+        .collect();
+    let marks: Vec<driftfuse_report::RowMarks> = t
+        .curves
+        .iter()
+        .map(|(row, _)| {
+            let r = row_of(row);
+            driftfuse_report::RowMarks {
+                fit: r.and_then(|r| r.allan.ieee.as_ref()),
+                b_read: r.and_then(|r| match (r.b_tau_s, r.b_deg_h) {
+                    (Some(tau), Some(b)) => Some((tau, b * 0.6643)),
+                    _ => None,
+                }),
+            }
+        })
+        .collect();
+    let opts = driftfuse_report::AllanPlotOptions {
+        title: format!("Overlapping Allan deviation: {}", t.title),
+        show_terms: false,
+        ..Default::default()
+    };
+    Ok(driftfuse_report::allan_rows_svg(&series, &marks, &opts).map_err(Box::new)?)
+}
+
+/// Moves an old run at `out` aside, renames the finished one `done` to `out`, removes the old
+/// one; on a failed rename the old run is put back.
+fn swap_in(done: PathBuf, out: &Path, parent: &Path) -> Result<(), PipelineError> {
     let old = if out.exists() {
         let aside = tempfile::Builder::new()
             .prefix(".driftfuse-old-")
-            .tempdir_in(&parent)
-            .map_err(io("creating a temporary folder in", &parent))?
+            .tempdir_in(parent)
+            .map_err(io("creating a temporary folder in", parent))?
             .keep();
         let target = aside.join("run");
         std::fs::rename(out, &target).map_err(io("moving the previous run aside:", out))?;
@@ -478,5 +518,5 @@ pub fn write_run_dir(
     if let Some(aside) = old {
         let _ = std::fs::remove_dir_all(aside);
     }
-    Ok(files)
+    Ok(())
 }
