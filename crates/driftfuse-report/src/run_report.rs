@@ -471,108 +471,125 @@ pub fn render_markdown(r: &RunReport) -> String {
     }
     let _ = writeln!(s);
     for e in &r.evaluations {
-        let _ = writeln!(
-            s,
-            "## {} · {} on `{}` ({})\n",
-            e.protocol,
-            if e.segment == "train" {
-                "in-sample"
-            } else {
-                "held out"
-            },
-            e.dataset,
-            e.segment
-        );
-        let _ = writeln!(
-            s,
-            "Trained on {}; {}. {} evaluation rows of {} s ({:.2} h).\n",
-            e.train
-                .iter()
-                .map(|t| format!("`{t}`"))
-                .collect::<Vec<_>>()
-                .join(", "),
-            e.tests,
-            e.rows_evaluated,
-            e.period_s,
-            e.duration_s / 3600.0
-        );
-        for d in &e.damaged_inputs {
-            let _ = writeln!(s, "**Damaged input, readable part used:** {d}\n");
-        }
-        rows_table(&mut s, e);
-        ieee_table(&mut s, e);
-        filter_table(&mut s, e);
-        let weighted: Vec<&Row> = e.rows.iter().filter(|r| r.weights.is_some()).collect();
-        if !weighted.is_empty() {
-            let _ = writeln!(s, "\nFusion weights:\n");
-            for row in weighted {
-                if let Some(w) = &row.weights {
-                    let list: Vec<String> = w.iter().map(|(k, v)| format!("{k} {v:.3}")).collect();
-                    let how = if row.weights_gated {
-                        " (gated: the mean of its per-row weights over these rows)"
-                    } else {
-                        ""
-                    };
-                    let _ = writeln!(s, "- {}: {}{how}", row.name, list.join(", "));
-                }
-            }
-        }
-        let extrap: Vec<&Row> = e
-            .rows
-            .iter()
-            .filter(|r| !r.outside_training_range.is_empty())
-            .collect();
-        if !extrap.is_empty() && e.segment == "test" {
-            let _ = writeln!(
-                s,
-                "\nShare of evaluated rows outside each feature's training range:\n"
-            );
-            for row in extrap {
-                let list: Vec<String> = row
-                    .outside_training_range
-                    .iter()
-                    .map(|(k, v)| format!("`{k}` {:.1} %", v * 100.0))
-                    .collect();
-                let _ = writeln!(s, "- {}: {}", row.name, list.join(", "));
-            }
-        }
-        let _ = writeln!(s);
+        evaluation_section(&mut s, e);
     }
     for pl in &r.pooled {
-        let _ = writeln!(
-            s,
-            "## {} · pooled over {} held-out runs ({})\n",
-            pl.protocol,
-            pl.datasets.len(),
-            pl.datasets
-                .iter()
-                .map(|d| format!("`{d}`"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-        let _ = writeln!(
-            s,
-            "| rank | row | kind | B (°/h) | B CI | τ_B (s) | EDF | raw/B | B/oracle | flags |"
-        );
-        let _ = writeln!(s, "|---:|---|---|---:|---|---:|---:|---:|---:|---|");
-        for row in &pl.rows {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                row.rank.map_or("–".into(), |r| r.to_string()),
-                row.name,
-                row.kind,
-                sig(row.b_deg_h),
-                ci(row.b_ci_deg_h),
-                sig(row.b_tau_s),
-                f(row.b_edf, 1),
-                f(row.b_improvement, 2),
-                f(row.oracle_ratio, 2),
-                row.flags.join(", ")
-            );
-        }
-        let _ = writeln!(s);
+        pooled_section(&mut s, pl);
     }
+    models_section(&mut s, r);
+    s
+}
+
+/// One evaluation: its heading, what it trained on, its rows, IEEE and filter tables, fusion
+/// weights and the held-out rows' shares outside the training ranges.
+fn evaluation_section(s: &mut String, e: &Evaluation) {
+    let _ = writeln!(
+        s,
+        "## {} · {} on `{}` ({})\n",
+        e.protocol,
+        if e.segment == "train" {
+            "in-sample"
+        } else {
+            "held out"
+        },
+        e.dataset,
+        e.segment
+    );
+    let _ = writeln!(
+        s,
+        "Trained on {}; {}. {} evaluation rows of {} s ({:.2} h).\n",
+        e.train
+            .iter()
+            .map(|t| format!("`{t}`"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        e.tests,
+        e.rows_evaluated,
+        e.period_s,
+        e.duration_s / 3600.0
+    );
+    for d in &e.damaged_inputs {
+        let _ = writeln!(s, "**Damaged input, readable part used:** {d}\n");
+    }
+    rows_table(s, e);
+    ieee_table(s, e);
+    filter_table(s, e);
+    let weighted: Vec<&Row> = e.rows.iter().filter(|r| r.weights.is_some()).collect();
+    if !weighted.is_empty() {
+        let _ = writeln!(s, "\nFusion weights:\n");
+        for row in weighted {
+            if let Some(w) = &row.weights {
+                let list: Vec<String> = w.iter().map(|(k, v)| format!("{k} {v:.3}")).collect();
+                let how = if row.weights_gated {
+                    " (gated: the mean of its per-row weights over these rows)"
+                } else {
+                    ""
+                };
+                let _ = writeln!(s, "- {}: {}{how}", row.name, list.join(", "));
+            }
+        }
+    }
+    let extrap: Vec<&Row> = e
+        .rows
+        .iter()
+        .filter(|r| !r.outside_training_range.is_empty())
+        .collect();
+    if !extrap.is_empty() && e.segment == "test" {
+        let _ = writeln!(
+            s,
+            "\nShare of evaluated rows outside each feature's training range:\n"
+        );
+        for row in extrap {
+            let list: Vec<String> = row
+                .outside_training_range
+                .iter()
+                .map(|(k, v)| format!("`{k}` {:.1} %", v * 100.0))
+                .collect();
+            let _ = writeln!(s, "- {}: {}", row.name, list.join(", "));
+        }
+    }
+    let _ = writeln!(s);
+}
+
+/// One protocol's rows pooled over its held-out runs.
+fn pooled_section(s: &mut String, pl: &Pooled) {
+    let _ = writeln!(
+        s,
+        "## {} · pooled over {} held-out runs ({})\n",
+        pl.protocol,
+        pl.datasets.len(),
+        pl.datasets
+            .iter()
+            .map(|d| format!("`{d}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "| rank | row | kind | B (°/h) | B CI | τ_B (s) | EDF | raw/B | B/oracle | flags |"
+    );
+    let _ = writeln!(s, "|---:|---|---|---:|---|---:|---:|---:|---:|---|");
+    for row in &pl.rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            row.rank.map_or("–".into(), |r| r.to_string()),
+            row.name,
+            row.kind,
+            sig(row.b_deg_h),
+            ci(row.b_ci_deg_h),
+            sig(row.b_tau_s),
+            f(row.b_edf, 1),
+            f(row.b_improvement, 2),
+            f(row.oracle_ratio, 2),
+            row.flags.join(", ")
+        );
+    }
+    let _ = writeln!(s);
+}
+
+/// Every training set's fitted models with their hyperparameters and metrics.
+fn models_section(s: &mut String, r: &RunReport) {
     let _ = writeln!(s, "## Fitted models\n");
     for (train, models) in &r.models {
         let _ = writeln!(s, "### trained on {train}\n");
@@ -614,10 +631,9 @@ pub fn render_markdown(r: &RunReport) -> String {
             );
         }
         let _ = writeln!(s);
-        auto_rule_section(&mut s, models);
-        gate_section(&mut s, models);
+        auto_rule_section(s, models);
+        gate_section(s, models);
     }
-    s
 }
 
 /// For each gated fusion (`gate = "auto"` or a scale): the scale it carries, each scale's
