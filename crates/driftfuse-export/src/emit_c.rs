@@ -2,7 +2,9 @@
 
 use std::fmt::Write as _;
 
-use crate::lower::{op_char, powi_exponent, Body, Combine, FeatureDag, Func, ModelIr};
+use crate::lower::{
+    op_char, powi_exponent, Body, Combine, FeatureDag, Func, Member, ModelIr, Term,
+};
 use crate::num::{approx, c_hex, rust_lit};
 use crate::Header;
 use driftfuse_features::GraphNode;
@@ -93,28 +95,7 @@ impl C<'_> {
             let _ = writeln!(self.out, "/* inputs: {} */", cols.join(", "));
         }
         match &f.body {
-            Body::Poly(terms) => {
-                let _ = writeln!(self.out, "static double {name}({})\n{{", param(n));
-                if terms.iter().all(|t| t.factors.is_empty()) {
-                    self.out.push_str("    (void)x;\n");
-                }
-                // driftfuse: Σ_k c_k · Π_f x_f^p_f, the product folded from 1.0 and the sum an
-                // iterator sum (which starts from -0.0).
-                self.out.push_str("    double s = -0.0;\n");
-                for t in terms {
-                    let value = t
-                        .factors
-                        .iter()
-                        .map(|&(c, p)| powi_expr(&format!("x[{c}]"), p))
-                        .reduce(|acc, f| format!("({acc} * {f})"));
-                    let line = match value {
-                        None => format!("s += {};", c_hex(t.coef)),
-                        Some(v) => format!("s += {} * {v};", c_hex(t.coef)),
-                    };
-                    let _ = writeln!(self.out, "    {line} /* {} : {} */", t.text, approx(t.coef));
-                }
-                self.out.push_str("    return s;\n}\n\n");
-            }
+            Body::Poly(terms) => self.poly(&name, n, terms),
             Body::Svr {
                 mean,
                 std,
@@ -122,45 +103,87 @@ impl C<'_> {
                 dual,
                 neg_gamma,
                 bias,
-            } => {
-                let d = mean.len();
-                if sv.is_empty() || d == 0 {
-                    let _ = writeln!(
-                        self.out,
-                        "static double {name}({})\n{{\n    (void)x;\n    return {}; /* no support vectors: the bias */\n}}\n",
-                        param(n),
-                        c_hex(*bias)
-                    );
-                    return;
-                }
-                let nsv = sv.len();
-                table(
-                    &mut self.out,
-                    &format!("static const double {name}_mean[{d}]"),
-                    mean,
-                    4,
-                );
-                table(
-                    &mut self.out,
-                    &format!("static const double {name}_std[{d}]"),
-                    std,
-                    4,
-                );
-                let _ = writeln!(self.out, "static const double {name}_sv[{nsv}][{d}] = {{");
-                for v in sv {
-                    let items: Vec<String> = v.iter().map(|&x| c_hex(x)).collect();
-                    let _ = writeln!(self.out, "    {{{}}},", items.join(", "));
-                }
-                self.out.push_str("};\n");
-                table(
-                    &mut self.out,
-                    &format!("static const double {name}_dual[{nsv}]"),
-                    dual,
-                    4,
-                );
-                let _ = write!(
-                    self.out,
-                    "static double {name}({p})
+            } => self.svr(&name, n, mean, std, sv, dual, *neg_gamma, *bias),
+            Body::Fusion { members, combine } => self.fusion(&name, n, members, combine),
+        }
+    }
+
+    /// A `poly_ls` function: the terms summed in driftfuse's order.
+    fn poly(&mut self, name: &str, n: usize, terms: &[Term]) {
+        let _ = writeln!(self.out, "static double {name}({})\n{{", param(n));
+        if terms.iter().all(|t| t.factors.is_empty()) {
+            self.out.push_str("    (void)x;\n");
+        }
+        // driftfuse: Σ_k c_k · Π_f x_f^p_f, the product folded from 1.0 and the sum an
+        // iterator sum (which starts from -0.0).
+        self.out.push_str("    double s = -0.0;\n");
+        for t in terms {
+            let value = t
+                .factors
+                .iter()
+                .map(|&(c, p)| powi_expr(&format!("x[{c}]"), p))
+                .reduce(|acc, f| format!("({acc} * {f})"));
+            let line = match value {
+                None => format!("s += {};", c_hex(t.coef)),
+                Some(v) => format!("s += {} * {v};", c_hex(t.coef)),
+            };
+            let _ = writeln!(self.out, "    {line} /* {} : {} */", t.text, approx(t.coef));
+        }
+        self.out.push_str("    return s;\n}\n\n");
+    }
+
+    /// An `svr` function: the standardizer, the support vectors and dual coefficients as
+    /// tables, the kernel sum in order.
+    #[allow(clippy::too_many_arguments)]
+    fn svr(
+        &mut self,
+        name: &str,
+        n: usize,
+        mean: &[f64],
+        std: &[f64],
+        sv: &[Vec<f64>],
+        dual: &[f64],
+        neg_gamma: f64,
+        bias: f64,
+    ) {
+        let d = mean.len();
+        if sv.is_empty() || d == 0 {
+            let _ = writeln!(
+                self.out,
+                "static double {name}({})\n{{\n    (void)x;\n    return {}; /* no support vectors: the bias */\n}}\n",
+                param(n),
+                c_hex(bias)
+            );
+            return;
+        }
+        let nsv = sv.len();
+        table(
+            &mut self.out,
+            &format!("static const double {name}_mean[{d}]"),
+            mean,
+            4,
+        );
+        table(
+            &mut self.out,
+            &format!("static const double {name}_std[{d}]"),
+            std,
+            4,
+        );
+        let _ = writeln!(self.out, "static const double {name}_sv[{nsv}][{d}] = {{");
+        for v in sv {
+            let items: Vec<String> = v.iter().map(|&x| c_hex(x)).collect();
+            let _ = writeln!(self.out, "    {{{}}},", items.join(", "));
+        }
+        self.out.push_str("};\n");
+        table(
+            &mut self.out,
+            &format!("static const double {name}_dual[{nsv}]"),
+            dual,
+            4,
+        );
+        let _ = write!(
+            self.out,
+            "static double {name}({p})
 {{
     double z[{d}];
     double s = 0.0;
@@ -181,72 +204,67 @@ impl C<'_> {
 }}
 
 ",
-                    p = param(n),
-                    ng = c_hex(*neg_gamma),
-                    nga = approx(*neg_gamma),
-                    b = c_hex(*bias),
-                    ba = approx(*bias),
+            p = param(n),
+            ng = c_hex(neg_gamma),
+            nga = approx(neg_gamma),
+            b = c_hex(bias),
+            ba = approx(bias),
+        );
+    }
+
+    /// A fusion: each member on its columns, then the weights, the gate or the stacker.
+    fn fusion(&mut self, name: &str, n: usize, members: &[Member], combine: &Combine) {
+        let widest = members.iter().map(|m| m.cols.len()).max().unwrap_or(0);
+        let _ = writeln!(self.out, "static double {name}({})\n{{", param(n));
+        if widest > 0 {
+            let _ = writeln!(self.out, "    double xm[{widest}];");
+        }
+        let _ = writeln!(self.out, "    double p[{}];", members.len());
+        if matches!(combine, Combine::Weights(_) | Combine::Gated { .. }) {
+            self.out.push_str("    double s = 0.0;\n");
+        }
+        if members.iter().all(|m| m.cols.is_empty()) {
+            self.out.push_str("    (void)x;\n");
+        }
+        for (k, m) in members.iter().enumerate() {
+            let _ = writeln!(self.out, "    /* member {k}: {} */", m.name);
+            for (j, c) in m.cols.iter().enumerate() {
+                let _ = writeln!(self.out, "    xm[{j}] = x[{c}];");
+            }
+            let arg = if m.cols.is_empty() { "0" } else { "xm" };
+            let _ = writeln!(self.out, "    p[{k}] = {}({arg});", self.fname(m.func));
+        }
+        match combine {
+            Combine::Weights(w) => {
+                self.out.push_str(
+                    "    /* weighted sum in the order of ndarray's dot (8 partial sums from 8 members on) */\n",
+                );
+                for line in dot_lines(w, c_hex, "double ") {
+                    let _ = writeln!(self.out, "    {line}");
+                }
+                for (m, &wk) in members.iter().zip(w) {
+                    let _ = writeln!(self.out, "    /* weight of {}: {} */", m.name, approx(wk));
+                }
+                self.out.push_str("    return s;\n");
+            }
+            Combine::Stacker(s) => {
+                let _ = writeln!(
+                    self.out,
+                    "    /* stacker over the member outputs */\n    return {}(p);",
+                    self.fname(*s)
                 );
             }
-            Body::Fusion { members, combine } => {
-                let widest = members.iter().map(|m| m.cols.len()).max().unwrap_or(0);
-                let _ = writeln!(self.out, "static double {name}({})\n{{", param(n));
-                if widest > 0 {
-                    let _ = writeln!(self.out, "    double xm[{widest}];");
+            Combine::Gated {
+                weights,
+                halve_at,
+                ranges,
+            } => {
+                for line in gate_lines(weights, *halve_at, ranges, Lang::C) {
+                    let _ = writeln!(self.out, "    {line}");
                 }
-                let _ = writeln!(self.out, "    double p[{}];", members.len());
-                if matches!(combine, Combine::Weights(_) | Combine::Gated { .. }) {
-                    self.out.push_str("    double s = 0.0;\n");
-                }
-                if members.iter().all(|m| m.cols.is_empty()) {
-                    self.out.push_str("    (void)x;\n");
-                }
-                for (k, m) in members.iter().enumerate() {
-                    let _ = writeln!(self.out, "    /* member {k}: {} */", m.name);
-                    for (j, c) in m.cols.iter().enumerate() {
-                        let _ = writeln!(self.out, "    xm[{j}] = x[{c}];");
-                    }
-                    let arg = if m.cols.is_empty() { "0" } else { "xm" };
-                    let _ = writeln!(self.out, "    p[{k}] = {}({arg});", self.fname(m.func));
-                }
-                match combine {
-                    Combine::Weights(w) => {
-                        self.out.push_str(
-                            "    /* weighted sum in the order of ndarray's dot (8 partial sums from 8 members on) */\n",
-                        );
-                        for line in dot_lines(w, c_hex, "double ") {
-                            let _ = writeln!(self.out, "    {line}");
-                        }
-                        for (m, &wk) in members.iter().zip(w) {
-                            let _ = writeln!(
-                                self.out,
-                                "    /* weight of {}: {} */",
-                                m.name,
-                                approx(wk)
-                            );
-                        }
-                        self.out.push_str("    return s;\n");
-                    }
-                    Combine::Stacker(s) => {
-                        let _ = writeln!(
-                            self.out,
-                            "    /* stacker over the member outputs */\n    return {}(p);",
-                            self.fname(*s)
-                        );
-                    }
-                    Combine::Gated {
-                        weights,
-                        halve_at,
-                        ranges,
-                    } => {
-                        for line in gate_lines(weights, *halve_at, ranges, Lang::C) {
-                            let _ = writeln!(self.out, "    {line}");
-                        }
-                    }
-                }
-                self.out.push_str("}\n\n");
             }
         }
+        self.out.push_str("}\n\n");
     }
 }
 
