@@ -13,7 +13,7 @@ use driftfuse_features::{
     slope_need, DeriveOptions, FeatureError, FeatureExpr, FeatureGraph, GraphNode, SlopeWindow,
     TimeSpan,
 };
-use driftfuse_models::{FittedModel, WeightRuleSpec};
+use driftfuse_models::{FittedModel, FusionModel, PolyLsModel, SvrModel, WeightRuleSpec};
 
 use crate::ExportError;
 
@@ -306,135 +306,9 @@ fn lower_into(
 ) -> Result<usize, ExportError> {
     let inputs = model.feature_names().to_vec();
     let (summary, body) = match model {
-        FittedModel::PolyLs(m) => {
-            let mut terms = Vec::with_capacity(m.terms().len());
-            for t in m.terms() {
-                let coef = finite(
-                    row,
-                    || format!("the coefficient of `{}`", t.term),
-                    t.coefficient,
-                )?;
-                let mut factors = Vec::with_capacity(t.factors.len());
-                for f in &t.factors {
-                    // `FittedModel::from_json` validated that every factor names a feature.
-                    let col = m
-                        .feature_names()
-                        .iter()
-                        .position(|n| *n == f.feature)
-                        .expect("validated factor");
-                    factors.push((col, f.power));
-                }
-                terms.push(Term {
-                    text: t.term.clone(),
-                    coef,
-                    factors,
-                });
-            }
-            (format!("poly_ls: {} terms", terms.len()), Body::Poly(terms))
-        }
-        FittedModel::Svr(m) => {
-            let st = &m.standardizer();
-            for (j, (&mu, &s)) in st.mean.iter().zip(&st.std).enumerate() {
-                finite(
-                    row,
-                    || format!("the standardizer mean of `{}`", inputs[j]),
-                    mu,
-                )?;
-                finite(
-                    row,
-                    || format!("the standardizer std of `{}`", inputs[j]),
-                    s,
-                )?;
-            }
-            for (i, v) in m.support_vectors().iter().enumerate() {
-                for &x in v {
-                    finite(row, || format!("support vector {i}"), x)?;
-                }
-            }
-            for (i, &a) in m.dual_coef().iter().enumerate() {
-                finite(row, || format!("dual coefficient {i}"), a)?;
-            }
-            let gamma = finite(row, || "gamma".into(), m.params().gamma)?;
-            let bias = finite(row, || "the SVR bias".into(), m.bias())?;
-            (
-                format!(
-                    "svr: {} support vectors, gamma {}, C {}, epsilon {}",
-                    m.support_vectors().len(),
-                    gamma,
-                    m.params().c,
-                    m.params().epsilon
-                ),
-                Body::Svr {
-                    mean: st.mean.clone(),
-                    std: st.std.clone(),
-                    sv: m.support_vectors().to_vec(),
-                    dual: m.dual_coef().to_vec(),
-                    // driftfuse computes `-g * d2` with `g = gamma`: the negation is exact.
-                    neg_gamma: -gamma,
-                    bias,
-                },
-            )
-        }
-        FittedModel::Fusion(f) => {
-            let mut members = Vec::with_capacity(f.members().len());
-            for m in f.members() {
-                let func = lower_into(row, &format!("{path}/{}", m.name), &m.model, ir)?;
-                let cols = m
-                    .model
-                    .feature_names()
-                    .iter()
-                    .map(|n| {
-                        f.feature_names()
-                            .iter()
-                            .position(|h| h == n)
-                            .expect("validated fusion columns")
-                    })
-                    .collect();
-                members.push(Member {
-                    name: m.name.clone(),
-                    func,
-                    cols,
-                });
-            }
-            let combine = match &f.stacker() {
-                Some(s) => Combine::Stacker(lower_into(row, &format!("{path}/stacker"), s, ir)?),
-                None => {
-                    let mut w = Vec::with_capacity(f.members().len());
-                    for m in f.members() {
-                        w.push(finite(
-                            row,
-                            || format!("the weight of `{}`", m.name),
-                            m.weight,
-                        )?);
-                    }
-                    match f.gate() {
-                        None => Combine::Weights(w),
-                        Some(g) => gated(row, g, &members, w)?,
-                    }
-                }
-            };
-            let rule = f.rule().name();
-            let what = match (f.rule(), f.gate()) {
-                (WeightRuleSpec::Stacking, _) => format!("fusion (rule {rule}) of"),
-                (_, Some(g)) => format!(
-                    "fusion (rule {rule}, weighted sum gated at {} training-range widths) of",
-                    g.halve_at
-                ),
-                _ => format!("fusion (rule {rule}, weighted sum) of"),
-            };
-            let names: Vec<String> = f
-                .members()
-                .iter()
-                .map(|m| match f.rule() {
-                    WeightRuleSpec::Stacking => m.name.clone(),
-                    _ => format!("{} × {}", m.name, m.weight),
-                })
-                .collect();
-            (
-                format!("{what} {}", names.join(", ")),
-                Body::Fusion { members, combine },
-            )
-        }
+        FittedModel::PolyLs(m) => lower_poly(row, m)?,
+        FittedModel::Svr(m) => lower_svr(row, m, &inputs)?,
+        FittedModel::Fusion(f) => lower_fusion(row, path, f, ir)?,
         _ => {
             return Err(ExportError::Unsupported {
                 row: row.to_string(),
@@ -448,6 +322,151 @@ fn lower_into(
         body,
     });
     Ok(ir.funcs.len() - 1)
+}
+
+/// The column of `name` among `names`; a model file whose columns disagree (which loading
+/// already refuses) is an error, not a panic.
+fn column_of(row: &str, names: &[String], name: &str, whose: &str) -> Result<usize, ExportError> {
+    names
+        .iter()
+        .position(|n| n == name)
+        .ok_or_else(|| ExportError::Feature {
+            feature: name.to_string(),
+            reason: format!("model `{row}`: {whose} reads a column its model does not have"),
+            hint: "the model file is inconsistent; re-run the pipeline".into(),
+        })
+}
+
+/// A `poly_ls` model: each term's coefficient and factors (column, power).
+fn lower_poly(row: &str, m: &PolyLsModel) -> Result<(String, Body), ExportError> {
+    let mut terms = Vec::with_capacity(m.terms().len());
+    for t in m.terms() {
+        let coef = finite(
+            row,
+            || format!("the coefficient of `{}`", t.term),
+            t.coefficient,
+        )?;
+        let mut factors = Vec::with_capacity(t.factors.len());
+        for f in &t.factors {
+            let col = column_of(row, m.feature_names(), &f.feature, "a term")?;
+            factors.push((col, f.power));
+        }
+        terms.push(Term {
+            text: t.term.clone(),
+            coef,
+            factors,
+        });
+    }
+    Ok((format!("poly_ls: {} terms", terms.len()), Body::Poly(terms)))
+}
+
+/// An `svr` model: its standardizer, support vectors, dual coefficients, -gamma and bias, each
+/// checked finite.
+fn lower_svr(row: &str, m: &SvrModel, inputs: &[String]) -> Result<(String, Body), ExportError> {
+    let st = &m.standardizer();
+    for (j, (&mu, &s)) in st.mean.iter().zip(&st.std).enumerate() {
+        finite(
+            row,
+            || format!("the standardizer mean of `{}`", inputs[j]),
+            mu,
+        )?;
+        finite(
+            row,
+            || format!("the standardizer std of `{}`", inputs[j]),
+            s,
+        )?;
+    }
+    for (i, v) in m.support_vectors().iter().enumerate() {
+        for &x in v {
+            finite(row, || format!("support vector {i}"), x)?;
+        }
+    }
+    for (i, &a) in m.dual_coef().iter().enumerate() {
+        finite(row, || format!("dual coefficient {i}"), a)?;
+    }
+    let gamma = finite(row, || "gamma".into(), m.params().gamma)?;
+    let bias = finite(row, || "the SVR bias".into(), m.bias())?;
+    Ok((
+        format!(
+            "svr: {} support vectors, gamma {}, C {}, epsilon {}",
+            m.support_vectors().len(),
+            gamma,
+            m.params().c,
+            m.params().epsilon
+        ),
+        Body::Svr {
+            mean: st.mean.clone(),
+            std: st.std.clone(),
+            sv: m.support_vectors().to_vec(),
+            dual: m.dual_coef().to_vec(),
+            // driftfuse computes `-g * d2` with `g = gamma`: the negation is exact.
+            neg_gamma: -gamma,
+            bias,
+        },
+    ))
+}
+
+/// A fusion: each member lowered first (its function and its columns among the fusion's), then
+/// the weights, the gate or the stacker.
+fn lower_fusion(
+    row: &str,
+    path: &str,
+    f: &FusionModel,
+    ir: &mut ModelIr,
+) -> Result<(String, Body), ExportError> {
+    let mut members = Vec::with_capacity(f.members().len());
+    for m in f.members() {
+        let func = lower_into(row, &format!("{path}/{}", m.name), &m.model, ir)?;
+        let cols = m
+            .model
+            .feature_names()
+            .iter()
+            .map(|n| column_of(row, f.feature_names(), n, "a member"))
+            .collect::<Result<_, _>>()?;
+        members.push(Member {
+            name: m.name.clone(),
+            func,
+            cols,
+        });
+    }
+    let combine = match &f.stacker() {
+        Some(s) => Combine::Stacker(lower_into(row, &format!("{path}/stacker"), s, ir)?),
+        None => {
+            let mut w = Vec::with_capacity(f.members().len());
+            for m in f.members() {
+                w.push(finite(
+                    row,
+                    || format!("the weight of `{}`", m.name),
+                    m.weight,
+                )?);
+            }
+            match f.gate() {
+                None => Combine::Weights(w),
+                Some(g) => gated(row, g, &members, w)?,
+            }
+        }
+    };
+    let rule = f.rule().name();
+    let what = match (f.rule(), f.gate()) {
+        (WeightRuleSpec::Stacking, _) => format!("fusion (rule {rule}) of"),
+        (_, Some(g)) => format!(
+            "fusion (rule {rule}, weighted sum gated at {} training-range widths) of",
+            g.halve_at
+        ),
+        _ => format!("fusion (rule {rule}, weighted sum) of"),
+    };
+    let names: Vec<String> = f
+        .members()
+        .iter()
+        .map(|m| match f.rule() {
+            WeightRuleSpec::Stacking => m.name.clone(),
+            _ => format!("{} × {}", m.name, m.weight),
+        })
+        .collect();
+    Ok((
+        format!("{what} {}", names.join(", ")),
+        Body::Fusion { members, combine },
+    ))
 }
 
 /// The symbol of a binary operator in both emitted languages.
