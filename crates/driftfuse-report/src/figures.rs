@@ -427,145 +427,191 @@ pub fn timeseries_svg(f: &TimeFigure<'_>) -> Result<String, ReportError> {
             .titled(&f.title, ("sans-serif", 20))
             .map_err(|e| err(e.to_string()))?;
         let (legend, root) = root.split_vertically(LEGEND_H);
-        let temp_style = |k: usize| {
-            (
-                [COLORS[6], COLORS[5], COLORS[3]][k % 3],
-                [(2, 3), (6, 3), (10, 4)][k % 3],
-            )
-        };
-        let mut entries: Vec<LegendEntry> =
-            vec![("measured bias".into(), RGBColor(150, 150, 150), 1, None)];
-        if f.truth_dph.is_some() {
-            entries.push(("true drift".into(), BLACK, 2, Some((8, 4))));
-        }
-        entries.push(("the panel's model prediction".into(), COLORS[0], 2, None));
-        entries.push((
-            "compensated residual = bias - prediction".into(),
-            COLORS[1],
-            1,
-            None,
-        ));
-        for (k, l) in f.temperatures.iter().enumerate() {
-            let (c, d) = temp_style(k);
-            entries.push((format!("{} (degC, right axis)", l.label), c, 2, Some(d)));
-        }
-        draw_legend_row(&legend, &entries).map_err(&err)?;
+        draw_legend_row(&legend, &time_legend(f)).map_err(&err)?;
         let areas = root.split_evenly((f.panels.len(), 1));
-        let (t0, t1) = (hours[0], hours[hours.len() - 1].max(hours[0] + 1e-6));
-        let mut temp_lo = f64::INFINITY;
-        let mut temp_hi = f64::NEG_INFINITY;
-        for l in &f.temperatures {
-            for v in l.values.iter().filter(|v| v.is_finite()) {
-                temp_lo = temp_lo.min(*v);
-                temp_hi = temp_hi.max(*v);
-            }
-        }
-        if !temp_lo.is_finite() {
-            (temp_lo, temp_hi) = (0.0, 1.0);
-        }
+        let (temp_lo, temp_hi) = finite_range(
+            f.temperatures.iter().flat_map(|l| l.values.iter().copied()),
+            (0.0, 1.0),
+        );
         let pad = ((temp_hi - temp_lo) * 0.08).max(0.5);
-        let bias = bin_means(&hours, f.bias_dph, MAX_POINTS);
-        let truth = f.truth_dph.map(|t| bin_means(&hours, t, MAX_POINTS));
+        let series = TimeSeries {
+            x: (hours[0], hours[hours.len() - 1].max(hours[0] + 1e-6)),
+            temp: ((temp_lo - pad), (temp_hi + pad)),
+            bias: bin_means(&hours, f.bias_dph, MAX_POINTS),
+            truth: f.truth_dph.map(|t| bin_means(&hours, t, MAX_POINTS)),
+            hours,
+        };
         for (panel, area) in f.panels.iter().zip(areas.iter()) {
-            let resid: Vec<f64> = f
-                .bias_dph
-                .iter()
-                .zip(panel.prediction_dph)
-                .map(|(b, p)| b - p)
-                .collect();
-            let pred = bin_means(&hours, panel.prediction_dph, MAX_POINTS);
-            let res = bin_means(&hours, &resid, MAX_POINTS);
-            let mut lo = f64::INFINITY;
-            let mut hi = f64::NEG_INFINITY;
-            for (_, v) in bias
-                .iter()
-                .chain(&pred)
-                .chain(&res)
-                .chain(truth.iter().flatten())
-            {
-                lo = lo.min(*v);
-                hi = hi.max(*v);
-            }
-            if !lo.is_finite() {
-                (lo, hi) = (-1.0, 1.0);
-            }
-            let ypad = ((hi - lo) * 0.08).max(1e-6);
-            let mut chart = ChartBuilder::on(area)
-                .caption(
-                    format!(
-                        "{} ({}): bias, prediction and compensated residual",
-                        panel.name, panel.role
-                    ),
-                    ("sans-serif", 16),
-                )
-                .margin(8)
-                .x_label_area_size(36)
-                .y_label_area_size(70)
-                .right_y_label_area_size(70)
-                .build_cartesian_2d(t0..t1, (lo - ypad)..(hi + ypad))
-                .map_err(|e| err(e.to_string()))?
-                .set_secondary_coord(t0..t1, (temp_lo - pad)..(temp_hi + pad));
-            chart
-                .configure_mesh()
-                .x_desc("time since segment start (h)")
-                .y_desc("bias (deg/h)")
-                .label_style(("sans-serif", 13))
-                .axis_desc_style(("sans-serif", 14))
-                .y_label_formatter(&|v| tick(*v, 3))
-                .x_labels(12)
-                .y_labels(6)
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
-            chart
-                .configure_secondary_axes()
-                .y_desc("temperature (degC)")
-                .label_style(("sans-serif", 13))
-                .axis_desc_style(("sans-serif", 14))
-                .y_labels(6)
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
-            let grey = RGBColor(150, 150, 150);
-            chart
-                .draw_series(LineSeries::new(bias.iter().copied(), grey.stroke_width(1)))
-                .map_err(|e| err(e.to_string()))?;
-            if let Some(t) = &truth {
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        t.iter().copied(),
-                        8,
-                        4,
-                        BLACK.stroke_width(2),
-                    ))
-                    .map_err(|e| err(e.to_string()))?;
-            }
-            chart
-                .draw_series(LineSeries::new(
-                    pred.iter().copied(),
-                    COLORS[0].stroke_width(2),
-                ))
-                .map_err(|e| err(e.to_string()))?;
-            chart
-                .draw_series(LineSeries::new(
-                    res.iter().copied(),
-                    COLORS[1].stroke_width(1),
-                ))
-                .map_err(|e| err(e.to_string()))?;
-            for (k, l) in f.temperatures.iter().enumerate() {
-                let (color, dash) = temp_style(k);
-                let pts = bin_means(&hours, l.values, MAX_POINTS / 3);
-                chart
-                    .draw_secondary_series(DashedLineSeries::new(
-                        pts,
-                        dash.0,
-                        dash.1,
-                        color.stroke_width(2),
-                    ))
-                    .map_err(|e| err(e.to_string()))?;
-            }
+            draw_time_panel(area, f, panel, &series).map_err(&err)?;
         }
         root.present().map_err(|e| err(e.to_string()))?;
     }
     Ok(svg)
+}
+
+/// The colour and dash of the `k`-th temperature line.
+fn temp_style(k: usize) -> (RGBColor, (u32, u32)) {
+    (
+        [COLORS[6], COLORS[5], COLORS[3]][k % 3],
+        [(2, 3), (6, 3), (10, 4)][k % 3],
+    )
+}
+
+/// The legend of the bias-against-time figure.
+fn time_legend(f: &TimeFigure<'_>) -> Vec<LegendEntry> {
+    let mut entries: Vec<LegendEntry> =
+        vec![("measured bias".into(), RGBColor(150, 150, 150), 1, None)];
+    if f.truth_dph.is_some() {
+        entries.push(("true drift".into(), BLACK, 2, Some((8, 4))));
+    }
+    entries.push(("the panel's model prediction".into(), COLORS[0], 2, None));
+    entries.push((
+        "compensated residual = bias - prediction".into(),
+        COLORS[1],
+        1,
+        None,
+    ));
+    for (k, l) in f.temperatures.iter().enumerate() {
+        let (c, d) = temp_style(k);
+        entries.push((format!("{} (degC, right axis)", l.label), c, 2, Some(d)));
+    }
+    entries
+}
+
+/// A drawing error as text.
+fn text_of<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// The smallest and largest finite value, or `empty` when there is none.
+fn finite_range(values: impl Iterator<Item = f64>, empty: (f64, f64)) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if lo.is_finite() {
+        (lo, hi)
+    } else {
+        empty
+    }
+}
+
+/// What every panel of the bias-against-time figure shares: the time axis, the temperature
+/// axis, the binned bias and truth.
+struct TimeSeries {
+    hours: Vec<f64>,
+    x: (f64, f64),
+    temp: (f64, f64),
+    bias: Vec<(f64, f64)>,
+    truth: Option<Vec<(f64, f64)>>,
+}
+
+/// One model's panel: bias, truth, prediction and residual on the left axis, temperatures on
+/// the right.
+fn draw_time_panel(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    f: &TimeFigure<'_>,
+    panel: &ModelPanel<'_>,
+    s: &TimeSeries,
+) -> Result<(), String> {
+    let e = text_of;
+    let resid: Vec<f64> = f
+        .bias_dph
+        .iter()
+        .zip(panel.prediction_dph)
+        .map(|(b, p)| b - p)
+        .collect();
+    let pred = bin_means(&s.hours, panel.prediction_dph, MAX_POINTS);
+    let res = bin_means(&s.hours, &resid, MAX_POINTS);
+    let (lo, hi) = finite_range(
+        s.bias
+            .iter()
+            .chain(&pred)
+            .chain(&res)
+            .chain(s.truth.iter().flatten())
+            .map(|(_, v)| *v),
+        (-1.0, 1.0),
+    );
+    let ypad = ((hi - lo) * 0.08).max(1e-6);
+    let (t0, t1) = s.x;
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!(
+                "{} ({}): bias, prediction and compensated residual",
+                panel.name, panel.role
+            ),
+            ("sans-serif", 16),
+        )
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .right_y_label_area_size(70)
+        .build_cartesian_2d(t0..t1, (lo - ypad)..(hi + ypad))
+        .map_err(e)?
+        .set_secondary_coord(t0..t1, s.temp.0..s.temp.1);
+    chart
+        .configure_mesh()
+        .x_desc("time since segment start (h)")
+        .y_desc("bias (deg/h)")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .y_label_formatter(&|v| tick(*v, 3))
+        .x_labels(12)
+        .y_labels(6)
+        .draw()
+        .map_err(e)?;
+    chart
+        .configure_secondary_axes()
+        .y_desc("temperature (degC)")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .y_labels(6)
+        .draw()
+        .map_err(e)?;
+    let grey = RGBColor(150, 150, 150);
+    chart
+        .draw_series(LineSeries::new(
+            s.bias.iter().copied(),
+            grey.stroke_width(1),
+        ))
+        .map_err(e)?;
+    if let Some(t) = &s.truth {
+        chart
+            .draw_series(DashedLineSeries::new(
+                t.iter().copied(),
+                8,
+                4,
+                BLACK.stroke_width(2),
+            ))
+            .map_err(e)?;
+    }
+    chart
+        .draw_series(LineSeries::new(
+            pred.iter().copied(),
+            COLORS[0].stroke_width(2),
+        ))
+        .map_err(e)?;
+    chart
+        .draw_series(LineSeries::new(
+            res.iter().copied(),
+            COLORS[1].stroke_width(1),
+        ))
+        .map_err(e)?;
+    for (k, l) in f.temperatures.iter().enumerate() {
+        let (color, dash) = temp_style(k);
+        let pts = bin_means(&s.hours, l.values, MAX_POINTS / 3);
+        chart
+            .draw_secondary_series(DashedLineSeries::new(
+                pts,
+                dash.0,
+                dash.1,
+                color.stroke_width(2),
+            ))
+            .map_err(e)?;
+    }
+    Ok(())
 }
 
 /// Leg of a thermal cycle at each row: 1 heating, -1 cooling, 0 soak, from the slope of
