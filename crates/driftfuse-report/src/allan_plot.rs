@@ -164,6 +164,14 @@ pub fn allan_rows_svg(
     draw(series, marks, None, opts)
 }
 
+/// The chart every Allan plot draws on: log τ against log deviation.
+type LogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// A drawing error as text.
+fn text_of<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
 fn draw(
     series: &[AllanSeries<'_>],
     marks: &[RowMarks<'_>],
@@ -181,27 +189,9 @@ fn draw(
         reason: e,
     };
     let (y_label, _) = axis.map_err(err)?;
-    let mut tmin = f64::INFINITY;
-    let mut tmax = 0.0f64;
-    let mut dmin = f64::INFINITY;
-    let mut dmax = 0.0f64;
-    for s in series {
-        let u = s.unit.dph_per_unit();
-        for p in &s.curve.points {
-            if p.dev > 0.0 {
-                tmin = tmin.min(p.tau_s);
-                tmax = tmax.max(p.tau_s);
-                dmin = dmin.min(p.ci_low.max(p.dev * 1e-3) * u);
-                dmax = dmax.max(p.ci_high * u);
-            }
-        }
-    }
-    if !(tmin.is_finite() && tmax > 0.0 && dmin.is_finite() && dmax > 0.0) {
+    let Some((tmin, tmax, dmin, dmax)) = plot_range(series) else {
         return Err(err("no positive points to plot".into()));
-    }
-    if tmax <= tmin {
-        tmax = tmin * 10.0;
-    }
+    };
     let (x0, x1) = (tmin / 1.5, tmax * 1.5);
     let (y0, y1) = (dmin / 2.0, dmax * 2.0);
 
@@ -233,128 +223,12 @@ fn draw(
             .y_label_formatter(&|v| format!("{v:.1e}"))
             .draw()
             .map_err(|e| err(e.to_string()))?;
-
         for (k, s) in series.iter().enumerate() {
-            let color = PALETTE[k % PALETTE.len()];
-            let u = s.unit.dph_per_unit();
-            let pts: Vec<(f64, f64)> = s
-                .curve
-                .points
-                .iter()
-                .filter(|p| p.dev > 0.0)
-                .map(|p| (p.tau_s, p.dev * u))
-                .collect();
-            let dashed = k >= 5;
-            let anno = if dashed {
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        pts.iter().copied(),
-                        8,
-                        4,
-                        color.stroke_width(2),
-                    ))
-                    .map_err(|e| err(e.to_string()))?
-            } else {
-                chart
-                    .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-                    .map_err(|e| err(e.to_string()))?
-            };
-            anno.label(s.label).legend(move |(x, y)| {
-                if dashed {
-                    PathElement::new(vec![(x, y), (x + 8, y)], color.stroke_width(2))
-                } else {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                }
-            });
-            chart
-                .draw_series(
-                    pts.iter()
-                        .map(|&(t, d)| Circle::new((t, d), 3, color.filled())),
-                )
-                .map_err(|e| err(e.to_string()))?;
             let m = marks.get(k).copied().unwrap_or_default();
-            if let Some(c) = m.fit {
-                let (a, b) = (tmin, tmax);
-                let fit: Vec<(f64, f64)> = (0..=120)
-                    .map(|i| a * (b / a).powf(i as f64 / 120.0))
-                    .map(|t| (t, c.model_dev_deg_h(t)))
-                    .filter(|&(_, d)| d >= y0 && d <= y1 && d.is_finite())
-                    .collect();
-                if fit.len() >= 2 {
-                    chart
-                        .draw_series(DashedLineSeries::new(fit, 2, 4, color.stroke_width(1)))
-                        .map_err(|e| err(e.to_string()))?;
-                }
-            }
-            if let Some((t, d)) = m.b_read.filter(|&(t, d)| t > 0.0 && d > 0.0) {
-                let d = d.clamp(y0, y1);
-                chart
-                    .draw_series(std::iter::once(
-                        EmptyElement::at((t, d))
-                            + Rectangle::new([(-7, -7), (7, 7)], color.stroke_width(2)),
-                    ))
-                    .map_err(|e| err(e.to_string()))?;
-            }
-            // CI bars: vertical segment with short caps.
-            for p in s.curve.points.iter().filter(|p| p.dev > 0.0) {
-                let (lo, hi) = (p.ci_low.max(y0 / u) * u, p.ci_high * u);
-                let w = 1.06;
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        vec![(p.tau_s, lo), (p.tau_s, hi)],
-                        color.stroke_width(1),
-                    )))
-                    .map_err(|e| err(e.to_string()))?;
-                for y in [lo, hi] {
-                    chart
-                        .draw_series(std::iter::once(PathElement::new(
-                            vec![(p.tau_s / w, y), (p.tau_s * w, y)],
-                            color.stroke_width(1),
-                        )))
-                        .map_err(|e| err(e.to_string()))?;
-                }
-            }
+            draw_row(&mut chart, k, s, m, (tmin, tmax), (y0, y1)).map_err(err)?;
         }
-
         if let Some(c) = model {
-            let grid: Vec<f64> = (0..=200)
-                .map(|i| x0 * (x1 / x0).powf(i as f64 / 200.0))
-                .collect();
-            let fit: Vec<(f64, f64)> = grid
-                .iter()
-                .map(|&t| (t, c.model_dev_deg_h(t)))
-                .filter(|&(_, d)| d > 0.0 && d.is_finite())
-                .collect();
-            chart
-                .draw_series(LineSeries::new(fit, BLACK.stroke_width(2)))
-                .map_err(|e| err(e.to_string()))?
-                .label(format!(
-                    "IEEE fit: N={:.3e} deg/rt h, B={:.3e} deg/h, K={:.3e} deg/h^1.5",
-                    c.n_deg_rt_h, c.b_deg_h, c.k_deg_h_rt_h
-                ))
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2))
-                });
-            if opts.show_terms {
-                for j in 0..5 {
-                    let line: Vec<(f64, f64)> = grid
-                        .iter()
-                        .map(|&t| (t, c.term_vars(t)[j].sqrt()))
-                        .filter(|&(_, d)| d >= y0 && d <= y1)
-                        .collect();
-                    if line.len() < 2 {
-                        continue;
-                    }
-                    let color = TERM_COLORS[j];
-                    chart
-                        .draw_series(DashedLineSeries::new(line, 6, 4, color.stroke_width(1)))
-                        .map_err(|e| err(e.to_string()))?
-                        .label(format!("{} term", TERM_NAMES[j]))
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1))
-                        });
-                }
-            }
+            draw_model(&mut chart, c, (x0, x1), (y0, y1), opts.show_terms).map_err(err)?;
         }
         chart
             .configure_series_labels()
@@ -367,6 +241,171 @@ fn draw(
         root.present().map_err(|e| err(e.to_string()))?;
     }
     Ok(svg)
+}
+
+/// The τ range and the deviation range (CIs included, in deg/h) of the positive points, `tmax`
+/// widened to a decade when there is one τ; `None` when nothing is positive.
+fn plot_range(series: &[AllanSeries<'_>]) -> Option<(f64, f64, f64, f64)> {
+    let mut tmin = f64::INFINITY;
+    let mut tmax = 0.0f64;
+    let mut dmin = f64::INFINITY;
+    let mut dmax = 0.0f64;
+    for s in series {
+        let u = s.unit.dph_per_unit();
+        for p in &s.curve.points {
+            if p.dev > 0.0 {
+                tmin = tmin.min(p.tau_s);
+                tmax = tmax.max(p.tau_s);
+                dmin = dmin.min(p.ci_low.max(p.dev * 1e-3) * u);
+                dmax = dmax.max(p.ci_high * u);
+            }
+        }
+    }
+    if !(tmin.is_finite() && tmax > 0.0 && dmin.is_finite() && dmax > 0.0) {
+        return None;
+    }
+    if tmax <= tmin {
+        tmax = tmin * 10.0;
+    }
+    Some((tmin, tmax, dmin, dmax))
+}
+
+/// One row: its curve (dashed from the sixth row on) with points, its IEEE fit dotted over
+/// `taus`, its B read-off square and its CI bars.
+fn draw_row(
+    chart: &mut LogChart<'_, '_>,
+    k: usize,
+    s: &AllanSeries<'_>,
+    m: RowMarks<'_>,
+    taus: (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<(), String> {
+    let color = PALETTE[k % PALETTE.len()];
+    let u = s.unit.dph_per_unit();
+    let pts: Vec<(f64, f64)> = s
+        .curve
+        .points
+        .iter()
+        .filter(|p| p.dev > 0.0)
+        .map(|p| (p.tau_s, p.dev * u))
+        .collect();
+    let dashed = k >= 5;
+    let anno = if dashed {
+        chart
+            .draw_series(DashedLineSeries::new(
+                pts.iter().copied(),
+                8,
+                4,
+                color.stroke_width(2),
+            ))
+            .map_err(text_of)?
+    } else {
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+            .map_err(text_of)?
+    };
+    anno.label(s.label).legend(move |(x, y)| {
+        if dashed {
+            PathElement::new(vec![(x, y), (x + 8, y)], color.stroke_width(2))
+        } else {
+            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+        }
+    });
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|&(t, d)| Circle::new((t, d), 3, color.filled())),
+        )
+        .map_err(text_of)?;
+    if let Some(c) = m.fit {
+        let (a, b) = taus;
+        let fit: Vec<(f64, f64)> = (0..=120)
+            .map(|i| a * (b / a).powf(i as f64 / 120.0))
+            .map(|t| (t, c.model_dev_deg_h(t)))
+            .filter(|&(_, d)| d >= y0 && d <= y1 && d.is_finite())
+            .collect();
+        if fit.len() >= 2 {
+            chart
+                .draw_series(DashedLineSeries::new(fit, 2, 4, color.stroke_width(1)))
+                .map_err(text_of)?;
+        }
+    }
+    if let Some((t, d)) = m.b_read.filter(|&(t, d)| t > 0.0 && d > 0.0) {
+        let d = d.clamp(y0, y1);
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((t, d))
+                    + Rectangle::new([(-7, -7), (7, 7)], color.stroke_width(2)),
+            ))
+            .map_err(text_of)?;
+    }
+    // CI bars: vertical segment with short caps.
+    for p in s.curve.points.iter().filter(|p| p.dev > 0.0) {
+        let (lo, hi) = (p.ci_low.max(y0 / u) * u, p.ci_high * u);
+        let w = 1.06;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(p.tau_s, lo), (p.tau_s, hi)],
+                color.stroke_width(1),
+            )))
+            .map_err(text_of)?;
+        for y in [lo, hi] {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(p.tau_s / w, y), (p.tau_s * w, y)],
+                    color.stroke_width(1),
+                )))
+                .map_err(text_of)?;
+        }
+    }
+    Ok(())
+}
+
+/// The fitted model's curve over the plot's τ range (and each term's with `show_terms`).
+fn draw_model(
+    chart: &mut LogChart<'_, '_>,
+    c: &Coefficients,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    show_terms: bool,
+) -> Result<(), String> {
+    let grid: Vec<f64> = (0..=200)
+        .map(|i| x0 * (x1 / x0).powf(i as f64 / 200.0))
+        .collect();
+    let fit: Vec<(f64, f64)> = grid
+        .iter()
+        .map(|&t| (t, c.model_dev_deg_h(t)))
+        .filter(|&(_, d)| d > 0.0 && d.is_finite())
+        .collect();
+    chart
+        .draw_series(LineSeries::new(fit, BLACK.stroke_width(2)))
+        .map_err(text_of)?
+        .label(format!(
+            "IEEE fit: N={:.3e} deg/rt h, B={:.3e} deg/h, K={:.3e} deg/h^1.5",
+            c.n_deg_rt_h, c.b_deg_h, c.k_deg_h_rt_h
+        ))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+    if show_terms {
+        for j in 0..5 {
+            let line: Vec<(f64, f64)> = grid
+                .iter()
+                .map(|&t| (t, c.term_vars(t)[j].sqrt()))
+                .filter(|&(_, d)| d >= y0 && d <= y1)
+                .collect();
+            if line.len() < 2 {
+                continue;
+            }
+            let color = TERM_COLORS[j];
+            chart
+                .draw_series(DashedLineSeries::new(line, 6, 4, color.stroke_width(1)))
+                .map_err(text_of)?
+                .label(format!("{} term", TERM_NAMES[j]))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1))
+                });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
