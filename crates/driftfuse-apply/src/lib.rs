@@ -145,26 +145,7 @@ pub fn apply(
     opts: &ApplyOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<ApplySummary, ApplyError> {
-    for (option, topic) in [
-        ("--bias-topic", &opts.bias_topic),
-        ("--compensated-topic", &opts.compensated_topic),
-    ] {
-        if topic.is_empty() {
-            return Err(ApplyError::Option {
-                option,
-                problem: "must not be empty".into(),
-            });
-        }
-    }
-    if opts.bias_topic == opts.compensated_topic {
-        return Err(ApplyError::Option {
-            option: "--compensated-topic",
-            problem: format!(
-                "is the same topic as --bias-topic (`{}`); give two topics",
-                opts.bias_topic
-            ),
-        });
-    }
+    check_topic_options(opts)?;
     let model_bytes = std::fs::read(&opts.model).map_err(|source| {
         ApplyError::Model(driftfuse_runfile::RunFileError::Io {
             what: "cannot read",
@@ -190,107 +171,9 @@ pub fn apply(
         out: opts.out.clone(),
         source: Box::new(source),
     };
-    for c in &channels {
-        if c.topic == opts.bias_topic || c.topic == opts.compensated_topic {
-            return Err(ApplyError::Option {
-                option: if c.topic == opts.bias_topic {
-                    "--bias-topic"
-                } else {
-                    "--compensated-topic"
-                },
-                problem: format!(
-                    "the input already has a channel on `{}` (an applied log?); pick another topic or apply to the raw log",
-                    c.topic
-                ),
-            });
-        }
-    }
-    let mut w = McapFileWriter::create(&opts.out, &WriterOptions::default()).map_err(write)?;
-    // The input's channels first, under their own ids; apply's two after the largest ids.
-    let mut ids = std::collections::HashMap::new();
-    for c in &channels {
-        ids.insert(c.id, output::register(&mut w, c).map_err(write)?);
-    }
-    let max_schema = channels
-        .iter()
-        .filter_map(|c| c.schema.as_ref().map(|s| s.id))
-        .max()
-        .unwrap_or(0);
-    let max_channel = channels.iter().map(|c| c.id).max().unwrap_or(0);
-    let (Some(s1), Some(s2), Some(c1), Some(c2)) = (
-        max_schema.checked_add(1),
-        max_schema.checked_add(2),
-        channels
-            .is_empty()
-            .then_some(0)
-            .or(max_channel.checked_add(1)),
-        channels
-            .is_empty()
-            .then_some(1)
-            .or(max_channel.checked_add(2)),
-    ) else {
-        return Err(ApplyError::Option {
-            option: "--input",
-            problem:
-                "the log uses the largest schema or channel ids; no id is left for apply's topics"
-                    .into(),
-        });
-    };
-    let mut unit = BTreeMap::new();
-    unit.insert("unit".to_string(), "deg/h".to_string());
-    let bias_schema = SchemaDef {
-        name: "driftfuse/PredictedBias",
-        encoding: "jsonschema",
-        data: PREDICTED_BIAS_SCHEMA.as_bytes(),
-    };
-    let comp_schema = SchemaDef {
-        name: "driftfuse/CompensatedRate",
-        encoding: "jsonschema",
-        data: COMPENSATED_RATE_SCHEMA.as_bytes(),
-    };
-    w.add_schema_with_id(s1, bias_schema).map_err(write)?;
-    w.add_schema_with_id(s2, comp_schema).map_err(write)?;
-    let bias_ch = w
-        .add_channel_with_id(c1, s1, &opts.bias_topic, "json", &unit)
-        .map_err(write)?;
-    let comp_ch = w
-        .add_channel_with_id(c2, s2, &opts.compensated_topic, "json", &unit)
-        .map_err(write)?;
-    for m in &metadata {
-        w.write_metadata(&m.name, &m.entries).map_err(write)?;
-    }
-    let mut attachment_error = None;
-    driftfuse_mcap::for_each_attachment(&opts.input, &mut |a| {
-        if let Err(e) = w.write_attachment(a.log_time, a.create_time, a.name, a.media_type, a.data)
-        {
-            attachment_error = Some(e);
-        }
-        Ok(())
-    })
-    .map_err(ingest)?;
-    if let Some(e) = attachment_error {
-        return Err(write(e));
-    }
-    let mut record = BTreeMap::new();
-    let mut put = |k: &str, v: String| {
-        record.insert(k.to_string(), v);
-    };
-    put("driftfuse_version", env!("CARGO_PKG_VERSION").into());
-    put("model_file", file_name(&opts.model));
-    put("model_sha256", model_sha256.clone());
-    put("artifact_sha256", selected.sha256.clone());
-    put("pipeline", run.pipeline.clone());
-    put("training_set", selected.training_set.clone());
-    put("row", selected.row.clone());
-    put("role", selected.role.clone());
-    put("features", selected.model.feature_names().join("; "));
-    put("grid", run.grid.evaluation.to_string());
-    put("bias_topic", opts.bias_topic.clone());
-    put("compensated_topic", opts.compensated_topic.clone());
-    put(
-        "compensated_rate",
-        "rate_dph = measured gyro rate of the bin - bias_dph (predicted), deg/h".into(),
-    );
+    check_topics_free(opts, &channels)?;
+    let (mut w, ids, bias_ch, comp_ch) = open_output(opts, &channels, &metadata)?;
+    let record = provenance(opts, &run, &selected, &model_sha256);
     w.write_metadata(METADATA_NAME, &record).map_err(write)?;
 
     let engine =
@@ -364,6 +247,175 @@ pub fn apply(
         defined_bins: defined,
         notes,
     })
+}
+
+/// The two output topics given and different.
+fn check_topic_options(opts: &ApplyOptions) -> Result<(), ApplyError> {
+    for (option, topic) in [
+        ("--bias-topic", &opts.bias_topic),
+        ("--compensated-topic", &opts.compensated_topic),
+    ] {
+        if topic.is_empty() {
+            return Err(ApplyError::Option {
+                option,
+                problem: "must not be empty".into(),
+            });
+        }
+    }
+    if opts.bias_topic == opts.compensated_topic {
+        return Err(ApplyError::Option {
+            option: "--compensated-topic",
+            problem: format!(
+                "is the same topic as --bias-topic (`{}`); give two topics",
+                opts.bias_topic
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Neither output topic is already a channel of the input (an applied log).
+fn check_topics_free(opts: &ApplyOptions, channels: &[Arc<ChannelInfo>]) -> Result<(), ApplyError> {
+    for c in channels {
+        if c.topic == opts.bias_topic || c.topic == opts.compensated_topic {
+            return Err(ApplyError::Option {
+                option: if c.topic == opts.bias_topic {
+                    "--bias-topic"
+                } else {
+                    "--compensated-topic"
+                },
+                problem: format!(
+                    "the input already has a channel on `{}` (an applied log?); pick another topic or apply to the raw log",
+                    c.topic
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The output file with the input's schemas and channels under their own ids, apply's two
+/// schemas and channels after the largest ids, the input's metadata and attachments.
+#[allow(clippy::type_complexity)]
+fn open_output(
+    opts: &ApplyOptions,
+    channels: &[Arc<ChannelInfo>],
+    metadata: &[driftfuse_mcap::MetadataRecord],
+) -> Result<
+    (
+        McapFileWriter,
+        std::collections::HashMap<u16, ChannelId>,
+        ChannelId,
+        ChannelId,
+    ),
+    ApplyError,
+> {
+    let write = |source| ApplyError::Write {
+        out: opts.out.clone(),
+        source: Box::new(source),
+    };
+    let ingest = |source| ApplyError::Ingest {
+        input: opts.input.clone(),
+        source: Box::new(source),
+    };
+    let mut w = McapFileWriter::create(&opts.out, &WriterOptions::default()).map_err(write)?;
+    // The input's channels first, under their own ids; apply's two after the largest ids.
+    let mut ids = std::collections::HashMap::new();
+    for c in channels {
+        ids.insert(c.id, output::register(&mut w, c).map_err(write)?);
+    }
+    let max_schema = channels
+        .iter()
+        .filter_map(|c| c.schema.as_ref().map(|s| s.id))
+        .max()
+        .unwrap_or(0);
+    let max_channel = channels.iter().map(|c| c.id).max().unwrap_or(0);
+    let (Some(s1), Some(s2), Some(c1), Some(c2)) = (
+        max_schema.checked_add(1),
+        max_schema.checked_add(2),
+        channels
+            .is_empty()
+            .then_some(0)
+            .or(max_channel.checked_add(1)),
+        channels
+            .is_empty()
+            .then_some(1)
+            .or(max_channel.checked_add(2)),
+    ) else {
+        return Err(ApplyError::Option {
+            option: "--input",
+            problem:
+                "the log uses the largest schema or channel ids; no id is left for apply's topics"
+                    .into(),
+        });
+    };
+    let mut unit = BTreeMap::new();
+    unit.insert("unit".to_string(), "deg/h".to_string());
+    let bias_schema = SchemaDef {
+        name: "driftfuse/PredictedBias",
+        encoding: "jsonschema",
+        data: PREDICTED_BIAS_SCHEMA.as_bytes(),
+    };
+    let comp_schema = SchemaDef {
+        name: "driftfuse/CompensatedRate",
+        encoding: "jsonschema",
+        data: COMPENSATED_RATE_SCHEMA.as_bytes(),
+    };
+    w.add_schema_with_id(s1, bias_schema).map_err(write)?;
+    w.add_schema_with_id(s2, comp_schema).map_err(write)?;
+    let bias_ch = w
+        .add_channel_with_id(c1, s1, &opts.bias_topic, "json", &unit)
+        .map_err(write)?;
+    let comp_ch = w
+        .add_channel_with_id(c2, s2, &opts.compensated_topic, "json", &unit)
+        .map_err(write)?;
+    for m in metadata {
+        w.write_metadata(&m.name, &m.entries).map_err(write)?;
+    }
+    let mut attachment_error = None;
+    driftfuse_mcap::for_each_attachment(&opts.input, &mut |a| {
+        if let Err(e) = w.write_attachment(a.log_time, a.create_time, a.name, a.media_type, a.data)
+        {
+            attachment_error = Some(e);
+        }
+        Ok(())
+    })
+    .map_err(ingest)?;
+    if let Some(e) = attachment_error {
+        return Err(write(e));
+    }
+    Ok((w, ids, bias_ch, comp_ch))
+}
+
+/// The `driftfuse.apply` metadata record: the model (file, sha256s, row), its features and
+/// grid, the topics written.
+fn provenance(
+    opts: &ApplyOptions,
+    run: &RunModels,
+    selected: &Selected,
+    model_sha256: &str,
+) -> BTreeMap<String, String> {
+    let mut record = BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        record.insert(k.to_string(), v);
+    };
+    put("driftfuse_version", env!("CARGO_PKG_VERSION").into());
+    put("model_file", file_name(&opts.model));
+    put("model_sha256", model_sha256.to_string());
+    put("artifact_sha256", selected.sha256.clone());
+    put("pipeline", run.pipeline.clone());
+    put("training_set", selected.training_set.clone());
+    put("row", selected.row.clone());
+    put("role", selected.role.clone());
+    put("features", selected.model.feature_names().join("; "));
+    put("grid", run.grid.evaluation.to_string());
+    put("bias_topic", opts.bias_topic.clone());
+    put("compensated_topic", opts.compensated_topic.clone());
+    put(
+        "compensated_rate",
+        "rate_dph = measured gyro rate of the bin - bias_dph (predicted), deg/h".into(),
+    );
+    record
 }
 
 /// A duration in ns as the pipeline writes spans (`"10ms"`, `"1s"`).
