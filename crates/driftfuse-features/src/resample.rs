@@ -329,6 +329,61 @@ pub fn resample(
 ) -> Result<Aligned, FeatureError> {
     spec.validate()?;
     let names: Vec<&str> = signals.iter().map(|(n, _)| n.as_str()).collect();
+    let gyro_index = check_signal_names(&names, spec)?;
+    let period_ns = spec.period.as_ns();
+    let (bins, mut report) = bin_all(signals, spec, gyro_index)?;
+    let span = grid_span(&bins, spec, gyro_index)?;
+    report.grid_bins = span.g_hi - span.g_lo + 1;
+    let dense = densify(&bins, spec, gyro_index, &span);
+    let keep = select_bins(&names, &dense, &span, &mut report);
+    report.kept_bins = keep.len();
+    if keep.is_empty() {
+        return Err(FeatureError::NoRows {
+            reason: format!(
+                "the gap policy dropped all {} bins ({} for low coverage, {} for gaps longer than {}); \
+                 lower coverage_min_fraction, raise max_gap, or check the signals overlap in time",
+                report.grid_bins, report.dropped_low_coverage, report.dropped_gap, spec.max_gap
+            ),
+        });
+    }
+
+    let height = keep.len();
+    let mut t = Series::new(
+        TIME_COLUMN.into(),
+        keep.iter()
+            .map(|&i| (i as i64 + span.k_lo) * period_ns)
+            .collect::<Vec<i64>>(),
+    );
+    t.set_sorted_flag(IsSorted::Ascending);
+    let mut columns = vec![Column::from(t)];
+    let mut signal_names = Vec::new();
+    for (j, name) in names.iter().enumerate() {
+        if j == gyro_index {
+            continue;
+        }
+        signal_names.push(name.to_string());
+        let v: Vec<f64> = keep.iter().map(|&i| dense.value[j][i]).collect();
+        columns.push(Column::new((*name).into(), v));
+    }
+    let rate: Vec<f64> = keep.iter().map(|&i| dense.value[gyro_index][i]).collect();
+    let bias: Vec<f64> = rate
+        .iter()
+        .map(|r| r - spec.gyro.reference_rate_dph)
+        .collect();
+    columns.push(Column::new(RATE_COLUMN.into(), rate));
+    columns.push(Column::new(BIAS_COLUMN.into(), bias));
+    let frame = DataFrame::new(height, columns)
+        .map_err(FeatureError::polars("assembling the aligned table"))?;
+    Ok(Aligned {
+        frame,
+        gap_report: report,
+        period: spec.period,
+        signals: signal_names,
+    })
+}
+
+/// Every name once and none reserved; the gyro's position among them.
+fn check_signal_names(names: &[&str], spec: &ResampleSpec) -> Result<usize, FeatureError> {
     for (i, n) in names.iter().enumerate() {
         if names[..i].contains(n) {
             return Err(FeatureError::DuplicateSignal {
@@ -342,16 +397,24 @@ pub fn resample(
             });
         }
     }
-    let gyro_index = names
+    names
         .iter()
         .position(|n| *n == spec.gyro.signal)
         .ok_or_else(|| FeatureError::MissingSignal {
             name: spec.gyro.signal.clone(),
             suggestion: closest(&spec.gyro.signal, names.iter().copied()),
             available: names.iter().map(|s| s.to_string()).collect(),
-        })?;
-    let period_ns = spec.period.as_ns();
+        })
+}
 
+/// Each signal binned (means; the gyro summed, or duration-weighted for a rate), with its
+/// nominal sample interval and non-finite samples in the gap report.
+fn bin_all(
+    signals: &[(String, DataFrame)],
+    spec: &ResampleSpec,
+    gyro_index: usize,
+) -> Result<(Vec<Bins>, GapReport), FeatureError> {
+    let period_ns = spec.period.as_ns();
     let mut bins = Vec::with_capacity(signals.len());
     let mut report = GapReport::default();
     for (j, (name, frame)) in signals.iter().enumerate() {
@@ -371,8 +434,24 @@ pub fn resample(
         );
         bins.push(b);
     }
+    Ok((bins, report))
+}
 
-    // Dense arrays over the union of all signals' bins; rules are judged over the gyro's span.
+/// The dense grid: its first bin `k_lo` and length over the union of all signals' bins, and
+/// the gyro's first and last bin in it (the rules are judged over the gyro's span).
+struct GridSpan {
+    k_lo: i64,
+    len: usize,
+    g_lo: usize,
+    g_hi: usize,
+}
+
+fn grid_span(
+    bins: &[Bins],
+    spec: &ResampleSpec,
+    gyro_index: usize,
+) -> Result<GridSpan, FeatureError> {
+    let period_ns = spec.period.as_ns();
     let k_lo = bins
         .iter()
         .filter_map(|b| b.k.first())
@@ -400,23 +479,39 @@ pub fn resample(
             ),
         })?;
     let gyro = &bins[gyro_index];
-    let (g_lo, g_hi) = match (gyro.k.first(), gyro.k.last()) {
-        (Some(a), Some(b)) => ((a - k_lo) as usize, (b - k_lo) as usize),
-        _ => {
-            return Err(FeatureError::EmptySignal {
-                signal: spec.gyro.signal.clone(),
-            })
-        }
-    };
-    report.grid_bins = g_hi - g_lo + 1;
+    match (gyro.k.first(), gyro.k.last()) {
+        (Some(a), Some(b)) => Ok(GridSpan {
+            k_lo,
+            len,
+            g_lo: (a - k_lo) as usize,
+            g_hi: (b - k_lo) as usize,
+        }),
+        _ => Err(FeatureError::EmptySignal {
+            signal: spec.gyro.signal.clone(),
+        }),
+    }
+}
 
+/// Per signal on the dense grid: the value (the gyro as deg/h; NaN = none), and whether each
+/// bin is under-covered, in a gap too long to fill, or interpolated.
+struct Dense {
+    value: Vec<Vec<f64>>,
+    low: Vec<Vec<bool>>,
+    gap: Vec<Vec<bool>>,
+    interp: Vec<Vec<bool>>,
+}
+
+fn densify(bins: &[Bins], spec: &ResampleSpec, gyro_index: usize, span: &GridSpan) -> Dense {
+    let (k_lo, len) = (span.k_lo, span.len);
+    let period_ns = spec.period.as_ns();
     let min_cov = spec.coverage_min_fraction;
     let max_gap_bins = spec.max_gap.as_ns() / period_ns;
-    // For each signal: dense value (NaN = none yet) and whether the bin is usable, per rule.
-    let mut dense: Vec<Vec<f64>> = Vec::with_capacity(bins.len());
-    let mut low: Vec<Vec<bool>> = Vec::with_capacity(bins.len());
-    let mut gap: Vec<Vec<bool>> = Vec::with_capacity(bins.len());
-    let mut interp: Vec<Vec<bool>> = Vec::with_capacity(bins.len());
+    let mut d = Dense {
+        value: Vec::with_capacity(bins.len()),
+        low: Vec::with_capacity(bins.len()),
+        gap: Vec::with_capacity(bins.len()),
+        interp: Vec::with_capacity(bins.len()),
+    };
     for (j, b) in bins.iter().enumerate() {
         let is_gyro = j == gyro_index;
         let mut value = vec![f64::NAN; len];
@@ -463,24 +558,29 @@ pub fn resample(
                 &mut interp_j,
             );
         }
-        dense.push(value);
-        low.push(low_j);
-        gap.push(gap_j);
-        interp.push(interp_j);
+        d.value.push(value);
+        d.low.push(low_j);
+        d.gap.push(gap_j);
+        d.interp.push(interp_j);
     }
+    d
+}
 
+/// The gyro-span bins every signal can use (none under-covered, none in a long gap), counting
+/// the dropped and interpolated bins into `report`.
+fn select_bins(names: &[&str], d: &Dense, span: &GridSpan, report: &mut GapReport) -> Vec<usize> {
     let mut keep = Vec::with_capacity(report.grid_bins);
-    for i in g_lo..=g_hi {
+    for i in span.g_lo..=span.g_hi {
         let mut any_low = false;
         let mut any_gap = false;
         for (j, name) in names.iter().enumerate() {
             let entry = report.per_signal.get_mut(*name);
-            if low[j][i] {
+            if d.low[j][i] {
                 any_low = true;
                 if let Some(e) = entry {
                     e.low_coverage_bins += 1;
                 }
-            } else if gap[j][i] {
+            } else if d.gap[j][i] {
                 any_gap = true;
                 if let Some(e) = entry {
                     e.gap_bins += 1;
@@ -494,7 +594,7 @@ pub fn resample(
         } else {
             keep.push(i);
             for (j, name) in names.iter().enumerate() {
-                if interp[j][i] {
+                if d.interp[j][i] {
                     if let Some(e) = report.per_signal.get_mut(*name) {
                         e.interpolated_bins += 1;
                     }
@@ -502,50 +602,7 @@ pub fn resample(
             }
         }
     }
-    report.kept_bins = keep.len();
-    if keep.is_empty() {
-        return Err(FeatureError::NoRows {
-            reason: format!(
-                "the gap policy dropped all {} bins ({} for low coverage, {} for gaps longer than {}); \
-                 lower coverage_min_fraction, raise max_gap, or check the signals overlap in time",
-                report.grid_bins, report.dropped_low_coverage, report.dropped_gap, spec.max_gap
-            ),
-        });
-    }
-
-    let height = keep.len();
-    let mut t = Series::new(
-        TIME_COLUMN.into(),
-        keep.iter()
-            .map(|&i| (i as i64 + k_lo) * period_ns)
-            .collect::<Vec<i64>>(),
-    );
-    t.set_sorted_flag(IsSorted::Ascending);
-    let mut columns = vec![Column::from(t)];
-    let mut signal_names = Vec::new();
-    for (j, name) in names.iter().enumerate() {
-        if j == gyro_index {
-            continue;
-        }
-        signal_names.push(name.to_string());
-        let v: Vec<f64> = keep.iter().map(|&i| dense[j][i]).collect();
-        columns.push(Column::new((*name).into(), v));
-    }
-    let rate: Vec<f64> = keep.iter().map(|&i| dense[gyro_index][i]).collect();
-    let bias: Vec<f64> = rate
-        .iter()
-        .map(|r| r - spec.gyro.reference_rate_dph)
-        .collect();
-    columns.push(Column::new(RATE_COLUMN.into(), rate));
-    columns.push(Column::new(BIAS_COLUMN.into(), bias));
-    let frame = DataFrame::new(height, columns)
-        .map_err(FeatureError::polars("assembling the aligned table"))?;
-    Ok(Aligned {
-        frame,
-        gap_report: report,
-        period: spec.period,
-        signals: signal_names,
-    })
+    keep
 }
 
 /// Fill empty bins per `fill` (hold: the last present value, at most `max_gap_bins` after it;
