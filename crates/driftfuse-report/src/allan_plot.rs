@@ -430,7 +430,7 @@ mod tests {
         let long =
             "Overlapping Allan deviation: chronological on rov[0.6..]@y (trained on rov[..0.6]@y)";
         let px = title_px(long, 900);
-        assert!(px < 28 && px >= 14, "{px}");
+        assert!((14..28).contains(&px), "{px}");
         assert!(long.chars().count() as f64 * 0.42 * f64::from(px) <= 868.0);
         assert_eq!(title_px(&"x".repeat(500), 900), 14);
     }
