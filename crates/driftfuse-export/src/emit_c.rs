@@ -118,15 +118,7 @@ impl C<'_> {
         // iterator sum (which starts from -0.0).
         self.out.push_str("    double s = -0.0;\n");
         for t in terms {
-            let value = t
-                .factors
-                .iter()
-                .map(|&(c, p)| powi_expr(&format!("x[{c}]"), p))
-                .reduce(|acc, f| format!("({acc} * {f})"));
-            let line = match value {
-                None => format!("s += {};", c_hex(t.coef)),
-                Some(v) => format!("s += {} * {v};", c_hex(t.coef)),
-            };
+            let line = term_statement(t, c_hex);
             let _ = writeln!(self.out, "    {line} /* {} : {} */", t.text, approx(t.coef));
         }
         self.out.push_str("    return s;\n}\n\n");
@@ -265,6 +257,20 @@ impl C<'_> {
             }
         }
         self.out.push_str("}\n\n");
+    }
+}
+
+/// `s += c * x[a]^p * x[b]^q ...;` for one `poly_ls` term: the factors' product folded left
+/// from the first (driftfuse's order), `lit` writing the coefficient in the target language.
+pub(crate) fn term_statement(t: &Term, lit: impl Fn(f64) -> String) -> String {
+    let value = t
+        .factors
+        .iter()
+        .map(|&(c, p)| powi_expr(&format!("x[{c}]"), p))
+        .reduce(|acc, f| format!("({acc} * {f})"));
+    match value {
+        None => format!("s += {};", lit(t.coef)),
+        Some(v) => format!("s += {} * {v};", lit(t.coef)),
     }
 }
 

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use crate::emit_c::{dot_lines, gate_lines, powi_expr, Lang};
+use crate::emit_c::{dot_lines, gate_lines, term_statement, Lang};
 use crate::lower::{op_char, powi_exponent, Body, Combine, FeatureDag, ModelIr};
 use crate::num::{approx, rust_lit};
 use crate::Header;
@@ -40,16 +40,7 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
             // iterator sum (which starts from -0.0).
             out.push_str("    let mut s: f64 = -0.0;\n");
             for t in terms {
-                let value = t
-                    .factors
-                    .iter()
-                    .map(|&(c, p)| powi_expr(&format!("x[{c}]"), p))
-                    .reduce(|acc, f| format!("({acc} * {f})"));
-                let line = match value {
-                    None => format!("s += {};", rust_lit(t.coef)),
-                    Some(v) => format!("s += {} * {v};", rust_lit(t.coef)),
-                };
-                let _ = writeln!(out, "    {line} // {}", t.text);
+                let _ = writeln!(out, "    {} // {}", term_statement(t, rust_lit), t.text);
             }
             out.push_str("    s\n}\n\n");
         }
