@@ -390,8 +390,8 @@ impl Bag {
         Ok(found.map(|(_, d)| d))
     }
 
-    /// Calls `f` with every message of the topics `wanted` (indices into [`Bag::topics`]; all
-    /// when empty), file by file, each file in receive-time order (ties in recording order),
+    /// Calls `f` with every message of the topics `wanted` (indices into [`Bag::topics`]),
+    /// file by file, each file in receive-time order (ties in recording order),
     /// as `ros2 bag play` reads them.
     ///
     /// # Errors
@@ -404,7 +404,7 @@ impl Bag {
         for (k, file) in self.files.iter().enumerate() {
             let ids: Vec<i64> = self.ids[k]
                 .iter()
-                .filter(|(_, t)| wanted.is_empty() || wanted.contains(t))
+                .filter(|(_, t)| wanted.contains(t))
                 .map(|(id, _)| *id)
                 .collect();
             if ids.is_empty() {

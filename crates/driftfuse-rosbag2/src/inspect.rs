@@ -53,13 +53,14 @@ pub struct BagReport {
 pub fn inspect(bag: &Bag, registry: &DecoderRegistry) -> Result<BagReport, BagError> {
     let mut topics = Vec::new();
     for (k, t) in bag.topics().iter().enumerate() {
-        let (definition, mut problem) = match bag.definition(t) {
-            Ok(r) => (Some(r.source.to_string()), None),
+        let (resolved, mut problem) = match bag.definition(t) {
+            Ok(r) => (Some(r), None),
             Err(e) => (None, Some(e.to_string())),
         };
+        let definition = resolved.as_ref().map(|r| r.source.to_string());
         let mut fields = Vec::new();
-        if definition.is_some() {
-            let ch = channel_of(bag, k, true)?;
+        if resolved.is_some() {
+            let ch = channel_of(bag, k, resolved)?;
             let sample = bag.first_message(k)?;
             match registry.decoder_for(&ch) {
                 None => problem = Some(format!("no decoder for {}", ch.message_encoding)),

@@ -48,24 +48,22 @@ use driftfuse_mcap::{
 };
 
 /// The MCAP channel a topic becomes: `message_encoding` its serialization format, a `ros2msg`
-/// schema named as the bag names the type. `None` for the schema when the topic's type has no
-/// definition and `required` is false (a topic nobody reads).
+/// schema named as the bag names the type, from `definition` (the topic's resolved type; `None`
+/// for a topic nobody reads, which needs none).
 pub(crate) fn channel_of(
     bag: &Bag,
     index: usize,
-    required: bool,
+    definition: Option<Resolved>,
 ) -> Result<Arc<ChannelInfo>, BagError> {
     let topic = &bag.topics()[index];
-    let schema = match bag.definition(topic) {
-        Ok(r) => Some(Arc::new(SchemaInfo {
+    let schema = definition.map(|r| {
+        Arc::new(SchemaInfo {
             id: u16::try_from(index + 1).unwrap_or(u16::MAX),
             name: topic.type_name.clone(),
             encoding: "ros2msg".into(),
             data: r.text.into_bytes(),
-        })),
-        Err(e) if required => return Err(e),
-        Err(_) => None,
-    };
+        })
+    });
     Ok(Arc::new(ChannelInfo {
         id: u16::try_from(index).map_err(|_| BagError::NotABag {
             path: bag.path().to_path_buf(),
@@ -99,28 +97,31 @@ pub fn read_signals(
     let mut collector = SignalCollector::new(bag.path(), signals, registry)
         .map_err(|e| BagError::Signals(Box::new(e)))?;
     for k in 0..bag.topics().len() {
-        let ch = channel_of(bag, k, wanted.contains(&k))?;
+        let definition = if wanted.contains(&k) {
+            Some(bag.definition(&bag.topics()[k])?)
+        } else {
+            None
+        };
+        let ch = channel_of(bag, k, definition)?;
         collector
             .channel(&ch)
             .map_err(|e| BagError::Signals(Box::new(e)))?;
         collector.expect_messages(ch.id, bag.topics()[k].messages);
     }
-    if !wanted.is_empty() {
-        bag.for_each_message(&wanted, &mut |m| {
-            let raw = raw_message(bag, m)?;
-            collector.message(None, &raw).map_err(|e| match e {
-                IngestError::Decode { reason, .. } => BagError::Decode {
-                    file: bag.files()[m.file].clone(),
-                    row: m.row,
-                    topic: bag.topics()[m.topic].name.clone(),
-                    type_name: bag.topics()[m.topic].type_name.clone(),
-                    timestamp_ns: m.timestamp_ns,
-                    reason,
-                },
-                other => BagError::Signals(Box::new(other)),
-            })
-        })?;
-    }
+    bag.for_each_message(&wanted, &mut |m| {
+        let raw = raw_message(bag, m)?;
+        collector.message(None, &raw).map_err(|e| match e {
+            IngestError::Decode { reason, .. } => BagError::Decode {
+                file: bag.files()[m.file].clone(),
+                row: m.row,
+                topic: bag.topics()[m.topic].name.clone(),
+                type_name: bag.topics()[m.topic].type_name.clone(),
+                timestamp_ns: m.timestamp_ns,
+                reason,
+            },
+            other => BagError::Signals(Box::new(other)),
+        })
+    })?;
     collector
         .finish(ReadPath::Streamed, None, None)
         .map_err(|e| BagError::Signals(Box::new(e)))
