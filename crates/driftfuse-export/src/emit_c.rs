@@ -2,9 +2,7 @@
 
 use std::fmt::Write as _;
 
-use crate::lower::{
-    op_char, powi_exponent, Body, Combine, FeatureDag, Func, Member, ModelIr, Term,
-};
+use crate::lower::{op_char, Body, Combine, FeatureDag, Func, Member, ModelIr, Term};
 use crate::num::{approx, c_hex, rust_lit};
 use crate::Header;
 use driftfuse_features::GraphNode;
@@ -533,9 +531,10 @@ fn emit_helpers(o: &mut String, id: &str, d: &FeatureDag) {
     let has_slope = d.nodes.iter().any(|n| matches!(n, GraphNode::Slope { .. }));
     let has_lag = d.nodes.iter().any(|n| matches!(n, GraphNode::Lag { .. }));
     let has_from_start = d.nodes.iter().any(|n| matches!(n, GraphNode::FromStart(_)));
-    let big_pow = d.nodes.iter().any(
-        |n| matches!(n, GraphNode::Pow(_, p) if powi_exponent(*p).unsigned_abs() > INLINE_POWER),
-    );
+    let big_pow = d
+        .nodes
+        .iter()
+        .any(|n| matches!(n, GraphNode::Powi(_, p) if p.unsigned_abs() > INLINE_POWER));
     o.push_str("\n/* ---- feature derivation ---- */\n\n");
     if big_pow {
         let _ = writeln!(
@@ -709,8 +708,7 @@ fn emit_update(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
             GraphNode::Const(x) => format!("{};", c_hex(*x)),
             GraphNode::Neg(a) => format!("-{};", v(a)),
             GraphNode::Bin(op, a, b) => format!("{} {} {};", v(a), op_char(*op), v(b)),
-            GraphNode::Pow(a, p) => {
-                let p = &powi_exponent(*p);
+            GraphNode::Powi(a, p) => {
                 let m = p.unsigned_abs();
                 if m > INLINE_POWER {
                     format!("df_{id}_powi({}, {p});", v(a))
@@ -722,6 +720,8 @@ fn emit_update(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
                     format!("{};", powi_expr(&v(a), m))
                 }
             }
+            // Refused by `check_exportable` (the emitted C links no `pow`); its meaning here.
+            GraphNode::Powf(a, p) => format!("pow({}, {});", v(a), c_hex(*p)),
             GraphNode::Mean(args) => {
                 let mut acc = "0.0".to_string();
                 for a in args {

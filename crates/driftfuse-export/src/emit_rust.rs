@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::emit_c::{dot_lines, gate_lines, term_statement, Lang};
-use crate::lower::{op_char, powi_exponent, Body, Combine, FeatureDag, ModelIr};
+use crate::lower::{op_char, Body, Combine, FeatureDag, ModelIr};
 use crate::num::{approx, rust_lit};
 use crate::Header;
 use driftfuse_features::GraphNode;
@@ -375,7 +375,9 @@ fn emit_update(o: &mut String, d: &FeatureDag) {
             GraphNode::Const(x) => format!("{}f64;", rust_lit(*x)),
             GraphNode::Neg(a) => format!("-{};", v(a)),
             GraphNode::Bin(op, a, b) => format!("{} {} {};", v(a), op_char(*op), v(b)),
-            GraphNode::Pow(a, p) => format!("{}.powi({});", v(a), powi_exponent(*p)),
+            GraphNode::Powi(a, p) => format!("{}.powi({p});", v(a)),
+            // Refused by `check_exportable`; its meaning here.
+            GraphNode::Powf(a, p) => format!("{}.powf({});", v(a), rust_lit(*p)),
             GraphNode::Mean(args) => {
                 let mut acc = "0.0f64".to_string();
                 for a in args {

@@ -479,12 +479,6 @@ pub fn op_char(op: BinOp) -> char {
     }
 }
 
-/// The integral exponent of a [`GraphNode::Pow`] (checked integral within `i32` by
-/// [`lower_features`]).
-pub fn powi_exponent(p: f64) -> i32 {
-    p as i32
-}
-
 /// The feature derivation as a DAG: nodes in evaluation order, one output node per feature.
 #[derive(Debug, Clone)]
 pub struct FeatureDag {
@@ -498,8 +492,6 @@ pub struct FeatureDag {
     pub period: TimeSpan,
     /// Grid period in seconds, as driftfuse computes it (`ns as f64 * 1e-9`).
     pub period_s: f64,
-    /// `define`d names used, with their expressions.
-    pub defines: BTreeMap<String, String>,
     /// The run's `min_window_fraction` (a slope's fewest finite bins, [`slope_need`]).
     pub min_window_fraction: f64,
 }
@@ -518,13 +510,14 @@ impl FeatureDag {
                     BinOp::Div => o.div += 1,
                     BinOp::Add | BinOp::Sub => o.add += 1,
                 },
-                GraphNode::Pow(_, p) => {
-                    let p = powi_exponent(*p);
+                GraphNode::Powi(_, p) => {
                     o.mul += powi_muls(p.unsigned_abs());
-                    if p < 0 {
+                    if *p < 0 {
                         o.div += 1;
                     }
                 }
+                // Refused by `check_exportable`; it costs what a libm `pow` costs.
+                GraphNode::Powf(..) => o.mul += 1,
                 GraphNode::Mean(args) => {
                     o.add += args.len() as u64;
                     o.div += 1;
@@ -553,7 +546,8 @@ impl FeatureDag {
                 | GraphNode::Signal(_)
                 | GraphNode::Neg(_)
                 | GraphNode::Bin(..)
-                | GraphNode::Pow(..)
+                | GraphNode::Powi(..)
+                | GraphNode::Powf(..)
                 | GraphNode::Mean(_) => 0,
             })
             .sum()
@@ -627,7 +621,6 @@ pub fn lower_features(
         outputs: graph.outputs().to_vec(),
         period,
         period_s: period.as_secs_f64(),
-        defines: graph.defines().clone(),
         min_window_fraction,
     })
 }
@@ -659,17 +652,15 @@ fn check_exportable(
                     });
                 }
             }
-            GraphNode::Pow(_, p) => {
-                // driftfuse: `powi` for an integral exponent within i32, else `powf`.
-                if !(p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX)) {
-                    return Err(ExportError::Feature {
-                        feature: feature(),
-                        reason: format!("the exponent {p} is not an integer, and the exported code uses no libm beyond exp"),
-                        hint: "use an integer power in the pipeline, or export the model alone (--model-only)".into(),
-                    });
-                }
+            GraphNode::Powf(_, p) => {
+                return Err(ExportError::Feature {
+                    feature: feature(),
+                    reason: format!("the exponent {p} is not an integer, and the exported code uses no libm beyond exp"),
+                    hint: "use an integer power in the pipeline, or export the model alone (--model-only)".into(),
+                });
             }
-            GraphNode::Const(_)
+            GraphNode::Powi(..)
+            | GraphNode::Const(_)
             | GraphNode::Signal(_)
             | GraphNode::Neg(_)
             | GraphNode::Bin(..)

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::closest;
 use crate::expr::BinOp;
-use crate::graph::{FeatureGraph, GraphNode};
+use crate::graph::{slope_need, FeatureGraph, GraphNode};
 use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
 use crate::{Aligned, FeatureError, FeatureExpr, TimeSpan};
 
@@ -369,8 +369,19 @@ impl Grid<'_> {
         options: &DeriveOptions,
     ) -> Result<Vec<Vec<f64>>, FeatureError> {
         let period_s = graph.period().as_secs_f64();
+        // A node's values are freed after its last reader (outputs are kept), so memory is
+        // the live nodes' columns, not every node's.
+        let mut last_read = vec![usize::MAX; graph.nodes().len()];
+        for (i, n) in graph.nodes().iter().enumerate() {
+            for a in n.args() {
+                last_read[a] = i;
+            }
+        }
+        for &o in graph.outputs() {
+            last_read[o] = usize::MAX;
+        }
         let mut v: Vec<Vec<f64>> = Vec::with_capacity(graph.nodes().len());
-        for n in graph.nodes() {
+        for (i, n) in graph.nodes().iter().enumerate() {
             let out = match n {
                 GraphNode::Const(x) => vec![*x; self.len],
                 GraphNode::Signal(j) => self.column(&graph.signals()[*j])?,
@@ -388,15 +399,8 @@ impl Grid<'_> {
                         })
                         .collect()
                 }
-                GraphNode::Pow(a, p) => {
-                    let p = *p;
-                    if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
-                        let n = p as i32;
-                        v[*a].iter().map(|x| x.powi(n)).collect()
-                    } else {
-                        v[*a].iter().map(|x| x.powf(p)).collect()
-                    }
-                }
+                GraphNode::Powi(a, n) => v[*a].iter().map(|x| x.powi(*n)).collect(),
+                GraphNode::Powf(a, p) => v[*a].iter().map(|x| x.powf(*p)).collect(),
                 GraphNode::Mean(args) => {
                     let mut acc = vec![0.0; self.len];
                     for a in args {
@@ -424,6 +428,11 @@ impl Grid<'_> {
                 GraphNode::Slope { arg, bins } => slope(&v[*arg], *bins, options, period_s),
             };
             v.push(out);
+            for a in n.args() {
+                if last_read[a] == i {
+                    v[a] = Vec::new();
+                }
+            }
         }
         Ok(v)
     }
@@ -441,7 +450,7 @@ fn slope(a: &[f64], n: usize, options: &DeriveOptions, period_s: f64) -> Vec<f64
         SlopeWindow::Centred => (n / 2, n / 2),
     };
     let width = before + after + 1;
-    let need = ((options.min_window_fraction * width as f64).ceil() as usize).max(2);
+    let need = slope_need(width, options.min_window_fraction);
     let mut out = vec![f64::NAN; len];
     if len < width {
         return out;

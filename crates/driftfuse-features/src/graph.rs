@@ -9,8 +9,8 @@
 //! computes for it, is written once per walker: element-wise over a whole grid in `derive`, one
 //! row at a time with its state in the stream, and as code in each emitted language. Every walker
 //! matches [`GraphNode`] without a wildcard arm, so a new node kind does not compile until each
-//! one handles it, and `tests/graph.rs` evaluates a graph holding every kind through both Rust
-//! walkers bit for bit.
+//! one handles it, and `tests/stream.rs` (`every_node_kind_is_walked`) evaluates a graph holding
+//! every kind through both Rust walkers bit for bit.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -30,8 +30,10 @@ pub enum GraphNode {
     Neg(usize),
     /// `a op b` (`grad(a, b)` is `a - b`).
     Bin(BinOp, usize, usize),
-    /// `a ^ p`: `powi` for an integral `p` within `i32`, else `powf`.
-    Pow(usize, f64),
+    /// `a ^ p` for an integral `p` within `i32` (`powi`).
+    Powi(usize, i32),
+    /// `a ^ p` for any other `p` (`powf`).
+    Powf(usize, f64),
     /// `mean(args)`: `((0 + a) + b + ...) / n`, in argument order.
     Mean(Vec<usize>),
     /// The argument `bins` grid periods earlier (NaN before that).
@@ -59,7 +61,8 @@ impl GraphNode {
         match self {
             GraphNode::Const(_) | GraphNode::Signal(_) => Vec::new(),
             GraphNode::Neg(a)
-            | GraphNode::Pow(a, _)
+            | GraphNode::Powi(a, _)
+            | GraphNode::Powf(a, _)
             | GraphNode::FromStart(a)
             | GraphNode::Lag { arg: a, .. }
             | GraphNode::Slope { arg: a, .. } => vec![*a],
@@ -85,7 +88,6 @@ pub struct FeatureGraph {
     origin: Vec<usize>,
     outputs: Vec<usize>,
     period: TimeSpan,
-    defines: BTreeMap<String, String>,
 }
 
 impl FeatureGraph {
@@ -117,7 +119,6 @@ impl FeatureGraph {
             origin: Vec::new(),
             seen: HashMap::new(),
             active: Vec::new(),
-            defines: BTreeMap::new(),
             feature: 0,
         };
         let mut outputs = Vec::with_capacity(features.len());
@@ -131,7 +132,6 @@ impl FeatureGraph {
             origin: l.origin,
             outputs,
             period,
-            defines: l.defines,
         })
     }
 
@@ -160,11 +160,6 @@ impl FeatureGraph {
         self.period
     }
 
-    /// The `define`d names the features read, with their expressions.
-    pub fn defines(&self) -> &BTreeMap<String, String> {
-        &self.defines
-    }
-
     /// Per node, the grid bins before a row its value reads (windows and lags along the path
     /// summed; a causal window of `w` bins reads `w - 1`).
     pub fn history_bins(&self) -> Vec<usize> {
@@ -188,7 +183,8 @@ enum Key {
     Signal(usize),
     Neg(usize),
     Bin(BinOp, usize, usize),
-    Pow(usize, u64),
+    Powi(usize, i32),
+    Powf(usize, u64),
     Mean(Vec<usize>),
     Lag(usize, usize),
     FromStart(usize),
@@ -202,7 +198,8 @@ impl Key {
             GraphNode::Signal(j) => Key::Signal(*j),
             GraphNode::Neg(a) => Key::Neg(*a),
             GraphNode::Bin(op, a, b) => Key::Bin(*op, *a, *b),
-            GraphNode::Pow(a, p) => Key::Pow(*a, p.to_bits()),
+            GraphNode::Powi(a, p) => Key::Powi(*a, *p),
+            GraphNode::Powf(a, p) => Key::Powf(*a, p.to_bits()),
             GraphNode::Mean(args) => Key::Mean(args.clone()),
             GraphNode::Lag { arg, bins } => Key::Lag(*arg, *bins),
             GraphNode::FromStart(a) => Key::FromStart(*a),
@@ -220,7 +217,6 @@ struct Lowering<'a> {
     seen: HashMap<Key, usize>,
     /// Definitions being expanded, to catch cycles.
     active: Vec<String>,
-    defines: BTreeMap<String, String>,
     /// The feature being lowered.
     feature: usize,
 }
@@ -254,8 +250,6 @@ impl Lowering<'_> {
                     Some("break the cycle in `define`".into()),
                 ));
             }
-            self.defines
-                .insert(name.to_string(), def.name().to_string());
             self.active.push(name.to_string());
             let out = self.node(def, def.root());
             self.active.pop();
@@ -290,7 +284,14 @@ impl Lowering<'_> {
                 let a = self.node(f, a)?;
                 GraphNode::Bin(BinOp::Sub, a, self.node(f, b)?)
             }
-            Node::Pow(a, p) => GraphNode::Pow(self.node(f, a)?, *p),
+            Node::Pow(a, p) => {
+                let a = self.node(f, a)?;
+                if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
+                    GraphNode::Powi(a, *p as i32)
+                } else {
+                    GraphNode::Powf(a, *p)
+                }
+            }
             Node::Mean(args) => {
                 let mut ids = Vec::with_capacity(args.len());
                 for a in args {

@@ -32,7 +32,8 @@ enum Op {
     Input(usize),
     Neg(usize),
     Bin(BinOp, usize, usize),
-    Pow(usize, f64),
+    Powi(usize, i32),
+    Powf(usize, f64),
     Mean(Vec<usize>),
     /// `from_start`: the argument minus its first finite value, once seen (NaN before).
     FromStart {
@@ -64,7 +65,8 @@ impl Op {
             GraphNode::Signal(j) => Op::Input(*j),
             GraphNode::Neg(a) => Op::Neg(*a),
             GraphNode::Bin(op, a, b) => Op::Bin(*op, *a, *b),
-            GraphNode::Pow(a, p) => Op::Pow(*a, *p),
+            GraphNode::Powi(a, n) => Op::Powi(*a, *n),
+            GraphNode::Powf(a, p) => Op::Powf(*a, *p),
             GraphNode::Mean(args) => Op::Mean(args.clone()),
             GraphNode::FromStart(arg) => Op::FromStart {
                 arg: *arg,
@@ -236,11 +238,13 @@ impl FeatureStream {
                 ),
             });
         }
-        let holes = vec![f64::NAN; signals.len()];
-        while self.next < k {
-            let p = self.next as usize;
-            self.step(p, &holes);
-            self.next += 1;
+        if self.next < k {
+            let holes = vec![f64::NAN; signals.len()];
+            while self.next < k {
+                let p = self.next as usize;
+                self.step(p, &holes);
+                self.next += 1;
+            }
         }
         self.step(k as usize, signals);
         self.next = k + 1;
@@ -268,15 +272,8 @@ impl FeatureStream {
                         BinOp::Div => x / y,
                     }
                 }
-                Op::Pow(a, p) => {
-                    let x = done[*a];
-                    let p = *p;
-                    if p.fract() == 0.0 && p.abs() <= f64::from(i32::MAX) {
-                        x.powi(p as i32)
-                    } else {
-                        x.powf(p)
-                    }
-                }
+                Op::Powi(a, n) => done[*a].powi(*n),
+                Op::Powf(a, p) => done[*a].powf(*p),
                 Op::Mean(args) => {
                     let mut acc = 0.0;
                     for a in args.iter() {
