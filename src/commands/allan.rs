@@ -393,9 +393,11 @@ fn axis_args(args: &Args) -> Vec<(String, Args)> {
 /// Several axes of one gyro: each analysed as one series; the JSON has them under `axes` and
 /// the worst of each filter figure under `filter_worst_axis`, which the YAML carries.
 fn run_axes(args: &Args, axes: &[(String, Args)]) -> anyhow::Result<()> {
+    // The axes share the file and topic, so its simulator record is read once.
+    let meta = sim_metadata(args)?;
     let scales = axes
         .iter()
-        .map(|(_, a)| Scale::resolve(a))
+        .map(|(_, a)| Scale::with_metadata(a, meta.as_ref()))
         .collect::<anyhow::Result<Vec<Scale>>>()?;
     for note in &scales[0].notes {
         eprintln!("note: {note}");
@@ -820,24 +822,34 @@ struct Scale {
     notes: Vec<String>,
 }
 
+/// The file's `driftfuse.sim` record when it describes the analysed topic: read once per
+/// file, whatever the number of axes.
+fn sim_metadata(args: &Args) -> anyhow::Result<Option<SimMetadata>> {
+    // The metadata applies only to the simulator's gyro topic of this file.
+    let record = match (&args.topic, extension(&args.input).as_str()) {
+        (Some(_), "mcap") => driftfuse_mcap::read_metadata(&args.input)
+            .ok()
+            .and_then(|records| records.into_iter().find(|m| m.name == simmeta::RECORD)),
+        _ => None,
+    };
+    // The record describes the simulator's gyro topic only: another topic's analysis
+    // neither reads it nor fails on it.
+    Ok(match record {
+        Some(r) if r.entries.get(simmeta::keys::GYRO_TOPIC) == args.topic.as_ref() => {
+            Some(SimMetadata::from_entries(&r.entries)?)
+        }
+        _ => None,
+    })
+}
+
 impl Scale {
     fn resolve(args: &Args) -> anyhow::Result<Self> {
+        Self::with_metadata(args, sim_metadata(args)?.as_ref())
+    }
+
+    /// The scale of `args`' series, given the file's simulator record (`meta`).
+    fn with_metadata(args: &Args, meta: Option<&SimMetadata>) -> anyhow::Result<Self> {
         let mut notes = Vec::new();
-        // The metadata applies only to the simulator's gyro topic of this file.
-        let record = match (&args.topic, extension(&args.input).as_str()) {
-            (Some(_), "mcap") => driftfuse_mcap::read_metadata(&args.input)
-                .ok()
-                .and_then(|records| records.into_iter().find(|m| m.name == simmeta::RECORD)),
-            _ => None,
-        };
-        // The record describes the simulator's gyro topic only: another topic's analysis
-        // neither reads it nor fails on it.
-        let meta = match record {
-            Some(r) if r.entries.get(simmeta::keys::GYRO_TOPIC) == args.topic.as_ref() => {
-                Some(SimMetadata::from_entries(&r.entries)?)
-            }
-            _ => None,
-        };
         let field = args.field.as_deref().unwrap_or_default();
         let rate_hz = match (args.rate, meta.as_ref().and_then(|m| m.gyro_rate_hz)) {
             (Some(r), _) => r,

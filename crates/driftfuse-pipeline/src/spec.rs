@@ -1373,11 +1373,6 @@ impl Pipeline {
                 return Err(self.err(&p, format!("feature `{}` is listed twice", f.name()), None));
             }
         }
-        if !matches!(spec, ModelSpec::Fusion(_)) {
-            let fnames: Vec<String> = features.iter().map(|f| f.name().to_string()).collect();
-            spec.check(&fnames)
-                .map_err(|e| self.spec_err(&["models", name], e))?;
-        }
         if matches!(spec, ModelSpec::Fusion(_)) {
             return Err(self.err(
                 &k(&["models", name, "kind"]),
@@ -1385,7 +1380,9 @@ impl Pipeline {
                 None,
             ));
         }
-        Ok(())
+        let fnames: Vec<String> = features.iter().map(|f| f.name().to_string()).collect();
+        spec.check(&fnames)
+            .map_err(|e| self.spec_err(&["models", name], e))
     }
 
     /// A fusion entry: its members, rule, stacker, folds and gate.
@@ -1401,13 +1398,6 @@ impl Pipeline {
         names: &[&str],
     ) -> Result<(), PipelineError> {
         let k = key;
-        if members.is_empty() {
-            return Err(self.err(
-                &k(&["models", name, "members"]),
-                "a fusion needs at least one member",
-                None,
-            ));
-        }
         for (i, mem) in members.iter().enumerate() {
             let mut p = k(&["models", name, "members"]);
             p.push(Seg::Index(i));
