@@ -1,5 +1,6 @@
 //! The Allan deviation plot.
 
+use crate::figures::{text_of, title_px};
 use crate::ReportError;
 use driftfuse_allan::{AllanCurve, Coefficients, Deviation, RateUnit};
 use plotters::prelude::*;
@@ -167,20 +168,6 @@ pub fn allan_rows_svg(
 /// The chart every Allan plot draws on: log τ against log deviation.
 type LogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
 
-/// The title's font size: 28 px, smaller (down to 14) where a long title (a training set and
-/// an axis in it, `chronological on rov[0.6..]@y (trained on rov[..0.6]@y)`) would run past
-/// the picture's edges. Sans-serif glyphs average about 0.42 em.
-fn title_px(title: &str, width: u32) -> u32 {
-    let room = f64::from(width.saturating_sub(32));
-    let fits = room / (title.chars().count().max(1) as f64 * 0.42);
-    (fits.floor() as u32).clamp(14, 28)
-}
-
-/// A drawing error as text.
-fn text_of<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
-}
-
 fn draw(
     series: &[AllanSeries<'_>],
     marks: &[RowMarks<'_>],
@@ -209,7 +196,7 @@ fn draw(
         let root = SVGBackend::with_string(&mut svg, (opts.width, opts.height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let mut chart = ChartBuilder::on(&root)
-            .caption(&title, ("sans-serif", title_px(&title, opts.width)))
+            .caption(&title, ("sans-serif", title_px(&title, opts.width, 28)))
             .margin(16)
             .x_label_area_size(48)
             .y_label_area_size(72)
@@ -424,15 +411,15 @@ mod tests {
     #[test]
     fn a_long_title_gets_a_smaller_font_and_a_short_one_keeps_28_px() {
         assert_eq!(
-            title_px("Overlapping Allan deviation: in_sample on train", 900),
+            title_px("Overlapping Allan deviation: in_sample on train", 900, 28),
             28
         );
         let long =
             "Overlapping Allan deviation: chronological on rov[0.6..]@y (trained on rov[..0.6]@y)";
-        let px = title_px(long, 900);
+        let px = title_px(long, 900, 28);
         assert!((14..28).contains(&px), "{px}");
         assert!(long.chars().count() as f64 * 0.42 * f64::from(px) <= 868.0);
-        assert_eq!(title_px(&"x".repeat(500), 900), 14);
+        assert_eq!(title_px(&"x".repeat(500), 900, 28), 14);
     }
     use driftfuse_allan::{analyze, fit_ieee, synth, AllanOptions, DataKind, FitOptions};
 

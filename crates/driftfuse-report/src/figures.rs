@@ -232,7 +232,7 @@ pub fn compare_svg(c: &CompareReport) -> Result<String, ReportError> {
         let (top, legend) = root.split_vertically(height - legend_h);
         let n = strategies.len().max(1) as f64;
         let mut chart = ChartBuilder::on(&top)
-            .caption(&title, ("sans-serif", 20))
+            .caption(&title, ("sans-serif", title_px(&title, width, 20)))
             .margin(14)
             .x_label_area_size(50)
             .y_label_area_size(330)
@@ -424,7 +424,7 @@ pub fn timeseries_svg(f: &TimeFigure<'_>) -> Result<String, ReportError> {
         let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let root = root
-            .titled(&f.title, ("sans-serif", 20))
+            .titled(&f.title, ("sans-serif", title_px(&f.title, width, 20)))
             .map_err(|e| err(e.to_string()))?;
         let (legend, root) = root.split_vertically(LEGEND_H);
         draw_legend_row(&legend, &time_legend(f)).map_err(&err)?;
@@ -439,6 +439,11 @@ pub fn timeseries_svg(f: &TimeFigure<'_>) -> Result<String, ReportError> {
             temp: ((temp_lo - pad), (temp_hi + pad)),
             bias: bin_means(&hours, f.bias_dph, MAX_POINTS),
             truth: f.truth_dph.map(|t| bin_means(&hours, t, MAX_POINTS)),
+            temperatures: f
+                .temperatures
+                .iter()
+                .map(|l| bin_means(&hours, l.values, MAX_POINTS / 3))
+                .collect(),
             hours,
         };
         for (panel, area) in f.panels.iter().zip(areas.iter()) {
@@ -479,8 +484,17 @@ fn time_legend(f: &TimeFigure<'_>) -> Vec<LegendEntry> {
 }
 
 /// A drawing error as text.
-fn text_of<E: std::fmt::Display>(e: E) -> String {
+pub(crate) fn text_of<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
+}
+
+/// A title's font size: `max_px`, smaller (down to half of it) where a long title (a training
+/// set and an axis in it, `chronological on rov[0.6..]@y (trained on rov[..0.6]@y)`) would run
+/// past the picture's edges. Sans-serif glyphs average about 0.42 em.
+pub(crate) fn title_px(title: &str, width: u32, max_px: u32) -> u32 {
+    let room = f64::from(width.saturating_sub(32));
+    let fits = room / (title.chars().count().max(1) as f64 * 0.42);
+    (fits.floor() as u32).clamp(max_px / 2, max_px)
 }
 
 /// The smallest and largest finite value, or `empty` when there is none.
@@ -499,13 +513,14 @@ fn finite_range(values: impl Iterator<Item = f64>, empty: (f64, f64)) -> (f64, f
 }
 
 /// What every panel of the bias-against-time figure shares: the time axis, the temperature
-/// axis, the binned bias and truth.
+/// axis, the binned bias, truth and temperatures.
 struct TimeSeries {
     hours: Vec<f64>,
     x: (f64, f64),
     temp: (f64, f64),
     bias: Vec<(f64, f64)>,
     truth: Option<Vec<(f64, f64)>>,
+    temperatures: Vec<Vec<(f64, f64)>>,
 }
 
 /// One model's panel: bias, truth, prediction and residual on the left axis, temperatures on
@@ -599,12 +614,11 @@ fn draw_time_panel(
             COLORS[1].stroke_width(1),
         ))
         .map_err(e)?;
-    for (k, l) in f.temperatures.iter().enumerate() {
+    for (k, pts) in s.temperatures.iter().enumerate() {
         let (color, dash) = temp_style(k);
-        let pts = bin_means(&s.hours, l.values, MAX_POINTS / 3);
         chart
             .draw_secondary_series(DashedLineSeries::new(
-                pts,
+                pts.iter().copied(),
                 dash.0,
                 dash.1,
                 color.stroke_width(2),
@@ -718,7 +732,7 @@ pub fn bias_vs_signals_svg(f: &ScatterFigure<'_>) -> Result<String, ReportError>
         let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let root = root
-            .titled(&f.title, ("sans-serif", 18))
+            .titled(&f.title, ("sans-serif", title_px(&f.title, width, 18)))
             .map_err(|e| err(e.to_string()))?;
         let (lo, hi) = bins
             .iter()
