@@ -146,31 +146,18 @@ pub fn apply(
     progress: &mut dyn FnMut(f64),
 ) -> Result<ApplySummary, ApplyError> {
     check_topic_options(opts)?;
-    let model_bytes = std::fs::read(&opts.model).map_err(|source| {
-        ApplyError::Model(driftfuse_runfile::RunFileError::Io {
-            what: "cannot read",
-            path: opts.model.clone(),
-            hint: "; pass the model.json of a run directory (`driftfuse run PIPELINE.toml` writes runs/NAME/model.json)",
-            source,
-        })
-    })?;
+    let model_bytes = RunModels::read_bytes(&opts.model)?;
     let model_sha256 = hex(&sha2::Sha256::digest(&model_bytes));
     let text = String::from_utf8_lossy(&model_bytes);
     let run = RunModels::from_json(&text, &opts.model)?;
     let selected = run.select(opts.training_set.as_deref(), opts.row.as_deref())?;
     let plan = Plan::new(&run, &selected, opts)?;
-    let ingest = |source| ApplyError::Ingest {
-        input: opts.input.clone(),
-        source: Box::new(source),
-    };
+    let ingest = ingest_error(opts);
     let channels = driftfuse_mcap::read_channels(&opts.input).map_err(ingest)?;
     let metadata = driftfuse_mcap::read_metadata(&opts.input).map_err(ingest)?;
     let mut notes = plan.check_log(&channels, &metadata)?;
 
-    let write = |source| ApplyError::Write {
-        out: opts.out.clone(),
-        source: Box::new(source),
-    };
+    let write = write_error(opts);
     check_topics_free(opts, &channels)?;
     let (mut w, ids, bias_ch, comp_ch) = open_output(opts, &channels, &metadata)?;
     let record = provenance(opts, &run, &selected, &model_sha256);
@@ -249,6 +236,26 @@ pub fn apply(
     })
 }
 
+/// A read failure of the input log, naming it.
+fn ingest_error(
+    opts: &ApplyOptions,
+) -> impl Fn(driftfuse_mcap::IngestError) -> ApplyError + Copy + '_ {
+    |source| ApplyError::Ingest {
+        input: opts.input.clone(),
+        source: Box::new(source),
+    }
+}
+
+/// A write failure of the output, naming it.
+fn write_error(
+    opts: &ApplyOptions,
+) -> impl Fn(driftfuse_mcap::write::WriteError) -> ApplyError + Copy + '_ {
+    |source| ApplyError::Write {
+        out: opts.out.clone(),
+        source: Box::new(source),
+    }
+}
+
 /// The two output topics given and different.
 fn check_topic_options(opts: &ApplyOptions) -> Result<(), ApplyError> {
     for (option, topic) in [
@@ -310,14 +317,8 @@ fn open_output(
     ),
     ApplyError,
 > {
-    let write = |source| ApplyError::Write {
-        out: opts.out.clone(),
-        source: Box::new(source),
-    };
-    let ingest = |source| ApplyError::Ingest {
-        input: opts.input.clone(),
-        source: Box::new(source),
-    };
+    let write = write_error(opts);
+    let ingest = ingest_error(opts);
     let mut w = McapFileWriter::create(&opts.out, &WriterOptions::default()).map_err(write)?;
     // The input's channels first, under their own ids; apply's two after the largest ids.
     let mut ids = std::collections::HashMap::new();

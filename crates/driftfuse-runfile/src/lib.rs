@@ -288,19 +288,33 @@ pub struct Selected {
     pub sha256: String,
 }
 
+/// The error of a model file that cannot be read, with what to pass instead.
+fn cannot_read(path: &Path, source: std::io::Error) -> RunFileError {
+    RunFileError::Io {
+        what: "cannot read",
+        path: path.to_path_buf(),
+        hint: "; pass the model.json of a run directory (`driftfuse run PIPELINE.toml` writes runs/NAME/model.json)",
+        source,
+    }
+}
+
 impl RunModels {
     /// Reads and parses `path`.
     ///
     /// # Errors
     /// [`RunFileError::Io`], or those of [`RunModels::from_json`].
     pub fn load(path: &Path) -> Result<Self, RunFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RunFileError::Io {
-            what: "cannot read",
-            path: path.to_path_buf(),
-            hint: "; pass the model.json of a run directory (`driftfuse run PIPELINE.toml` writes runs/NAME/model.json)",
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| cannot_read(path, e))?;
         Self::from_json(&text, path)
+    }
+
+    /// The bytes of the model file at `path` (for a caller that hashes them before parsing
+    /// them with [`RunModels::from_json`]).
+    ///
+    /// # Errors
+    /// [`RunFileError::Io`], as [`RunModels::load`] gives it.
+    pub fn read_bytes(path: &Path) -> Result<Vec<u8>, RunFileError> {
+        std::fs::read(path).map_err(|e| cannot_read(path, e))
     }
 
     /// Parses a model file's text; `path` is only used in messages.
