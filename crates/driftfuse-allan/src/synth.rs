@@ -151,7 +151,7 @@ pub fn rate_dph(spec: &NoiseSpec, rate_hz: f64, n: usize, seed: u64) -> Vec<f64>
 /// Exact discretisation of `db/dt = -b / tau_c + w`: `b[k+1] = phi b[k] + sigma sqrt(1 - phi^2)
 /// e[k]`, `phi = exp(-tau0 / tau_c)`, started from the stationary distribution, so every sample
 /// has variance `sigma^2` and the lag-`j` correlation is `phi^j`. Its Allan variance is
-/// [`crate::filter::gauss_markov_avar`] for `tau0 << tau_c` and `tau` of 10 samples or more
+/// [`crate::gauss_markov_avar`] for `tau0 << tau_c` and `tau` of 10 samples or more
 /// (checked in the tests of [`crate::filter_params`]); at `tau = tau0` the point samples give
 /// `sigma^2 (1 - phi)`, 1.5 times the continuous process's average. Returns zeros when
 /// `sigma`, `tau_c_s` or `rate_hz` is not positive.

@@ -114,12 +114,12 @@ pub fn read_columns_from<R: BufRead>(
                 continue;
             }
         }
-        let Some(picked) = cols.as_ref() else {
-            continue;
-        };
+        // Set above on the first line; one split of the line serves every picked column.
+        let picked = cols.as_deref().unwrap_or_default();
+        let row: Vec<&str> = cells(line, d).collect();
         for (series, &c) in out.iter_mut().zip(picked) {
-            let cell = cells(line, d)
-                .nth(c)
+            let cell = *row
+                .get(c)
                 .ok_or_else(|| err(format!("line {lineno} has no column {c}")))?;
             let v = parse_cell(cell).ok_or_else(|| {
                 let name = names.get(c).cloned().unwrap_or_default();
