@@ -2253,6 +2253,8 @@ struct EvalGrid {
     bias: Vec<f64>,
     truth: Option<Vec<f64>>,
     mask: Vec<bool>,
+    /// The evaluated rows' times (set with the mask by `restrict`).
+    t_masked: Vec<i64>,
     first: usize,
     last: usize,
     period_ns: i64,
@@ -2281,6 +2283,7 @@ impl EvalGrid {
         };
         Ok(EvalGrid {
             mask: vec![true; t_ns.len()],
+            t_masked: t_ns.clone(),
             t_ns,
             bias,
             truth,
@@ -2310,6 +2313,10 @@ impl EvalGrid {
         }
         self.first = self.mask.iter().position(|m| *m).unwrap_or(0);
         self.last = self.mask.iter().rposition(|m| *m).unwrap_or(0);
+        self.t_masked = (0..n)
+            .filter(|&i| self.mask[i])
+            .map(|i| self.t_ns[i])
+            .collect();
         Ok(())
     }
 
@@ -2326,11 +2333,8 @@ impl EvalGrid {
     }
 
     /// The evaluated rows' times.
-    fn masked_t(&self) -> Vec<i64> {
-        (0..self.t_ns.len())
-            .filter(|&i| self.mask[i])
-            .map(|i| self.t_ns[i])
-            .collect()
+    fn masked_t(&self) -> &[i64] {
+        &self.t_masked
     }
 
     /// `vals(i)` on a regular grid from the first to the last evaluated row, NaN in between
@@ -2506,7 +2510,7 @@ fn row_figures(
     let block_bins = (ev.bootstrap.block.as_ns() / fit_period_ns).max(1) as usize;
     let resid = g.masked(|i| g.bias[i] - r.pred[i]);
     let bins = period_means(
-        &g.masked_t(),
+        g.masked_t(),
         &resid,
         g.t_ns[g.first],
         fit_period_ns,
@@ -2598,7 +2602,7 @@ fn eval_tables(
             seg.label,
             pl.train.join(", ")
         ),
-        t_ns: g.masked_t(),
+        t_ns: g.masked_t().to_vec(),
         columns,
         curves,
         signals: p
