@@ -6,10 +6,11 @@
 //! [`RbfKernel`] (and one validation × training cross kernel) and solves all of its
 //! candidates (every C and epsilon of that gamma) on it, in increasing C then epsilon, each
 //! SMO solve warm-started from the nearest solution already found for that (fold, gamma)
-//! ([`WarmStarts`]; earlier growth rounds included). Tasks run in parallel with rayon; each is
-//! sequential inside, its warm-start sources depend only on which candidates were solved
-//! before it, and results are collected by index, so every score is bit-identical for any
-//! thread count.
+//! ([`WarmStarts`]; earlier growth rounds included). Tasks run in parallel on rayon's threads,
+//! started longest first by an estimate of their SMO cost ([`longest_first`]: a long task
+//! started last leaves the other threads idle at the round's end); each is sequential inside,
+//! its warm-start sources depend only on which candidates were solved before it, and results
+//! are collected by index, so every score is bit-identical for any thread count and order.
 //!
 //! Memory per running task: kernel rows `min(4 n_train^2, cache_mib MiB)` (see [`RbfKernel`]),
 //! the cross kernel `8 n_valid n_train` bytes when that fits the same budget (else validation
@@ -19,7 +20,6 @@
 use std::collections::BTreeMap;
 
 use ndarray::{Array2, ArrayView1, ArrayView2, Axis};
-use rayon::prelude::*;
 
 use super::{
     blocked_folds, candidates, cross, grid_axes, grow_at_edges, rung_folds, Candidate, CvRow, Fold,
@@ -261,20 +261,18 @@ pub(super) fn score(
         let d = finished.fetch_add(k, std::sync::atomic::Ordering::Relaxed) + k;
         observer.search_progress(d, total);
     };
-    let done: Vec<TaskResult> = tasks
-        .par_iter()
-        .map(|t| {
-            let fold = &prepared[t.fold];
-            let yv = &y_valid[t.fold];
-            let r = if uses_smo(base, fold.0.nrows()) {
-                run_smo_task(t, &params, fold, yv, warm_ref)
-            } else {
-                run_fit_task(t, &params, fold, yv)
-            };
-            tick(t.cands.len());
-            r
-        })
-        .collect();
+    let order = longest_first(&tasks, cands);
+    let done: Vec<TaskResult> = run_in_order(&tasks, &order, |t| {
+        let fold = &prepared[t.fold];
+        let yv = &y_valid[t.fold];
+        let r = if uses_smo(base, fold.0.nrows()) {
+            run_smo_task(t, &params, fold, yv, warm_ref)
+        } else {
+            run_fit_task(t, &params, fold, yv)
+        };
+        tick(t.cands.len());
+        r
+    });
     counts.done = total;
     let mut sse = vec![vec![f64::NAN; folds.len()]; cands.len()];
     for (t, r) in tasks.iter().zip(done) {
@@ -289,6 +287,60 @@ pub(super) fn score(
         }
     }
     Ok(sse)
+}
+
+/// The tasks' indices in decreasing estimated cost. SMO's iterations grow with C and gamma
+/// (on a 1500-row search, a C = 424 solve took some 60 times the iterations of a C = 4.2 one,
+/// and gamma 1.08 some 20 times those of gamma 0.004), so a task is estimated by
+/// `sum over its candidates of C^0.8 (1 + gamma)`; ties keep the task order. Only when a task
+/// starts depends on this, never what it computes.
+fn longest_first(tasks: &[Task], cands: &[Candidate]) -> Vec<usize> {
+    let cost: Vec<f64> = tasks
+        .iter()
+        .map(|t| {
+            t.cands
+                .iter()
+                .map(|&i| cands[i].c.powf(0.8) * (1.0 + cands[i].gamma))
+                .sum()
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..tasks.len()).collect();
+    order.sort_by(|&a, &b| cost[b].total_cmp(&cost[a]).then(a.cmp(&b)));
+    order
+}
+
+/// Runs `f` on every item, starting them in `order` as rayon threads become free (longest
+/// first: a long task started last would leave the other threads idle at a round's end); each
+/// result is stored at its item's index, so the output does not depend on scheduling.
+fn run_in_order<T: Sync, R: Send>(
+    items: &[T],
+    order: &[usize],
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    let workers = rayon::current_num_threads().clamp(1, items.len().max(1));
+    rayon::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|_| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some((i, item)) = order.get(k).and_then(|&i| Some((i, items.get(i)?))) else {
+                    break;
+                };
+                let r = f(item);
+                if let Ok(mut o) = out.lock() {
+                    o[i] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
 }
 
 /// A task's scores: (candidate index, validation SSE, the solution kept for warm starts).
@@ -665,5 +717,37 @@ mod tests {
         assert_eq!(pick_start(&solved, 30.0, 0.02), Some(&[10.0, 0.01][..]));
         assert_eq!(pick_start(&solved, 0.5, 0.02), Some(&[1.0, 0.02][..]));
         assert_eq!(pick_start(&solved[..0], 0.5, 0.02), None);
+    }
+
+    #[test]
+    fn tasks_start_longest_first_and_results_keep_the_task_order() {
+        let cand = |c: f64, gamma: f64| Candidate {
+            c,
+            gamma,
+            epsilon: 0.01,
+        };
+        let cands = vec![cand(1.0, 0.1), cand(100.0, 0.1), cand(10.0, 1.0)];
+        let task = |fold: usize, cands: Vec<usize>| Task {
+            fold,
+            gamma: 0.1,
+            cands,
+        };
+        // Costs: 1; 1 + 100^0.8; 10^0.8 * 2; 1 (a tie with the first keeps the task order).
+        let tasks = vec![
+            task(0, vec![0]),
+            task(1, vec![0, 1]),
+            task(2, vec![2]),
+            task(3, vec![0]),
+        ];
+        assert_eq!(longest_first(&tasks, &cands), vec![1, 2, 0, 3]);
+        let order = [3, 1, 0, 2];
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let out = pool.install(|| run_in_order(&tasks, &order, |t| t.fold * 10));
+            assert_eq!(out, vec![0, 10, 20, 30], "{threads} threads");
+        }
     }
 }
