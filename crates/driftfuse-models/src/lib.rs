@@ -106,6 +106,7 @@ pub use poly_ls::{
 pub use search::{
     candidates, data_driven_defaults, rung_folds, Candidate, CvRow, FoldSummary, Pruning,
     SearchMethod, SearchReport, SearchSpec, SvrDefaults, MAX_EDGE_STEPS, PRUNE_MIN_CANDIDATES,
+    RUNG_BUDGET_FACTOR, RUNG_BUDGET_MIN_PER_ROW,
 };
 pub use standardize::Standardizer;
 pub use svr::{
@@ -465,6 +466,8 @@ impl FittedModel {
                     let full = r.table.iter().filter(|row| row.complete(k)).count();
                     m.insert("search.candidates".into(), r.table.len() as f64);
                     m.insert("search.candidates_all_folds".into(), full as f64);
+                    let capped = r.table.iter().filter(|row| !row.capped_folds.is_empty());
+                    m.insert("search.candidates_capped".into(), capped.count() as f64);
                     m.insert(
                         "search.solves".into(),
                         r.table.iter().map(|row| row.folds_scored(k)).sum::<usize>() as f64,

@@ -47,11 +47,14 @@ pub enum SearchMethod {
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Pruning {
-    /// Successive halving over folds (the default): each round's candidates (at least
-    /// [`PRUNE_MIN_CANDIDATES`], with 3 folds or more) are scored on two of the folds first
-    /// ([`rung_folds`]), and only the best third of them (at least 3) on the others; a
-    /// candidate that stopped at the rung keeps its rung score in the table
-    /// ([`CvRow::scored_folds`]) and cannot be chosen.
+    /// Successive halving over folds and iterations (the default): each round's candidates
+    /// (at least [`PRUNE_MIN_CANDIDATES`], with 3 folds or more) are scored on two of the folds
+    /// first ([`rung_folds`]), each warm-started solve there within an iteration budget
+    /// ([`RUNG_BUDGET_FACTOR`]), and only the best third of them (at least 3) on the others,
+    /// their rung solves that stopped at the budget finished; a candidate that stopped at the
+    /// rung keeps its rung score in the table ([`CvRow::scored_folds`], and
+    /// [`CvRow::capped_folds`] where it was scored on a solve stopped at the budget) and
+    /// cannot be chosen.
     #[default]
     Halving,
     /// Every candidate on every fold.
@@ -60,6 +63,21 @@ pub enum Pruning {
 
 /// Fewest candidates in a round that [`Pruning::Halving`] prunes.
 pub const PRUNE_MIN_CANDIDATES: usize = 6;
+
+/// A rung solve may take this many times the iterations of the solve it is warm-started
+/// from (at least [`RUNG_BUDGET_MIN_PER_ROW`] per training row); past that it is scored on the
+/// point it reached and marked capped ([`CvRow::capped_folds`]). SMO's iterations grow about
+/// 7-fold per decade of C where C is large (on 1200 rows at gamma 1.08: 83 k at C = 42, 662 k
+/// at C = 424; libsvm's counts are the same), so a decade step up in C is stopped at about a
+/// seventh of its cost, which is enough to rank it: a capped candidate among the rung's best
+/// third is finished from where it stopped, and only finished candidates are chosen. Measured
+/// (`just bench-search`, 1500 rows): the default search 10.1 s -> 4.5 s (factor 4: 8.6 s, 2:
+/// 6.6 s), the same candidate chosen, its CV RMSE within 0.2 %; on the shipped pipelines'
+/// searches the same candidates and CV RMSE within 0.1 %.
+pub const RUNG_BUDGET_FACTOR: usize = 1;
+
+/// The least rung budget, in SMO iterations per training row.
+pub const RUNG_BUDGET_MIN_PER_ROW: usize = 4;
 
 /// The folds a halving rung scores every candidate on: two folds inside the series (a
 /// quarter and three quarters along), so neither end's edge effects decide alone.
@@ -404,6 +422,12 @@ pub struct CvRow {
     /// (every fold).
     #[serde(default)]
     pub scored_folds: Vec<usize>,
+    /// The folds of `scored_folds` whose solve stopped at the halving rung's iteration budget
+    /// ([`RUNG_BUDGET_FACTOR`] times its warm start's): the score there is of the point reached,
+    /// not of the optimum. A candidate kept past the rung has these solves finished, so only a
+    /// pruned candidate lists any; written only when not empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub capped_folds: Vec<usize>,
 }
 
 impl CvRow {
@@ -416,9 +440,10 @@ impl CvRow {
         }
     }
 
-    /// Whether the candidate was scored on all `folds` (only such a candidate is chosen).
+    /// Whether the candidate was scored on all `folds`, each solve to the optimum (only such a
+    /// candidate is chosen).
     pub fn complete(&self, folds: usize) -> bool {
-        self.folds_scored(folds) == folds
+        self.folds_scored(folds) == folds && self.capped_folds.is_empty()
     }
 }
 

@@ -274,8 +274,11 @@ fn a_search_reports_its_progress_and_the_fit_is_unchanged() {
     assert!(ticks.len() >= 2, "{ticks:?}");
     ticks.sort();
     let last = *ticks.last().unwrap();
-    assert_eq!(last, (solves, solves));
-    assert!(ticks.iter().all(|&(d, t)| d <= t && t <= solves));
+    // Every solve is counted: the table's scores and the rung solves that stopped at their
+    // budget and were finished for a kept candidate.
+    assert_eq!(last.0, last.1);
+    assert!(last.0 >= solves, "{last:?} < {solves}");
+    assert!(ticks.iter().all(|&(d, t)| d <= t && t <= last.1));
 }
 
 /// Successive halving: every candidate is scored on the rung's two folds, the best third on

@@ -24,7 +24,7 @@ use ndarray::{Array2, ArrayView1, ArrayView2, Axis};
 use super::{
     blocked_folds, candidates, cross, grid_axes, grow_at_edges, rung_folds, Candidate, CvRow, Fold,
     FoldSummary, Pruning, SearchMethod, SearchReport, SearchSpec, SvrDefaults,
-    PRUNE_MIN_CANDIDATES,
+    PRUNE_MIN_CANDIDATES, RUNG_BUDGET_FACTOR, RUNG_BUDGET_MIN_PER_ROW,
 };
 use crate::standardize::Standardizer;
 use crate::svr::smo::{self, RbfKernel, SmoSettings};
@@ -36,6 +36,10 @@ struct Solved {
     c: f64,
     epsilon: f64,
     coef: Vec<f64>,
+    /// SMO iterations the solve took.
+    iterations: usize,
+    /// Whether it stopped at its rung budget (a feasible point, not the optimum).
+    capped: bool,
 }
 
 /// Solutions kept for warm starts, by (fold, gamma bits), in the order they were solved.
@@ -76,15 +80,19 @@ fn log_gap(a: f64, b: f64) -> f64 {
     }
 }
 
+/// A warm start's distance: (C tier, C gap, epsilon gap, stopped at its budget); smaller wins.
+type StartKey = (u8, f64, f64, bool);
+
 /// The warm start for (c, epsilon) among `solved`: the same C with the nearest epsilon, else
 /// the largest smaller C (nearest epsilon; feasible as it is), else the smallest larger C
-/// (clipped into the box by the solver). First found wins ties, so the choice depends only on
-/// the order of `solved`.
+/// (clipped into the box by the solver). At equal distance a solve that converged wins over
+/// one stopped at its budget, then the first found, so the choice depends only on the order
+/// of `solved`.
 fn pick_start<'s>(
     solved: impl IntoIterator<Item = &'s Solved>,
     c: f64,
     epsilon: f64,
-) -> Option<&'s [f64]> {
+) -> Option<&'s Solved> {
     let key = |s: &Solved| {
         let tier = if s.c == c {
             0
@@ -93,20 +101,25 @@ fn pick_start<'s>(
         } else {
             2
         };
-        (tier, log_gap(s.c, c), log_gap(s.epsilon, epsilon))
+        (tier, log_gap(s.c, c), log_gap(s.epsilon, epsilon), s.capped)
     };
-    let mut best: Option<(&Solved, (u8, f64, f64))> = None;
+    let mut best: Option<(&Solved, StartKey)> = None;
     for s in solved {
         let k = key(s);
         let better = match &best {
             None => true,
-            Some((_, b)) => k.0 < b.0 || (k.0 == b.0 && (k.1 < b.1 || (k.1 == b.1 && k.2 < b.2))),
+            Some((_, b)) => {
+                k.0 < b.0
+                    || (k.0 == b.0
+                        && (k.1 < b.1
+                            || (k.1 == b.1 && (k.2 < b.2 || (k.2 == b.2 && !k.3 && b.3)))))
+            }
         };
         if better {
             best = Some((s, k));
         }
     }
-    best.map(|(s, _)| s.coef.as_slice())
+    best.map(|(s, _)| s)
 }
 
 /// `sum_j coef_j exp(-gamma |v - z_j|^2) + bias` over the non-zero coefficients in index order:
@@ -193,9 +206,16 @@ pub(super) struct Counts {
     total: usize,
 }
 
-/// Validation SSE of every candidate on the folds `ids` (`[candidate][fold]`, NaN on the
-/// other folds); new solutions are added to `warm` in task order; `observer` hears of every
-/// finished solve.
+/// Validation SSEs `[candidate][fold]` (NaN on the folds not scored) and whether each solve
+/// stopped at its rung budget.
+pub(super) struct Scored {
+    pub(super) sse: Vec<Vec<f64>>,
+    pub(super) capped: Vec<Vec<bool>>,
+}
+
+/// Validation SSE of every candidate on the folds `ids`; with `budgeted` (a halving rung) each
+/// warm-started SMO solve stops at its budget ([`RUNG_BUDGET_FACTOR`]). New solutions are added
+/// to `warm` in task order; `observer` hears of every finished solve.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn score(
     base: &SvrParams,
@@ -203,11 +223,12 @@ pub(super) fn score(
     folds: &[Fold],
     prepared: &[PreparedFold],
     ids: &[usize],
+    budgeted: bool,
     y: ArrayView1<f64>,
     warm: &mut WarmStarts,
     counts: &mut Counts,
     observer: &dyn crate::FitObserver,
-) -> Result<Vec<Vec<f64>>, ModelError> {
+) -> Result<Scored, ModelError> {
     // Every candidate's parameters are checked before any work starts.
     let params: Vec<SvrParams> = cands
         .iter()
@@ -266,7 +287,7 @@ pub(super) fn score(
         let fold = &prepared[t.fold];
         let yv = &y_valid[t.fold];
         let r = if uses_smo(base, fold.0.nrows()) {
-            run_smo_task(t, &params, fold, yv, warm_ref)
+            run_smo_task(t, &params, fold, yv, warm_ref, budgeted)
         } else {
             run_fit_task(t, &params, fold, yv)
         };
@@ -275,10 +296,12 @@ pub(super) fn score(
     });
     counts.done = total;
     let mut sse = vec![vec![f64::NAN; folds.len()]; cands.len()];
+    let mut capped = vec![vec![false; folds.len()]; cands.len()];
     for (t, r) in tasks.iter().zip(done) {
         for (ci, s, solved) in r? {
             sse[ci][t.fold] = s;
             if let Some(solved) = solved {
+                capped[ci][t.fold] = solved.capped;
                 warm.by_task
                     .entry((t.fold, t.gamma.to_bits()))
                     .or_default()
@@ -286,7 +309,7 @@ pub(super) fn score(
             }
         }
     }
-    Ok(sse)
+    Ok(Scored { sse, capped })
 }
 
 /// The tasks' indices in decreasing estimated cost. SMO's iterations grow with C and gamma
@@ -353,6 +376,7 @@ fn run_smo_task(
     fold: &PreparedFold,
     y_valid: &[f64],
     warm: &WarmStarts,
+    budgeted: bool,
 ) -> TaskResult {
     let (zt, yt, zv, _) = fold;
     let zt_std = zt.as_standard_layout();
@@ -370,6 +394,20 @@ fn run_smo_task(
     let mut out = Vec::with_capacity(t.cands.len());
     for &ci in &t.cands {
         let p = &params[ci];
+        // Solutions of this round come after the earlier rounds' (ties go to the earlier).
+        let start = if warm.enabled {
+            pick_start(earlier.iter().chain(&here), p.c, p.epsilon)
+        } else {
+            None
+        };
+        let limit = 10_000_000usize.max(100 * 2 * n);
+        // A rung solve's budget: RUNG_BUDGET_FACTOR times its start's iterations.
+        let max_iter = match start {
+            Some(from) if budgeted => (RUNG_BUDGET_FACTOR * from.iterations)
+                .max(RUNG_BUDGET_MIN_PER_ROW * n)
+                .min(limit),
+            _ => limit,
+        };
         let settings = SmoSettings {
             c: p.c,
             epsilon: p.epsilon,
@@ -378,15 +416,14 @@ fn run_smo_task(
             cache_bytes: budget,
             shrinking: p.shrinking,
             parallel_rows: false,
-            max_iter: 10_000_000usize.max(100 * 2 * n),
+            max_iter,
         };
-        // Solutions of this round come after the earlier rounds' (ties go to the earlier).
-        let start = if warm.enabled {
-            pick_start(earlier.iter().chain(&here), p.c, p.epsilon)
-        } else {
-            None
-        };
-        let sol = smo::solve_with(&mut kernel, yt, &settings, start);
+        let sol = smo::solve_with(
+            &mut kernel,
+            yt,
+            &settings,
+            start.map(|from| from.coef.as_slice()),
+        );
         let s = validation_sse(
             &sol.coef,
             sol.bias,
@@ -399,6 +436,8 @@ fn run_smo_task(
             c: p.c,
             epsilon: p.epsilon,
             coef: sol.coef,
+            iterations: sol.iterations,
+            capped: sol.reached_max_iter && max_iter < limit,
         });
         out.push((ci, s, None));
     }
@@ -484,20 +523,21 @@ pub(crate) fn run_search(
     let mut counts = Counts::default();
     let k = folds.len();
     let all: Vec<usize> = (0..k).collect();
-    let mut score_on = |cands: &[Candidate], ids: &[usize]| {
+    let mut score_on = |cands: &[Candidate], ids: &[usize], budgeted: bool| {
         score(
             base,
             cands,
             &folds,
             &prepared,
             ids,
+            budgeted,
             y,
             &mut warm,
             &mut counts,
             observer,
         )
     };
-    let row = |cand: &Candidate, sse: &[f64], ids: &[usize]| {
+    let row = |cand: &Candidate, sse: &[f64], ids: &[usize], capped: &[bool]| {
         let (mut tot, mut cnt) = (0.0, 0usize);
         let mut fold_rmse = Vec::with_capacity(ids.len());
         for &f in ids {
@@ -511,38 +551,60 @@ pub(crate) fn run_search(
             fold_rmse,
             rmse: (tot / cnt.max(1) as f64).sqrt(),
             scored_folds: ids.to_vec(),
+            capped_folds: ids.iter().copied().filter(|&f| capped[f]).collect(),
         }
     };
+    let none = vec![false; k];
     let mut evaluate = |cands: &[Candidate]| -> Result<Vec<CvRow>, ModelError> {
         if !(spec.pruning == Pruning::Halving && cands.len() >= PRUNE_MIN_CANDIDATES && k >= 3) {
-            let sse = score_on(cands, &all)?;
+            let r = score_on(cands, &all, false)?;
             return Ok(cands
                 .iter()
-                .zip(&sse)
-                .map(|(c, s)| row(c, s, &all))
+                .zip(&r.sse)
+                .map(|(c, s)| row(c, s, &all, &none))
                 .collect());
         }
-        // The rung: every candidate on two folds; then the best third on the rest.
+        // The rung: every candidate on two folds, each solve within its budget; then the best
+        // third on the rest, and their rung solves that stopped at the budget finished.
         let rung = rung_folds(k);
         let rest: Vec<usize> = all.iter().copied().filter(|f| !rung.contains(f)).collect();
-        let sse0 = score_on(cands, &rung)?;
+        let r0 = score_on(cands, &rung, true)?;
         let mut table: Vec<CvRow> = cands
             .iter()
-            .zip(&sse0)
-            .map(|(c, s)| row(c, s, &rung))
+            .enumerate()
+            .map(|(i, c)| row(c, &r0.sse[i], &rung, &r0.capped[i]))
             .collect();
         let mut order: Vec<usize> = (0..cands.len()).collect();
         order.sort_by(|&a, &b| table[a].rmse.total_cmp(&table[b].rmse).then(a.cmp(&b)));
         let mut keep: Vec<usize> = order[..cands.len().div_ceil(3).max(3)].to_vec();
         keep.sort_unstable();
         let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
-        let sse1 = score_on(&kept, &rest)?;
-        for (&i, s1) in keep.iter().zip(&sse1) {
-            let mut sse = sse0[i].clone();
-            for &f in &rest {
-                sse[f] = s1[f];
+        let r1 = score_on(&kept, &rest, false)?;
+        let mut sse: Vec<Vec<f64>> = keep
+            .iter()
+            .zip(&r1.sse)
+            .map(|(&i, s1)| {
+                let mut s = r0.sse[i].clone();
+                for &f in &rest {
+                    s[f] = s1[f];
+                }
+                s
+            })
+            .collect();
+        for &f in &rung {
+            // Continued from the point each stopped at (its own solution is its warm start).
+            let again: Vec<usize> = (0..keep.len()).filter(|&q| r0.capped[keep[q]][f]).collect();
+            if again.is_empty() {
+                continue;
             }
-            table[i] = row(&cands[i], &sse, &all);
+            let cs: Vec<Candidate> = again.iter().map(|&q| kept[q]).collect();
+            let r2 = score_on(&cs, &[f], false)?;
+            for (w, &q) in again.iter().enumerate() {
+                sse[q][f] = r2.sse[w][f];
+            }
+        }
+        for (q, &i) in keep.iter().enumerate() {
+            table[i] = row(&cands[i], &sse[q], &all, &none);
         }
         Ok(table)
     };
@@ -640,12 +702,14 @@ mod tests {
             &folds,
             &prepared,
             &ids,
+            false,
             y.view(),
             warm,
             &mut Counts::default(),
             &crate::NoObserver,
         )
         .unwrap()
+        .sse
     }
 
     #[test]
@@ -707,16 +771,97 @@ mod tests {
 
     #[test]
     fn pick_start_prefers_same_c_then_smaller_c_then_larger() {
-        let s = |c: f64, epsilon: f64| Solved {
+        let s = |c: f64, epsilon: f64, capped: bool| Solved {
             c,
             epsilon,
-            coef: vec![c, epsilon],
+            coef: vec![c, epsilon, capped as u8 as f64],
+            iterations: 0,
+            capped,
         };
-        let solved = [s(10.0, 0.01), s(1.0, 0.02), s(100.0, 0.02), s(10.0, 0.04)];
-        assert_eq!(pick_start(&solved, 10.0, 0.03), Some(&[10.0, 0.04][..]));
-        assert_eq!(pick_start(&solved, 30.0, 0.02), Some(&[10.0, 0.01][..]));
-        assert_eq!(pick_start(&solved, 0.5, 0.02), Some(&[1.0, 0.02][..]));
-        assert_eq!(pick_start(&solved[..0], 0.5, 0.02), None);
+        let solved = [
+            s(10.0, 0.01, false),
+            s(1.0, 0.02, false),
+            s(100.0, 0.02, false),
+            s(10.0, 0.04, false),
+            s(3.0, 0.02, true),
+            s(3.0, 0.02, false),
+        ];
+        let coef = |c: f64, e: f64| pick_start(&solved, c, e).map(|s| s.coef.as_slice());
+        assert_eq!(coef(10.0, 0.03), Some(&[10.0, 0.04, 0.0][..]));
+        assert_eq!(coef(30.0, 0.02), Some(&[10.0, 0.01, 0.0][..]));
+        assert_eq!(coef(0.5, 0.02), Some(&[1.0, 0.02, 0.0][..]));
+        // At equal distance a converged solve wins over one stopped at its budget.
+        assert_eq!(coef(3.0, 0.02), Some(&[3.0, 0.02, 0.0][..]));
+        assert!(pick_start(&solved[..0], 0.5, 0.02).is_none());
+    }
+
+    /// A halving search over decades of C: the rung's expensive solves stop at their budget,
+    /// only candidates whose every solve reached the optimum are complete, the chosen one is
+    /// among them, and a kept candidate's capped rung solves were finished.
+    #[test]
+    fn rung_solves_stop_at_their_budget_and_only_finished_candidates_are_chosen() {
+        let (x, y, names) = data();
+        let mut base = SvrParams::new(1.0, 0.01, 0.5);
+        base.solver = SolverChoice::Smo;
+        let spec = SearchSpec {
+            c: Some(vec![0.1, 1.0, 10.0, 100.0]),
+            gamma: Some(vec![0.5, 2.0]),
+            epsilon: Some(vec![0.005]),
+            ..SearchSpec::default()
+        };
+        let d = SvrDefaults {
+            c: 1.0,
+            gamma: 0.5,
+            epsilon: 0.01,
+        };
+        let r = run_search(
+            &base,
+            &spec,
+            x.view(),
+            &names,
+            y.view(),
+            None,
+            d,
+            &crate::NoObserver,
+        )
+        .unwrap();
+        let k = r.folds.len();
+        assert!(r.table.iter().any(|row| !row.capped_folds.is_empty()));
+        for row in &r.table {
+            assert!(row
+                .capped_folds
+                .iter()
+                .all(|f| row.scored_folds.contains(f)));
+            if row.folds_scored(k) == k {
+                assert!(row.capped_folds.is_empty(), "{row:?}");
+            }
+        }
+        assert!(r.table[r.chosen].complete(k));
+        // Without pruning nothing is capped, and the same folds give the chosen candidate's
+        // scores to within the solver's tolerance.
+        let full = SearchSpec {
+            pruning: Pruning::None,
+            ..spec
+        };
+        let f = run_search(
+            &base,
+            &full,
+            x.view(),
+            &names,
+            y.view(),
+            None,
+            d,
+            &crate::NoObserver,
+        )
+        .unwrap();
+        assert!(f.table.iter().all(|row| row.capped_folds.is_empty()));
+        let same = f
+            .table
+            .iter()
+            .find(|row| row.candidate == r.table[r.chosen].candidate)
+            .unwrap();
+        let gap = (same.rmse - r.table[r.chosen].rmse).abs() / same.rmse;
+        assert!(gap < 0.05, "{} vs {}", same.rmse, r.table[r.chosen].rmse);
     }
 
     #[test]
