@@ -14,8 +14,11 @@
 //!
 //! Memory per running task: kernel rows `min(4 n_train^2, cache_mib MiB)` (see [`RbfKernel`]),
 //! the cross kernel `8 n_valid n_train` bytes when that fits the same budget (else validation
-//! kernels are evaluated on the fly), and one `8 n_train`-byte coefficient vector per solved
-//! (candidate, fold) kept for warm starts across rounds.
+//! kernels are evaluated on the fly), one `8 n_train`-byte coefficient vector per solved
+//! (candidate, fold) kept for warm starts across rounds, and the final gradients
+//! (`32 n_train` bytes) of the task's own solves while it runs: a start from a solve of the
+//! same task at the same or a smaller C takes its gradient over instead of recomputing it from
+//! the coefficients (`O(n)` instead of `O(n n_SV)`; `smo::Start::Solved`).
 
 use std::collections::BTreeMap;
 
@@ -391,6 +394,9 @@ fn run_smo_task(
         .map(Vec::as_slice)
         .unwrap_or(&[]);
     let mut here: Vec<Solved> = Vec::with_capacity(t.cands.len());
+    // This task's solutions' final gradients (32 n bytes each, dropped with the task): a
+    // start from one of them skips recomputing the gradient (smo::Start::Solved).
+    let mut grads: Vec<smo::Gradients> = Vec::with_capacity(t.cands.len());
     let mut out = Vec::with_capacity(t.cands.len());
     for &ci in &t.cands {
         let p = &params[ci];
@@ -418,12 +424,18 @@ fn run_smo_task(
             parallel_rows: false,
             max_iter,
         };
-        let sol = smo::solve_with(
-            &mut kernel,
-            yt,
-            &settings,
-            start.map(|from| from.coef.as_slice()),
-        );
+        let from_here = start.and_then(|from| here.iter().position(|h| std::ptr::eq(h, from)));
+        let smo_start = match (start, from_here) {
+            (Some(from), Some(k)) => Some(smo::Start::Solved {
+                coef: &from.coef,
+                grads: &grads[k],
+                c: from.c,
+                epsilon: from.epsilon,
+            }),
+            (Some(from), None) => Some(smo::Start::Coef(&from.coef)),
+            (None, _) => None,
+        };
+        let sol = smo::solve_with(&mut kernel, yt, &settings, smo_start);
         let s = validation_sse(
             &sol.coef,
             sol.bias,
@@ -439,6 +451,7 @@ fn run_smo_task(
             iterations: sol.iterations,
             capped: sol.reached_max_iter && max_iter < limit,
         });
+        grads.push(sol.grads);
         out.push((ci, s, None));
     }
     // Hand the solutions back for later rounds, in the order solved.

@@ -48,6 +48,37 @@ pub(crate) struct SmoSolution {
     pub bias: f64,
     pub iterations: usize,
     pub reached_max_iter: bool,
+    /// The final gradient and upper-bound gradient of the 2n variables, with which another
+    /// solve on the same points starts without recomputing them ([`Start::Solved`]).
+    pub grads: Gradients,
+}
+
+/// The gradient `G = p + Q a` of the dual's 2n variables and `G_bar = C sum over the variables
+/// at their upper bound of Q`'s columns, as a solve ended.
+#[derive(Debug, Clone)]
+pub(crate) struct Gradients {
+    pub grad: Vec<f64>,
+    pub grad_bar: Vec<f64>,
+}
+
+/// Where a solve starts, other than from zero.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Start<'a> {
+    /// Coefficients `a+ - a-` of an earlier solution on the same points (any C or epsilon):
+    /// made feasible for this C ([`feasible_start`]), the gradient computed from them (one
+    /// kernel row per non-zero coefficient).
+    Coef(&'a [f64]),
+    /// An earlier solution on the same points at `c <= ` this C, with its final gradients:
+    /// feasible as it is, and `p` depends on epsilon only through `+ epsilon` on every
+    /// variable, so its gradient is the earlier one plus the change in epsilon (O(n) instead
+    /// of O(n n_SV)); at the same C the upper-bound gradient is the earlier one, at a larger C
+    /// no variable is at the bound yet (0).
+    Solved {
+        coef: &'a [f64],
+        grads: &'a Gradients,
+        c: f64,
+        epsilon: f64,
+    },
 }
 
 /// Kernel data: row-major points and their squared norms.
@@ -283,6 +314,90 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     solve_with(&mut kernel, y, s, None)
 }
 
+/// The start's alpha, gradient and upper-bound gradient (`alpha`, `grad = p`, `grad_bar = 0`
+/// on entry, as for a start from zero).
+#[allow(clippy::too_many_arguments)]
+fn start_from(
+    start: Start,
+    kernel: &mut RbfKernel,
+    c: f64,
+    epsilon: f64,
+    alpha: &mut [f64],
+    grad: &mut [f64],
+    grad_bar: &mut [f64],
+) {
+    let n = kernel.n();
+    match start {
+        Start::Solved {
+            coef,
+            grads,
+            c: c0,
+            epsilon: e0,
+        } if c0 <= c => {
+            assert_eq!(coef.len(), n, "one start coefficient per point");
+            for (r, &a) in coef.iter().enumerate() {
+                alpha[r] = a.max(0.0);
+                alpha[n + r] = (-a).max(0.0);
+            }
+            let de = epsilon - e0;
+            for (g, &g0) in grad.iter_mut().zip(&grads.grad) {
+                *g = g0 + de;
+            }
+            if c0 == c {
+                grad_bar.copy_from_slice(&grads.grad_bar);
+            }
+        }
+        Start::Solved { coef, .. } | Start::Coef(coef) => {
+            start_from_coef(coef, kernel, c, alpha, grad, grad_bar)
+        }
+    }
+}
+
+/// [`Start::Coef`]: alpha from the coefficients made feasible, the gradients computed.
+fn start_from_coef(
+    coef: &[f64],
+    kernel: &mut RbfKernel,
+    c: f64,
+    alpha: &mut [f64],
+    grad: &mut [f64],
+    grad_bar: &mut [f64],
+) {
+    let n = kernel.n();
+    assert_eq!(coef.len(), n, "one start coefficient per point");
+    let coef = feasible_start(coef, c);
+    for (r, &a) in coef.iter().enumerate() {
+        alpha[r] = a.max(0.0);
+        alpha[n + r] = (-a).max(0.0);
+    }
+    // grad_t = p_t + sum_u Q_tu a_u = p_t + s_t (K coef)_r; grad_bar likewise over the
+    // variables at their upper bound, in index order (deterministic).
+    let (mut v, mut vbar) = (vec![0.0f64; n], vec![0.0f64; n]);
+    for (r, &a) in coef.iter().enumerate() {
+        if a == 0.0 {
+            continue;
+        }
+        let up = if alpha[r] >= c {
+            c
+        } else if alpha[n + r] >= c {
+            -c
+        } else {
+            0.0
+        };
+        kernel.touch(r);
+        let row = kernel.row(r);
+        for ((vk, bk), &kk) in v.iter_mut().zip(vbar.iter_mut()).zip(row) {
+            *vk += a * kk as f64;
+            *bk += up * kk as f64;
+        }
+    }
+    for k in 0..n {
+        grad[k] += v[k];
+        grad[n + k] -= v[k];
+        grad_bar[k] = vbar[k];
+        grad_bar[n + k] = -vbar[k];
+    }
+}
+
 /// A feasible start for box `[0, c]` from another solution's coefficients `a+ - a-`: each is
 /// clipped to `[-c, c]`, and when clipping broke `sum(a+ - a-) = 0` the side with the larger
 /// sum is scaled down until it holds again (scaling down stays in the box). A solution of a
@@ -304,15 +419,14 @@ fn feasible_start(coef: &[f64], c: f64) -> Vec<f64> {
 /// Solves the epsilon-SVR dual for targets `y` on `kernel`'s points (`s.gamma`,
 /// `s.cache_bytes` and `s.parallel_rows` are the kernel's, not read here).
 ///
-/// `start`: coefficients `a+ - a-` of an earlier solution on the same points (another C or
-/// epsilon), made feasible for this C ([`feasible_start`]); the gradient is then computed from
-/// them (one kernel row per non-zero coefficient) and SMO continues from there. The optimum
-/// reached is the same within `tol` (the stopping rule is the same KKT check), not bit for bit.
+/// `start`: an earlier solution on the same points (another C or epsilon, see [`Start`]); SMO
+/// continues from it. The optimum reached is the same within `tol` (the stopping rule is the
+/// same KKT check), not bit for bit.
 pub(crate) fn solve_with(
     kernel: &mut RbfKernel,
     y: &[f64],
     s: &SmoSettings,
-    start: Option<&[f64]>,
+    start: Option<Start>,
 ) -> SmoSolution {
     let n = y.len();
     assert_eq!(n, kernel.n(), "one target per kernel point");
@@ -349,40 +463,16 @@ pub(crate) fn solve_with(
     let mut alpha = vec![0.0f64; l];
     let mut grad = p.clone();
     let mut grad_bar = vec![0.0f64; l];
-    if let Some(coef) = start {
-        assert_eq!(coef.len(), n, "one start coefficient per point");
-        let coef = feasible_start(coef, c);
-        for (r, &a) in coef.iter().enumerate() {
-            alpha[r] = a.max(0.0);
-            alpha[n + r] = (-a).max(0.0);
-        }
-        // grad_t = p_t + sum_u Q_tu a_u = p_t + s_t (K coef)_r; grad_bar likewise over the
-        // variables at their upper bound, in index order (deterministic).
-        let (mut v, mut vbar) = (vec![0.0f64; n], vec![0.0f64; n]);
-        for (r, &a) in coef.iter().enumerate() {
-            if a == 0.0 {
-                continue;
-            }
-            let up = if update_status(alpha[r]) == Bound::Upper {
-                c
-            } else if update_status(alpha[n + r]) == Bound::Upper {
-                -c
-            } else {
-                0.0
-            };
-            kernel.touch(r);
-            let row = kernel.row(r);
-            for ((vk, bk), &kk) in v.iter_mut().zip(vbar.iter_mut()).zip(row) {
-                *vk += a * kk as f64;
-                *bk += up * kk as f64;
-            }
-        }
-        for k in 0..n {
-            grad[k] += v[k];
-            grad[n + k] -= v[k];
-            grad_bar[k] = vbar[k];
-            grad_bar[n + k] = -vbar[k];
-        }
+    if let Some(start) = start {
+        start_from(
+            start,
+            kernel,
+            c,
+            s.epsilon,
+            &mut alpha,
+            &mut grad,
+            &mut grad_bar,
+        );
     }
     let mut status: Vec<Bound> = alpha.iter().map(|&a| update_status(a)).collect();
     let mut active = Active::full(n);
@@ -645,6 +735,7 @@ pub(crate) fn solve_with(
         bias: -rho,
         iterations: iter,
         reached_max_iter,
+        grads: Gradients { grad, grad_bar },
     }
 }
 
@@ -830,7 +921,7 @@ mod tests {
                 &mut kernel,
                 &y,
                 &settings(10.0, 0.02, tight),
-                Some(&from.coef),
+                Some(Start::Coef(&from.coef)),
             );
             assert!(warm.coef.iter().all(|a| a.abs() <= 10.0));
             assert!(warm.coef.iter().sum::<f64>().abs() < 1e-9);
@@ -843,6 +934,50 @@ mod tests {
             assert!(
                 worst <= 1e-6 * scale,
                 "from C = {c0}, eps = {eps0}: max |f_warm - f_cold| = {worst:e} (scale {scale})"
+            );
+        }
+    }
+
+    /// A start carrying the earlier solve's gradients (same or smaller C) reaches the cold
+    /// optimum, and the gradient it carries is the one recomputed from the coefficients.
+    #[test]
+    fn starts_with_the_earlier_gradients_reach_the_cold_optimum() {
+        let (x, y) = data(200);
+        let tight = 1e-7;
+        let cold = solve(&x, 3, &y, &settings(10.0, 0.02, tight));
+        let f_cold = decision(&x, &cold);
+        let scale = f_cold.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut kernel = RbfKernel::new(&x, 3, 0.5, 64 << 20, false);
+        for (c0, eps0) in [(1.0, 0.02), (10.0, 0.04), (3.0, 0.005), (10.0, 0.02)] {
+            let from = solve_with(&mut kernel, &y, &settings(c0, eps0, 1e-3), None);
+            // The carried gradient, shifted to epsilon 0.02, against one computed afresh.
+            let (n, de) = (y.len(), 0.02 - eps0);
+            let (mut a, mut g, mut gb) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
+            for t in 0..2 * n {
+                g[t] = if t < n { 0.02 - y[t] } else { 0.02 + y[t - n] };
+            }
+            start_from_coef(&from.coef, &mut kernel, c0, &mut a, &mut g, &mut gb);
+            for (fresh, carried) in g.iter().zip(&from.grads.grad) {
+                assert!(
+                    (fresh - (carried + de)).abs() < 1e-9,
+                    "{fresh} vs {carried}"
+                );
+            }
+            let start = Start::Solved {
+                coef: &from.coef,
+                grads: &from.grads,
+                c: c0,
+                epsilon: eps0,
+            };
+            let warm = solve_with(&mut kernel, &y, &settings(10.0, 0.02, tight), Some(start));
+            let worst = f_cold
+                .iter()
+                .zip(&decision(&x, &warm))
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f64, f64::max);
+            assert!(
+                worst <= 1e-6 * scale,
+                "from C = {c0}, eps = {eps0}: {worst:e}"
             );
         }
     }
