@@ -517,44 +517,50 @@ fn prepare_folds(
         .collect()
 }
 
-/// Runs the search and returns the report (the caller refits the chosen candidate on all rows).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn run_search(
-    base: &SvrParams,
-    spec: &SearchSpec,
-    x: ArrayView2<f64>,
-    feature_names: &[String],
-    y: ArrayView1<f64>,
-    t_ns: Option<&[i64]>,
-    defaults: SvrDefaults,
-    observer: &dyn crate::FitObserver,
-) -> Result<SearchReport, ModelError> {
-    let folds = blocked_folds(x.nrows(), &spec.cv, t_ns)?;
-    let cands = candidates(spec, &defaults)?;
-    let prepared = prepare_folds(&folds, x, feature_names, y)?;
-    let mut warm = WarmStarts::default();
-    let mut counts = Counts::default();
-    let k = folds.len();
-    let all: Vec<usize> = (0..k).collect();
-    let mut score_on = |cands: &[Candidate], ids: &[usize], budgeted: bool| {
+/// One search's folds, prepared data and solver state, shared by its rounds.
+struct Search<'a, 'y, 'o> {
+    base: &'a SvrParams,
+    pruning: Pruning,
+    folds: Vec<Fold>,
+    prepared: Vec<PreparedFold>,
+    y: ArrayView1<'y, f64>,
+    warm: WarmStarts,
+    counts: Counts,
+    observer: &'o dyn crate::FitObserver,
+}
+
+impl Search<'_, '_, '_> {
+    fn k(&self) -> usize {
+        self.folds.len()
+    }
+
+    fn score(
+        &mut self,
+        cands: &[Candidate],
+        ids: &[usize],
+        budgeted: bool,
+    ) -> Result<Scored, ModelError> {
         score(
-            base,
+            self.base,
             cands,
-            &folds,
-            &prepared,
+            &self.folds,
+            &self.prepared,
             ids,
             budgeted,
-            y,
-            &mut warm,
-            &mut counts,
-            observer,
+            self.y,
+            &mut self.warm,
+            &mut self.counts,
+            self.observer,
         )
-    };
-    let row = |cand: &Candidate, sse: &[f64], ids: &[usize], capped: &[bool]| {
+    }
+
+    /// A candidate's table row from its SSEs on the folds `ids` (`capped[f]`: fold f's solve
+    /// stopped at its budget).
+    fn row(&self, cand: &Candidate, sse: &[f64], ids: &[usize], capped: &[bool]) -> CvRow {
         let (mut tot, mut cnt) = (0.0, 0usize);
         let mut fold_rmse = Vec::with_capacity(ids.len());
         for &f in ids {
-            let len = folds[f].valid.len();
+            let len = self.folds[f].valid.len();
             fold_rmse.push((sse[f] / len as f64).sqrt());
             tot += sse[f];
             cnt += len;
@@ -566,33 +572,43 @@ pub(crate) fn run_search(
             scored_folds: ids.to_vec(),
             capped_folds: ids.iter().copied().filter(|&f| capped[f]).collect(),
         }
-    };
-    let none = vec![false; k];
-    let mut evaluate = |cands: &[Candidate]| -> Result<Vec<CvRow>, ModelError> {
-        if !(spec.pruning == Pruning::Halving && cands.len() >= PRUNE_MIN_CANDIDATES && k >= 3) {
-            let r = score_on(cands, &all, false)?;
-            return Ok(cands
-                .iter()
-                .zip(&r.sse)
-                .map(|(c, s)| row(c, s, &all, &none))
-                .collect());
+    }
+
+    /// One round's table rows: every candidate on every fold, or a halving round.
+    fn round(&mut self, cands: &[Candidate]) -> Result<Vec<CvRow>, ModelError> {
+        let k = self.k();
+        if self.pruning == Pruning::Halving && cands.len() >= PRUNE_MIN_CANDIDATES && k >= 3 {
+            return self.halving_round(cands);
         }
-        // The rung: every candidate on two folds, each solve within its budget; then the best
-        // third on the rest, and their rung solves that stopped at the budget finished.
+        let all: Vec<usize> = (0..k).collect();
+        let r = self.score(cands, &all, false)?;
+        let none = vec![false; k];
+        Ok(cands
+            .iter()
+            .zip(&r.sse)
+            .map(|(c, s)| self.row(c, s, &all, &none))
+            .collect())
+    }
+
+    /// The rung: every candidate on two folds, each solve within its budget; then the best
+    /// third on the rest, and their rung solves that stopped at the budget finished.
+    fn halving_round(&mut self, cands: &[Candidate]) -> Result<Vec<CvRow>, ModelError> {
+        let k = self.k();
+        let all: Vec<usize> = (0..k).collect();
         let rung = rung_folds(k);
         let rest: Vec<usize> = all.iter().copied().filter(|f| !rung.contains(f)).collect();
-        let r0 = score_on(cands, &rung, true)?;
+        let r0 = self.score(cands, &rung, true)?;
         let mut table: Vec<CvRow> = cands
             .iter()
             .enumerate()
-            .map(|(i, c)| row(c, &r0.sse[i], &rung, &r0.capped[i]))
+            .map(|(i, c)| self.row(c, &r0.sse[i], &rung, &r0.capped[i]))
             .collect();
         let mut order: Vec<usize> = (0..cands.len()).collect();
         order.sort_by(|&a, &b| table[a].rmse.total_cmp(&table[b].rmse).then(a.cmp(&b)));
         let mut keep: Vec<usize> = order[..cands.len().div_ceil(3).max(3)].to_vec();
         keep.sort_unstable();
         let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
-        let r1 = score_on(&kept, &rest, false)?;
+        let r1 = self.score(&kept, &rest, false)?;
         let mut sse: Vec<Vec<f64>> = keep
             .iter()
             .zip(&r1.sse)
@@ -611,31 +627,62 @@ pub(crate) fn run_search(
                 continue;
             }
             let cs: Vec<Candidate> = again.iter().map(|&q| kept[q]).collect();
-            let r2 = score_on(&cs, &[f], false)?;
+            let r2 = self.score(&cs, &[f], false)?;
             for (w, &q) in again.iter().enumerate() {
                 sse[q][f] = r2.sse[w][f];
             }
         }
+        let none = vec![false; k];
         for (q, &i) in keep.iter().enumerate() {
-            table[i] = row(&cands[i], &sse[q], &all, &none);
+            table[i] = self.row(&cands[i], &sse[q], &all, &none);
         }
         Ok(table)
+    }
+}
+
+/// The complete row of lowest RMSE (the first on ties); 0 when none is complete.
+fn best(table: &[CvRow], k: usize) -> usize {
+    table
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.complete(k))
+        .min_by(|a, b| a.1.rmse.total_cmp(&b.1.rmse).then(a.0.cmp(&b.0)))
+        .map(|(i, _)| i)
+        .unwrap_or(0)
+}
+
+/// Runs the search and returns the report (the caller refits the chosen candidate on all rows).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_search(
+    base: &SvrParams,
+    spec: &SearchSpec,
+    x: ArrayView2<f64>,
+    feature_names: &[String],
+    y: ArrayView1<f64>,
+    t_ns: Option<&[i64]>,
+    defaults: SvrDefaults,
+    observer: &dyn crate::FitObserver,
+) -> Result<SearchReport, ModelError> {
+    let folds = blocked_folds(x.nrows(), &spec.cv, t_ns)?;
+    let cands = candidates(spec, &defaults)?;
+    let prepared = prepare_folds(&folds, x, feature_names, y)?;
+    let mut search = Search {
+        base,
+        pruning: spec.pruning,
+        folds,
+        prepared,
+        y,
+        warm: WarmStarts::default(),
+        counts: Counts::default(),
+        observer,
     };
-    let best = |table: &[CvRow]| {
-        table
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| r.complete(k))
-            .min_by(|a, b| a.1.rmse.total_cmp(&b.1.rmse).then(a.0.cmp(&b.0)))
-            .map(|(i, _)| i)
-            .unwrap_or(0)
-    };
-    let mut table = evaluate(&cands)?;
+    let k = search.k();
+    let mut table = search.round(&cands)?;
     if spec.method == SearchMethod::Grid {
         // Default axes grow while the best candidate sits on their edge; each round scores
         // only the combinations not scored yet, appended in generation order.
         let mut axes = grid_axes(spec, &defaults);
-        while let Some(b) = table.get(best(&table)).map(|r| r.candidate) {
+        while let Some(b) = table.get(best(&table, k)).map(|r| r.candidate) {
             if !grow_at_edges(&mut axes, &b) {
                 break;
             }
@@ -643,14 +690,15 @@ pub(crate) fn run_search(
                 .into_iter()
                 .filter(|c| !table.iter().any(|r| r.candidate == *c))
                 .collect();
-            table.extend(evaluate(&new)?);
+            table.extend(search.round(&new)?);
         }
     }
-    let chosen = best(&table);
+    let chosen = best(&table, k);
     Ok(SearchReport {
         spec: spec.clone(),
         defaults,
-        folds: folds
+        folds: search
+            .folds
             .iter()
             .map(|f| FoldSummary {
                 valid_start: f.valid.start,
