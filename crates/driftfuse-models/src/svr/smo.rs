@@ -482,37 +482,13 @@ pub(crate) fn solve_with(
     let mut counter = l.min(1000) + 1;
     let mut reached_max_iter = false;
 
-    // Reconstructs the gradient of inactive variables from grad_bar and free variables.
     let reconstruct = |active: &Active,
                        grad: &mut [f64],
                        grad_bar: &[f64],
                        alpha: &[f64],
                        status: &[Bound],
-                       cache: &mut RbfKernel| {
-        if active.len() == l {
-            return;
-        }
-        let mut is_active = vec![false; l];
-        for &r in &active.pos {
-            is_active[r as usize] = true;
-        }
-        for &r in &active.neg {
-            is_active[n + r as usize] = true;
-        }
-        let inactive: Vec<usize> = (0..l).filter(|&t| !is_active[t]).collect();
-        for &k in &inactive {
-            grad[k] = grad_bar[k] + p[k];
-        }
-        for j in 0..l {
-            if status[j] == Bound::Free {
-                cache.touch(real(j));
-                let row = cache.row(real(j));
-                let aj = alpha[j] * sign(j);
-                for &k in &inactive {
-                    grad[k] += aj * sign(k) * row[real(k)] as f64;
-                }
-            }
-        }
+                       kernel: &mut RbfKernel| {
+        reconstruct_inactive(active, grad, grad_bar, alpha, status, &p, kernel)
     };
 
     loop {
@@ -524,47 +500,13 @@ pub(crate) fn solve_with(
         if counter == 0 {
             counter = l.min(1000);
             if s.shrinking {
-                // do_shrinking: gmax1 = max violation "up", gmax2 = "down".
-                let (mut gmax1, mut gmax2) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-                for &r in &active.pos {
-                    let t = r as usize;
-                    if status[t] != Bound::Upper {
-                        gmax1 = gmax1.max(-grad[t]);
-                    }
-                    if status[t] != Bound::Lower {
-                        gmax2 = gmax2.max(grad[t]);
-                    }
-                }
-                for &r in &active.neg {
-                    let t = n + r as usize;
-                    if status[t] != Bound::Upper {
-                        gmax2 = gmax2.max(-grad[t]);
-                    }
-                    if status[t] != Bound::Lower {
-                        gmax1 = gmax1.max(grad[t]);
-                    }
-                }
+                let (gmax1, gmax2) = max_violations(n, &active, &grad, &status);
                 if !unshrink && gmax1 + gmax2 <= s.tol * 10.0 {
                     unshrink = true;
                     reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, kernel);
                     active = Active::full(n);
                 }
-                active.pos.retain(|&r| {
-                    let t = r as usize;
-                    match status[t] {
-                        Bound::Upper => -grad[t] <= gmax1,
-                        Bound::Lower => grad[t] <= gmax2,
-                        Bound::Free => true,
-                    }
-                });
-                active.neg.retain(|&r| {
-                    let t = n + r as usize;
-                    match status[t] {
-                        Bound::Upper => -grad[t] <= gmax2,
-                        Bound::Lower => grad[t] <= gmax1,
-                        Bound::Free => true,
-                    }
-                });
+                shrink(n, &mut active, &grad, &status, gmax1, gmax2);
             }
         }
 
@@ -590,106 +532,22 @@ pub(crate) fn solve_with(
         // Q_ij = s_i s_j K_ij ; QD = K_ii = 1 (Gaussian).
         let qij = sign(i) * sign(j) * kij;
         let (old_ai, old_aj) = (alpha[i], alpha[j]);
-        let (mut ai, mut aj) = (old_ai, old_aj);
-        if sign(i) != sign(j) {
-            let mut quad = 2.0 + 2.0 * qij;
-            if quad <= 0.0 {
-                quad = TAU;
-            }
-            let delta = (-grad[i] - grad[j]) / quad;
-            let diff = ai - aj;
-            ai += delta;
-            aj += delta;
-            if diff > 0.0 {
-                if aj < 0.0 {
-                    aj = 0.0;
-                    ai = diff;
-                }
-            } else if ai < 0.0 {
-                ai = 0.0;
-                aj = -diff;
-            }
-            if diff > 0.0 {
-                if ai > c {
-                    ai = c;
-                    aj = c - diff;
-                }
-            } else if aj > c {
-                aj = c;
-                ai = c + diff;
-            }
-        } else {
-            let mut quad = 2.0 - 2.0 * qij;
-            if quad <= 0.0 {
-                quad = TAU;
-            }
-            let delta = (grad[i] - grad[j]) / quad;
-            let sum = ai + aj;
-            ai -= delta;
-            aj += delta;
-            if sum > c {
-                if ai > c {
-                    ai = c;
-                    aj = sum - c;
-                }
-            } else if aj < 0.0 {
-                aj = 0.0;
-                ai = sum;
-            }
-            if sum > c {
-                if aj > c {
-                    aj = c;
-                    ai = sum - c;
-                }
-            } else if ai < 0.0 {
-                ai = 0.0;
-                aj = sum;
-            }
-        }
+        let (ai, aj) = pair_step(old_ai, old_aj, grad[i], grad[j], qij, sign(i) == sign(j), c);
         alpha[i] = ai;
         alpha[j] = aj;
         let dai = ai - old_ai;
         let daj = aj - old_aj;
-        {
-            let row_i = kernel.row(ri);
-            let row_j = kernel.row(rj);
-            // G_k += Q_ki dai + Q_kj daj = s_k (s_i dai K_ik + s_j daj K_jk)
-            let wi = sign(i) * dai;
-            let wj = sign(j) * daj;
-            let (gpos, gneg) = grad.split_at_mut(n);
-            if active.pos.len() == n && active.neg.len() == n {
-                for (((gp, gn), &ki), &kj) in
-                    gpos.iter_mut().zip(gneg.iter_mut()).zip(row_i).zip(row_j)
-                {
-                    let v = wi * ki as f64 + wj * kj as f64;
-                    *gp += v;
-                    *gn -= v;
-                }
-            } else {
-                for &r in &active.pos {
-                    let r = r as usize;
-                    gpos[r] += wi * row_i[r] as f64 + wj * row_j[r] as f64;
-                }
-                for &r in &active.neg {
-                    let r = r as usize;
-                    gneg[r] -= wi * row_i[r] as f64 + wj * row_j[r] as f64;
-                }
-            }
-        }
+        // G_k += Q_ki dai + Q_kj daj = s_k (s_i dai K_ik + s_j daj K_jk)
+        let (wi, wj) = (sign(i) * dai, sign(j) * daj);
+        update_gradient(&active, &mut grad, kernel.row(ri), kernel.row(rj), wi, wj);
         // grad_bar when a variable enters or leaves the upper bound.
         for t in [i, j] {
             let was_upper = status[t] == Bound::Upper;
             status[t] = update_status(alpha[t]);
             let is_upper = status[t] == Bound::Upper;
             if was_upper != is_upper {
-                let row = kernel.row(real(t));
                 let w = if is_upper { c } else { -c } * sign(t);
-                let (bpos, bneg) = grad_bar.split_at_mut(n);
-                for ((bp, bn), &k) in bpos.iter_mut().zip(bneg.iter_mut()).zip(row) {
-                    let v = w * k as f64;
-                    *bp += v;
-                    *bn -= v;
-                }
+                add_column(&mut grad_bar, kernel.row(real(t)), w);
             }
         }
     }
@@ -698,12 +556,213 @@ pub(crate) fn solve_with(
         reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, kernel);
     }
 
-    // rho (libsvm calculate_rho); f(x) = sum coef K - rho.
+    let rho = calculate_rho(n, &grad, &status);
+    let coef: Vec<f64> = (0..n).map(|r| alpha[r] - alpha[r + n]).collect();
+    SmoSolution {
+        coef,
+        bias: -rho,
+        iterations: iter,
+        reached_max_iter,
+        grads: Gradients { grad, grad_bar },
+    }
+}
+
+/// Reconstructs the gradient of the inactive variables from `grad_bar` and the free ones.
+fn reconstruct_inactive(
+    active: &Active,
+    grad: &mut [f64],
+    grad_bar: &[f64],
+    alpha: &[f64],
+    status: &[Bound],
+    p: &[f64],
+    kernel: &mut RbfKernel,
+) {
+    let l = grad.len();
+    let n = l / 2;
+    if active.len() == l {
+        return;
+    }
+    let real = |t: usize| if t < n { t } else { t - n };
+    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
+    let mut is_active = vec![false; l];
+    for &r in &active.pos {
+        is_active[r as usize] = true;
+    }
+    for &r in &active.neg {
+        is_active[n + r as usize] = true;
+    }
+    let inactive: Vec<usize> = (0..l).filter(|&t| !is_active[t]).collect();
+    for &k in &inactive {
+        grad[k] = grad_bar[k] + p[k];
+    }
+    for j in 0..l {
+        if status[j] == Bound::Free {
+            kernel.touch(real(j));
+            let row = kernel.row(real(j));
+            let aj = alpha[j] * sign(j);
+            for &k in &inactive {
+                grad[k] += aj * sign(k) * row[real(k)] as f64;
+            }
+        }
+    }
+}
+
+/// libsvm's do_shrinking, first half: the largest violations "up" (`gmax1`) and "down"
+/// (`gmax2`) over the active variables.
+fn max_violations(n: usize, active: &Active, grad: &[f64], status: &[Bound]) -> (f64, f64) {
+    let (mut gmax1, mut gmax2) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for &r in &active.pos {
+        let t = r as usize;
+        if status[t] != Bound::Upper {
+            gmax1 = gmax1.max(-grad[t]);
+        }
+        if status[t] != Bound::Lower {
+            gmax2 = gmax2.max(grad[t]);
+        }
+    }
+    for &r in &active.neg {
+        let t = n + r as usize;
+        if status[t] != Bound::Upper {
+            gmax2 = gmax2.max(-grad[t]);
+        }
+        if status[t] != Bound::Lower {
+            gmax1 = gmax1.max(grad[t]);
+        }
+    }
+    (gmax1, gmax2)
+}
+
+/// libsvm's do_shrinking, second half: drops the bounded variables that cannot move back.
+fn shrink(n: usize, active: &mut Active, grad: &[f64], status: &[Bound], gmax1: f64, gmax2: f64) {
+    active.pos.retain(|&r| {
+        let t = r as usize;
+        match status[t] {
+            Bound::Upper => -grad[t] <= gmax1,
+            Bound::Lower => grad[t] <= gmax2,
+            Bound::Free => true,
+        }
+    });
+    active.neg.retain(|&r| {
+        let t = n + r as usize;
+        match status[t] {
+            Bound::Upper => -grad[t] <= gmax2,
+            Bound::Lower => grad[t] <= gmax1,
+            Bound::Free => true,
+        }
+    });
+}
+
+/// The analytic step on the pair `(a_i, a_j)` (gradients `g_i`, `g_j`, `Q_ij = qij`, labels
+/// equal or not), clipped to the box `[0, c]` along the equality constraint (libsvm's update).
+fn pair_step(ai: f64, aj: f64, gi: f64, gj: f64, qij: f64, same_sign: bool, c: f64) -> (f64, f64) {
+    let (mut ai, mut aj) = (ai, aj);
+    if !same_sign {
+        let mut quad = 2.0 + 2.0 * qij;
+        if quad <= 0.0 {
+            quad = TAU;
+        }
+        let delta = (-gi - gj) / quad;
+        let diff = ai - aj;
+        ai += delta;
+        aj += delta;
+        if diff > 0.0 {
+            if aj < 0.0 {
+                aj = 0.0;
+                ai = diff;
+            }
+        } else if ai < 0.0 {
+            ai = 0.0;
+            aj = -diff;
+        }
+        if diff > 0.0 {
+            if ai > c {
+                ai = c;
+                aj = c - diff;
+            }
+        } else if aj > c {
+            aj = c;
+            ai = c + diff;
+        }
+    } else {
+        let mut quad = 2.0 - 2.0 * qij;
+        if quad <= 0.0 {
+            quad = TAU;
+        }
+        let delta = (gi - gj) / quad;
+        let sum = ai + aj;
+        ai -= delta;
+        aj += delta;
+        if sum > c {
+            if ai > c {
+                ai = c;
+                aj = sum - c;
+            }
+        } else if aj < 0.0 {
+            aj = 0.0;
+            ai = sum;
+        }
+        if sum > c {
+            if aj > c {
+                aj = c;
+                ai = sum - c;
+            }
+        } else if ai < 0.0 {
+            ai = 0.0;
+            aj = sum;
+        }
+    }
+    (ai, aj)
+}
+
+/// `G_k += w_i K_ik + w_j K_jk` on `a+` and `-=` on `a-`, over the active variables.
+fn update_gradient(
+    active: &Active,
+    grad: &mut [f64],
+    row_i: &[f32],
+    row_j: &[f32],
+    wi: f64,
+    wj: f64,
+) {
+    let n = grad.len() / 2;
+    let (gpos, gneg) = grad.split_at_mut(n);
+    if active.pos.len() == n && active.neg.len() == n {
+        for (((gp, gn), &ki), &kj) in gpos.iter_mut().zip(gneg.iter_mut()).zip(row_i).zip(row_j) {
+            let v = wi * ki as f64 + wj * kj as f64;
+            *gp += v;
+            *gn -= v;
+        }
+    } else {
+        for &r in &active.pos {
+            let r = r as usize;
+            gpos[r] += wi * row_i[r] as f64 + wj * row_j[r] as f64;
+        }
+        for &r in &active.neg {
+            let r = r as usize;
+            gneg[r] -= wi * row_i[r] as f64 + wj * row_j[r] as f64;
+        }
+    }
+}
+
+/// `G_bar += w K_col` on `a+` and `-=` on `a-` (a variable entering or leaving its bound).
+fn add_column(grad_bar: &mut [f64], row: &[f32], w: f64) {
+    let n = grad_bar.len() / 2;
+    let (bpos, bneg) = grad_bar.split_at_mut(n);
+    for ((bp, bn), &k) in bpos.iter_mut().zip(bneg.iter_mut()).zip(row) {
+        let v = w * k as f64;
+        *bp += v;
+        *bn -= v;
+    }
+}
+
+/// rho (libsvm calculate_rho): the mean of `s_t G_t` over the free variables, else the middle
+/// of the bounds' range; `f(x) = sum coef K - rho`.
+fn calculate_rho(n: usize, grad: &[f64], status: &[Bound]) -> f64 {
+    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
     let (mut ub, mut lb, mut sum_free, mut nr_free) =
         (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
-    for t in 0..l {
+    for (t, st) in status.iter().enumerate() {
         let yg = sign(t) * grad[t];
-        match status[t] {
+        match st {
             Bound::Upper => {
                 if t >= n {
                     ub = ub.min(yg)
@@ -724,18 +783,10 @@ pub(crate) fn solve_with(
             }
         }
     }
-    let rho = if nr_free > 0 {
+    if nr_free > 0 {
         sum_free / nr_free as f64
     } else {
         (ub + lb) / 2.0
-    };
-    let coef: Vec<f64> = (0..n).map(|r| alpha[r] - alpha[r + n]).collect();
-    SmoSolution {
-        coef,
-        bias: -rho,
-        iterations: iter,
-        reached_max_iter,
-        grads: Gradients { grad, grad_bar },
     }
 }
 
