@@ -133,11 +133,19 @@ bench-features:
 bench-models:
     cargo run --release -p driftfuse-models --example bench_models -- --linfa-max 3000 --search 1000
 
-# The default SVR search (issue 21) on 1500 synthetic thermal-drift rows (a real log's size):
-# the grown default grid against the plain 27-candidate grid; wall time, candidates x folds,
-# the chosen candidate and its CV RMSE for each.
+# The default SVR search on 1500 synthetic thermal-drift rows (a real log's size) against the
+# plain 27-candidate grid (wall time, candidates x folds, the chosen candidate and its CV RMSE
+# for each), then the main job (`pipelines/paper.toml`) from an empty dataset cache and again
+# from the cache (each run prints its stage times). The Python side by side is
+# `just bench-python` (about 3 min).
+# Issue 21's figures, with the machine's load before and after.
 bench-search:
-    cargo run --release -p driftfuse-models --example bench_search -- --rows 1500
+    @echo "load before: $(uptime)"
+    cargo run --release -q -p driftfuse-models --example bench_search -- --rows 1500
+    rm -rf .cache/bench-search
+    cargo run --release -q -- run pipelines/paper.toml --out runs/bench-search-paper --cache .cache/bench-search -q
+    cargo run --release -q -- run pipelines/paper.toml --out runs/bench-search-paper --cache .cache/bench-search -q
+    @echo "load after: $(uptime)"
 
 # Pipeline benchmark, time per stage printed: `pipelines/paper.toml` on the default (11.8 h,
 # 5.7 M messages) and `pipelines/ros2-imu.toml` (10 h ROS 2 CDR logs, Imu at 10 Hz, three SVR
