@@ -72,8 +72,9 @@ pub const PRUNE_MIN_CANDIDATES: usize = 6;
 /// seventh of its cost, which is enough to rank it: a capped candidate among the rung's best
 /// third is finished from where it stopped, and only finished candidates are chosen. Measured
 /// (`just bench-search`, 1500 rows): the default search 10.1 s -> 4.5 s (factor 4: 8.6 s, 2:
-/// 6.6 s), the same candidate chosen, its CV RMSE within 0.2 %; on the shipped pipelines'
-/// searches the same candidates and CV RMSE within 0.1 %.
+/// 6.6 s), the same candidate chosen, its CV RMSE within 0.4 %; of the 20 searches of 7
+/// shipped pipelines 19 choose the same candidates as without the budget (CV RMSE within
+/// 0.11 %) and one, after a near tie at the rung, a better one (CV RMSE 0.0603 -> 0.0559).
 pub const RUNG_BUDGET_FACTOR: usize = 1;
 
 /// The least rung budget, in SMO iterations per training row.
