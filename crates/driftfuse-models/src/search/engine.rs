@@ -875,17 +875,20 @@ mod tests {
             gamma: 0.5,
             epsilon: 0.01,
         };
-        let r = run_search(
-            &base,
-            &spec,
-            x.view(),
-            &names,
-            y.view(),
-            None,
-            d,
-            &crate::NoObserver,
-        )
-        .unwrap();
+        let search = |spec: &SearchSpec| {
+            run_search(
+                &base,
+                spec,
+                x.view(),
+                &names,
+                y.view(),
+                None,
+                d,
+                &crate::NoObserver,
+            )
+            .unwrap()
+        };
+        let r = search(&spec);
         let k = r.folds.len();
         assert!(r.table.iter().any(|row| !row.capped_folds.is_empty()));
         for row in &r.table {
@@ -904,17 +907,7 @@ mod tests {
             pruning: Pruning::None,
             ..spec
         };
-        let f = run_search(
-            &base,
-            &full,
-            x.view(),
-            &names,
-            y.view(),
-            None,
-            d,
-            &crate::NoObserver,
-        )
-        .unwrap();
+        let f = search(&full);
         assert!(f.table.iter().all(|row| row.capped_folds.is_empty()));
         let same = f
             .table

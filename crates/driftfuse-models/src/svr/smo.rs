@@ -958,13 +958,29 @@ mod tests {
         assert_eq!(feasible_start(&inside, 1.0), inside.to_vec());
     }
 
+    /// The tight cold solve at C = 10, epsilon = 0.02 that the warm-start tests aim at: its
+    /// decision values on the training points and their scale.
+    fn cold_reference(x: &[f64], y: &[f64]) -> (Vec<f64>, f64) {
+        let cold = solve(x, 3, y, &settings(10.0, 0.02, 1e-7));
+        let f_cold = decision(x, &cold);
+        let scale = f_cold.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        (f_cold, scale)
+    }
+
+    /// The largest |f - f_cold| of `sol` over the training points.
+    fn worst_gap(x: &[f64], sol: &SmoSolution, f_cold: &[f64]) -> f64 {
+        f_cold
+            .iter()
+            .zip(&decision(x, sol))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max)
+    }
+
     #[test]
     fn warm_starts_from_smaller_and_larger_c_reach_the_cold_optimum() {
         let (x, y) = data(200);
         let tight = 1e-7;
-        let cold = solve(&x, 3, &y, &settings(10.0, 0.02, tight));
-        let f_cold = decision(&x, &cold);
-        let scale = f_cold.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (f_cold, scale) = cold_reference(&x, &y);
         let mut kernel = RbfKernel::new(&x, 3, 0.5, 64 << 20, false);
         for (c0, eps0) in [(1.0, 0.02), (100.0, 0.02), (10.0, 0.04), (3.0, 0.005)] {
             let from = solve_with(&mut kernel, &y, &settings(c0, eps0, 1e-3), None);
@@ -976,12 +992,7 @@ mod tests {
             );
             assert!(warm.coef.iter().all(|a| a.abs() <= 10.0));
             assert!(warm.coef.iter().sum::<f64>().abs() < 1e-9);
-            let f_warm = decision(&x, &warm);
-            let worst = f_cold
-                .iter()
-                .zip(&f_warm)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f64, f64::max);
+            let worst = worst_gap(&x, &warm, &f_cold);
             assert!(
                 worst <= 1e-6 * scale,
                 "from C = {c0}, eps = {eps0}: max |f_warm - f_cold| = {worst:e} (scale {scale})"
@@ -995,9 +1006,7 @@ mod tests {
     fn starts_with_the_earlier_gradients_reach_the_cold_optimum() {
         let (x, y) = data(200);
         let tight = 1e-7;
-        let cold = solve(&x, 3, &y, &settings(10.0, 0.02, tight));
-        let f_cold = decision(&x, &cold);
-        let scale = f_cold.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (f_cold, scale) = cold_reference(&x, &y);
         let mut kernel = RbfKernel::new(&x, 3, 0.5, 64 << 20, false);
         for (c0, eps0) in [(1.0, 0.02), (10.0, 0.04), (3.0, 0.005), (10.0, 0.02)] {
             let from = solve_with(&mut kernel, &y, &settings(c0, eps0, 1e-3), None);
@@ -1021,11 +1030,7 @@ mod tests {
                 epsilon: eps0,
             };
             let warm = solve_with(&mut kernel, &y, &settings(10.0, 0.02, tight), Some(start));
-            let worst = f_cold
-                .iter()
-                .zip(&decision(&x, &warm))
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f64, f64::max);
+            let worst = worst_gap(&x, &warm, &f_cold);
             assert!(
                 worst <= 1e-6 * scale,
                 "from C = {c0}, eps = {eps0}: {worst:e}"
