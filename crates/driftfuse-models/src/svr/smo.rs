@@ -326,7 +326,6 @@ fn start_from(
     grad: &mut [f64],
     grad_bar: &mut [f64],
 ) {
-    let n = kernel.n();
     match start {
         Start::Solved {
             coef,
@@ -334,11 +333,7 @@ fn start_from(
             c: c0,
             epsilon: e0,
         } if c0 <= c => {
-            assert_eq!(coef.len(), n, "one start coefficient per point");
-            for (r, &a) in coef.iter().enumerate() {
-                alpha[r] = a.max(0.0);
-                alpha[n + r] = (-a).max(0.0);
-            }
+            set_alpha(coef, alpha);
             let de = epsilon - e0;
             for (g, &g0) in grad.iter_mut().zip(&grads.grad) {
                 *g = g0 + de;
@@ -353,6 +348,16 @@ fn start_from(
     }
 }
 
+/// `a+ = max(coef, 0)`, `a- = max(-coef, 0)` (one coefficient per point).
+fn set_alpha(coef: &[f64], alpha: &mut [f64]) {
+    let n = alpha.len() / 2;
+    assert_eq!(coef.len(), n, "one start coefficient per point");
+    for (r, &a) in coef.iter().enumerate() {
+        alpha[r] = a.max(0.0);
+        alpha[n + r] = (-a).max(0.0);
+    }
+}
+
 /// [`Start::Coef`]: alpha from the coefficients made feasible, the gradients computed.
 fn start_from_coef(
     coef: &[f64],
@@ -363,12 +368,8 @@ fn start_from_coef(
     grad_bar: &mut [f64],
 ) {
     let n = kernel.n();
-    assert_eq!(coef.len(), n, "one start coefficient per point");
     let coef = feasible_start(coef, c);
-    for (r, &a) in coef.iter().enumerate() {
-        alpha[r] = a.max(0.0);
-        alpha[n + r] = (-a).max(0.0);
-    }
+    set_alpha(&coef, alpha);
     // grad_t = p_t + sum_u Q_tu a_u = p_t + s_t (K coef)_r; grad_bar likewise over the
     // variables at their upper bound, in index order (deterministic).
     let (mut v, mut vbar) = (vec![0.0f64; n], vec![0.0f64; n]);
@@ -482,15 +483,6 @@ pub(crate) fn solve_with(
     let mut counter = l.min(1000) + 1;
     let mut reached_max_iter = false;
 
-    let reconstruct = |active: &Active,
-                       grad: &mut [f64],
-                       grad_bar: &[f64],
-                       alpha: &[f64],
-                       status: &[Bound],
-                       kernel: &mut RbfKernel| {
-        reconstruct_inactive(active, grad, grad_bar, alpha, status, &p, kernel)
-    };
-
     loop {
         if iter >= s.max_iter {
             reached_max_iter = true;
@@ -503,7 +495,9 @@ pub(crate) fn solve_with(
                 let (gmax1, gmax2) = max_violations(n, &active, &grad, &status);
                 if !unshrink && gmax1 + gmax2 <= s.tol * 10.0 {
                     unshrink = true;
-                    reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, kernel);
+                    reconstruct_inactive(
+                        &active, &mut grad, &grad_bar, &alpha, &status, &p, kernel,
+                    );
                     active = Active::full(n);
                 }
                 shrink(n, &mut active, &grad, &status, gmax1, gmax2);
@@ -513,7 +507,7 @@ pub(crate) fn solve_with(
         let mut ws = select_working_set(n, &active, &grad, &status, s.tol, kernel);
         if ws.is_none() {
             if active.len() < l {
-                reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, kernel);
+                reconstruct_inactive(&active, &mut grad, &grad_bar, &alpha, &status, &p, kernel);
                 active = Active::full(n);
                 ws = select_working_set(n, &active, &grad, &status, s.tol, kernel);
                 counter = 1;
@@ -553,7 +547,7 @@ pub(crate) fn solve_with(
     }
 
     if active.len() < l {
-        reconstruct(&active, &mut grad, &grad_bar, &alpha, &status, kernel);
+        reconstruct_inactive(&active, &mut grad, &grad_bar, &alpha, &status, &p, kernel);
     }
 
     let rho = calculate_rho(n, &grad, &status);
