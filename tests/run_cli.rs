@@ -107,6 +107,53 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
     let m1 = std::fs::read(dir.path().join("out1/model.json")).expect("model 1");
     let m2 = std::fs::read(dir.path().join("out2/model.json")).expect("model 2");
     assert!(m1 == m2, "model.json must be reproducible too");
+    // The first run kept each dataset's decoded signals and hash in cache/signals; the second
+    // read them from there, and a run that decodes and hashes afresh agrees with both.
+    let kept = |ext: &str| {
+        std::fs::read_dir(dir.path().join("cache/signals"))
+            .expect("cache/signals")
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(ext))
+            .count()
+    };
+    assert_eq!((kept(".signals"), kept(".sha256.json")), (2, 2));
+    let fresh = driftfuse(
+        &[
+            "run",
+            "p.toml",
+            "--out",
+            "out3",
+            "--cache",
+            "cache",
+            "-q",
+            "--no-signal-cache",
+        ],
+        dir.path(),
+    );
+    assert!(
+        fresh.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fresh.stderr)
+    );
+    let c = std::fs::read(dir.path().join("out3/report.json")).expect("report 3");
+    assert!(
+        a == c,
+        "a cached decode must give the report a fresh one does"
+    );
+    let hashes = |run: &str| {
+        let m: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(dir.path().join(run).join("manifest.json")).expect("manifest"),
+        )
+        .expect("manifest json");
+        m["datasets"]
+            .as_array()
+            .expect("datasets")
+            .iter()
+            .map(|d| d["sha256"].as_str().unwrap_or_default().to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(hashes("out2"), hashes("out3"));
+    assert_eq!(hashes("out1"), hashes("out3"));
     for f in [
         "report.md",
         "manifest.json",

@@ -23,9 +23,13 @@ pub struct Args {
     /// dataset spec (keeping the replaced dataset's encoding, gyro format and duration); repeatable.
     #[arg(long = "dataset", value_name = "NAME=PATH|SPEC.toml[@SEED]")]
     pub datasets: Vec<String>,
-    /// Folder simulated datasets are cached in.
+    /// Folder simulated datasets are cached in; `CACHE/signals` keeps the signals decoded
+    /// from each unchanged MCAP file and its hash, so the next run skips the decode.
     #[arg(long, default_value = ".cache/datasets")]
     pub cache: PathBuf,
+    /// Decode and hash every input again rather than reusing `CACHE/signals`.
+    #[arg(long)]
+    pub no_signal_cache: bool,
     /// No progress display and no table on stdout.
     #[arg(long, short)]
     pub quiet: bool,
@@ -84,6 +88,7 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
     let opts = RunOptions {
         cache_dir: args.cache.clone(),
         dataset_overrides: overrides(&args.datasets)?,
+        signal_cache: (!args.no_signal_cache).then(|| args.cache.join("signals")),
         ..Default::default()
     };
     let out = args

@@ -6,6 +6,7 @@
 //! * [`duration`]: durations written as strings (`"90s"`, `"1.5h"`), exact to the nanosecond;
 //! * [`rng`]: seeded generators whose streams this source alone fixes;
 //! * [`atomic`]: output that appears whole or not at all;
+//! * [`cache`]: what names and checks a cache entry: a file's stamp and a stable key hash;
 //! * [`simmeta`]: the `driftfuse.sim` metadata record a simulated MCAP carries, one type for
 //!   its writer and its three readers.
 //!
@@ -28,6 +29,7 @@
 #![deny(missing_docs)]
 
 pub mod atomic;
+pub mod cache;
 pub mod duration;
 pub mod rng;
 pub mod simmeta;

@@ -65,6 +65,8 @@ mod reader;
 #[cfg(feature = "frames")]
 mod series;
 #[cfg(feature = "frames")]
+mod signal_cache;
+#[cfg(feature = "frames")]
 mod signals;
 mod wire;
 pub mod write;
@@ -75,6 +77,8 @@ pub use reader::{
     read_channels, read_messages, ChannelInfo, MessageSink, RawMessage, ReadMode, ReadOptions,
     ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
 };
+#[cfg(feature = "frames")]
+pub use signal_cache::{Lookup, SignalCache};
 #[cfg(feature = "frames")]
 pub use signals::{
     read_signals, read_signals_with, Signal, SignalCollector, SignalDecoder, SignalSet, SignalSpec,

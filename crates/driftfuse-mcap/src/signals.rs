@@ -147,15 +147,8 @@ impl Columns {
         }
         let duplicate_timestamps = t.windows(2).filter(|w| w[0] == w[1]).count() as u64;
         let rows = t.len();
-        let mut tc = Column::new("t_ns".into(), t);
-        tc.set_sorted_flag(IsSorted::Ascending);
-        let vc = Column::new("value".into(), v);
-        let frame = DataFrame::new(rows, vec![tc, vc]).map_err(|source| IngestError::Frame {
-            signal: name.to_string(),
-            source,
-        })?;
         Ok((
-            frame,
+            signal_frame(name, t, v)?,
             SignalStats {
                 rows: rows as u64,
                 duplicate_timestamps,
@@ -163,6 +156,18 @@ impl Columns {
             },
         ))
     }
+}
+
+/// A signal's frame: `t_ns` (sorted ascending, as `t` must be) and `value`.
+pub(crate) fn signal_frame(name: &str, t: Vec<i64>, v: Vec<f64>) -> Result<DataFrame, IngestError> {
+    let rows = t.len();
+    let mut tc = Column::new("t_ns".into(), t);
+    tc.set_sorted_flag(IsSorted::Ascending);
+    let vc = Column::new("value".into(), v);
+    DataFrame::new(rows, vec![tc, vc]).map_err(|source| IngestError::Frame {
+        signal: name.to_string(),
+        source,
+    })
 }
 
 /// How one signal gets its time.

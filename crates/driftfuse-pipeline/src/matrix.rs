@@ -390,6 +390,7 @@ pub fn run_cell(cell: &Cell, out: &Path, dataset_cache: &Path) -> Result<(), Pip
     let opts = RunOptions {
         cache_dir: dataset_cache.to_path_buf(),
         dataset_overrides: cell.overrides.clone(),
+        signal_cache: Some(dataset_cache.join("signals")),
         ..Default::default()
     };
     let outcome = crate::run(&p, &opts, &mut |_| {})?;

@@ -21,13 +21,14 @@ use driftfuse_allan::{
     analyze, fit_ieee, fit_slope_lines, AllanCurve, AllanOptions, CiOptions, DataKind, GapPolicy,
     RateUnit,
 };
+use driftfuse_core::cache::{key_hash, FileStamp};
 use driftfuse_core::simmeta::{SimMetadata, RECORD as SIM_RECORD};
 use driftfuse_features::{
     derive, resample, Aligned, FeatureExpr, FeatureTable, GyroSpec, ResampleSpec, TimeSpan,
     BIAS_COLUMN, TIME_COLUMN,
 };
 use driftfuse_mcap::decode::DecoderRegistry;
-use driftfuse_mcap::{read_signals_with, ReadOptions, SignalSpec};
+use driftfuse_mcap::{read_signals_with, ReadOptions, SignalCache, SignalSpec};
 use driftfuse_models::{fuse, out_of_fold, FittedModel, Model};
 use driftfuse_report::{tie_ranks, AllanReadings, Evaluation, ModelSummary, Row, RunReport};
 use ndarray::{Array1, Array2, Axis};
@@ -46,6 +47,11 @@ pub struct RunOptions {
     /// The message decoders the datasets' MCAP files are read with (default: the built-in
     /// json, cdr + ros2msg and protobuf); a caller with its own encoding registers it here.
     pub decoders: DecoderRegistry,
+    /// Folder of decoded signals and input hashes ([`driftfuse_mcap::SignalCache`]), so an
+    /// unchanged MCAP file is decoded and hashed once, not on every run (`None`: every run
+    /// decodes and hashes its inputs; `driftfuse run` keeps it in `CACHE/signals`). Only what
+    /// the built-in decoders read is kept, and a changed file is always read again.
+    pub signal_cache: Option<PathBuf>,
 }
 
 /// What replaces a pipeline's dataset (`driftfuse run --dataset NAME=PATH|SPEC.toml[@SEED]`).
@@ -354,6 +360,54 @@ pub(crate) fn sha256_file(path: &Path) -> Result<String, PipelineError> {
     sha256_one_file(path)
 }
 
+/// [`sha256_file`] of a file, remembered in `cache` (when given) under the file's canonical
+/// path with its [`FileStamp`]: an unchanged file is not read again (a changed stamp, or an
+/// unreadable entry, hashes it afresh). A folder is hashed every time.
+pub(crate) fn sha256_file_cached(
+    path: &Path,
+    cache: Option<&Path>,
+) -> Result<String, PipelineError> {
+    let Some(dir) = cache.filter(|_| path.is_file()) else {
+        return sha256_file(path);
+    };
+    let (Ok(canonical), Ok(stamp)) = (path.canonicalize(), FileStamp::of(path)) else {
+        return sha256_file(path);
+    };
+    let canonical = canonical.to_string_lossy().into_owned();
+    let entry = dir.join(format!(
+        "{:016x}.sha256.json",
+        key_hash(canonical.as_bytes())
+    ));
+    #[derive(serde::Serialize, serde::Deserialize, PartialEq)]
+    struct Entry {
+        path: String,
+        stamp: FileStamp,
+        sha256: String,
+    }
+    if let Some(e) = std::fs::read(&entry)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Entry>(&b).ok())
+    {
+        if e.path == canonical && e.stamp == stamp {
+            return Ok(e.sha256);
+        }
+    }
+    let sha256 = sha256_one_file(path)?;
+    if FileStamp::of(path).ok() == Some(stamp) {
+        let e = Entry {
+            path: canonical,
+            stamp,
+            sha256: sha256.clone(),
+        };
+        // A cache that cannot be written is only slower: the hash is right either way.
+        if let Ok(bytes) = serde_json::to_vec(&e) {
+            let _ = std::fs::create_dir_all(dir)
+                .and_then(|()| driftfuse_core::atomic::write(&entry, &bytes));
+        }
+    }
+    Ok(sha256)
+}
+
 fn sha256_one_file(path: &Path) -> Result<String, PipelineError> {
     use sha2::Digest;
     use std::io::Read;
@@ -658,7 +712,7 @@ fn resolve_dataset(
     };
     let (scale, pulse_equivalent_arcsec, reference_rate_dph) =
         gyro_calibration(g, name, meta_unit, sim_spec.as_ref(), source)?;
-    let sha256 = sha256_file(&file)?;
+    let sha256 = sha256_file_cached(&file, opts.signal_cache.as_deref())?;
     Ok(DatasetInfo {
         name: name.into(),
         file,
@@ -803,6 +857,7 @@ fn ingest_one(
     info: &DatasetInfo,
     specs: &[SignalSpec],
     decoders: &DecoderRegistry,
+    cache: Option<&SignalCache>,
 ) -> Result<Ingested, PipelineError> {
     if driftfuse_table::is_table_path(&info.file) {
         let settings = p.spec.datasets[&info.name].table.as_ref();
@@ -819,13 +874,17 @@ fn ingest_one(
             units: BTreeMap::new(),
         });
     }
-    let set = read_signals_with(&info.file, specs, &ReadOptions::default(), decoders).map_err(
-        |source| PipelineError::Ingest {
-            dataset: info.name.clone(),
-            path: info.file.clone(),
-            source: Box::new(source),
-        },
-    )?;
+    let read = match cache {
+        Some(c) => c
+            .read_signals(&info.file, specs, &ReadOptions::default(), decoders)
+            .map(|(set, _)| set),
+        None => read_signals_with(&info.file, specs, &ReadOptions::default(), decoders),
+    };
+    let set = read.map_err(|source| PipelineError::Ingest {
+        dataset: info.name.clone(),
+        path: info.file.clone(),
+        source: Box::new(source),
+    })?;
     let damage = match &set.damage {
         Some(d) => Some(damage_note(p, info, d, &set)?),
         None => None,
@@ -1032,7 +1091,7 @@ pub fn run(
         infos.push(resolve_dataset(p, d, opts, progress)?);
     }
     lap("datasets", &mut timings);
-    let frames = ingest_all(p, &mut infos, &opts.decoders, progress)?;
+    let frames = ingest_all(p, &mut infos, opts, progress)?;
     lap("ingest", &mut timings);
     let derive_opts = p.derive_options();
     let order = p.model_order();
@@ -1117,9 +1176,10 @@ fn check_overrides(p: &Pipeline, opts: &RunOptions) -> Result<(), PipelineError>
 fn ingest_all(
     p: &Pipeline,
     infos: &mut [DatasetInfo],
-    decoders: &DecoderRegistry,
+    opts: &RunOptions,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<BTreeMap<String, Vec<(String, DataFrame)>>, PipelineError> {
+    let cache = opts.signal_cache.as_ref().map(SignalCache::new);
     // One gyro signal per axis: `gyro`, or `gyro@x`, `gyro@y`, ... (see frames_for_axis).
     let mut specs: Vec<SignalSpec> = p
         .spec
@@ -1149,7 +1209,7 @@ fn ingest_all(
         use rayon::prelude::*;
         infos
             .par_iter()
-            .map(|info| ingest_one(p, info, &specs, decoders))
+            .map(|info| ingest_one(p, info, &specs, &opts.decoders, cache.as_ref()))
             .collect()
     };
     let mut frames = BTreeMap::new();

@@ -242,11 +242,7 @@ pub fn cached_file_name(spec: &DatasetSpec, seed: u64, options: &SimOptions) -> 
         key.push_str("\ngyro=");
         key.push_str(options.gyro_format.as_str());
     }
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in key.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
+    let h = driftfuse_core::cache::key_hash(key.as_bytes());
     let safe: String = spec
         .name
         .chars()

@@ -114,6 +114,8 @@ pub type DecoderFactory =
 #[derive(Clone)]
 pub struct DecoderRegistry {
     factories: BTreeMap<(String, String), DecoderFactory>,
+    /// Only the built-in decoders, as [`DecoderRegistry::builtin`] made them.
+    builtin: bool,
 }
 
 impl std::fmt::Debug for DecoderRegistry {
@@ -132,20 +134,27 @@ impl DecoderRegistry {
     /// The built-in decoders: `json` (+ `jsonschema` or no schema), `cdr` + `ros2msg`,
     /// `protobuf` + `protobuf` (a FileDescriptorSet).
     pub fn builtin() -> Self {
-        let mut r = DecoderRegistry {
-            factories: BTreeMap::new(),
-        };
+        let mut r = DecoderRegistry::empty();
         r.register("json", "jsonschema", json::factory);
         r.register("json", "", json::factory);
         r.register("cdr", "ros2msg", cdr::factory);
         r.register("protobuf", "protobuf", protobuf::factory);
+        r.builtin = true;
         r
+    }
+
+    /// Whether this is [`DecoderRegistry::builtin`] as made, with nothing registered since:
+    /// then what a read decodes is this crate's alone (what lets a [`crate::SignalCache`]
+    /// keep it).
+    pub fn is_builtin(&self) -> bool {
+        self.builtin
     }
 
     /// A registry without decoders, for a caller that registers only its own.
     pub fn empty() -> Self {
         DecoderRegistry {
             factories: BTreeMap::new(),
+            builtin: false,
         }
     }
 
@@ -156,6 +165,7 @@ impl DecoderRegistry {
         schema_encoding: &str,
         factory: DecoderFactory,
     ) {
+        self.builtin = false;
         self.factories.insert(
             (message_encoding.to_string(), schema_encoding.to_string()),
             factory,

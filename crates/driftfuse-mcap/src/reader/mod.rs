@@ -53,7 +53,7 @@ pub enum ReadMode {
 }
 
 /// The path a read actually took.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ReadPath {
     /// Through the summary's chunk indexes: only chunks holding wanted channels and times.
