@@ -13,6 +13,8 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use driftfuse_mcap::decode::ros2msg_dependencies;
+
 use crate::builtin::builtin;
 use crate::BagError;
 
@@ -55,45 +57,6 @@ pub(crate) fn short_name(name: &str) -> String {
         [pkg, "msg", ty] => format!("{pkg}/{ty}"),
         _ => name.to_string(),
     }
-}
-
-const PRIMITIVES: &[&str] = &[
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-    "uint32", "int64", "uint64", "string", "wstring",
-];
-
-/// The message types a definition's fields use, as `pkg/Type`, in field order. Constants,
-/// comments and primitive fields name none. A bare type is in the definition's own package,
-/// except `Header`, which is `std_msgs/Header` (the ROS convention).
-pub(crate) fn dependencies(own: &str, text: &str) -> Vec<String> {
-    let pkg = own.split('/').next().unwrap_or("");
-    let mut out = Vec::new();
-    for line in text.lines() {
-        let line = line.split('#').next().unwrap_or("").trim();
-        let mut tokens = line.split_whitespace();
-        let (Some(ty), Some(name)) = (tokens.next(), tokens.next()) else {
-            continue;
-        };
-        if name.contains('=') || tokens.next().is_some_and(|t| t.starts_with('=')) {
-            continue; // a constant: always a primitive
-        }
-        let base = ty.split('[').next().unwrap_or(ty);
-        let base = base.split("<=").next().unwrap_or(base);
-        if PRIMITIVES.contains(&base) {
-            continue;
-        }
-        let full = if base.contains('/') {
-            short_name(base)
-        } else if base == "Header" {
-            "std_msgs/Header".to_string()
-        } else {
-            format!("{pkg}/{base}")
-        };
-        if !out.contains(&full) {
-            out.push(full);
-        }
-    }
-    out
 }
 
 /// The definitions available to one bag: its own table and the user's message paths, over the
@@ -178,7 +141,13 @@ impl Definitions {
             if !own.is_empty() && !own.ends_with('\n') {
                 text.push('\n');
             }
-            for dep in dependencies(&name, &own) {
+            let deps = ros2msg_dependencies(&name, &own).map_err(|e| BagError::BadDefinition {
+                topic: topic.to_string(),
+                type_name: name.clone(),
+                origin: source.to_string(),
+                reason: e.to_string(),
+            })?;
+            for dep in deps {
                 if seen.insert(dep.clone()) {
                     queue.push_back((dep, Some(name.clone())));
                 }
@@ -212,11 +181,12 @@ mod tests {
 
     #[test]
     fn dependencies_follow_ros_naming() {
-        let deps = dependencies(
+        let deps = ros2msg_dependencies(
             "sensor_msgs/NavSatFix",
             "Header header # stamp\nNavSatStatus status\nuint8 A=1\nfloat64[9] c\n\
-             geometry_msgs/msg/Vector3[] v\nstring<=8 s\nint8 B = 2\n",
-        );
+             geometry_msgs/msg/Vector3[] v\nstring<=8 s\nint8 B = 2\nHeader again\n",
+        )
+        .unwrap();
         assert_eq!(
             deps,
             [
@@ -267,6 +237,18 @@ mod tests {
             }) => {
                 assert_eq!(type_name, "my_msgs/Pzt");
                 assert_eq!(needed_by.as_deref(), Some("my_msgs/Rig"));
+            }
+            other => panic!("{other:?}"),
+        }
+        // A definition the decoder could not parse is refused here, naming its file.
+        std::fs::write(dir.path().join("my_msgs/msg/Pzt.msg"), "float64\n").unwrap();
+        match d.resolve("/rig", "my_msgs/msg/Rig") {
+            Err(e @ BagError::BadDefinition { .. }) => {
+                let text = e.to_string();
+                assert!(
+                    text.contains("Pzt.msg") && text.contains("line 1"),
+                    "{text}"
+                );
             }
             other => panic!("{other:?}"),
         }

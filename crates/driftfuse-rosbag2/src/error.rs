@@ -63,6 +63,18 @@ pub enum BagError {
         /// Where it was looked for.
         searched: String,
     },
+    /// A message definition found for a type does not parse.
+    #[error("topic `{topic}`: the definition of `{type_name}` from {origin} does not parse: {reason}; fix the .msg file (each line `TYPE NAME`, `TYPE NAME=VALUE` or a # comment)")]
+    BadDefinition {
+        /// The topic.
+        topic: String,
+        /// The type (`pkg/Type`).
+        type_name: String,
+        /// Where the definition came from (a .msg file, or built in).
+        origin: String,
+        /// What is wrong, with its line.
+        reason: String,
+    },
     /// No topic of the bag has a definition, so nothing can be copied.
     #[error("{}: none of the bag's topics has a message definition (types: {types}); give --msg-path DIR holding their PKG/msg/TYPE.msg", .path.display())]
     NoDefinitions {

@@ -11,6 +11,8 @@ mod json;
 mod protobuf;
 mod ros2msg;
 
+pub use ros2msg::dependencies as ros2msg_dependencies;
+
 use std::collections::BTreeMap;
 
 use crate::reader::ChannelInfo;

@@ -204,6 +204,35 @@ fn parse_section(text: &[&str], first_line: usize) -> Result<Vec<RawField>, Deco
     Ok(fields)
 }
 
+/// The message types one definition's fields name (`own`'s own section, no `MSG:` sections),
+/// as `pkg/Type`, in field order, each once. Constants, comments and primitive or string fields
+/// name none; a bare type is in `own`'s package, except `Header`, which is `std_msgs/Header`
+/// (the ROS convention). Lines are read by the decoder's own parser, so what a ROS 2 bag
+/// collects as a schema's dependencies is what the decoder will look for.
+///
+/// # Errors
+/// [`DecodeError::Schema`] for a line that is no `type name` or a type that does not parse.
+pub fn dependencies(own: &str, section: &str) -> Result<Vec<String>, DecodeError> {
+    let lines: Vec<&str> = section.lines().collect();
+    let mut out: Vec<String> = Vec::new();
+    for f in parse_section(&lines, 1)? {
+        let RawTy::Named(n) = f.ty else {
+            continue;
+        };
+        let full = if n.contains('/') {
+            normalise(&n)
+        } else if n == "Header" {
+            "std_msgs/Header".to_string()
+        } else {
+            format!("{}/{n}", package_of(own))
+        };
+        if !out.contains(&full) {
+            out.push(full);
+        }
+    }
+    Ok(out)
+}
+
 /// Parses schema text for the message named `root_name`.
 pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> {
     let lines: Vec<&str> = text.lines().collect();
