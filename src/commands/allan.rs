@@ -914,71 +914,51 @@ impl Scale {
 /// The series of every axis, read in one pass for MCAP and text tables (Parquet is columnar:
 /// each column is read on its own).
 fn load_axes(args: &Args, axes: &[(String, Args)], rate_hz: f64) -> anyhow::Result<Vec<Vec<f64>>> {
+    let picks: Vec<&Args> = axes.iter().map(|(_, a)| a).collect();
+    load_series(args, &picks, rate_hz)
+}
+
+/// The one series `args` names.
+fn load(args: &Args, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
+    let mut one = load_series(args, &[args], rate_hz)?;
+    one.pop()
+        .ok_or_else(|| anyhow::anyhow!("{}: no series was read", args.input.display()))
+}
+
+/// The series of `args.input` that `picks` name (each its `--field` for MCAP, on `args`'s
+/// topic, or its `--column` for a table), in the order given.
+fn load_series(args: &Args, picks: &[&Args], rate_hz: f64) -> anyhow::Result<Vec<Vec<f64>>> {
     let path = &args.input;
-    match extension(path).as_str() {
-        "mcap" => {
-            let Some(topic) = &args.topic else {
-                bail!(
-                    "{} is MCAP: give --topic and --field (see `driftfuse inspect {}`)",
-                    path.display(),
-                    path.display()
-                );
-            };
-            let fields: Vec<&str> = axes
-                .iter()
-                .filter_map(|(_, a)| a.field.as_deref())
-                .collect();
-            driftfuse_mcap::read_series_many(path, topic, &fields, rate_hz).with_context(|| {
+    let ext = extension(path);
+    if ext == "mcap" {
+        let fields: Option<Vec<&str>> = picks.iter().map(|a| a.field.as_deref()).collect();
+        let (Some(topic), Some(fields)) = (&args.topic, fields) else {
+            bail!(
+                "{} is MCAP: give --topic and --field (see `driftfuse inspect {}`)",
+                path.display(),
+                path.display()
+            );
+        };
+        return driftfuse_mcap::read_series_many(path, topic, &fields, rate_hz).with_context(
+            || {
                 format!(
                     "reading {topic} {} as series at --rate {rate_hz} Hz",
                     fields.join(", ")
                 )
-            })
-        }
-        "parquet" | "pq" => axes.iter().map(|(_, a)| load(a, rate_hz)).collect(),
-        _ => {
-            if args.topic.is_some() {
-                bail!("--topic/--field are for MCAP input; use --column for CSV");
-            }
-            let columns: Vec<Option<&str>> =
-                axes.iter().map(|(_, a)| a.column.as_deref()).collect();
-            Ok(driftfuse_allan::text::read_columns(path, &columns)?)
-        }
+            },
+        );
     }
-}
-
-fn load(args: &Args, rate_hz: f64) -> anyhow::Result<Vec<f64>> {
-    let path = &args.input;
-    match extension(path).as_str() {
-        "mcap" => {
-            let (Some(topic), Some(field)) = (&args.topic, &args.field) else {
-                bail!(
-                    "{} is MCAP: give --topic and --field (see `driftfuse inspect {}`)",
-                    path.display(),
-                    path.display()
-                );
-            };
-            driftfuse_mcap::read_series(path, topic, field, rate_hz).with_context(|| {
-                format!("reading {topic} {field} as a series at --rate {rate_hz} Hz")
-            })
-        }
-        "parquet" | "pq" => {
-            if args.topic.is_some() {
-                bail!("--topic/--field are for MCAP input; use --column for Parquet");
-            }
-            Ok(driftfuse_allan::parquet::read_column(
-                path,
-                args.column.as_deref(),
-            )?)
-        }
-        _ => {
-            if args.topic.is_some() {
-                bail!("--topic/--field are for MCAP input; use --column for CSV");
-            }
-            Ok(driftfuse_allan::text::read_column(
-                path,
-                args.column.as_deref(),
-            )?)
-        }
+    let parquet = matches!(ext.as_str(), "parquet" | "pq");
+    if args.topic.is_some() {
+        let kind = if parquet { "Parquet" } else { "CSV" };
+        bail!("--topic/--field are for MCAP input; use --column for {kind}");
     }
+    let columns: Vec<Option<&str>> = picks.iter().map(|a| a.column.as_deref()).collect();
+    if parquet {
+        return columns
+            .iter()
+            .map(|&c| Ok(driftfuse_allan::parquet::read_column(path, c)?))
+            .collect();
+    }
+    Ok(driftfuse_allan::text::read_columns(path, &columns)?)
 }
