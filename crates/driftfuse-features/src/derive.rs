@@ -191,6 +191,44 @@ impl FeatureTable {
     }
 }
 
+/// The checks [`derive`] and [`crate::FeatureStream::new`] both make of their input, then the
+/// lowering both evaluate: `min_window_fraction` in (0, 1], each feature named once, no
+/// `define` name shadowing a column of the grid (`signals` or the time, rate and bias columns),
+/// and what [`FeatureGraph::lower`] checks (signals, the target, cycles, grid multiples, a
+/// positive period).
+pub(crate) fn compile(
+    features: &[FeatureExpr],
+    options: &DeriveOptions,
+    period: TimeSpan,
+    signals: &[String],
+) -> Result<FeatureGraph, FeatureError> {
+    if !(options.min_window_fraction > 0.0 && options.min_window_fraction <= 1.0) {
+        return Err(FeatureError::InvalidSpec {
+            key: "min_window_fraction",
+            reason: format!("must be in (0, 1], got {}", options.min_window_fraction),
+        });
+    }
+    for (i, f) in features.iter().enumerate() {
+        if features[..i].iter().any(|g| g.name() == f.name()) {
+            return Err(FeatureError::FeatureName {
+                name: f.name().to_string(),
+                problem: "is given twice; list each feature once".into(),
+            });
+        }
+    }
+    for name in options.define.keys() {
+        if signals.iter().any(|s| s == name)
+            || [TIME_COLUMN, RATE_COLUMN, BIAS_COLUMN].contains(&name.as_str())
+        {
+            return Err(FeatureError::FeatureName {
+                name: name.clone(),
+                problem: "is defined in `define` but is also a column of the aligned table; pick another name".into(),
+            });
+        }
+    }
+    FeatureGraph::lower(features, &options.define, period, signals)
+}
+
 /// Derive `features` on the grid of `aligned`.
 ///
 /// Features are evaluated over the full regular grid from the first to the last aligned row, with the
@@ -206,32 +244,14 @@ pub fn derive(
     features: &[FeatureExpr],
     options: &DeriveOptions,
 ) -> Result<FeatureTable, FeatureError> {
-    if !(options.min_window_fraction > 0.0 && options.min_window_fraction <= 1.0) {
-        return Err(FeatureError::InvalidSpec {
-            key: "min_window_fraction",
-            reason: format!("must be in (0, 1], got {}", options.min_window_fraction),
-        });
-    }
-    for (i, f) in features.iter().enumerate() {
-        if features[..i].iter().any(|g| g.name() == f.name()) {
-            return Err(FeatureError::FeatureName {
-                name: f.name().to_string(),
-                problem: "is given twice; list each feature once".into(),
-            });
-        }
-    }
+    let graph = compile(features, options, aligned.period, &aligned.signals)?;
     let frame = &aligned.frame;
     let t: Vec<i64> = frame
         .column(TIME_COLUMN)
         .and_then(|c| c.i64().map(|ca| ca.into_no_null_iter().collect()))
         .map_err(FeatureError::polars("reading t_ns of the aligned table"))?;
+    // Positive: compile() checked it.
     let period_ns = aligned.period.as_ns();
-    if period_ns <= 0 {
-        return Err(FeatureError::InvalidSpec {
-            key: "period",
-            reason: "the aligned table's period must be longer than 0s".into(),
-        });
-    }
     let t0 = t.first().copied().unwrap_or(0);
     if let Some(row) =
         (0..t.len()).find(|&i| (t[i] - t0) % period_ns != 0 || (i > 0 && t[i] <= t[i - 1]))
@@ -252,18 +272,6 @@ pub fn derive(
         index: &index,
         len,
     };
-    for name in options.define.keys() {
-        if aligned.signals.iter().any(|s| s == name)
-            || [TIME_COLUMN, RATE_COLUMN, BIAS_COLUMN].contains(&name.as_str())
-        {
-            return Err(FeatureError::FeatureName {
-                name: name.clone(),
-                problem: "is defined in `define` but is also a column of the aligned table; pick another name".into(),
-            });
-        }
-    }
-
-    let graph = FeatureGraph::lower(features, &options.define, aligned.period, &aligned.signals)?;
     let nodes = grid.evaluate(&graph, options)?;
     let values: Vec<&Vec<f64>> = graph.outputs().iter().map(|&o| &nodes[o]).collect();
     let mut keep = Vec::with_capacity(index.len());

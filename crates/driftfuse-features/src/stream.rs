@@ -15,10 +15,10 @@
 
 use std::collections::VecDeque;
 
-use crate::derive::WindowSums;
+use crate::derive::{compile, WindowSums};
 use crate::expr::BinOp;
-use crate::graph::{slope_need, FeatureGraph, GraphNode};
-use crate::resample::{BIAS_COLUMN, RATE_COLUMN, TIME_COLUMN};
+use crate::graph::{slope_need, GraphNode};
+use crate::resample::TIME_COLUMN;
 use crate::{DeriveOptions, FeatureError, FeatureExpr, SlopeWindow, TimeSpan};
 
 /// Most grid positions one [`FeatureStream::push`] may step over (a hole of the gap policy),
@@ -124,12 +124,6 @@ impl FeatureStream {
         period: TimeSpan,
         signals: &[String],
     ) -> Result<Self, FeatureError> {
-        if !(options.min_window_fraction > 0.0 && options.min_window_fraction <= 1.0) {
-            return Err(FeatureError::InvalidSpec {
-                key: "min_window_fraction",
-                reason: format!("must be in (0, 1], got {}", options.min_window_fraction),
-            });
-        }
         if options.slope != SlopeWindow::Causal {
             return Err(FeatureError::InvalidSpec {
                 key: "slope",
@@ -138,31 +132,7 @@ impl FeatureStream {
                     .into(),
             });
         }
-        if period.as_ns() <= 0 {
-            return Err(FeatureError::InvalidSpec {
-                key: "period",
-                reason: "the grid period must be longer than 0s".into(),
-            });
-        }
-        for (i, f) in features.iter().enumerate() {
-            if features[..i].iter().any(|g| g.name() == f.name()) {
-                return Err(FeatureError::FeatureName {
-                    name: f.name().to_string(),
-                    problem: "is given twice; list each feature once".into(),
-                });
-            }
-        }
-        for name in options.define.keys() {
-            if signals.iter().any(|s| s == name)
-                || [TIME_COLUMN, RATE_COLUMN, BIAS_COLUMN].contains(&name.as_str())
-            {
-                return Err(FeatureError::FeatureName {
-                    name: name.clone(),
-                    problem: "is defined in `define` but is also a column of the aligned table; pick another name".into(),
-                });
-            }
-        }
-        let graph = FeatureGraph::lower(features, &options.define, period, signals)?;
+        let graph = compile(features, options, period, signals)?;
         let nodes: Vec<Op> = graph.nodes().iter().map(|n| Op::of(n, options)).collect();
         let hist = graph.history_bins();
         let roots = graph.outputs().to_vec();
