@@ -74,3 +74,55 @@ fn schema_fusion_rules_are_the_real_rules() {
         assert_eq!(r.name(), name);
     }
 }
+
+/// The model table's schema is assembled from the real parameter types, one arm per `kind`,
+/// and its arms are exactly the kinds `ModelSpec` reads: a new model kind cannot be missing
+/// from the schema (or listed there without a parser) with every test green.
+#[test]
+fn schema_model_kinds_are_the_real_kinds() {
+    let v: serde_json::Value = serde_json::from_str(&generated("pipeline")).expect("JSON");
+    let defs = v
+        .get("definitions")
+        .or_else(|| v.get("$defs"))
+        .expect("definitions");
+    let arms = defs["ModelTableDoc"]["oneOf"]
+        .as_array()
+        .expect("ModelTableDoc oneOf");
+    let listed: Vec<&str> = arms
+        .iter()
+        .map(|a| {
+            a["properties"]["kind"]["const"]
+                .as_str()
+                .expect("kind const")
+        })
+        .collect();
+    assert_eq!(listed, driftfuse_models::ModelSpec::KINDS);
+    for (arm, kind) in arms.iter().zip(&listed) {
+        // Each arm is closed (a misspelt key is flagged in the editor) and names its role.
+        assert_eq!(arm["additionalProperties"], false, "{kind}");
+        assert!(arm["properties"]["role"].is_object(), "{kind}");
+        // The models crate reads the kind: an error, if any, is about its keys, not the kind.
+        let e = serde_json::from_value::<driftfuse_models::ModelSpec>(
+            serde_json::json!({ "kind": kind }),
+        )
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+        assert!(!e.contains("unknown variant"), "{kind}: {e}");
+    }
+    // The parameter keys come from the parameter types themselves.
+    let svr = &arms[1]["properties"];
+    for key in [
+        "c",
+        "gamma",
+        "epsilon",
+        "tol",
+        "solver",
+        "cache_mib",
+        "search",
+    ] {
+        assert!(svr[key].is_object(), "svr arm lacks `{key}`");
+    }
+    assert!(arms[0]["properties"]["terms"].is_object());
+    assert!(arms[2]["properties"]["members"].is_object());
+}

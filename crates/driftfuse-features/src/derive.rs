@@ -15,6 +15,7 @@ use crate::{Aligned, FeatureError, FeatureExpr, TimeSpan};
 
 /// Where a `d/dt(x)@W` window sits relative to the row it is computed for.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum SlopeWindow {
     /// Only the row and the `W/period - 1` bins before it: uses no future samples, so a fitted model

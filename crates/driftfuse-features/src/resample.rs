@@ -162,6 +162,7 @@ impl From<GyroSpec> for GyroSpecToml {
 /// How an empty bin of a non-gyro signal is filled across a short gap (at most
 /// [`ResampleSpec::max_gap`]). In TOML `fill = "hold"` or `fill = "linear"`; `"hold"` when absent.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "lowercase")]
 #[non_exhaustive]
 pub enum GapFill {

@@ -177,6 +177,7 @@ pub trait Model {
 /// (features standardized on them); inside the search every fold refits its own standardizer
 /// on its training rows, and the chosen candidate is refitted on all rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct SvrSpec {
     /// C; omitted: data-driven default.
@@ -298,6 +299,20 @@ pub enum ModelSpec {
     Svr(SvrSpec),
     /// Weighted fusion of member models (see [`FusionSpec`]).
     Fusion(FusionSpec),
+}
+
+impl ModelSpec {
+    /// Every `kind` a model table may name, in the order of the variants.
+    pub const KINDS: [&'static str; 3] = ["poly_ls", "svr", "fusion"];
+
+    /// The `kind` this spec is written with (one of [`ModelSpec::KINDS`]).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ModelSpec::PolyLs(_) => "poly_ls",
+            ModelSpec::Svr(_) => "svr",
+            ModelSpec::Fusion(_) => "fusion",
+        }
+    }
 }
 
 impl Model for ModelSpec {
@@ -616,4 +631,28 @@ pub struct Artifact {
     pub crate_version: String,
     /// The model, tagged by `kind`.
     pub model: FittedModel,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `KINDS`, `kind()` and serde's tag agree: each listed kind reads into the variant that
+    /// names it and writes back under the same tag.
+    #[test]
+    fn kinds_are_the_serde_tags() {
+        let rule = WeightRuleSpec::ALL[0].name();
+        let minimal = [
+            serde_json::json!({ "kind": "poly_ls", "terms": ["1"] }),
+            serde_json::json!({ "kind": "svr" }),
+            serde_json::json!({ "kind": "fusion", "members": [], "rule": rule }),
+        ];
+        assert_eq!(minimal.len(), ModelSpec::KINDS.len());
+        for (value, kind) in minimal.into_iter().zip(ModelSpec::KINDS) {
+            let spec: ModelSpec = serde_json::from_value(value).expect(kind);
+            assert_eq!(spec.kind(), kind);
+            let back = serde_json::to_value(&spec).expect("serialize");
+            assert_eq!(back["kind"], kind);
+        }
+    }
 }

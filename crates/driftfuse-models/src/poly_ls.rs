@@ -27,6 +27,7 @@ pub const MAX_POWER: u32 = 16;
 
 /// Hyperparameters of `poly_ls`: the term list.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct PolyLsParams {
     /// Terms, in order, e.g. `["1", "T", "T^2", "dT/dt@60s"]`.

@@ -253,7 +253,6 @@ pub struct GridSpec {
     #[schemars(with = "String")]
     pub max_gap: TimeSpan,
     /// `"hold"` (causal, default) or `"linear"`.
-    #[schemars(with = "FillDoc")]
     pub fill: GapFill,
 }
 
@@ -274,7 +273,6 @@ impl Default for GridSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct DeriveSettings {
     /// `"causal"` (default) or `"centred"` slope windows.
-    #[schemars(with = "SlopeDoc")]
     pub slope: SlopeWindow,
     /// Smallest present fraction of a window, default 0.75.
     pub min_window_fraction: f64,
@@ -290,102 +288,71 @@ impl Default for DeriveSettings {
     }
 }
 
-/// Schema of `grid.fill` (mirrors `driftfuse_features::GapFill`).
-#[derive(schemars::JsonSchema)]
-#[serde(rename_all = "lowercase")]
-#[allow(dead_code)]
-enum FillDoc {
-    /// Carry the last value forward (causal).
-    Hold,
-    /// Interpolate between the bins either side (reads the future).
-    Linear,
-}
-
-/// Schema of `derive.slope` (mirrors `driftfuse_features::SlopeWindow`).
-#[derive(schemars::JsonSchema)]
-#[serde(rename_all = "lowercase")]
-#[allow(dead_code)]
-enum SlopeDoc {
-    /// The row and earlier bins only.
-    Causal,
-    /// Bins either side of the row.
-    Centred,
-}
-
 /// A key path of plain keys (`["models", "fused", "rule"]`).
 fn key(v: &[&str]) -> Vec<Seg> {
     v.iter().map(|x| Seg::Key(x.to_string())).collect()
 }
 
-/// Schema of a `[models.NAME]` table. The keys after `features` depend on `kind`: `poly_ls`
-/// takes `terms`; `svr` takes `c`, `gamma`, `epsilon` (or `search`), `tol`, `solver`,
-/// `cache_mib`; `fusion` takes `members`, `rule`, `stacker`, `cv`, `gate` and no `features`.
+/// Schema of a `[models.NAME]` table, assembled from the types [`Pipeline::load`] reads it
+/// into: `role` and `features` beside the models crate's own parameter types for `poly_ls` and
+/// `svr`, and [`RawFusion`] for `fusion`. The `kind` arms are `ModelSpec`'s (a test checks that
+/// every kind the schema lists is one `ModelSpec` reads, and that each of `ModelSpec::KINDS`
+/// is listed).
+#[derive(schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+#[allow(dead_code)]
+enum ModelTableDoc {
+    /// Least squares over named terms.
+    PolyLs(SingleTableDoc<driftfuse_models::PolyLsParams>),
+    /// Epsilon-SVR, Gaussian kernel: fixed `c`, `gamma`, `epsilon`, or a `search`.
+    Svr(SingleTableDoc<driftfuse_models::SvrSpec>),
+    /// A weighted fusion of other models.
+    Fusion(FusionTableDoc),
+}
+
+/// A model over feature expressions: its role and features, then its kind's parameters.
 #[derive(schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 #[allow(dead_code)]
-struct ModelTableDoc {
-    /// `baseline`, `submodel` or `fusion`.
+struct SingleTableDoc<T> {
+    /// `baseline` or `submodel`.
     role: Role,
-    /// `poly_ls`, `svr` or `fusion`.
-    kind: KindDoc,
-    /// Feature expressions (matrix columns) of a `poly_ls` or `svr` model.
-    features: Option<Vec<String>>,
-    /// `poly_ls`: terms over the features (`"1"`, `"T"`, `"T^2"`, `"T*d/dt(T)@10min"`).
-    terms: Option<Vec<String>>,
-    /// `svr`: C (left out: data-driven default).
-    c: Option<f64>,
-    /// `svr`: γ on standardized features.
-    gamma: Option<f64>,
-    /// `svr`: ε, deg/h.
-    epsilon: Option<f64>,
-    /// `svr`: solver tolerance (default 1e-3).
-    tol: Option<f64>,
-    /// `svr`: `auto` (default), `smo` or `linfa`.
-    solver: Option<driftfuse_models::SolverChoice>,
-    /// `svr`: kernel cache of the own SMO, MiB.
-    cache_mib: Option<usize>,
-    /// `svr`: hyperparameter search (`method = "grid" | "random"`, `c`, `gamma`, `epsilon`
-    /// lists or ranges, `candidates`, `seed`, `cv = { folds, guard_rows, guard_ns }`,
-    /// `pruning`): the models crate's own `SearchSpec`.
-    search: Option<driftfuse_models::SearchSpec>,
-    /// `fusion`: member model names.
-    members: Option<Vec<String>>,
-    /// `fusion`: weight rule (the models crate's own `WeightRuleSpec`).
-    rule: Option<WeightRuleSpec>,
-    /// `fusion` with `rule = "stacking"`: the model over the members' outputs.
-    stacker: Option<BTreeMap<String, serde_json::Value>>,
-    /// `fusion`: out-of-fold folds, `{ folds = 5, guard = "30min" }`.
-    cv: Option<BTreeMap<String, serde_json::Value>>,
-    /// `fusion` (weight rules, not `stacking`): the extrapolation gate. `"off"` (default),
-    /// `"auto"` (the scale, or none, of lowest out-of-fold RMSE) or a scale: the training-range
-    /// widths outside at which a member's weight on a row halves (e.g. 0.25).
-    gate: Option<GateDoc>,
+    /// Feature expressions (matrix columns).
+    features: Vec<String>,
+    #[serde(flatten)]
+    params: T,
 }
 
+/// A fusion: `role = "fusion"`, then what [`RawFusion`] reads.
 #[derive(schemars::JsonSchema)]
-#[serde(untagged)]
+#[serde(deny_unknown_fields)]
 #[allow(dead_code)]
-enum GateDoc {
-    Named(GateNameDoc),
-    /// Training-range widths (> 0).
-    Scale(f64),
+struct FusionTableDoc {
+    /// `fusion`.
+    role: Role,
+    #[serde(flatten)]
+    fusion: RawFusion,
 }
 
-#[derive(schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-#[allow(dead_code)]
-enum GateNameDoc {
-    Off,
-    Auto,
-}
-
-#[derive(schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-#[allow(dead_code)]
-enum KindDoc {
-    PolyLs,
-    Svr,
-    Fusion,
+/// A `[models.NAME]` table of `kind = "fusion"` without `role` and `kind`, as parsed.
+#[derive(Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+struct RawFusion {
+    /// Member model names.
+    members: Vec<String>,
+    /// The weight rule.
+    rule: WeightRuleSpec,
+    /// With `rule = "stacking"`: the model over the members' outputs, a table with its own
+    /// `kind` (e.g. `{ kind = "poly_ls", terms = ["1", "svr_a", "svr_b"] }`).
+    #[serde(default)]
+    #[schemars(with = "Option<BTreeMap<String, serde_json::Value>>")]
+    stacker: Option<ModelSpec>,
+    /// Out-of-fold folds: `{ folds = 5, guard = "30min" }`.
+    #[serde(default)]
+    cv: Option<FusionCv>,
+    /// The extrapolation gate (weight rules, not `stacking`).
+    #[serde(default)]
+    gate: GateSetting,
 }
 
 /// The JSON Schema of the pipeline file (for editors: `#:schema` in the TOML).
@@ -844,18 +811,6 @@ impl Pipeline {
                     ));
                 }
                 t.remove("kind");
-                #[derive(Deserialize)]
-                #[serde(deny_unknown_fields)]
-                struct RawFusion {
-                    members: Vec<String>,
-                    rule: WeightRuleSpec,
-                    #[serde(default)]
-                    stacker: Option<ModelSpec>,
-                    #[serde(default)]
-                    cv: Option<FusionCv>,
-                    #[serde(default)]
-                    gate: GateSetting,
-                }
                 let raw: RawFusion =
                     toml::Value::Table(t)
                         .try_into()
@@ -1668,12 +1623,16 @@ impl Pipeline {
 }
 
 /// Out-of-fold folds of a fusion in TOML: `cv = { folds = 5, guard = "30min" }`.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct FusionCv {
+    /// Folds (default 5).
     #[serde(default)]
     folds: Option<usize>,
+    /// Rows within this time of a validation fold are left out of its training rows
+    /// (default `"30min"`).
     #[serde(default)]
+    #[schemars(with = "Option<String>")]
     guard: Option<TimeSpan>,
 }
 

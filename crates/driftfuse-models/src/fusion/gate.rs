@@ -89,6 +89,25 @@ impl Serialize for GateSetting {
     }
 }
 
+/// The schema of what [`GateSetting`]'s `Deserialize` reads (written beside it, as the
+/// `Deserialize` is by hand): `"off"`, `"auto"` or a positive number.
+#[cfg(feature = "schema")]
+impl schemars::JsonSchema for GateSetting {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "GateSetting".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "The extrapolation gate: \"off\" (default), \"auto\" (the scale, or none, of lowest out-of-fold RMSE) or a scale: the training-range widths outside at which a member's weight on a row halves (e.g. 0.25).",
+            "oneOf": [
+                { "type": "string", "enum": ["off", "auto"] },
+                { "type": "number", "exclusiveMinimum": 0 }
+            ]
+        })
+    }
+}
+
 impl<'de> Deserialize<'de> for GateSetting {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct V;
