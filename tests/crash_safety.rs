@@ -73,6 +73,33 @@ fn names(dir: &Path) -> Vec<String> {
     v
 }
 
+/// Whether a decoded-signal cache entry is whole: a `.sha256.json` parses, and a `.signals`
+/// file is as long as its header says (`DFSIGNAL`, the header's length, the JSON header, then
+/// 16 bytes per row of every signal; see driftfuse-mcap's `signal_cache`).
+fn signal_entry_is_whole(path: &Path) -> bool {
+    let bytes = std::fs::read(path).expect("signal cache entry");
+    let name = path.to_string_lossy();
+    if name.ends_with(".sha256.json") {
+        return serde_json::from_slice::<serde_json::Value>(&bytes).is_ok();
+    }
+    if bytes.len() < 16 || &bytes[..8] != b"DFSIGNAL" {
+        return false;
+    }
+    let mut len = [0u8; 8];
+    len.copy_from_slice(&bytes[8..16]);
+    let header_len = u64::from_le_bytes(len) as usize;
+    let Some(header) = bytes.get(16..16 + header_len) else {
+        return false;
+    };
+    let Ok(h) = serde_json::from_slice::<serde_json::Value>(header) else {
+        return false;
+    };
+    let rows: u64 = h["signals"].as_array().map_or(0, |a| {
+        a.iter().map(|s| s["rows"].as_u64().unwrap_or(0)).sum()
+    });
+    bytes.len() as u64 == 16 + header_len as u64 + 16 * rows
+}
+
 #[test]
 fn killed_sim_leaves_no_partial_output() {
     let spec = format!(
@@ -207,9 +234,19 @@ fn killed_run_leaves_no_partial_run_and_no_poisoned_cache() {
                 "kill {i} after {delay:?}: report differs"
             );
         }
-        // A dataset in the cache under its final name is the complete one, byte for byte.
+        // A dataset in the cache under its final name is the complete one, byte for byte; so
+        // is every entry of the decoded-signal cache beside it (CACHE/signals).
+        if cache.join("signals").exists() {
+            for name in names(&cache.join("signals")) {
+                let entry = cache.join("signals").join(&name);
+                assert!(
+                    name.starts_with('.') || signal_entry_is_whole(&entry),
+                    "kill {i} after {delay:?}: signal cache entry {name} is cut short"
+                );
+            }
+        }
         if cache.exists() {
-            for name in names(&cache) {
+            for name in names(&cache).into_iter().filter(|n| n != "signals") {
                 let good = clean_cache.join(&name);
                 if good.exists() {
                     let bytes = std::fs::read(cache.join(&name)).expect("cached");
