@@ -441,133 +441,10 @@ impl FittedModel {
 
     /// Kind, hyperparameters, metrics and solver.
     pub fn describe(&self) -> Description {
-        use serde_json::json;
-        let mut h = BTreeMap::new();
-        let mut m = BTreeMap::new();
         match self {
-            FittedModel::PolyLs(p) => {
-                h.insert(
-                    "terms".into(),
-                    json!(p.terms.iter().map(|t| t.term.clone()).collect::<Vec<_>>()),
-                );
-                m.insert("n_rows".into(), p.metrics.n_rows as f64);
-                m.insert("r2".into(), p.metrics.r2);
-                m.insert("rmse_train".into(), p.metrics.rmse_train);
-                m.insert("sigma".into(), p.metrics.sigma);
-                m.insert("condition_number".into(), p.metrics.condition_number);
-                Description {
-                    kind: "poly_ls".into(),
-                    hyperparameters: h,
-                    metrics: m,
-                    solver: p.solver.clone(),
-                }
-            }
-            FittedModel::Svr(s) => {
-                h.insert("c".into(), json!(s.params.c));
-                h.insert("gamma".into(), json!(s.params.gamma));
-                h.insert("epsilon".into(), json!(s.params.epsilon));
-                h.insert("tol".into(), json!(s.params.tol));
-                h.insert("searched".into(), json!(s.search.is_some()));
-                m.insert("n_rows".into(), s.fit.n_rows as f64);
-                m.insert("n_support".into(), s.fit.n_support as f64);
-                m.insert("rmse_train".into(), s.fit.rmse_train);
-                if let Some(it) = s.fit.iterations {
-                    m.insert("iterations".into(), it as f64);
-                }
-                if let Some(r) = &s.search {
-                    m.insert("cv_rmse".into(), r.table[r.chosen].rmse);
-                    // The budget each candidate reached: all folds, or the halving rung's.
-                    let k = r.folds.len();
-                    let full = r.table.iter().filter(|row| row.complete(k)).count();
-                    m.insert("search.candidates".into(), r.table.len() as f64);
-                    m.insert("search.candidates_all_folds".into(), full as f64);
-                    let capped = r.table.iter().filter(|row| !row.capped_folds.is_empty());
-                    m.insert("search.candidates_capped".into(), capped.count() as f64);
-                    m.insert(
-                        "search.solves".into(),
-                        r.table.iter().map(|row| row.folds_scored(k)).sum::<usize>() as f64,
-                    );
-                }
-                let solver = match s.solver_used {
-                    SolverUsed::Linfa => "linfa",
-                    SolverUsed::Smo => "smo",
-                };
-                Description {
-                    kind: "svr".into(),
-                    hyperparameters: h,
-                    metrics: m,
-                    solver: solver.into(),
-                }
-            }
-            FittedModel::Fusion(f) => {
-                h.insert("rule".into(), json!(f.rule.name()));
-                h.insert(
-                    "members".into(),
-                    json!(f.members.iter().map(|m| m.name.clone()).collect::<Vec<_>>()),
-                );
-                h.insert("cv_folds".into(), json!(f.cv.folds));
-                if let Some(sel) = &f.selection {
-                    h.insert("rule_selected_by".into(), json!("auto"));
-                    h.insert(
-                        "rule_candidates".into(),
-                        json!(sel
-                            .candidates
-                            .iter()
-                            .map(|c| json!({"rule": c.rule.name(), "cv_rmse": c.cv_rmse, "error": c.error}))
-                            .collect::<Vec<_>>()),
-                    );
-                    h.insert(
-                        "rule_nested_choices".into(),
-                        json!(sel
-                            .nested_choices
-                            .iter()
-                            .map(|r| r.name())
-                            .collect::<Vec<_>>()),
-                    );
-                    for c in &sel.candidates {
-                        if let Some(v) = c.cv_rmse {
-                            m.insert(format!("auto.cv_rmse.{}", c.rule.name()), v);
-                        }
-                    }
-                    if let Some(v) = sel.nested_cv_rmse {
-                        m.insert("auto.nested_cv_rmse".into(), v);
-                    }
-                    m.insert("auto.best_member_oof_rmse".into(), sel.best_member_oof_rmse);
-                }
-                if let Some(gs) = &f.gate_selection {
-                    h.insert("gate".into(), json!(gs.setting));
-                    h.insert("gate_halve_at".into(), json!(gs.chosen));
-                    for c in &gs.candidates {
-                        match c.halve_at {
-                            Some(hv) => {
-                                m.insert(format!("gate.oof_rmse.{hv}"), c.oof_rmse);
-                                m.insert(format!("gate.folds_better.{hv}"), c.folds_better as f64);
-                                m.insert(
-                                    format!("gate.clears_one_se.{hv}"),
-                                    f64::from(u8::from(c.clears_one_se)),
-                                );
-                            }
-                            None => {
-                                m.insert("gate.oof_rmse.fixed".into(), c.oof_rmse);
-                            }
-                        }
-                    }
-                    m.insert("gate.folds".into(), f.cv.folds as f64);
-                    m.insert("gate.oof_share_outside".into(), gs.oof_share_outside);
-                }
-                m.insert("n_rows".into(), f.oof_rows as f64);
-                for mem in &f.members {
-                    m.insert(format!("weight.{}", mem.name), mem.weight);
-                    m.insert(format!("oof_correlation.{}", mem.name), mem.oof_correlation);
-                    m.insert(format!("oof_rmse.{}", mem.name), mem.oof_rmse);
-                }
-                Description {
-                    kind: "fusion".into(),
-                    hyperparameters: h,
-                    metrics: m,
-                    solver: "out_of_fold".into(),
-                }
-            }
+            FittedModel::PolyLs(p) => describe_poly_ls(p),
+            FittedModel::Svr(s) => describe_svr(s),
+            FittedModel::Fusion(f) => describe_fusion(f),
         }
     }
 
@@ -631,6 +508,165 @@ pub struct Artifact {
     pub crate_version: String,
     /// The model, tagged by `kind`.
     pub model: FittedModel,
+}
+
+/// [`FittedModel::describe`] of a `poly_ls` model.
+fn describe_poly_ls(p: &PolyLsModel) -> Description {
+    use serde_json::json;
+    let mut h = BTreeMap::new();
+    let mut m = BTreeMap::new();
+    h.insert(
+        "terms".into(),
+        json!(p.terms.iter().map(|t| t.term.clone()).collect::<Vec<_>>()),
+    );
+    m.insert("n_rows".into(), p.metrics.n_rows as f64);
+    m.insert("r2".into(), p.metrics.r2);
+    m.insert("rmse_train".into(), p.metrics.rmse_train);
+    m.insert("sigma".into(), p.metrics.sigma);
+    m.insert("condition_number".into(), p.metrics.condition_number);
+    Description {
+        kind: "poly_ls".into(),
+        hyperparameters: h,
+        metrics: m,
+        solver: p.solver.clone(),
+    }
+}
+
+/// [`FittedModel::describe`] of an SVR: its hyperparameters, fit, and what its search did
+/// (the budget each candidate reached: all folds, or the halving rung's).
+fn describe_svr(s: &SvrModel) -> Description {
+    use serde_json::json;
+    let mut h = BTreeMap::new();
+    let mut m = BTreeMap::new();
+    h.insert("c".into(), json!(s.params.c));
+    h.insert("gamma".into(), json!(s.params.gamma));
+    h.insert("epsilon".into(), json!(s.params.epsilon));
+    h.insert("tol".into(), json!(s.params.tol));
+    h.insert("searched".into(), json!(s.search.is_some()));
+    m.insert("n_rows".into(), s.fit.n_rows as f64);
+    m.insert("n_support".into(), s.fit.n_support as f64);
+    m.insert("rmse_train".into(), s.fit.rmse_train);
+    if let Some(it) = s.fit.iterations {
+        m.insert("iterations".into(), it as f64);
+    }
+    if let Some(r) = &s.search {
+        m.insert("cv_rmse".into(), r.table[r.chosen].rmse);
+        // The budget each candidate reached: all folds, or the halving rung's.
+        let k = r.folds.len();
+        let full = r.table.iter().filter(|row| row.complete(k)).count();
+        m.insert("search.candidates".into(), r.table.len() as f64);
+        m.insert("search.candidates_all_folds".into(), full as f64);
+        let capped = r.table.iter().filter(|row| !row.capped_folds.is_empty());
+        m.insert("search.candidates_capped".into(), capped.count() as f64);
+        m.insert(
+            "search.solves".into(),
+            r.table.iter().map(|row| row.folds_scored(k)).sum::<usize>() as f64,
+        );
+    }
+    let solver = match s.solver_used {
+        SolverUsed::Linfa => "linfa",
+        SolverUsed::Smo => "smo",
+    };
+    Description {
+        kind: "svr".into(),
+        hyperparameters: h,
+        metrics: m,
+        solver: solver.into(),
+    }
+}
+
+/// [`FittedModel::describe`] of a fusion: rule, members and their out-of-fold figures.
+fn describe_fusion(f: &FusionModel) -> Description {
+    use serde_json::json;
+    let mut h = BTreeMap::new();
+    let mut m = BTreeMap::new();
+    h.insert("rule".into(), json!(f.rule.name()));
+    h.insert(
+        "members".into(),
+        json!(f.members.iter().map(|m| m.name.clone()).collect::<Vec<_>>()),
+    );
+    h.insert("cv_folds".into(), json!(f.cv.folds));
+    describe_rule_selection(f, &mut h, &mut m);
+    describe_gate_selection(f, &mut h, &mut m);
+    m.insert("n_rows".into(), f.oof_rows as f64);
+    for mem in &f.members {
+        m.insert(format!("weight.{}", mem.name), mem.weight);
+        m.insert(format!("oof_correlation.{}", mem.name), mem.oof_correlation);
+        m.insert(format!("oof_rmse.{}", mem.name), mem.oof_rmse);
+    }
+    Description {
+        kind: "fusion".into(),
+        hyperparameters: h,
+        metrics: m,
+        solver: "out_of_fold".into(),
+    }
+}
+
+/// What `rule = "auto"` chose among, into the fusion's description.
+fn describe_rule_selection(
+    f: &FusionModel,
+    h: &mut BTreeMap<String, serde_json::Value>,
+    m: &mut BTreeMap<String, f64>,
+) {
+    use serde_json::json;
+    if let Some(sel) = &f.selection {
+        h.insert("rule_selected_by".into(), json!("auto"));
+        h.insert(
+            "rule_candidates".into(),
+            json!(sel
+                .candidates
+                .iter()
+                .map(|c| json!({"rule": c.rule.name(), "cv_rmse": c.cv_rmse, "error": c.error}))
+                .collect::<Vec<_>>()),
+        );
+        h.insert(
+            "rule_nested_choices".into(),
+            json!(sel
+                .nested_choices
+                .iter()
+                .map(|r| r.name())
+                .collect::<Vec<_>>()),
+        );
+        for c in &sel.candidates {
+            if let Some(v) = c.cv_rmse {
+                m.insert(format!("auto.cv_rmse.{}", c.rule.name()), v);
+            }
+        }
+        if let Some(v) = sel.nested_cv_rmse {
+            m.insert("auto.nested_cv_rmse".into(), v);
+        }
+        m.insert("auto.best_member_oof_rmse".into(), sel.best_member_oof_rmse);
+    }
+}
+
+/// What `gate = "auto"` (or a fixed gate) was scored at, into the fusion's description.
+fn describe_gate_selection(
+    f: &FusionModel,
+    h: &mut BTreeMap<String, serde_json::Value>,
+    m: &mut BTreeMap<String, f64>,
+) {
+    use serde_json::json;
+    if let Some(gs) = &f.gate_selection {
+        h.insert("gate".into(), json!(gs.setting));
+        h.insert("gate_halve_at".into(), json!(gs.chosen));
+        for c in &gs.candidates {
+            match c.halve_at {
+                Some(hv) => {
+                    m.insert(format!("gate.oof_rmse.{hv}"), c.oof_rmse);
+                    m.insert(format!("gate.folds_better.{hv}"), c.folds_better as f64);
+                    m.insert(
+                        format!("gate.clears_one_se.{hv}"),
+                        f64::from(u8::from(c.clears_one_se)),
+                    );
+                }
+                None => {
+                    m.insert("gate.oof_rmse.fixed".into(), c.oof_rmse);
+                }
+            }
+        }
+        m.insert("gate.folds".into(), f.cv.folds as f64);
+        m.insert("gate.oof_share_outside".into(), gs.oof_share_outside);
+    }
 }
 
 #[cfg(test)]

@@ -191,125 +191,23 @@ pub fn plan(spec: &MatrixSpec) -> Result<MatrixPlan, PipelineError> {
             "give --pipelines A.toml B.toml ... (or run directories)",
         ));
     }
-    let mut labels = std::collections::BTreeSet::new();
-    for d in &spec.datasets {
-        if !labels.insert(d.label.clone()) {
-            return Err(data_err(
-                format!("dataset label `{}` is given twice", d.label),
-                "give every matrix dataset its own NAME",
-            ));
-        }
-    }
-    let datasets: Vec<MatrixDataset> = spec
-        .datasets
-        .iter()
-        .map(|d| {
-            Ok(MatrixDataset {
-                label: d.label.clone(),
-                source: match &d.source {
-                    DatasetOverride::File(f) => DatasetOverride::File(absolute(f)?),
-                    DatasetOverride::Sim { spec, seed } => DatasetOverride::Sim {
-                        spec: absolute(spec)?,
-                        seed: *seed,
-                    },
-                },
-            })
-        })
-        .collect::<Result<_, PipelineError>>()?;
+    let datasets = matrix_datasets(spec)?;
     let mut file_hashes: BTreeMap<PathBuf, String> = BTreeMap::new();
-    let mut source_ids: BTreeMap<String, String> = BTreeMap::new();
-    for d in &datasets {
-        let id = match &d.source {
-            DatasetOverride::File(f) => {
-                let h = sha256_file(f)?;
-                file_hashes.insert(f.clone(), h.clone());
-                h
-            }
-            DatasetOverride::Sim { spec, seed } => {
-                let text = std::fs::read(spec).map_err(|source| PipelineError::Io {
-                    what: "reading dataset spec",
-                    path: spec.clone(),
-                    source,
-                })?;
-                let seed = seed.map_or("spec".to_string(), |s| s.to_string());
-                hex(&sha2::Sha256::digest(
-                    format!("{}\nseed {seed}", hex(&sha2::Sha256::digest(&text))).as_bytes(),
-                ))
-            }
-        };
-        source_ids.insert(d.label.clone(), id.chars().take(12).collect());
-    }
+    let source_ids = source_ids(&datasets, &mut file_hashes)?;
     let mut cells = Vec::new();
     for file in &spec.pipelines {
         let file = absolute(file)?;
         let p = Pipeline::load(&file)?;
         let held = held_out_datasets(&p);
-        let variants: Vec<(Option<&MatrixDataset>, BTreeMap<String, DatasetOverride>)> = if datasets
-            .is_empty()
-        {
-            vec![(None, BTreeMap::new())]
-        } else {
-            if held.is_empty() {
-                return Err(data_err(
-                        format!(
-                            "pipeline `{}` ({}) has no held-out dataset for a matrix dataset to replace",
-                            p.spec.name,
-                            file.display()
-                        ),
-                        "give it a cross_dataset protocol whose test datasets are not trained on, or compare it without --datasets",
-                    ));
-            }
-            datasets
-                .iter()
-                .map(|d| {
-                    (
-                        Some(d),
-                        held.iter().map(|h| (h.clone(), d.source.clone())).collect(),
-                    )
-                })
-                .collect()
-        };
         let pipeline_sha256 = hex(&sha2::Sha256::digest(p.text.as_bytes()));
-        for (d, overrides) in variants {
-            let opts = RunOptions {
-                cache_dir: PathBuf::new(),
-                dataset_overrides: overrides.clone(),
-                ..Default::default()
-            };
-            let mut key_text = format!(
-                "driftfuse compare cell v1\ntool {}\npipeline {pipeline_sha256}\n",
-                spec.tool
-            );
-            for name in used_datasets(&p) {
-                match dataset_input(&p, &name, &opts)? {
-                    DatasetInput::File(f) => {
-                        let h = match file_hashes.get(&f) {
-                            Some(h) => h.clone(),
-                            None => {
-                                let h = sha256_file(&f)?;
-                                file_hashes.insert(f.clone(), h.clone());
-                                h
-                            }
-                        };
-                        key_text.push_str(&format!("dataset {name} file {h}\n"));
-                    }
-                    DatasetInput::Sim {
-                        spec_text,
-                        seed,
-                        options,
-                        ..
-                    } => {
-                        key_text.push_str(&format!(
-                            "dataset {name} sim {} seed {seed} duration {:?} encoding {} gyro {}\n",
-                            hex(&sha2::Sha256::digest(spec_text.as_bytes())),
-                            options.duration_s,
-                            options.encoding.as_str(),
-                            options.gyro_format.as_str()
-                        ));
-                    }
-                }
-            }
-            let key = hex(&sha2::Sha256::digest(key_text.as_bytes()));
+        for (d, overrides) in variants(&p, &file, &held, &datasets)? {
+            let key = cell_key(
+                &spec.tool,
+                &p,
+                &pipeline_sha256,
+                &overrides,
+                &mut file_hashes,
+            )?;
             cells.push(Cell {
                 key,
                 pipeline_file: file.clone(),
@@ -328,6 +226,149 @@ pub fn plan(spec: &MatrixSpec) -> Result<MatrixPlan, PipelineError> {
         cells,
         sims,
     })
+}
+
+/// The matrix datasets with absolute paths, each label once.
+fn matrix_datasets(spec: &MatrixSpec) -> Result<Vec<MatrixDataset>, PipelineError> {
+    let mut labels = std::collections::BTreeSet::new();
+    for d in &spec.datasets {
+        if !labels.insert(d.label.clone()) {
+            return Err(data_err(
+                format!("dataset label `{}` is given twice", d.label),
+                "give every matrix dataset its own NAME",
+            ));
+        }
+    }
+    spec.datasets
+        .iter()
+        .map(|d| {
+            Ok(MatrixDataset {
+                label: d.label.clone(),
+                source: match &d.source {
+                    DatasetOverride::File(f) => DatasetOverride::File(absolute(f)?),
+                    DatasetOverride::Sim { spec, seed } => DatasetOverride::Sim {
+                        spec: absolute(spec)?,
+                        seed: *seed,
+                    },
+                },
+            })
+        })
+        .collect()
+}
+
+/// Each matrix dataset's short content id (12 hex digits of its file's sha256, or of its
+/// spec's and seed's), by label; the files' hashes are kept in `file_hashes` for the keys.
+fn source_ids(
+    datasets: &[MatrixDataset],
+    file_hashes: &mut BTreeMap<PathBuf, String>,
+) -> Result<BTreeMap<String, String>, PipelineError> {
+    let mut ids = BTreeMap::new();
+    for d in datasets {
+        let id = match &d.source {
+            DatasetOverride::File(f) => {
+                let h = sha256_file(f)?;
+                file_hashes.insert(f.clone(), h.clone());
+                h
+            }
+            DatasetOverride::Sim { spec, seed } => {
+                let text = std::fs::read(spec).map_err(|source| PipelineError::Io {
+                    what: "reading dataset spec",
+                    path: spec.clone(),
+                    source,
+                })?;
+                let seed = seed.map_or("spec".to_string(), |s| s.to_string());
+                hex(&sha2::Sha256::digest(
+                    format!("{}\nseed {seed}", hex(&sha2::Sha256::digest(&text))).as_bytes(),
+                ))
+            }
+        };
+        ids.insert(d.label.clone(), id.chars().take(12).collect());
+    }
+    Ok(ids)
+}
+
+/// One cell of a pipeline: the matrix dataset it reads (none: the pipeline as written) and the
+/// overrides that put it in place of the held-out datasets.
+type Variant<'d> = (Option<&'d MatrixDataset>, BTreeMap<String, DatasetOverride>);
+
+/// A pipeline's cells: as written when the matrix has no datasets, else one per matrix
+/// dataset, which replaces every held-out dataset (`held`) of the pipeline.
+fn variants<'d>(
+    p: &Pipeline,
+    file: &Path,
+    held: &[String],
+    datasets: &'d [MatrixDataset],
+) -> Result<Vec<Variant<'d>>, PipelineError> {
+    if datasets.is_empty() {
+        return Ok(vec![(None, BTreeMap::new())]);
+    }
+    if held.is_empty() {
+        return Err(data_err(
+            format!(
+                "pipeline `{}` ({}) has no held-out dataset for a matrix dataset to replace",
+                p.spec.name,
+                file.display()
+            ),
+            "give it a cross_dataset protocol whose test datasets are not trained on, or compare it without --datasets",
+        ));
+    }
+    Ok(datasets
+        .iter()
+        .map(|d| {
+            (
+                Some(d),
+                held.iter().map(|h| (h.clone(), d.source.clone())).collect(),
+            )
+        })
+        .collect())
+}
+
+/// A cell's key: sha256 of the tool, the pipeline's bytes and, per dataset the run reads (with
+/// `overrides`), its file's sha256 or its spec's with seed, duration, encoding and gyro format.
+fn cell_key(
+    tool: &str,
+    p: &Pipeline,
+    pipeline_sha256: &str,
+    overrides: &BTreeMap<String, DatasetOverride>,
+    file_hashes: &mut BTreeMap<PathBuf, String>,
+) -> Result<String, PipelineError> {
+    let opts = RunOptions {
+        cache_dir: PathBuf::new(),
+        dataset_overrides: overrides.clone(),
+        ..Default::default()
+    };
+    let mut key_text =
+        format!("driftfuse compare cell v1\ntool {tool}\npipeline {pipeline_sha256}\n");
+    for name in used_datasets(p) {
+        match dataset_input(p, &name, &opts)? {
+            DatasetInput::File(f) => {
+                let h = match file_hashes.get(&f) {
+                    Some(h) => h.clone(),
+                    None => {
+                        let h = sha256_file(&f)?;
+                        file_hashes.insert(f.clone(), h.clone());
+                        h
+                    }
+                };
+                key_text.push_str(&format!("dataset {name} file {h}\n"));
+            }
+            DatasetInput::Sim {
+                spec_text,
+                seed,
+                options,
+                ..
+            } => {
+                key_text.push_str(&format!(
+                    "dataset {name} sim {} seed {seed} duration {:?} encoding {} gyro {}\n",
+                    hex(&sha2::Sha256::digest(spec_text.as_bytes())),
+                    options.duration_s,
+                    options.encoding.as_str(),
+                    options.gyro_format.as_str()
+                ));
+            }
+        }
+    }
+    Ok(hex(&sha2::Sha256::digest(key_text.as_bytes())))
 }
 
 /// Lower-case hex SHA-256 of `bytes`.

@@ -116,6 +116,45 @@ fn extra_figures(
             values: v,
         })
         .collect();
+    let series = Series {
+        t_s: &t_s,
+        bias,
+        truth,
+        labels: &labels,
+    };
+    out.extend(time_figure(
+        p,
+        t,
+        &series,
+        temperatures,
+        &temp_names,
+        dir,
+        files,
+    )?);
+    out.extend(signals_figure(t, &series, dir, files)?);
+    Ok(out)
+}
+
+/// What the two figures of an evaluation read: time from its first row, s; the measured bias;
+/// the truth where there is one; each signal's label, values and whether it is a temperature.
+struct Series<'a> {
+    t_s: &'a [f64],
+    bias: &'a Vec<f64>,
+    truth: Option<&'a Vec<f64>>,
+    labels: &'a [(String, &'a Vec<f64>, bool)],
+}
+
+/// Bias, each sub-module's and fusion's prediction and the residual against time (the
+/// baselines too when the pipeline has nothing else), with up to three temperatures.
+fn time_figure(
+    p: &Pipeline,
+    t: &crate::run::EvalTables,
+    s: &Series<'_>,
+    temperatures: Vec<driftfuse_report::Line>,
+    temp_names: &[String],
+    dir: &Path,
+    files: &mut Vec<String>,
+) -> Result<Option<driftfuse_report::Figure>, PipelineError> {
     let mut panels: Vec<driftfuse_report::ModelPanel> = Vec::new();
     let order = p.model_order();
     let roles = |wanted: &[&str]| -> Vec<&String> {
@@ -141,9 +180,9 @@ fn extra_figures(
     if !panels.is_empty() {
         let fig = driftfuse_report::TimeFigure {
             title: format!("Bias against time: {}", t.title),
-            t_s: &t_s,
-            bias_dph: bias,
-            truth_dph: truth.map(|v| v.as_slice()),
+            t_s: s.t_s,
+            bias_dph: s.bias,
+            truth_dph: s.truth.map(|v| v.as_slice()),
             temperatures,
             panels,
         };
@@ -151,18 +190,28 @@ fn extra_figures(
         let name = format!("{}-bias-time.svg", t.stem);
         write(dir, &name, svg.as_bytes())?;
         files.push(name);
-        out.push(driftfuse_report::Figure {
+        return Ok(Some(driftfuse_report::Figure {
             caption: format!(
                 "Bias, each sub-module's and fusion's prediction and the compensated residual against time, temperatures ({}) on the right axis ({})",
                 if temp_names.is_empty() { "none read".to_string() } else { temp_names.join(", ") },
                 t.title
             ),
             svg,
-        });
+        }));
     }
+    Ok(None)
+}
+
+/// Bias against the first temperature and every other signal, by thermal leg.
+fn signals_figure(
+    t: &crate::run::EvalTables,
+    s: &Series<'_>,
+    dir: &Path,
+    files: &mut Vec<String>,
+) -> Result<Option<driftfuse_report::Figure>, PipelineError> {
     // Bias against the first temperature and every other signal; legs from that temperature.
     let mut first_temp = true;
-    let mut ordered: Vec<&(String, &Vec<f64>, bool)> = labels.iter().collect();
+    let mut ordered: Vec<&(String, &Vec<f64>, bool)> = s.labels.iter().collect();
     ordered.sort_by_key(|l| !l.2);
     let scatter: Vec<driftfuse_report::Line> = ordered
         .into_iter()
@@ -178,14 +227,14 @@ fn extra_figures(
             values: l.1,
         })
         .collect();
-    if let Some(leg) = labels.iter().find(|l| l.2) {
+    if let Some(leg) = s.labels.iter().find(|l| l.2) {
         let fig = driftfuse_report::ScatterFigure {
             title: format!(
                 "Bias against temperature and signals, by thermal leg: {}",
                 t.title
             ),
-            t_s: &t_s,
-            bias_dph: bias,
+            t_s: s.t_s,
+            bias_dph: s.bias,
             leg_temperature: leg.1,
             signals: scatter,
         };
@@ -193,7 +242,7 @@ fn extra_figures(
         let name = format!("{}-bias-vs-signals.svg", t.stem);
         write(dir, &name, svg.as_bytes())?;
         files.push(name);
-        out.push(driftfuse_report::Figure {
+        return Ok(Some(driftfuse_report::Figure {
             caption: format!(
                 "Measured bias (bin means) against {}; heating and cooling legs (10-minute slope of {} above 0.1 degC/min) told apart ({})",
                 fig.signals.iter().map(|l| l.label).collect::<Vec<_>>().join(", "),
@@ -201,9 +250,9 @@ fn extra_figures(
                 t.title
             ),
             svg,
-        });
+        }));
     }
-    Ok(out)
+    Ok(None)
 }
 
 /// model.json: the run's grids, definitions and derivation settings, every fitted model per

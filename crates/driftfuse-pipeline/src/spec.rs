@@ -288,6 +288,15 @@ impl Default for DeriveSettings {
     }
 }
 
+/// The key path `models.NAME.KEY`.
+fn model_key(name: &str, key: &str) -> Vec<Seg> {
+    vec![
+        Seg::Key("models".into()),
+        Seg::Key(name.to_string()),
+        Seg::Key(key.to_string()),
+    ]
+}
+
 /// A key path of plain keys (`["models", "fused", "rule"]`).
 fn key(v: &[&str]) -> Vec<Seg> {
     v.iter().map(|x| Seg::Key(x.to_string())).collect()
@@ -769,125 +778,138 @@ impl Pipeline {
     fn parse_models(&self) -> Result<BTreeMap<String, ModelEntry>, PipelineError> {
         let mut out = BTreeMap::new();
         for (name, table) in &self.spec.models {
-            let at = |k: &str| {
-                vec![
-                    Seg::Key("models".into()),
-                    Seg::Key(name.clone()),
-                    Seg::Key(k.into()),
-                ]
-            };
-            let mut t = table.clone();
-            let role_v = t.remove("role").ok_or_else(|| {
+            out.insert(name.clone(), self.parse_model(name, table)?);
+        }
+        Ok(out)
+    }
+
+    /// `[models.NAME]`: its `role` and `kind`, then the kind's own table.
+    fn parse_model(&self, name: &str, table: &toml::Table) -> Result<ModelEntry, PipelineError> {
+        let here = || vec![Seg::Key("models".into()), Seg::Key(name.to_string())];
+        let mut t = table.clone();
+        let role_v = t.remove("role").ok_or_else(|| {
+            self.err(
+                &here(),
+                "missing key `role`",
+                Some("add role = \"baseline\" | \"submodel\" | \"fusion\"".into()),
+            )
+        })?;
+        let role: Role = role_v.try_into().map_err(|e: toml::de::Error| {
+            self.err(
+                &model_key(name, "role"),
+                format!("bad role: {}", e.message()),
+                did_you_mean_hint(e.message()),
+            )
+        })?;
+        let kind = t
+            .get("kind")
+            .and_then(|v| v.as_str())
+            .map(str::to_string)
+            .ok_or_else(|| {
                 self.err(
-                    &[Seg::Key("models".into()), Seg::Key(name.clone())],
-                    "missing key `role`",
-                    Some("add role = \"baseline\" | \"submodel\" | \"fusion\"".into()),
+                    &here(),
+                    "missing string key `kind`",
+                    Some(format!(
+                        "add kind = {}",
+                        ModelSpec::KINDS.map(|k| format!("\"{k}\"")).join(" | ")
+                    )),
                 )
             })?;
-            let role: Role = role_v.clone().try_into().map_err(|e: toml::de::Error| {
-                self.err(
-                    &at("role"),
-                    format!("bad role: {}", e.message()),
-                    did_you_mean_hint(e.message()),
-                )
-            })?;
-            let kind = t
-                .get("kind")
-                .and_then(|v| v.as_str())
-                .map(str::to_string)
-                .ok_or_else(|| {
-                    self.err(
-                        &[Seg::Key("models".into()), Seg::Key(name.clone())],
-                        "missing string key `kind`",
-                        Some("add kind = \"poly_ls\" | \"svr\" | \"fusion\"".into()),
-                    )
-                })?;
-            if kind == "fusion" {
-                if role != Role::Fusion {
-                    return Err(self.err(
-                        &at("role"),
-                        format!("a fusion has role = \"fusion\", not \"{}\"", role.name()),
-                        None,
-                    ));
-                }
-                t.remove("kind");
-                let raw: RawFusion =
-                    toml::Value::Table(t)
-                        .try_into()
-                        .map_err(|e: toml::de::Error| {
-                            let path = match offending_key(table, e.message()) {
-                                Some(k) => at(&k),
-                                None => vec![Seg::Key("models".into()), Seg::Key(name.clone())],
-                            };
-                            self.err(
-                                &path,
-                                e.message().to_string(),
-                                did_you_mean_hint(e.message()),
-                            )
-                        })?;
-                let cv = raw.cv.unwrap_or_default().into_cv();
-                out.insert(
-                    name.clone(),
-                    ModelEntry::Fusion {
-                        role,
-                        members: raw.members,
-                        rule: raw.rule,
-                        stacker: raw.stacker,
-                        cv,
-                        gate: raw.gate,
-                    },
-                );
-                continue;
-            }
-            if role == Role::Fusion {
+        if kind == "fusion" {
+            if role != Role::Fusion {
                 return Err(self.err(
-                    &at("kind"),
-                    format!("role = \"fusion\" needs kind = \"fusion\", not \"{kind}\""),
+                    &model_key(name, "role"),
+                    format!("a fusion has role = \"fusion\", not \"{}\"", role.name()),
                     None,
                 ));
             }
-            let features_v = t.remove("features").ok_or_else(|| {
+            t.remove("kind");
+            return self.parse_fusion(name, table, t, role);
+        }
+        if role == Role::Fusion {
+            return Err(self.err(
+                &model_key(name, "kind"),
+                format!("role = \"fusion\" needs kind = \"fusion\", not \"{kind}\""),
+                None,
+            ));
+        }
+        self.parse_single(name, table, t, role)
+    }
+
+    /// A fusion's table `t` (without `role` and `kind`; `table` as written, for positions).
+    fn parse_fusion(
+        &self,
+        name: &str,
+        table: &toml::Table,
+        t: toml::Table,
+        role: Role,
+    ) -> Result<ModelEntry, PipelineError> {
+        let raw: RawFusion = toml::Value::Table(t)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                let path = match offending_key(table, e.message()) {
+                    Some(k) => model_key(name, &k),
+                    None => vec![Seg::Key("models".into()), Seg::Key(name.to_string())],
+                };
                 self.err(
-                    &[Seg::Key("models".into()), Seg::Key(name.clone())],
-                    "missing key `features`",
-                    Some("list the feature expressions the model reads, e.g. features = [\"T\", \"d/dt(T)@10min\"]".into()),
+                    &path,
+                    e.message().to_string(),
+                    did_you_mean_hint(e.message()),
                 )
             })?;
-            let features: Vec<FeatureExpr> =
-                features_v.try_into().map_err(|e: toml::de::Error| {
-                    self.err(&at("features"), e.message().to_string(), None)
-                })?;
-            if features.is_empty() {
-                return Err(self.err(
-                    &at("features"),
-                    "no features",
-                    Some("list at least one feature expression".into()),
-                ));
-            }
-            let spec: ModelSpec =
-                toml::Value::Table(t)
-                    .try_into()
-                    .map_err(|e: toml::de::Error| {
-                        let path = match offending_key(table, e.message()) {
-                            Some(k) => at(&k),
-                            None => at("kind"),
-                        };
-                        self.err(
-                            &path,
-                            e.message().to_string(),
-                            did_you_mean_hint(e.message()),
-                        )
-                    })?;
-            out.insert(
-                name.clone(),
-                ModelEntry::Single {
-                    role,
-                    features,
-                    spec,
-                },
-            );
+        Ok(ModelEntry::Fusion {
+            role,
+            members: raw.members,
+            rule: raw.rule,
+            stacker: raw.stacker,
+            cv: raw.cv.unwrap_or_default().into_cv(),
+            gate: raw.gate,
+        })
+    }
+
+    /// A model over features: table `t` without `role` (`table` as written, for positions).
+    fn parse_single(
+        &self,
+        name: &str,
+        table: &toml::Table,
+        mut t: toml::Table,
+        role: Role,
+    ) -> Result<ModelEntry, PipelineError> {
+        let features_v = t.remove("features").ok_or_else(|| {
+            self.err(
+                &[Seg::Key("models".into()), Seg::Key(name.to_string())],
+                "missing key `features`",
+                Some("list the feature expressions the model reads, e.g. features = [\"T\", \"d/dt(T)@10min\"]".into()),
+            )
+        })?;
+        let features: Vec<FeatureExpr> = features_v.try_into().map_err(|e: toml::de::Error| {
+            self.err(&model_key(name, "features"), e.message().to_string(), None)
+        })?;
+        if features.is_empty() {
+            return Err(self.err(
+                &model_key(name, "features"),
+                "no features",
+                Some("list at least one feature expression".into()),
+            ));
         }
-        Ok(out)
+        let spec: ModelSpec = toml::Value::Table(t)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                let path = model_key(
+                    name,
+                    &offending_key(table, e.message()).unwrap_or("kind".into()),
+                );
+                self.err(
+                    &path,
+                    e.message().to_string(),
+                    did_you_mean_hint(e.message()),
+                )
+            })?;
+        Ok(ModelEntry::Single {
+            role,
+            features,
+            spec,
+        })
     }
 
     fn validate(&self) -> Result<(), PipelineError> {
@@ -943,83 +965,95 @@ impl Pipeline {
             }
         }
         for (name, d) in &s.datasets {
-            let at = k(&["datasets", name]);
-            match (&d.sim, &d.path) {
-                (Some(_), Some(_)) => {
+            self.check_dataset_source(name, d)?;
+        }
+        Ok(())
+    }
+
+    /// `[datasets.NAME]`: either `sim` or `path`, and what goes with each.
+    fn check_dataset_source(&self, name: &str, d: &DatasetSource) -> Result<(), PipelineError> {
+        let k = key;
+        let at = k(&["datasets", name]);
+        match (&d.sim, &d.path) {
+            (Some(_), Some(_)) => {
+                return Err(self.err(
+                    &at,
+                    "both `sim` and `path` given",
+                    Some("a dataset is either simulated (sim) or a file (path)".into()),
+                ))
+            }
+            (None, None) => {
+                return Err(self.err(
+                    &at,
+                    "neither `sim` nor `path` given",
+                    Some("add sim = \"datasets/paper-default.toml\" or path = \"run.mcap\"".into()),
+                ))
+            }
+            (None, Some(p)) => self.check_file_dataset(name, d, p)?,
+            (Some(sim), None) => {
+                if d.table.is_some() {
                     return Err(self.err(
-                        &at,
-                        "both `sim` and `path` given",
-                        Some("a dataset is either simulated (sim) or a file (path)".into()),
-                    ))
+                        &k(&["datasets", name, "table"]),
+                        "`table` applies to a table `path`, not to a simulated dataset",
+                        Some("remove [table]".into()),
+                    ));
                 }
-                (None, None) => {
+                let path = self.resolve(sim);
+                if !path.is_file() {
                     return Err(self.err(
-                        &at,
-                        "neither `sim` nor `path` given",
-                        Some(
-                            "add sim = \"datasets/paper-default.toml\" or path = \"run.mcap\""
-                                .into(),
-                        ),
-                    ))
-                }
-                (None, Some(p)) => {
-                    let table = driftfuse_table::is_table_path(std::path::Path::new(p));
-                    self.check_msg_paths(name, p, &d.msg_paths)?;
-                    if table && d.table.is_none() {
-                        return Err(self.err(
-                            &k(&["datasets", name, "path"]),
-                            format!("{p} is a table: the pipeline must say which column is the time"),
-                            Some(format!("add [datasets.{name}.table] with time = \"COLUMN\" (and time_format = \"seconds\" | \"milliseconds\" | \"microseconds\" | \"nanoseconds\" | \"iso8601\"); the other columns are fields of topic \"/table\"")),
-                        ));
-                    }
-                    if let (false, Some(_)) = (table, &d.table) {
-                        return Err(self.err(
-                            &k(&["datasets", name, "table"]),
-                            format!("`table` applies to .csv, .tsv and .txt paths, not {p}"),
-                            Some("remove [table], or name the table file".into()),
-                        ));
-                    }
-                    if let Some(t) = &d.table {
-                        for (key, c) in [("delimiter", t.delimiter), ("decimal", t.decimal)] {
-                            if c.is_some_and(|c| !c.is_ascii() || c == '"') {
-                                return Err(self.err(
-                                    &k(&["datasets", name, "table", key]),
-                                    format!("{key} must be one ASCII character other than a quote"),
-                                    Some("e.g. \";\" or \"\\t\"".into()),
-                                ));
-                            }
-                        }
-                    }
-                    if d.seed.is_some()
-                        || d.duration.is_some()
-                        || d.encoding.is_some()
-                        || d.gyro.is_some()
-                    {
-                        return Err(self.err(
-                            &at,
-                            "`seed`, `duration`, `encoding` and `gyro` apply to simulated datasets only",
-                            Some(format!("remove them, or simulate instead of reading {p}")),
-                        ));
-                    }
-                }
-                (Some(sim), None) => {
-                    if d.table.is_some() {
-                        return Err(self.err(
-                            &k(&["datasets", name, "table"]),
-                            "`table` applies to a table `path`, not to a simulated dataset",
-                            Some("remove [table]".into()),
-                        ));
-                    }
-                    let path = self.resolve(sim);
-                    if !path.is_file() {
-                        return Err(self.err(
-                            &k(&["datasets", name, "sim"]),
-                            format!("dataset spec {} not found", path.display()),
-                            Some("paths are relative to the pipeline file".into()),
-                        ));
-                    }
+                        &k(&["datasets", name, "sim"]),
+                        format!("dataset spec {} not found", path.display()),
+                        Some("paths are relative to the pipeline file".into()),
+                    ));
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// A dataset read from the file `p`: a table says its time column, and the simulator's
+    /// keys do not apply.
+    fn check_file_dataset(
+        &self,
+        name: &str,
+        d: &DatasetSource,
+        p: &str,
+    ) -> Result<(), PipelineError> {
+        let k = key;
+        let at = k(&["datasets", name]);
+        let table = driftfuse_table::is_table_path(std::path::Path::new(p));
+        self.check_msg_paths(name, p, &d.msg_paths)?;
+        if table && d.table.is_none() {
+            return Err(self.err(
+                &k(&["datasets", name, "path"]),
+                format!("{p} is a table: the pipeline must say which column is the time"),
+                Some(format!("add [datasets.{name}.table] with time = \"COLUMN\" (and time_format = \"seconds\" | \"milliseconds\" | \"microseconds\" | \"nanoseconds\" | \"iso8601\"); the other columns are fields of topic \"/table\"")),
+            ));
+        }
+        if let (false, Some(_)) = (table, &d.table) {
+            return Err(self.err(
+                &k(&["datasets", name, "table"]),
+                format!("`table` applies to .csv, .tsv and .txt paths, not {p}"),
+                Some("remove [table], or name the table file".into()),
+            ));
+        }
+        if let Some(t) = &d.table {
+            for (key, c) in [("delimiter", t.delimiter), ("decimal", t.decimal)] {
+                if c.is_some_and(|c| !c.is_ascii() || c == '"') {
+                    return Err(self.err(
+                        &k(&["datasets", name, "table", key]),
+                        format!("{key} must be one ASCII character other than a quote"),
+                        Some("e.g. \";\" or \"\\t\"".into()),
+                    ));
+                }
+            }
+        }
+        if d.seed.is_some() || d.duration.is_some() || d.encoding.is_some() || d.gyro.is_some() {
+            return Err(self.err(
+                &at,
+                "`seed`, `duration`, `encoding` and `gyro` apply to simulated datasets only",
+                Some(format!("remove them, or simulate instead of reading {p}")),
+            ));
         }
         Ok(())
     }
