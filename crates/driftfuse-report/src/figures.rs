@@ -14,6 +14,7 @@
 
 use crate::compare::CompareReport;
 use crate::ReportError;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -198,17 +199,9 @@ fn short(s: &str, n: usize) -> String {
 pub fn compare_svg(c: &CompareReport) -> Result<String, ReportError> {
     let err = perr("compare chart");
     let strategies: Vec<&str> = c.summary.iter().map(|s| s.strategy.as_str()).collect();
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-    for x in &c.cells {
-        if let Some(b) = x.b_deg_h.filter(|b| *b > 0.0 && b.is_finite()) {
-            let [a, z] = x.b_ci_deg_h.unwrap_or([b, b]);
-            lo = lo.min(if a > 0.0 { a } else { b }).min(b);
-            hi = hi.max(z.max(b));
-        }
-    }
-    if !(lo.is_finite() && hi > 0.0) {
+    let Some((lo, hi)) = b_range(c) else {
         return Err(err("no cell has a positive B to plot".into()));
-    }
+    };
     let (x0, x1) = (lo / 1.6, hi * 1.6);
     let nd = c.datasets.len().max(1);
     let band = 18 + 12 * nd as u32;
@@ -311,31 +304,52 @@ pub fn compare_svg(c: &CompareReport) -> Result<String, ReportError> {
                 }
             }
         }
-        // Legend: one line per dataset, its marker and its full label.
-        legend
-            .draw(&Text::new(
-                "Datasets (protocol:dataset@first 12 hex digits of its SHA-256):",
-                (20, 8),
-                ("sans-serif", 14).into_font().color(&BLACK),
-            ))
-            .map_err(|e| err(e.to_string()))?;
-        for (di, ds) in c.datasets.iter().enumerate() {
-            let y = 36 + 22 * di as i32;
-            marker(&legend, di, (34, y), 5, COLORS[di % COLORS.len()], true).map_err(&err)?;
-            legend
-                .draw(&Text::new(
-                    ds.clone(),
-                    (52, y),
-                    ("sans-serif", 14)
-                        .into_font()
-                        .color(&BLACK)
-                        .pos(Pos::new(HPos::Left, VPos::Center)),
-                ))
-                .map_err(|e| err(e.to_string()))?;
-        }
+        draw_dataset_legend(&legend, &c.datasets).map_err(&err)?;
         root.present().map_err(|e| err(e.to_string()))?;
     }
     Ok(svg)
+}
+
+/// The smallest and largest positive B (and interval ends) of the cells, for the log axis.
+fn b_range(c: &CompareReport) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for x in &c.cells {
+        if let Some(b) = x.b_deg_h.filter(|b| *b > 0.0 && b.is_finite()) {
+            let [a, z] = x.b_ci_deg_h.unwrap_or([b, b]);
+            lo = lo.min(if a > 0.0 { a } else { b }).min(b);
+            hi = hi.max(z.max(b));
+        }
+    }
+    (lo.is_finite() && hi > 0.0).then_some((lo, hi))
+}
+
+/// The compare chart's legend: one line per dataset, its marker and its full label.
+fn draw_dataset_legend(
+    legend: &DrawingArea<SVGBackend<'_>, Shift>,
+    datasets: &[String],
+) -> Result<(), String> {
+    legend
+        .draw(&Text::new(
+            "Datasets (protocol:dataset@first 12 hex digits of its SHA-256):",
+            (20, 8),
+            ("sans-serif", 14).into_font().color(&BLACK),
+        ))
+        .map_err(|e| e.to_string())?;
+    for (di, ds) in datasets.iter().enumerate() {
+        let y = 36 + 22 * di as i32;
+        marker(&legend, di, (34, y), 5, COLORS[di % COLORS.len()], true)?;
+        legend
+            .draw(&Text::new(
+                ds.clone(),
+                (52, y),
+                ("sans-serif", 14)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Left, VPos::Center)),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
 }
 
 /// Bin means of `(x, y)` pairs in index order, at most `max` bins; non-finite pairs are
@@ -686,41 +700,7 @@ pub fn bias_vs_signals_svg(f: &ScatterFigure<'_>) -> Result<String, ReportError>
         return Err(err("no signals or no rows".into()));
     }
     let legs = thermal_legs(f.t_s, f.leg_temperature, 600.0, 0.1);
-    let n = f.t_s.len();
-    let per = n.div_ceil(600).max(1);
-    // Bin means per contiguous run of one leg, so a bin never mixes heating and cooling.
-    let mut bins: Vec<(i8, f64, Vec<f64>)> = Vec::new();
-    let mut i = 0;
-    while i < n {
-        let leg = legs[i];
-        let mut end = i;
-        while end < n && end - i < per && legs[end] == leg {
-            end += 1;
-        }
-        let mut k = 0usize;
-        let mut sb = 0.0;
-        let mut ss = vec![0.0; f.signals.len()];
-        for j in i..end {
-            let ok = f.bias_dph[j].is_finite() && f.signals.iter().all(|s| s.values[j].is_finite());
-            if ok {
-                k += 1;
-                sb += f.bias_dph[j];
-                for (q, s) in f.signals.iter().enumerate() {
-                    ss[q] += s.values[j];
-                }
-            }
-        }
-        // A bin cut short by a leg change holds a few noisy samples: drop it rather than
-        // draw an outlier (a bin of 1 s rates has the white noise of one second).
-        if k > 0 && k * 3 >= per {
-            bins.push((
-                leg,
-                sb / k as f64,
-                ss.iter().map(|v| v / k as f64).collect(),
-            ));
-        }
-        i = end.max(i + 1);
-    }
+    let bins = leg_bins(f, &legs);
     if bins.is_empty() {
         return Err(err("no finite rows".into()));
     }
@@ -775,46 +755,7 @@ pub fn bias_vs_signals_svg(f: &ScatterFigure<'_>) -> Result<String, ReportError>
                 .y_label_formatter(&|v| tick(*v, 3))
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
-            let red = COLORS[1];
-            let blue = COLORS[0];
-            let grey = RGBColor(120, 120, 120);
-            for (leg, label) in [(0i8, "soak"), (-1, "cooling"), (1, "heating")] {
-                let pts: Vec<(f64, f64)> = bins
-                    .iter()
-                    .filter(|b| b.0 == leg)
-                    .map(|b| (b.2[q], b.1))
-                    .collect();
-                let drawn = match leg {
-                    1 => chart
-                        .draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, red.filled())))
-                        .map(|a| {
-                            if q == 0 {
-                                a.label(label).legend(move |(x, y)| {
-                                    TriangleMarker::new((x + 8, y), 4, red.filled())
-                                });
-                            }
-                        }),
-                    -1 => chart
-                        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, blue.stroke_width(1))))
-                        .map(|a| {
-                            if q == 0 {
-                                a.label(label).legend(move |(x, y)| {
-                                    Circle::new((x + 8, y), 4, blue.stroke_width(1))
-                                });
-                            }
-                        }),
-                    _ => chart
-                        .draw_series(pts.iter().map(|&p| Cross::new(p, 3, grey.stroke_width(1))))
-                        .map(|a| {
-                            if q == 0 {
-                                a.label(label).legend(move |(x, y)| {
-                                    Cross::new((x + 8, y), 3, grey.stroke_width(1))
-                                });
-                            }
-                        }),
-                };
-                drawn.map_err(|e| err(e.to_string()))?;
-            }
+            draw_leg_markers(&mut chart, &bins, q).map_err(&err)?;
             if q == 0 {
                 chart
                     .configure_series_labels()
@@ -829,6 +770,98 @@ pub fn bias_vs_signals_svg(f: &ScatterFigure<'_>) -> Result<String, ReportError>
         root.present().map_err(|e| err(e.to_string()))?;
     }
     Ok(svg)
+}
+
+/// One bin of the bias-against-signals figure: its thermal leg (-1 cooling, 0 soak, 1
+/// heating), the mean bias and each signal's mean.
+type LegBin = (i8, f64, Vec<f64>);
+
+/// Bin means of about `n / 600` rows per contiguous run of one leg, so a bin never mixes
+/// heating and cooling; rows where the bias or a signal is not finite are left out.
+fn leg_bins(f: &ScatterFigure<'_>, legs: &[i8]) -> Vec<LegBin> {
+    let n = f.t_s.len();
+    let per = n.div_ceil(600).max(1);
+    // Bin means per contiguous run of one leg, so a bin never mixes heating and cooling.
+    let mut bins: Vec<LegBin> = Vec::new();
+    let mut i = 0;
+    while i < n {
+        let leg = legs[i];
+        let mut end = i;
+        while end < n && end - i < per && legs[end] == leg {
+            end += 1;
+        }
+        let mut k = 0usize;
+        let mut sb = 0.0;
+        let mut ss = vec![0.0; f.signals.len()];
+        for j in i..end {
+            let ok = f.bias_dph[j].is_finite() && f.signals.iter().all(|s| s.values[j].is_finite());
+            if ok {
+                k += 1;
+                sb += f.bias_dph[j];
+                for (q, s) in f.signals.iter().enumerate() {
+                    ss[q] += s.values[j];
+                }
+            }
+        }
+        // A bin cut short by a leg change holds a few noisy samples: drop it rather than
+        // draw an outlier (a bin of 1 s rates has the white noise of one second).
+        if k > 0 && k * 3 >= per {
+            bins.push((
+                leg,
+                sb / k as f64,
+                ss.iter().map(|v| v / k as f64).collect(),
+            ));
+        }
+        i = end.max(i + 1);
+    }
+    bins
+}
+
+/// The bins of signal `q` as markers per leg (heating red triangles, cooling blue circles,
+/// soak grey crosses), with the legend entries on the first panel.
+fn draw_leg_markers(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    bins: &[LegBin],
+    q: usize,
+) -> Result<(), String> {
+    let red = COLORS[1];
+    let blue = COLORS[0];
+    let grey = RGBColor(120, 120, 120);
+    for (leg, label) in [(0i8, "soak"), (-1, "cooling"), (1, "heating")] {
+        let pts: Vec<(f64, f64)> = bins
+            .iter()
+            .filter(|b| b.0 == leg)
+            .map(|b| (b.2[q], b.1))
+            .collect();
+        let drawn = match leg {
+            1 => chart
+                .draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, red.filled())))
+                .map(|a| {
+                    if q == 0 {
+                        a.label(label)
+                            .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 4, red.filled()));
+                    }
+                }),
+            -1 => chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, blue.stroke_width(1))))
+                .map(|a| {
+                    if q == 0 {
+                        a.label(label)
+                            .legend(move |(x, y)| Circle::new((x + 8, y), 4, blue.stroke_width(1)));
+                    }
+                }),
+            _ => chart
+                .draw_series(pts.iter().map(|&p| Cross::new(p, 3, grey.stroke_width(1))))
+                .map(|a| {
+                    if q == 0 {
+                        a.label(label)
+                            .legend(move |(x, y)| Cross::new((x + 8, y), 3, grey.stroke_width(1)));
+                    }
+                }),
+        };
+        drawn.map_err(|e| e.to_string())?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
