@@ -14,6 +14,7 @@
 
 use crate::compare::CompareReport;
 use crate::ReportError;
+use plotters::coord::combinators::LogCoord;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -244,70 +245,85 @@ pub fn compare_svg(c: &CompareReport) -> Result<String, ReportError> {
             .map_err(|e| err(e.to_string()))?;
         for (si, st) in strategies.iter().enumerate() {
             let y = (strategies.len() - 1 - si) as f64;
-            if si % 2 == 0 {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(x0, y - 0.5), (x1, y + 0.5)],
-                        RGBColor(236, 236, 236).filled(),
-                    )))
-                    .map_err(|e| err(e.to_string()))?;
-            }
-            let (px, py) = chart.backend_coord(&(x0, y));
-            let kind = c
-                .summary
-                .iter()
-                .find(|s| &s.strategy == st)
-                .map_or("", |s| s.kind.as_str());
-            top.draw(&Text::new(
-                format!("{} ({kind})", short(st, 40)),
-                (px - 8, py),
-                ("sans-serif", 13)
-                    .into_font()
-                    .color(&BLACK)
-                    .pos(Pos::new(HPos::Right, VPos::Center)),
-            ))
-            .map_err(|e| err(e.to_string()))?;
-            for (di, ds) in c.datasets.iter().enumerate() {
-                let Some(cell) = c
-                    .cells
-                    .iter()
-                    .find(|x| x.strategy == *st && &x.dataset == ds)
-                else {
-                    continue;
-                };
-                let Some(b) = cell.b_deg_h.filter(|b| *b > 0.0 && b.is_finite()) else {
-                    continue;
-                };
-                // Markers of one strategy stay in the middle of its band, bands apart.
-                let spread = (0.12 * nd as f64).min(0.6);
-                let off = if nd > 1 {
-                    spread / 2.0 - spread * di as f64 / (nd - 1) as f64
-                } else {
-                    0.0
-                };
-                let yy = y + off;
-                let color = COLORS[di % COLORS.len()];
-                if let Some([a, z]) = cell.b_ci_deg_h {
-                    let a = a.max(x0);
-                    chart
-                        .draw_series(std::iter::once(PathElement::new(
-                            vec![(a, yy), (z.min(x1), yy)],
-                            color.stroke_width(2),
-                        )))
-                        .map_err(|e| err(e.to_string()))?;
-                }
-                let p = chart.backend_coord(&(b, yy));
-                marker(&top, di, p, 5, color, true).map_err(&err)?;
-                if cell.rank == Some(1) {
-                    top.draw(&Circle::new(p, 10, BLACK.stroke_width(2)))
-                        .map_err(|e| err(e.to_string()))?;
-                }
-            }
+            draw_strategy_row(&top, &mut chart, c, st, (y, si % 2 == 0), (x0, x1)).map_err(&err)?;
         }
         draw_dataset_legend(&legend, &c.datasets).map_err(&err)?;
         root.present().map_err(|e| err(e.to_string()))?;
     }
     Ok(svg)
+}
+
+/// One strategy's band of the compare chart at row `y` (`shaded`: every other band): its
+/// label, then per dataset its B marker, confidence bar and, for rank 1, a ring.
+fn draw_strategy_row(
+    top: &DrawingArea<SVGBackend<'_>, Shift>,
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<LogCoord<f64>, RangedCoordf64>>,
+    c: &CompareReport,
+    st: &str,
+    (y, shaded): (f64, bool),
+    (x0, x1): (f64, f64),
+) -> Result<(), String> {
+    let nd = c.datasets.len().max(1);
+    if shaded {
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x0, y - 0.5), (x1, y + 0.5)],
+                RGBColor(236, 236, 236).filled(),
+            )))
+            .map_err(|e| e.to_string())?;
+    }
+    let (px, py) = chart.backend_coord(&(x0, y));
+    let kind = c
+        .summary
+        .iter()
+        .find(|s| &s.strategy == st)
+        .map_or("", |s| s.kind.as_str());
+    top.draw(&Text::new(
+        format!("{} ({kind})", short(st, 40)),
+        (px - 8, py),
+        ("sans-serif", 13)
+            .into_font()
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Right, VPos::Center)),
+    ))
+    .map_err(|e| e.to_string())?;
+    for (di, ds) in c.datasets.iter().enumerate() {
+        let Some(cell) = c
+            .cells
+            .iter()
+            .find(|x| x.strategy == *st && &x.dataset == ds)
+        else {
+            continue;
+        };
+        let Some(b) = cell.b_deg_h.filter(|b| *b > 0.0 && b.is_finite()) else {
+            continue;
+        };
+        // Markers of one strategy stay in the middle of its band, bands apart.
+        let spread = (0.12 * nd as f64).min(0.6);
+        let off = if nd > 1 {
+            spread / 2.0 - spread * di as f64 / (nd - 1) as f64
+        } else {
+            0.0
+        };
+        let yy = y + off;
+        let color = COLORS[di % COLORS.len()];
+        if let Some([a, z]) = cell.b_ci_deg_h {
+            let a = a.max(x0);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(a, yy), (z.min(x1), yy)],
+                    color.stroke_width(2),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+        let p = chart.backend_coord(&(b, yy));
+        marker(&top, di, p, 5, color, true)?;
+        if cell.rank == Some(1) {
+            top.draw(&Circle::new(p, 10, BLACK.stroke_width(2)))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(())
 }
 
 /// The smallest and largest positive B (and interval ends) of the cells, for the log axis.
