@@ -1644,46 +1644,8 @@ fn fit_fusion(
         });
     };
     let ck = cv_key(cv);
-    for m in members {
-        if let Some(d) = done.get_mut(m) {
-            if !d.oof.contains_key(&ck) {
-                let o = out_of_fold(&d.model, d.x.view(), d.y.view(), Some(&d.t), cv)
-                    .map_err(model_err(m, format!("out-of-fold predictions on {key}")))?;
-                d.oof.insert(ck.clone(), o);
-            }
-            if !gate.is_off() && !d.oof_excess.contains_key(&ck) {
-                let e = driftfuse_models::gate::out_of_fold_excess(d.x.view(), Some(&d.t), cv)
-                    .map_err(model_err(m, format!("out-of-fold ranges on {key}")))?;
-                d.oof_excess.insert(ck.clone(), e);
-            }
-        }
-    }
-    // Rows where every member has a training row.
-    let mut common: Vec<i64> = done[&members[0]].t.clone();
-    for m in &members[1..] {
-        let tm = &done[m].t;
-        common.retain(|t| tm.binary_search(t).is_ok());
-    }
-    let mut oof = Array2::zeros((common.len(), members.len()));
-    let mut oof_excess = Array2::zeros((common.len(), members.len()));
-    let mut y = Array1::zeros(common.len());
-    for (j, m) in members.iter().enumerate() {
-        let d = &done[m];
-        let o = d.oof.get(&ck).ok_or_else(|| PipelineError::Data {
-            what: format!("no out-of-fold predictions for `{m}`"),
-            hint: "this is a bug in the runner".into(),
-        })?;
-        let e = d.oof_excess.get(&ck);
-        for (i, t) in common.iter().enumerate() {
-            if let Ok(k) = d.t.binary_search(t) {
-                oof[[i, j]] = o[k];
-                y[i] = d.y[k];
-                if let Some(e) = e {
-                    oof_excess[[i, j]] = e[k];
-                }
-            }
-        }
-    }
+    member_oof(done, members, cv, &ck, !gate.is_off(), key)?;
+    let (common, oof, oof_excess, y) = oof_matrix(done, members, &ck)?;
     let fitted_members: Vec<(String, FittedModel)> = members
         .iter()
         .map(|m| (m.clone(), done[m].model.clone()))
@@ -1729,6 +1691,72 @@ fn fit_fusion(
         oof: BTreeMap::new(),
         oof_excess: BTreeMap::new(),
     })
+}
+
+/// Each member's out-of-fold predictions (and, for a gated fusion, its out-of-fold range
+/// excess) under the folds `cv` (key `ck`), computed once per member and folds.
+fn member_oof(
+    done: &mut BTreeMap<String, Trained>,
+    members: &[String],
+    cv: &driftfuse_models::CvSpec,
+    ck: &str,
+    gated: bool,
+    key: &str,
+) -> Result<(), PipelineError> {
+    for m in members {
+        if let Some(d) = done.get_mut(m) {
+            if !d.oof.contains_key(ck) {
+                let o = out_of_fold(&d.model, d.x.view(), d.y.view(), Some(&d.t), cv)
+                    .map_err(model_err(m, format!("out-of-fold predictions on {key}")))?;
+                d.oof.insert(ck.to_string(), o);
+            }
+            if gated && !d.oof_excess.contains_key(ck) {
+                let e = driftfuse_models::gate::out_of_fold_excess(d.x.view(), Some(&d.t), cv)
+                    .map_err(model_err(m, format!("out-of-fold ranges on {key}")))?;
+                d.oof_excess.insert(ck.to_string(), e);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A fusion's training rows ([`oof_matrix`]): times, out-of-fold predictions and range
+/// excesses (a column per member), target.
+type OofRows = (Vec<i64>, Array2<f64>, Array2<f64>, Array1<f64>);
+
+/// The fusion's training rows: the times where every member has a training row, the members'
+/// out-of-fold predictions and range excesses there (one column per member) and the target.
+fn oof_matrix(
+    done: &BTreeMap<String, Trained>,
+    members: &[String],
+    ck: &str,
+) -> Result<OofRows, PipelineError> {
+    let mut common: Vec<i64> = done[&members[0]].t.clone();
+    for m in &members[1..] {
+        let tm = &done[m].t;
+        common.retain(|t| tm.binary_search(t).is_ok());
+    }
+    let mut oof = Array2::zeros((common.len(), members.len()));
+    let mut oof_excess = Array2::zeros((common.len(), members.len()));
+    let mut y = Array1::zeros(common.len());
+    for (j, m) in members.iter().enumerate() {
+        let d = &done[m];
+        let o = d.oof.get(ck).ok_or_else(|| PipelineError::Data {
+            what: format!("no out-of-fold predictions for `{m}`"),
+            hint: "this is a bug in the runner".into(),
+        })?;
+        let e = d.oof_excess.get(ck);
+        for (i, t) in common.iter().enumerate() {
+            if let Ok(k) = d.t.binary_search(t) {
+                oof[[i, j]] = o[k];
+                y[i] = d.y[k];
+                if let Some(e) = e {
+                    oof_excess[[i, j]] = e[k];
+                }
+            }
+        }
+    }
+    Ok((common, oof, oof_excess, y))
 }
 
 /// `num / den` where both are known and `den > 0` (B ratios to raw and to the oracle).

@@ -276,7 +276,7 @@ fn draw_strategy_row(
     let kind = c
         .summary
         .iter()
-        .find(|s| &s.strategy == st)
+        .find(|s| s.strategy == st)
         .map_or("", |s| s.kind.as_str());
     top.draw(&Text::new(
         format!("{} ({kind})", short(st, 40)),
@@ -317,7 +317,7 @@ fn draw_strategy_row(
                 .map_err(|e| e.to_string())?;
         }
         let p = chart.backend_coord(&(b, yy));
-        marker(&top, di, p, 5, color, true)?;
+        marker(top, di, p, 5, color, true)?;
         if cell.rank == Some(1) {
             top.draw(&Circle::new(p, 10, BLACK.stroke_width(2)))
                 .map_err(|e| e.to_string())?;
@@ -353,7 +353,7 @@ fn draw_dataset_legend(
         .map_err(|e| e.to_string())?;
     for (di, ds) in datasets.iter().enumerate() {
         let y = 36 + 22 * di as i32;
-        marker(&legend, di, (34, y), 5, COLORS[di % COLORS.len()], true)?;
+        marker(legend, di, (34, y), 5, COLORS[di % COLORS.len()], true)?;
         legend
             .draw(&Text::new(
                 ds.clone(),
