@@ -683,31 +683,9 @@ pub fn run_model(
     let duration_s = run_duration_s(spec, &profile, duration_override_s)?;
     let coeffs = Coeffs::new(spec);
     let r = &spec.rates;
-    let gyro_dt_ns = period_ns(r.gyro_hz);
+    let (gyro_dt_ns, n_gyro, end_ns) = gyro_clock(r, duration_s)?;
     let gyro_dt = gyro_dt_ns as f64 * 1e-9;
     let phys_dt_ns = period_ns(r.physics_hz);
-    let n_gyro = (duration_s / gyro_dt).floor() as u64;
-    if n_gyro == 0 {
-        return Err(SimError::Invalid {
-            key: "duration".into(),
-            message: format!(
-                "{duration_s} s is shorter than one gyro period ({gyro_dt} s at rates.gyro_hz = \
-                 {} Hz), so no gyro sample would be written: lengthen duration or raise \
-                 rates.gyro_hz",
-                r.gyro_hz
-            ),
-        });
-    }
-    let end_ns = n_gyro
-        .checked_mul(gyro_dt_ns)
-        .filter(|&e| e <= i64::MAX as u64)
-        .ok_or_else(|| SimError::Invalid {
-            key: "duration".into(),
-            message: format!(
-                "{duration_s} s does not fit the nanosecond clock (at most {} s)",
-                i64::MAX as f64 * 1e-9
-            ),
-        })?;
 
     let mut rng_noise = Rng::with_stream(seed, 1);
     let mut rng_read = Rng::with_stream(seed, 2);
@@ -719,12 +697,7 @@ pub fn run_model(
     let reference = reference_rate_dph(&spec.site);
     let pulses_per_dph = gyro_dt / spec.noise.pulse_equivalent_arcsec;
 
-    // Sensor schedules: (period, next time).
-    let therm_p = period_ns(r.thermometer_hz);
-    let pd_p = period_ns(r.photodiode_hz);
-    let di_p = period_ns(r.dither_hz);
-    let tr_p = period_ns(r.truth_hz);
-    let (mut therm_next, mut pd_next, mut di_next, mut tr_next) = (0u64, 0u64, 0u64, 0u64);
+    let mut slow = SlowSensors::new(r);
     let mut phys_next = phys_dt_ns;
     let mut total: u64 = 0;
 
@@ -765,30 +738,7 @@ pub fn run_model(
             sink.gyro(&sample)?;
             total += 1;
         }
-        while therm_next <= t_ns {
-            for (i, which) in Thermometer::ALL.iter().enumerate() {
-                let (v, var) = phys.thermometer(i, &mut rng_sens);
-                sink.thermometer(*which, therm_next, v, var)?;
-                total += 1;
-            }
-            therm_next += therm_p;
-        }
-        while pd_next <= t_ns {
-            let v = phys.photodiode_volts(&mut rng_sens);
-            sink.photodiode(pd_next, v)?;
-            total += 1;
-            pd_next += pd_p;
-        }
-        while di_next <= t_ns {
-            sink.dither(di_next, phys.dither_read_hz())?;
-            total += 1;
-            di_next += di_p;
-        }
-        while tr_next <= t_ns {
-            sink.truth(&phys.truth(tr_next))?;
-            total += 1;
-            tr_next += tr_p;
-        }
+        total += slow.emit_due(t_ns, &mut phys, &mut rng_sens, sink)?;
         if k % progress_every == 0 && k > 0 {
             progress(k as f64 / n_gyro as f64);
         }
@@ -805,6 +755,93 @@ pub fn run_model(
         reference_rate_dph: reference,
         mode_hops: phys.hops,
     })
+}
+
+/// The gyro's sample period (ns), its number of samples in `duration_s` and the run's end
+/// (ns); an error when not one sample fits or the end overflows the nanosecond clock.
+fn gyro_clock(r: &crate::spec::RatesSpec, duration_s: f64) -> Result<(u64, u64, u64), SimError> {
+    let gyro_dt_ns = period_ns(r.gyro_hz);
+    let gyro_dt = gyro_dt_ns as f64 * 1e-9;
+    let n_gyro = (duration_s / gyro_dt).floor() as u64;
+    if n_gyro == 0 {
+        return Err(SimError::Invalid {
+            key: "duration".into(),
+            message: format!(
+                "{duration_s} s is shorter than one gyro period ({gyro_dt} s at rates.gyro_hz = \
+                 {} Hz), so no gyro sample would be written: lengthen duration or raise \
+                 rates.gyro_hz",
+                r.gyro_hz
+            ),
+        });
+    }
+    let end_ns = n_gyro
+        .checked_mul(gyro_dt_ns)
+        .filter(|&e| e <= i64::MAX as u64)
+        .ok_or_else(|| SimError::Invalid {
+            key: "duration".into(),
+            message: format!(
+                "{duration_s} s does not fit the nanosecond clock (at most {} s)",
+                i64::MAX as f64 * 1e-9
+            ),
+        })?;
+    Ok((gyro_dt_ns, n_gyro, end_ns))
+}
+
+/// The slower sensors' schedules, each (period ns, next time ns): thermometers, photodiode,
+/// dither pick-off and truth.
+struct SlowSensors {
+    therm: (u64, u64),
+    photodiode: (u64, u64),
+    dither: (u64, u64),
+    truth: (u64, u64),
+}
+
+impl SlowSensors {
+    fn new(r: &crate::spec::RatesSpec) -> Self {
+        SlowSensors {
+            therm: (period_ns(r.thermometer_hz), 0),
+            photodiode: (period_ns(r.photodiode_hz), 0),
+            dither: (period_ns(r.dither_hz), 0),
+            truth: (period_ns(r.truth_hz), 0),
+        }
+    }
+
+    /// Writes every reading due at or before `t_ns`, in the order thermometers, photodiode,
+    /// dither, truth; returns how many samples it wrote.
+    fn emit_due(
+        &mut self,
+        t_ns: u64,
+        phys: &mut Physics,
+        rng_sens: &mut Rng,
+        sink: &mut dyn SampleSink,
+    ) -> Result<u64, SimError> {
+        let mut total = 0;
+        while self.therm.1 <= t_ns {
+            for (i, which) in Thermometer::ALL.iter().enumerate() {
+                let (v, var) = phys.thermometer(i, rng_sens);
+                sink.thermometer(*which, self.therm.1, v, var)?;
+                total += 1;
+            }
+            self.therm.1 += self.therm.0;
+        }
+        while self.photodiode.1 <= t_ns {
+            let v = phys.photodiode_volts(rng_sens);
+            sink.photodiode(self.photodiode.1, v)?;
+            total += 1;
+            self.photodiode.1 += self.photodiode.0;
+        }
+        while self.dither.1 <= t_ns {
+            sink.dither(self.dither.1, phys.dither_read_hz())?;
+            total += 1;
+            self.dither.1 += self.dither.0;
+        }
+        while self.truth.1 <= t_ns {
+            sink.truth(&phys.truth(self.truth.1))?;
+            total += 1;
+            self.truth.1 += self.truth.0;
+        }
+        Ok(total)
+    }
 }
 
 #[cfg(test)]
