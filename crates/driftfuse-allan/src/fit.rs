@@ -716,40 +716,17 @@ pub fn fit_ieee_points(
         .map(|i| edf[i] / 2.0 * ((y[i] - model[i]) / refv[i]).powi(2))
         .sum();
     let red = chi2 / dof as f64;
-    let misfit = ((0..sel.len())
-        .map(|i| {
-            let ratio = if model[i] > 0.0 {
-                (y[i] / model[i]).sqrt()
-            } else {
-                f64::INFINITY
-            };
-            (ratio - 1.0).powi(2)
-        })
-        .sum::<f64>()
-        / sel.len() as f64)
-        .sqrt();
-    // Variance of each weighted residual under sd(sigma^2) = sqrt(2 / edf) sigma^2_ref.
-    let d: Vec<f64> = (0..sel.len())
-        .map(|i| w[i] * w[i] * 2.0 * refv[i] * refv[i] / edf[i])
-        .collect();
-    let inflate = red.max(1.0);
-    let mut var = [0.0; 5];
-    let active_var = wls_var(&taus, &w, &d, &active);
-    for j in 0..5 {
-        var[j] = if let Some(i) = active.iter().position(|&c| c == j) {
-            active_var.as_ref().map_or(f.var[j], |v| v[i])
-        } else if opts.terms[j] {
-            // Detection level: its variance when added to the active set (unconstrained).
-            let mut cols = active.clone();
-            cols.push(j);
-            cols.sort_unstable();
-            let i = cols.iter().position(|&c| c == j).unwrap_or(0);
-            wls_var(&taus, &w, &d, &cols).map_or(0.0, |v| v[i])
-        } else {
-            0.0
-        };
-        var[j] *= inflate;
-    }
+    let misfit = rms_relative_misfit(&y, &model);
+    let var = term_variances(
+        &taus,
+        &w,
+        &refv,
+        &edf,
+        &active,
+        &f.var,
+        &opts.terms,
+        red.max(1.0),
+    );
     let c = f.coef;
     let (q, sq) = root_with_sigma(c[0], var[0], 3.0); // deg/h * s
     let (n, sn) = root_with_sigma(c[1], var[1], 1.0); // deg/h * sqrt(s)
@@ -791,6 +768,65 @@ pub fn fit_ieee_points(
         deviation: None,
         convention: FitConvention::Ieee952,
     })
+}
+
+/// Each term's coefficient variance at the final weights `w` (reference variances `refv`,
+/// degrees of freedom `edf`), multiplied by `inflate` (the reduced chi-square, at least 1): a
+/// fitted term's from the weighted least squares over the `active` terms (`fallback`, the
+/// fit's own, when that is singular); an enabled term left at zero gets its detection level,
+/// its variance were it added to the active set.
+#[allow(clippy::too_many_arguments)]
+fn term_variances(
+    taus: &[f64],
+    w: &[f64],
+    refv: &[f64],
+    edf: &[f64],
+    active: &[usize],
+    fallback: &[f64; 5],
+    terms: &[bool; 5],
+    inflate: f64,
+) -> [f64; 5] {
+    // Variance of each weighted residual under sd(sigma^2) = sqrt(2 / edf) sigma^2_ref.
+    let d: Vec<f64> = (0..taus.len())
+        .map(|i| w[i] * w[i] * 2.0 * refv[i] * refv[i] / edf[i])
+        .collect();
+    let mut var = [0.0; 5];
+    let active_var = wls_var(taus, w, &d, active);
+    for j in 0..5 {
+        var[j] = if let Some(i) = active.iter().position(|&c| c == j) {
+            active_var.as_ref().map_or(fallback[j], |v| v[i])
+        } else if terms[j] {
+            // Detection level: its variance when added to the active set (unconstrained).
+            let mut cols = active.to_vec();
+            cols.push(j);
+            cols.sort_unstable();
+            let i = cols.iter().position(|&c| c == j).unwrap_or(0);
+            wls_var(taus, w, &d, &cols).map_or(0.0, |v| v[i])
+        } else {
+            0.0
+        };
+        var[j] *= inflate;
+    }
+    var
+}
+
+/// RMS of `sqrt(y / model) - 1` over the points: how far, relatively, the fitted deviation
+/// curve is from the measured one (infinite where the model is not positive).
+fn rms_relative_misfit(y: &[f64], model: &[f64]) -> f64 {
+    let n = y.len().max(1);
+    (y.iter()
+        .zip(model)
+        .map(|(yi, mi)| {
+            let ratio = if *mi > 0.0 {
+                (yi / mi).sqrt()
+            } else {
+                f64::INFINITY
+            };
+            (ratio - 1.0).powi(2)
+        })
+        .sum::<f64>()
+        / n as f64)
+        .sqrt()
 }
 
 /// Slope-line coefficients of `curve` (samples in `unit`), read inside the window of `opts`
