@@ -78,7 +78,7 @@ pub use reader::{
     ReadPath, ReadReport, SchemaInfo, DEFAULT_RECORD_LENGTH_LIMIT, EXPECT_MAX,
 };
 #[cfg(feature = "frames")]
-pub use signal_cache::{Lookup, SignalCache};
+pub use signal_cache::{Lookup, SignalCache, DEFAULT_MAX_ENTRY_BYTES};
 #[cfg(feature = "frames")]
 pub use signals::{
     read_signals, read_signals_with, Signal, SignalCollector, SignalDecoder, SignalSet, SignalSpec,

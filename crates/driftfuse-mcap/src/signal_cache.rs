@@ -7,8 +7,11 @@
 //! read options), and holds the [`FileStamp`] of the file it was decoded from; a lookup whose
 //! file has another stamp, or whose entry is unreadable, cut short or of another format,
 //! decodes the file again and replaces the entry. Only clean reads are stored: a damaged
-//! file's set, or a read through a registry with decoders of the caller's own (whose
-//! behaviour the cache cannot know), is decoded every time.
+//! file's set, a read through a registry with decoders of the caller's own (whose behaviour
+//! the cache cannot know) or a set over [`DEFAULT_MAX_ENTRY_BYTES`] (about 16 bytes a
+//! sample) is decoded every time. Nothing is evicted: an entry of a file that changed is
+//! replaced at its next read, and the folder may be deleted at any time (the next read
+//! decodes again).
 //!
 //! The entry format (little-endian): `DFSIGNAL`, the header's length (u64) and the header
 //! (JSON: format, crate version, path, request, stamp, read path, per signal its row counts),
@@ -36,7 +39,13 @@ const MAGIC: &[u8; 8] = b"DFSIGNAL";
 #[derive(Debug, Clone)]
 pub struct SignalCache {
     dir: PathBuf,
+    max_entry_bytes: u64,
 }
+
+/// The largest entry a [`SignalCache`] stores by default: 2 GiB, some 134 million samples (a
+/// 100 Hz gyro and a dozen slower channels for two weeks). A larger set is decoded each time
+/// rather than doubling a very large log's footprint on disk.
+pub const DEFAULT_MAX_ENTRY_BYTES: u64 = 2 << 30;
 
 /// What a cached read did.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -71,9 +80,20 @@ struct Counts {
 }
 
 impl SignalCache {
-    /// A cache in `dir` (created at the first store).
+    /// A cache in `dir` (created at the first store), storing entries of at most
+    /// [`DEFAULT_MAX_ENTRY_BYTES`].
     pub fn new(dir: impl Into<PathBuf>) -> SignalCache {
-        SignalCache { dir: dir.into() }
+        SignalCache {
+            dir: dir.into(),
+            max_entry_bytes: DEFAULT_MAX_ENTRY_BYTES,
+        }
+    }
+
+    /// The same cache storing entries of at most `bytes` (about 16 bytes per sample); larger
+    /// sets are decoded every time ([`Lookup::NotStored`]).
+    pub fn with_max_entry_bytes(mut self, bytes: u64) -> SignalCache {
+        self.max_entry_bytes = bytes;
+        self
     }
 
     /// The folder.
@@ -109,8 +129,14 @@ impl SignalCache {
             return Ok((set, Lookup::Hit));
         }
         let set = read_signals_with(path, signals, options, registry)?;
+        let rows: u64 = set.signals.iter().map(|s| s.stats.rows).sum();
         let lookup = if set.damage.is_some() {
             Lookup::NotStored("the file is damaged".into())
+        } else if rows.saturating_mul(16) > self.max_entry_bytes {
+            Lookup::NotStored(format!(
+                "{rows} samples are over the cache's {} bytes per entry",
+                self.max_entry_bytes
+            ))
         } else if FileStamp::of(path).ok() != Some(before) {
             Lookup::NotStored("the file changed while it was read".into())
         } else {
@@ -330,6 +356,15 @@ mod tests {
         w.finish().unwrap();
     }
 
+    /// A log of `n` one-second samples on `/temp`, a cache beside it, and the request.
+    fn fixture(n: u64) -> (tempfile::TempDir, PathBuf, SignalCache, [SignalSpec; 1]) {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("chamber.mcap");
+        log(&file, n, 0.0);
+        let cache = SignalCache::new(dir.path().join("cache"));
+        (dir, file, cache, [SignalSpec::new("T", "/temp", "c")])
+    }
+
     fn refuse(_: &str, _: &[u8]) -> Result<Box<dyn MessageDecoder>, DecodeError> {
         Err(DecodeError::Schema("not this one".into()))
     }
@@ -347,11 +382,7 @@ mod tests {
 
     #[test]
     fn a_second_read_is_a_hit_and_the_same_set() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("chamber.mcap");
-        log(&file, 500, 0.0);
-        let cache = SignalCache::new(dir.path().join("cache"));
-        let specs = [SignalSpec::new("T", "/temp", "c")];
+        let (_dir, file, cache, specs) = fixture(500);
         let opts = ReadOptions::default();
         let reg = DecoderRegistry::builtin();
         let (first, l1) = cache.read_signals(&file, &specs, &opts, &reg).unwrap();
@@ -368,11 +399,7 @@ mod tests {
 
     #[test]
     fn a_changed_file_or_a_damaged_entry_is_decoded_again() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("chamber.mcap");
-        log(&file, 200, 0.0);
-        let cache = SignalCache::new(dir.path().join("cache"));
-        let specs = [SignalSpec::new("T", "/temp", "c")];
+        let (_dir, file, cache, specs) = fixture(200);
         let opts = ReadOptions::default();
         let reg = DecoderRegistry::builtin();
         cache.read_signals(&file, &specs, &opts, &reg).unwrap();
@@ -399,11 +426,7 @@ mod tests {
 
     #[test]
     fn custom_decoders_bypass_the_cache() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("chamber.mcap");
-        log(&file, 50, 0.0);
-        let cache = SignalCache::new(dir.path().join("cache"));
-        let specs = [SignalSpec::new("T", "/temp", "c")];
+        let (dir, file, cache, specs) = fixture(500);
         let mut reg = DecoderRegistry::builtin();
         reg.register("cdr", "ros2msg", refuse);
         let (_, l) = cache
@@ -411,6 +434,21 @@ mod tests {
             .unwrap();
         assert!(matches!(l, Lookup::NotStored(_)), "{l:?}");
         assert!(!cache.dir().exists());
+        // Nor is a set past the size bound stored (500 samples, 16 bytes each).
+        let small = SignalCache::new(dir.path().join("small")).with_max_entry_bytes(16 * 499);
+        let (_, l) = small
+            .read_signals(
+                &file,
+                &specs,
+                &ReadOptions::default(),
+                &DecoderRegistry::builtin(),
+            )
+            .unwrap();
+        assert!(
+            matches!(l, Lookup::NotStored(ref why) if why.contains("over")),
+            "{l:?}"
+        );
+        assert!(!small.dir().exists());
         let mut own = DecoderRegistry::empty();
         own.register("json", "", refuse);
         assert!(!own.is_builtin() && DecoderRegistry::builtin().is_builtin());
