@@ -732,28 +732,7 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
                     }
                 }
             }
-            let mut evals = Vec::new();
-            for mut e in std::mem::take(&mut r.evaluations) {
-                let base = e.dataset.split('[').next().unwrap_or(&e.dataset);
-                if e.segment != "test" || !c.replaces.iter().any(|h| h == base) {
-                    continue;
-                }
-                let already = |x: &driftfuse_report::Evaluation| {
-                    x.protocol == e.protocol && &x.dataset == label
-                };
-                if evals.iter().any(already)
-                    || merged
-                        .as_ref()
-                        .is_some_and(|m: &RunReport| m.evaluations.iter().any(already))
-                {
-                    continue;
-                }
-                e.dataset = label.clone();
-                for row in &mut e.rows {
-                    row.dataset = label.clone();
-                }
-                evals.push(e);
-            }
+            let evals = held_out_evaluations(&mut r, c, label, merged.as_ref());
             if let Some(id) = id {
                 merged_ids.insert(label.clone(), id);
             }
@@ -771,9 +750,53 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
             ids.push(merged_ids);
         }
     }
-    for (label, seen) in &read_as {
+    notes.extend(read_as_notes(&read_as));
+    let mut c = compare(&reports, &ids);
+    c.missing = missing;
+    c.notes = notes;
+    Ok(c)
+}
+
+/// The test evaluations of a cell's report `r` on the datasets its matrix dataset replaced,
+/// relabelled as `label`; one per protocol, leaving out those already `merged` from another
+/// cell of the same pipeline.
+fn held_out_evaluations(
+    r: &mut RunReport,
+    c: &Cell,
+    label: &str,
+    merged: Option<&RunReport>,
+) -> Vec<driftfuse_report::Evaluation> {
+    let mut evals = Vec::new();
+    for mut e in std::mem::take(&mut r.evaluations) {
+        let base = e.dataset.split('[').next().unwrap_or(&e.dataset);
+        if e.segment != "test" || !c.replaces.iter().any(|h| h == base) {
+            continue;
+        }
+        let already =
+            |x: &driftfuse_report::Evaluation| x.protocol == e.protocol && x.dataset == label;
+        if evals.iter().any(already)
+            || merged
+                .as_ref()
+                .is_some_and(|m| m.evaluations.iter().any(already))
+        {
+            continue;
+        }
+        e.dataset = label.to_string();
+        for row in &mut e.rows {
+            row.dataset = label.to_string();
+        }
+        evals.push(e);
+    }
+    evals
+}
+
+/// A note for each matrix dataset that the pipelines read as different files (each in the
+/// log format it reads): `read_as` holds, per label, each file's id and who read it.
+fn read_as_notes(read_as: &BTreeMap<String, Vec<(String, Vec<String>)>>) -> Vec<String> {
+    let mut out = Vec::new();
+    for (label, seen) in read_as {
         if seen.len() > 1 {
-            notes.push(format!(
+            out.push(format!(
                 "`{label}` is one dataset (one source and seed) written as {} different files, in the log format each pipeline reads ({}); its raw and oracle rows are those of the first",
                 seen.len(),
                 seen.iter()
@@ -783,10 +806,7 @@ pub fn gather(cells: &[Cell], cells_dir: &Path) -> Result<CompareReport, Pipelin
             ));
         }
     }
-    let mut c = compare(&reports, &ids);
-    c.missing = missing;
-    c.notes = notes;
-    Ok(c)
+    out
 }
 
 /// One job of a written plan (a line of jobs.jsonl).
