@@ -656,46 +656,7 @@ fn resolve_dataset(
     };
     // A file written by `driftfuse sim` carries its spec in a `driftfuse.sim` metadata record:
     // values the pipeline leaves out are read from it, and a value contradicting it is an error.
-    // A table has no metadata records: [gyro] says everything. A damaged file's metadata may
-    // be in the lost part: with `damaged = "use_readable"` it is then read as having none.
-    let use_readable = p.spec.datasets[name].damaged == crate::spec::DamagedPolicy::UseReadable;
-    let meta = if driftfuse_table::is_table_path(&file) || driftfuse_rosbag2::is_bag_path(&file) {
-        Vec::new()
-    } else {
-        let read = if use_readable {
-            driftfuse_mcap::read_metadata_readable(&file).map(|(m, _)| m)
-        } else {
-            driftfuse_mcap::read_metadata(&file)
-        };
-        match read {
-            Ok(m) => m,
-            Err(driftfuse_mcap::IngestError::MetadataUnreadable { damage, .. }) => {
-                return Err(PipelineError::Data {
-                    what: format!("dataset `{name}`: {} is damaged ({damage})", file.display()),
-                    hint: format!("a recorder killed mid-run leaves this; to use the readable part, add damaged = \"use_readable\" to [datasets.{name}] (metadata records before the damage are still read), or repair the file"),
-                });
-            }
-            Err(source) => {
-                return Err(PipelineError::Ingest {
-                    dataset: name.into(),
-                    path: file.clone(),
-                    source: Box::new(source),
-                })
-            }
-        }
-    };
-    // The record `driftfuse sim` writes, read through its one type.
-    let sim_meta = match meta.iter().find(|m| m.name == SIM_RECORD) {
-        Some(m) => {
-            Some(
-                SimMetadata::from_entries(&m.entries).map_err(|e| PipelineError::Data {
-                    what: format!("dataset `{name}` ({}): {e}", file.display()),
-                    hint: "the file's simulator metadata is damaged: simulate it again".into(),
-                })?,
-            )
-        }
-        None => None,
-    };
+    let sim_meta = read_sim_metadata(p, name, &file)?;
     let sim_spec = match (
         sim_spec,
         sim_meta.as_ref().and_then(|m| m.spec_toml.as_ref()),
@@ -727,6 +688,54 @@ fn resolve_dataset(
             .map(|s| format!("sim unit {} (spread {})", s.unit.seed, s.unit.spread)),
         sample_interval_ns: BTreeMap::new(),
         channel_units: BTreeMap::new(),
+    })
+}
+
+/// The `driftfuse.sim` record of dataset `name`'s `file`, through its one type (`None` for a
+/// table, a bag, or a file without one). A table has no metadata records: `[gyro]` says
+/// everything. A damaged file's metadata may be in the lost part: with
+/// `damaged = "use_readable"` it is then read as having none.
+fn read_sim_metadata(
+    p: &Pipeline,
+    name: &str,
+    file: &Path,
+) -> Result<Option<SimMetadata>, PipelineError> {
+    let use_readable = p.spec.datasets[name].damaged == crate::spec::DamagedPolicy::UseReadable;
+    let meta = if driftfuse_table::is_table_path(file) || driftfuse_rosbag2::is_bag_path(file) {
+        Vec::new()
+    } else {
+        let read = if use_readable {
+            driftfuse_mcap::read_metadata_readable(file).map(|(m, _)| m)
+        } else {
+            driftfuse_mcap::read_metadata(file)
+        };
+        match read {
+            Ok(m) => m,
+            Err(driftfuse_mcap::IngestError::MetadataUnreadable { damage, .. }) => {
+                return Err(PipelineError::Data {
+                    what: format!("dataset `{name}`: {} is damaged ({damage})", file.display()),
+                    hint: format!("a recorder killed mid-run leaves this; to use the readable part, add damaged = \"use_readable\" to [datasets.{name}] (metadata records before the damage are still read), or repair the file"),
+                });
+            }
+            Err(source) => {
+                return Err(PipelineError::Ingest {
+                    dataset: name.into(),
+                    path: file.to_path_buf(),
+                    source: Box::new(source),
+                })
+            }
+        }
+    };
+    Ok(match meta.iter().find(|m| m.name == SIM_RECORD) {
+        Some(m) => {
+            Some(
+                SimMetadata::from_entries(&m.entries).map_err(|e| PipelineError::Data {
+                    what: format!("dataset `{name}` ({}): {e}", file.display()),
+                    hint: "the file's simulator metadata is damaged: simulate it again".into(),
+                })?,
+            )
+        }
+        None => None,
     })
 }
 
