@@ -63,6 +63,20 @@ impl FileStamp {
     }
 }
 
+/// `text` fit for a file name on any platform: ASCII letters, digits, `-` and `_` kept, every
+/// other character `_` (the readable part of a cache file's or run file's name).
+pub fn file_name_part(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 /// FNV-1a over `bytes`: a 64-bit hash that this source alone fixes (unlike `std`'s hashers),
 /// so a cache file name made of it is the same on every build and platform.
 pub fn key_hash(bytes: &[u8]) -> u64 {
@@ -84,6 +98,14 @@ mod tests {
         assert_eq!(key_hash(b""), 0xcbf2_9ce4_8422_2325);
         assert_eq!(key_hash(b"a"), 0xaf63_dc4c_8601_ec8c);
         assert_eq!(key_hash(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn file_name_parts_keep_only_portable_characters() {
+        assert_eq!(
+            file_name_part("train[0.6..]/ü x-y_z"),
+            "train_0_6______x-y_z"
+        );
     }
 
     #[test]

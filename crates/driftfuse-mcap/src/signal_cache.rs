@@ -22,8 +22,8 @@
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-use driftfuse_core::cache::{key_hash, FileStamp};
-use polars::prelude::DataFrame;
+use driftfuse_core::cache::{file_name_part, key_hash, FileStamp};
+use polars::prelude::{DataFrame, Float64Chunked, Int64Chunked};
 use serde::{Deserialize, Serialize};
 
 use crate::decode::DecoderRegistry;
@@ -150,20 +150,13 @@ impl SignalCache {
 
     fn entry_path(&self, canonical: &str, request: &str) -> PathBuf {
         let h = key_hash(format!("{canonical}\n{request}").as_bytes());
-        let stem = Path::new(canonical)
+        let stem: String = Path::new(canonical)
             .file_stem()
-            .map_or(String::new(), |s| s.to_string_lossy().into_owned());
-        let safe: String = stem
+            .map_or(String::new(), |s| s.to_string_lossy().into_owned())
             .chars()
             .take(48)
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' {
-                    c
-                } else {
-                    '_'
-                }
-            })
             .collect();
+        let safe = file_name_part(&stem);
         self.dir.join(format!("{safe}-{h:016x}.signals"))
     }
 }
@@ -270,6 +263,7 @@ fn store(
         .map(|s| frame_columns(&s.frame))
         .collect::<Option<Vec<_>>>()
         .ok_or_else(|| std::io::Error::other("a frame is not (t_ns: i64, value: f64)"))?;
+    // Written from the frames' own arrays: no second copy of the columns in memory.
     let header = Header {
         format: FORMAT,
         crate_version: env!("CARGO_PKG_VERSION").into(),
@@ -300,40 +294,40 @@ fn store(
     w.write_all(&(text.len() as u64).to_le_bytes())?;
     w.write_all(&text)?;
     let mut block = Vec::with_capacity(8 * 8192);
-    for (t, v) in &columns {
-        write_words(&mut w, &mut block, t, |x| x.to_le_bytes())?;
-        write_words(&mut w, &mut block, v, |x| x.to_le_bytes())?;
+    for (t, v) in columns {
+        write_words(&mut w, &mut block, t.into_no_null_iter(), i64::to_le_bytes)?;
+        let v = v.iter().map(|x| x.unwrap_or(f64::NAN));
+        write_words(&mut w, &mut block, v, f64::to_le_bytes)?;
     }
     let tmp = w.into_inner().map_err(|e| e.into_error())?;
     tmp.persist(entry).map_err(|e| e.error)?;
     Ok(())
 }
 
-/// `words` as eight-byte words, converted in blocks.
-fn write_words<T: Copy>(
+/// `words` as eight-byte words, converted in blocks of 8192.
+fn write_words<T>(
     w: &mut impl Write,
     block: &mut Vec<u8>,
-    words: &[T],
+    words: impl Iterator<Item = T>,
     bytes: fn(T) -> [u8; 8],
 ) -> std::io::Result<()> {
-    for part in words.chunks(8192) {
-        block.clear();
-        block.extend(part.iter().flat_map(|&x| bytes(x)));
-        w.write_all(block)?;
+    block.clear();
+    for x in words {
+        block.extend(bytes(x));
+        if block.len() == 8 * 8192 {
+            w.write_all(block)?;
+            block.clear();
+        }
     }
-    Ok(())
+    w.write_all(block)
 }
 
-/// A signal frame's two columns, as stored.
-fn frame_columns(frame: &DataFrame) -> Option<(Vec<i64>, Vec<f64>)> {
+/// A signal frame's two columns, as stored: times without nulls (NaN values are data, a JSON
+/// null reads as NaN, and are written as NaN).
+fn frame_columns(frame: &DataFrame) -> Option<(&Int64Chunked, &Float64Chunked)> {
     let t = frame.column("t_ns").ok()?.i64().ok()?;
     let v = frame.column("value").ok()?.f64().ok()?;
-    if t.null_count() > 0 {
-        return None;
-    }
-    // NaN values are data (a JSON null reads as NaN); only missing times are refused.
-    let v: Vec<f64> = v.iter().map(|x| x.unwrap_or(f64::NAN)).collect();
-    Some((t.into_no_null_iter().collect(), v))
+    (t.null_count() == 0).then_some((t, v))
 }
 
 #[cfg(test)]

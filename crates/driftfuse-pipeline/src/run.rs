@@ -2679,17 +2679,7 @@ fn eval_tables(
     for (name, pr, _) in preds {
         columns.push((format!("{name}_dph"), g.masked(|i| pr[i])));
     }
-    let safe: String = seg
-        .label
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
+    let safe = driftfuse_core::cache::file_name_part(&seg.label);
     let frame = &seg.eval.frame;
     EvalTables {
         stem: format!("e{:02}-{}-{}", ei + 1, pl.protocol, safe),

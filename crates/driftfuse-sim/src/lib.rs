@@ -243,17 +243,7 @@ pub fn cached_file_name(spec: &DatasetSpec, seed: u64, options: &SimOptions) -> 
         key.push_str(options.gyro_format.as_str());
     }
     let h = driftfuse_core::cache::key_hash(key.as_bytes());
-    let safe: String = spec
-        .name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
+    let safe = driftfuse_core::cache::file_name_part(&spec.name);
     format!("{safe}-{h:016x}.mcap")
 }
 
