@@ -188,7 +188,7 @@ impl C<'_> {
             double t = z[j] - {name}_sv[i][j];
             d2 += t * t;
         }}
-        s += {name}_dual[i] * exp({ng} * d2); /* -gamma = {nga} */
+        s += {name}_dual[i] * df_{id}_kexp({ng} * d2); /* -gamma = {nga} */
     }}
     return s + {b}; /* bias {ba} */
 }}
@@ -199,6 +199,7 @@ impl C<'_> {
             nga = approx(neg_gamma),
             b = c_hex(bias),
             ba = approx(bias),
+            id = self.id,
         );
     }
 
@@ -416,8 +417,12 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
     o.push_str("\n/* Exact agreement needs IEEE double arithmetic without contraction into FMA: GCC in\n * -std=c99 mode does not contract; in GNU modes pass -ffp-contract=off. */\n");
     o.push_str("#if defined(__clang__)\n#pragma STDC FP_CONTRACT OFF\n#endif\n\n");
     o.push_str("#include <math.h>\n");
-    if dag.is_some() {
+    let svr = crate::kexp::needed(ir);
+    if dag.is_some() || svr {
         o.push_str("#include <stdint.h>\n");
+    }
+    if svr {
+        o.push_str("#include <string.h>\n");
     }
     o.push('\n');
     let _ = writeln!(o, "/* ---- interface (copy into a header) ---- */\n");
@@ -498,6 +503,9 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
         );
     }
     o.push_str("\n/* ---- model ---- */\n\n");
+    if svr {
+        o.push_str(&crate::kexp::c_helper(id));
+    }
     for i in 0..ir.funcs.len() {
         c.func(ir, i);
     }

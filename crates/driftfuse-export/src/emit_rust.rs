@@ -89,7 +89,7 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
             let t = z[j] - sv[j];
             d2 += t * t;
         }}
-        s += {up}_DUAL[i] * ({ng} * d2).exp(); // -gamma = {nga}
+        s += {up}_DUAL[i] * kexp({ng} * d2); // -gamma = {nga}
     }}
     s + {b} // bias {ba}
 }}
@@ -183,6 +183,9 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
         o,
         "/// Predicted gyro bias, deg/h, from the features `x` (see [`FEATURE_NAMES`]).\npub fn predict(x: &[f64; N_FEATURES]) -> f64 {{\n    f{last}(x)\n}}\n"
     );
+    if crate::kexp::needed(ir) {
+        o.push_str(&crate::kexp::rust_helper());
+    }
     for i in 0..ir.funcs.len() {
         func(&mut o, ir, i);
     }

@@ -25,12 +25,13 @@
 //! driftfuse's own code uses (`poly_ls`' folded products and iterator sum, the SVR's in-order
 //! kernel sum, ndarray's 8-way unrolled `dot` for fusion weights, the features crate's sliding
 //! slope sums with their periodic recompute). Compiled without FMA contraction the output agrees
-//! with `FittedModel::predict` and `driftfuse_features::derive` bit for bit on the same machine
-//! (`exp` comes from the platform's libm, as in driftfuse); the tests check that.
+//! with `FittedModel::predict` and `driftfuse_features::derive` bit for bit, on any C library:
+//! the kernel's exponential is written out (`driftfuse_models::kexp`, the one driftfuse itself
+//! computes), so no libm function is called; the tests check that.
 //!
 //! # Limits of the state machine
-//! Causal slopes only (a centred window needs future bins), integer powers only (no libm beyond
-//! `exp`), windows and lags whole multiples of the grid period, windows of at most
+//! Causal slopes only (a centred window needs future bins), integer powers only (no libm
+//! function), windows and lags whole multiples of the grid period, windows of at most
 //! [`lower::MAX_WINDOW_BINS`] bins. The caller's binning applies the run's gap policy (coverage,
 //! hold across short gaps) and passes NaN for a dropped bin; [`ExportOptions::model_only`] skips
 //! the state machine when a feature cannot be streamed.
@@ -40,6 +41,7 @@ mod driver;
 mod emit_c;
 mod emit_rust;
 mod error;
+mod kexp;
 mod lower;
 mod num;
 
@@ -292,8 +294,8 @@ fn header(
     }
     l.push(String::new());
     match opts.lang {
-        Lang::C => l.push("Build: C99; only exp() from libm (-lm). Results match driftfuse bit for bit with the same libm when compiled without FMA contraction (GCC -std=c99 does not contract; in GNU modes pass -ffp-contract=off).".into()),
-        Lang::Rust => l.push("Use: `#[path = \"this_file.rs\"] mod model;`, then model::predict(&x). No crates, no allocation; f64::exp is the only libm call.".into()),
+        Lang::C => l.push("Build: C99; no libm function is called (the kernel's exp is written out). Results match driftfuse bit for bit on any C library when compiled without FMA contraction (GCC -std=c99 does not contract; in GNU modes pass -ffp-contract=off).".into()),
+        Lang::Rust => l.push("Use: `#[path = \"this_file.rs\"] mod model;`, then model::predict(&x). No crates, no allocation, no libm call.".into()),
     }
     Header {
         ident: id.to_string(),

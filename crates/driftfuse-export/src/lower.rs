@@ -626,8 +626,8 @@ pub fn lower_features(
 }
 
 /// What a real-time state machine in plain C or Rust cannot evaluate as driftfuse does: a
-/// centred slope (it reads later bins), a non-integral power (no libm beyond `exp`), a window
-/// wider than the exact integer position sums allow.
+/// centred slope (it reads later bins), a non-integral power (the exported code calls no libm
+/// function), a window wider than the exact integer position sums allow.
 fn check_exportable(
     graph: &FeatureGraph,
     exprs: &[FeatureExpr],
@@ -655,7 +655,7 @@ fn check_exportable(
             GraphNode::Powf(_, p) => {
                 return Err(ExportError::Feature {
                     feature: feature(),
-                    reason: format!("the exponent {p} is not an integer, and the exported code uses no libm beyond exp"),
+                    reason: format!("the exponent {p} is not an integer, and the exported code calls no libm function"),
                     hint: "use an integer power in the pipeline, or export the model alone (--model-only)".into(),
                 });
             }

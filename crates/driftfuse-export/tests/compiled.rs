@@ -342,7 +342,8 @@ fn build(dir: &Path, run: &RunModels, row: &str, model_only: bool, cc: Option<&s
                         .current_dir(&d),
                     &format!("{cc} -c {row}/model.c"),
                 );
-                // Only exp from libm (and nothing else undefined).
+                // Nothing from libm (the kernel's exp is written out), nothing else undefined
+                // but memcpy (which -O2 inlines).
                 if let Ok(nm) = Command::new("nm")
                     .args(["-u", "model.o"])
                     .current_dir(&d)
@@ -350,7 +351,7 @@ fn build(dir: &Path, run: &RunModels, row: &str, model_only: bool, cc: Option<&s
                 {
                     let syms = String::from_utf8_lossy(&nm.stdout);
                     for s in syms.split_whitespace().filter(|s| *s != "U") {
-                        assert!(s == "exp", "{row}: model.o needs `{s}`: {syms}");
+                        assert!(s == "memcpy", "{row}: model.o needs `{s}`: {syms}");
                     }
                 }
                 std::fs::write(

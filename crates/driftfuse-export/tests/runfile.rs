@@ -254,7 +254,7 @@ fn features_the_state_machine_cannot_stream_are_named() {
         "{e}"
     );
 
-    // A fractional power needs powf: not in "no libm beyond exp".
+    // A fractional power needs powf: the exported code calls no libm function.
     let p = poly(&["1", "T^1.5"], &["T^1.5"]);
     let run = load(&file(
         &[("train", vec![("m", &p)])],

@@ -78,6 +78,7 @@ mod fusion;
 mod linalg;
 mod poly_ls;
 mod search;
+mod simd;
 mod standardize;
 mod svr;
 
@@ -109,6 +110,8 @@ pub use search::{
     RUNG_BUDGET_FACTOR, RUNG_BUDGET_MIN_PER_ROW,
 };
 pub use standardize::Standardizer;
+/// The Gaussian kernel's exponential, shared by fitting, prediction and the exports.
+pub use svr::kexp;
 pub use svr::{
     support_matrix, CheckedSvrParams, SolverChoice, SolverUsed, SvrFitInfo, SvrModel, SvrParams,
     AUTO_SMO_MIN_ROWS,

@@ -16,7 +16,7 @@
 //! the cross kernel `8 n_valid n_train` bytes when that fits the same budget (else validation
 //! kernels are evaluated on the fly), one `8 n_train`-byte coefficient vector per solved
 //! (candidate, fold) kept for warm starts across rounds, and the final gradients
-//! (`32 n_train` bytes) of the task's own solves while it runs: a start from a solve of the
+//! (`16 n_train` bytes) of the task's own solves while it runs: a start from a solve of the
 //! same task at the same or a smaller C takes its gradient over instead of recomputing it from
 //! the coefficients (`O(n)` instead of `O(n n_SV)`; `smo::Start::Solved`).
 
@@ -134,7 +134,7 @@ fn kernel_value(v: ArrayView1<f64>, zj: ArrayView1<f64>, gamma: f64) -> f64 {
         let t = u - w;
         d2 += t * t;
     }
-    (-gamma * d2).exp()
+    crate::kexp::kernel_exp(-gamma * d2)
 }
 
 /// Validation × training kernel of one (fold, gamma), row-major, or `None` past the budget.
@@ -394,7 +394,7 @@ fn run_smo_task(
         .map(Vec::as_slice)
         .unwrap_or(&[]);
     let mut here: Vec<Solved> = Vec::with_capacity(t.cands.len());
-    // This task's solutions' final gradients (32 n bytes each, dropped with the task): a
+    // This task's solutions' final gradients (16 n bytes each, dropped with the task): a
     // start from one of them skips recomputing the gradient (smo::Start::Solved).
     let mut grads: Vec<smo::Gradients> = Vec::with_capacity(t.cands.len());
     let mut out = Vec::with_capacity(t.cands.len());
@@ -430,7 +430,6 @@ fn run_smo_task(
                 coef: &from.coef,
                 grads: &grads[k],
                 c: from.c,
-                epsilon: from.epsilon,
             }),
             (Some(from), None) => Some(smo::Start::Coef(&from.coef)),
             (None, _) => None,

@@ -7,6 +7,7 @@
 //! support vectors, dual coefficients and bias, and predicts with its own kernel evaluation, so
 //! a model predicts the same whichever solver produced it, and bit-identically after loading.
 
+pub mod kexp;
 pub(crate) mod smo;
 
 use linfa::prelude::*;
@@ -446,26 +447,54 @@ impl SvrModel {
 
     pub(crate) fn predict_standardized(&self, z: ArrayView2<f64>) -> Array1<f64> {
         let g = self.params.gamma;
+        let nsv = self.support_vectors.len();
+        // Support vectors by coordinate, so that each coordinate's pass over them vectorizes.
+        let svt: Vec<f64> = (0..self.feature_names.len())
+            .flat_map(|k| self.support_vectors.iter().map(move |sv| sv[k]))
+            .collect();
         let rows: Vec<ArrayView1<f64>> = z.axis_iter(Axis(0)).collect();
+        let avx2 = crate::simd::has_avx2();
         let out: Vec<f64> = rows
             .par_iter()
             .with_min_len(64)
-            .map(|r| {
-                let mut s = 0.0;
-                for (sv, a) in self.support_vectors.iter().zip(&self.dual_coef) {
-                    let mut d2 = 0.0;
-                    for (u, v) in r.iter().zip(sv) {
-                        let t = u - v;
-                        d2 += t * t;
-                    }
-                    s += a * (-g * d2).exp();
-                }
-                s + self.bias
-            })
+            .map_init(
+                || vec![0.0f64; nsv],
+                |buf, r| {
+                    let zr: Vec<f64> = r.iter().copied().collect();
+                    kernel_sum(avx2, &zr, &svt, &self.dual_coef, -g, buf) + self.bias
+                },
+            )
             .collect();
         Array1::from(out)
     }
 }
+
+/// `sum_i dual_i exp(neg_gamma |z - sv_i|^2)` over the support vectors (`svt`: their
+/// coordinates, coordinate-major), each `|z - sv_i|^2` summed coordinate by coordinate and
+/// the sum taken in support-vector order: what the C and Rust exports compute, bit for bit.
+#[inline(always)]
+fn kernel_sum_impl(z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &mut [f64]) -> f64 {
+    let nsv = dual.len();
+    let buf = &mut buf[..nsv];
+    buf.fill(0.0);
+    for (k, &zk) in z.iter().enumerate() {
+        for (d2, &c) in buf.iter_mut().zip(&svt[k * nsv..(k + 1) * nsv]) {
+            let t = zk - c;
+            *d2 += t * t;
+        }
+    }
+    for d2 in buf.iter_mut() {
+        *d2 = kexp::kernel_exp(neg_gamma * *d2);
+    }
+    let mut s = 0.0;
+    for (a, &k) in dual.iter().zip(buf.iter()) {
+        s += a * k;
+    }
+    s
+}
+
+crate::simd::dispatch!(kernel_sum, kernel_sum_avx2, kernel_sum_impl,
+    (z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &mut [f64]) -> f64);
 
 /// Support vectors as a matrix (rows = vectors), for inspection.
 pub fn support_matrix(model: &SvrModel) -> Array2<f64> {

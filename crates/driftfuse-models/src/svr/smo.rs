@@ -25,7 +25,14 @@
 
 use rayon::prelude::*;
 
+use super::kexp::kernel_exp;
+use crate::simd::{dispatch, has_avx2};
+
 const TAU: f64 = 1e-12;
+
+/// Passes run over every point while at least `1 / FULL_PASS_SHARE` of them are active
+/// ([`Dual::full_passes`]).
+const FULL_PASS_SHARE: usize = 4;
 
 /// Solver settings.
 #[derive(Debug, Clone)]
@@ -48,17 +55,19 @@ pub(crate) struct SmoSolution {
     pub bias: f64,
     pub iterations: usize,
     pub reached_max_iter: bool,
-    /// The final gradient and upper-bound gradient of the 2n variables, with which another
-    /// solve on the same points starts without recomputing them ([`Start::Solved`]).
+    /// The final gradients (per point, see [`Gradients`]), with which another solve on the
+    /// same points starts without recomputing them ([`Start::Solved`]).
     pub grads: Gradients,
 }
 
-/// The gradient `G = p + Q a` of the dual's 2n variables and `G_bar = C sum over the variables
-/// at their upper bound of Q`'s columns, as a solve ended.
+/// The dual's gradients as a solve ended, one value per point: `f = K coef - y` (the gradient
+/// of `a+_r` is `f_r + eps`, that of `a-_r` is `eps - f_r`) and `fbar`, `C` times the sum of
+/// the kernel columns of the variables at their upper bound, signed by label (the upper-bound
+/// gradient of `a+_r`; that of `a-_r` is `-fbar_r`).
 #[derive(Debug, Clone)]
 pub(crate) struct Gradients {
-    pub grad: Vec<f64>,
-    pub grad_bar: Vec<f64>,
+    pub f: Vec<f64>,
+    pub fbar: Vec<f64>,
 }
 
 /// Where a solve starts, other than from zero.
@@ -69,22 +78,21 @@ pub(crate) enum Start<'a> {
     /// kernel row per non-zero coefficient).
     Coef(&'a [f64]),
     /// An earlier solution on the same points at `c <= ` this C, with its final gradients:
-    /// feasible as it is, and `p` depends on epsilon only through `+ epsilon` on every
-    /// variable, so its gradient is the earlier one plus the change in epsilon (O(n) instead
-    /// of O(n n_SV)); at the same C the upper-bound gradient is the earlier one, at a larger C
-    /// no variable is at the bound yet (0).
+    /// feasible as it is, and `f = K coef - y` does not depend on epsilon, so it is taken over
+    /// as it is (O(n) instead of O(n n_SV)); at the same C the upper-bound gradient is the
+    /// earlier one, at a larger C no variable is at the bound yet (0).
     Solved {
         coef: &'a [f64],
         grads: &'a Gradients,
         c: f64,
-        epsilon: f64,
     },
 }
 
-/// Kernel data: row-major points and their squared norms.
+/// Kernel data: the points by coordinate (`xt[k * n + j]` is coordinate k of point j) and
+/// their squared norms.
 #[derive(Debug)]
-struct KernelData<'a> {
-    x: &'a [f64],
+struct KernelData {
+    xt: Vec<f64>,
     d: usize,
     n: usize,
     sq: Vec<f64>,
@@ -92,32 +100,48 @@ struct KernelData<'a> {
     parallel: bool,
 }
 
-impl KernelData<'_> {
+impl KernelData {
     fn fill_row(&self, i: usize, out: &mut [f32]) {
-        let xi = &self.x[i * self.d..(i + 1) * self.d];
-        let sqi = self.sq[i];
-        let g = self.gamma;
-        let d = self.d;
-        let kern = |(j, o): (usize, &mut f32)| {
-            let xj = &self.x[j * d..(j + 1) * d];
-            let mut dot = 0.0;
-            for k in 0..d {
-                dot += xi[k] * xj[k];
-            }
-            let d2 = (sqi + self.sq[j] - 2.0 * dot).max(0.0);
-            *o = (-g * d2).exp() as f32;
+        let xi: Vec<f64> = (0..self.d).map(|k| self.xt[k * self.n + i]).collect();
+        let span = |(c, o): (usize, &mut [f32])| {
+            let j0 = c * ROW_SPAN;
+            fill_span(has_avx2(), self, &xi, self.sq[i], j0, o);
         };
         if self.parallel && self.n >= PARALLEL_ROW_MIN {
-            out.par_iter_mut()
-                .enumerate()
-                .with_min_len(1024)
-                .for_each(kern);
+            out.par_chunks_mut(ROW_SPAN).enumerate().for_each(span);
         } else {
-            out.iter_mut().enumerate().for_each(kern);
+            out.chunks_mut(ROW_SPAN).enumerate().for_each(span);
         }
         out[i] = 1.0;
     }
 }
+
+/// Points of a row computed together (and the unit of work when rows are parallel).
+const ROW_SPAN: usize = 1024;
+
+/// `out[j - j0] = K(x_i, x_j)` for the points `j0..j0 + out.len()`: the squared distances
+/// `|x_i|^2 + |x_j|^2 - 2 x_i.x_j` coordinate by coordinate, then [`kernel_exp`].
+#[inline(always)]
+fn fill_span_impl(kd: &KernelData, xi: &[f64], sqi: f64, j0: usize, out: &mut [f32]) {
+    let m = out.len();
+    let mut acc = [0.0f64; ROW_SPAN];
+    let acc = &mut acc[..m];
+    acc.copy_from_slice(&kd.sq[j0..j0 + m]);
+    for (k, &a) in xi.iter().enumerate() {
+        let a = -2.0 * a;
+        let col = &kd.xt[k * kd.n + j0..k * kd.n + j0 + m];
+        for (s, &c) in acc.iter_mut().zip(col) {
+            *s += a * c;
+        }
+    }
+    let g = kd.gamma;
+    for (o, &s) in out.iter_mut().zip(acc.iter()) {
+        *o = kernel_exp(-g * (sqi + s).max(0.0)) as f32;
+    }
+}
+
+dispatch!(fill_span, fill_span_avx2, fill_span_impl,
+    (kd: &KernelData, xi: &[f64], sqi: f64, j0: usize, out: &mut [f32]) -> ());
 
 /// Rows shorter than this are computed on one thread.
 const PARALLEL_ROW_MIN: usize = 3000;
@@ -222,28 +246,24 @@ impl KernelCache {
 /// ends up holding the whole matrix, each row computed once for all the solves that read it;
 /// past that it stays an LRU cache and rows are recomputed as they are evicted.
 #[derive(Debug)]
-pub(crate) struct RbfKernel<'a> {
-    kd: KernelData<'a>,
+pub(crate) struct RbfKernel {
+    kd: KernelData,
     cache: KernelCache,
 }
 
-impl<'a> RbfKernel<'a> {
+impl RbfKernel {
     /// The kernel of row-major `x` (n × d) with width `gamma`, caching at most `cache_bytes`
     /// of rows; `parallel` lets long rows be filled with rayon.
-    pub(crate) fn new(
-        x: &'a [f64],
-        d: usize,
-        gamma: f64,
-        cache_bytes: usize,
-        parallel: bool,
-    ) -> Self {
+    pub(crate) fn new(x: &[f64], d: usize, gamma: f64, cache_bytes: usize, parallel: bool) -> Self {
         let n = x.len().checked_div(d).unwrap_or(0);
         let sq: Vec<f64> = (0..n)
             .map(|i| x[i * d..(i + 1) * d].iter().map(|v| v * v).sum())
             .collect();
         Self {
             kd: KernelData {
-                x,
+                xt: (0..d)
+                    .flat_map(|k| (0..n).map(move |j| x[j * d + k]))
+                    .collect(),
                 d,
                 n,
                 sq,
@@ -286,24 +306,423 @@ enum Bound {
     Free,
 }
 
-/// Active (unshrunk) variables, split by label: `pos` holds real indices r of active `a+_r`
-/// (variable r), `neg` those of active `a-_r` (variable n + r). Both ascending. The split
-/// removes the label branch and the index arithmetic from the hot loops.
-struct Active {
-    pos: Vec<u32>,
-    neg: Vec<u32>,
+/// The state of the 2n dual variables, kept per point.
+///
+/// The gradients of a point's two variables are tied: with `f_r = (K coef)_r - y_r`,
+/// `G(a+_r) = f_r + eps` and `G(a-_r) = eps - f_r`. So one `f` per point is stored and
+/// updated (half the work of a gradient per variable), and likewise one `fbar` for the
+/// upper-bound gradient (`G_bar(a+_r) = fbar_r = -G_bar(a-_r)`).
+///
+/// Working-set selection needs, per point, the best of its two variables in each of libsvm's
+/// index sets; both variables of a point share `K(i, r)`, so the best is the one with the larger
+/// value. That choice depends only on the point's two bounds, so it is kept as an offset
+/// (`up_off`, `low_off`: `+eps`, `-eps`, or `-inf` when neither variable is eligible) changed
+/// only when a variable of the point changes its bound (two per iteration), and the hot loops
+/// are branch-light passes over the active points.
+struct Dual<'y> {
+    y: &'y [f64],
+    c: f64,
+    epsilon: f64,
+    a_pos: Vec<f64>,
+    a_neg: Vec<f64>,
+    st_pos: Vec<Bound>,
+    st_neg: Vec<Bound>,
+    f: Vec<f64>,
+    fbar: Vec<f64>,
+    /// I_up value of point r: `up_off[r] - f[r]` (`-G(a+)` when a+ < C, `G(a-)` when a- > 0).
+    up_off: Vec<f64>,
+    /// I_low value of point r: `f[r] + low_off[r]` (`G(a+)` when a+ > 0, `-G(a-)` when a- < C).
+    low_off: Vec<f64>,
+    /// Active (unshrunk) points, ascending, and the same as flags; an inactive point's
+    /// selection offsets are `-inf`.
+    active: Vec<u32>,
+    is_active: Vec<bool>,
+    /// Whether some inactive point's `f` missed updates (passes over the active points only
+    /// ran since the last reconstruction); full passes keep every `f` exact.
+    stale: bool,
+    /// Whether the passes over every point may use AVX2.
+    avx2: bool,
+    /// The maximal I_up value over the active points and its point, found while the gradient
+    /// was last updated; `None` when it has to be searched for.
+    next_up: Option<(f64, usize)>,
 }
 
-impl Active {
-    fn full(n: usize) -> Self {
-        let all: Vec<u32> = (0..n as u32).collect();
-        Self {
-            pos: all.clone(),
-            neg: all,
+/// A variable: point `r`, `neg` for `a-_r`.
+#[derive(Clone, Copy)]
+struct Var {
+    r: usize,
+    neg: bool,
+}
+
+impl Var {
+    fn sign(self) -> f64 {
+        if self.neg {
+            -1.0
+        } else {
+            1.0
         }
     }
-    fn len(&self) -> usize {
-        self.pos.len() + self.neg.len()
+}
+
+impl<'y> Dual<'y> {
+    fn zero(y: &'y [f64], c: f64, epsilon: f64) -> Self {
+        let n = y.len();
+        Self {
+            y,
+            c,
+            epsilon,
+            a_pos: vec![0.0; n],
+            a_neg: vec![0.0; n],
+            st_pos: vec![Bound::Lower; n],
+            st_neg: vec![Bound::Lower; n],
+            f: y.iter().map(|v| -v).collect(),
+            fbar: vec![0.0; n],
+            up_off: vec![0.0; n],
+            low_off: vec![0.0; n],
+            active: (0..n as u32).collect(),
+            is_active: vec![true; n],
+            stale: false,
+            avx2: has_avx2(),
+            next_up: None,
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.y.len()
+    }
+
+    fn status(&self, a: f64) -> Bound {
+        if a >= self.c {
+            Bound::Upper
+        } else if a <= 0.0 {
+            Bound::Lower
+        } else {
+            Bound::Free
+        }
+    }
+
+    /// Sets the bounds and selection offsets of point `r` from its alphas.
+    fn refresh(&mut self, r: usize) {
+        let (sp, sn) = (self.status(self.a_pos[r]), self.status(self.a_neg[r]));
+        self.st_pos[r] = sp;
+        self.st_neg[r] = sn;
+        if !self.is_active[r] {
+            self.up_off[r] = f64::NEG_INFINITY;
+            self.low_off[r] = f64::NEG_INFINITY;
+            return;
+        }
+        let e = self.epsilon;
+        self.up_off[r] = if sn != Bound::Lower {
+            e
+        } else if sp != Bound::Upper {
+            -e
+        } else {
+            f64::NEG_INFINITY
+        };
+        self.low_off[r] = if sp != Bound::Lower {
+            e
+        } else if sn != Bound::Upper {
+            -e
+        } else {
+            f64::NEG_INFINITY
+        };
+    }
+
+    fn refresh_all(&mut self) {
+        for r in 0..self.n() {
+            self.refresh(r);
+        }
+    }
+
+    fn alpha(&self, v: Var) -> f64 {
+        if v.neg {
+            self.a_neg[v.r]
+        } else {
+            self.a_pos[v.r]
+        }
+    }
+
+    fn grad(&self, v: Var) -> f64 {
+        if v.neg {
+            self.epsilon - self.f[v.r]
+        } else {
+            self.f[v.r] + self.epsilon
+        }
+    }
+
+    fn bound(&self, v: Var) -> Bound {
+        if v.neg {
+            self.st_neg[v.r]
+        } else {
+            self.st_pos[v.r]
+        }
+    }
+
+    fn set_alpha(&mut self, v: Var, a: f64) {
+        if v.neg {
+            self.a_neg[v.r] = a;
+        } else {
+            self.a_pos[v.r] = a;
+        }
+    }
+
+    fn is_full(&self) -> bool {
+        self.active.len() == self.n()
+    }
+
+    /// Whether the passes run over every point (inactive ones masked by their offsets) rather
+    /// than over the list of active points: contiguous passes vectorize, and are the faster
+    /// ones while at least `1 / FULL_PASS_SHARE` of the points are active.
+    fn full_passes(&self) -> bool {
+        self.active.len() * FULL_PASS_SHARE >= self.n()
+    }
+
+    /// Every point active again, its `f` reconstructed first.
+    fn unshrink(&mut self, kernel: &mut RbfKernel) {
+        self.reconstruct(kernel);
+        self.active = (0..self.n() as u32).collect();
+        self.is_active.fill(true);
+        self.refresh_all();
+        self.next_up = None;
+    }
+
+    /// The maximal I_up value over the active points and its point (`NONE` when no active
+    /// variable is in I_up).
+    fn max_up(&self) -> (f64, usize) {
+        let (mut gmax, mut at) = (f64::NEG_INFINITY, NONE);
+        if self.full_passes() {
+            (gmax, at) = max_up_all(self.avx2, &self.f, &self.up_off);
+        } else {
+            for &r in &self.active {
+                let r = r as usize;
+                let v = self.up_off[r] - self.f[r];
+                if v >= gmax {
+                    gmax = v;
+                    at = r;
+                }
+            }
+        }
+        if gmax == f64::NEG_INFINITY {
+            (gmax, NONE)
+        } else {
+            (gmax, at)
+        }
+    }
+
+    /// The maximal I_low value over the active points.
+    fn max_low(&self) -> f64 {
+        self.active.iter().fold(f64::NEG_INFINITY, |m, &r| {
+            let r = r as usize;
+            m.max(self.f[r] + self.low_off[r])
+        })
+    }
+
+    /// WSS2: the maximal violating variable `i` and the `j` of the largest second-order
+    /// decrease, or `None` when the maximal violation is below `tol`.
+    fn select(&mut self, tol: f64, kernel: &mut RbfKernel) -> Option<(Var, Var)> {
+        let (gmax, ri) = match self.next_up.take() {
+            Some(found) => found,
+            None => self.max_up(),
+        };
+        if ri == NONE {
+            return None;
+        }
+        kernel.touch(ri);
+        let row_i = kernel.row(ri);
+        let (gmax2, best) = if self.full_passes() {
+            let (gmax2, (obj_min, at)) = select_all(self.avx2, &self.f, &self.low_off, row_i, gmax);
+            (gmax2, if obj_min < f64::INFINITY { at } else { NONE })
+        } else {
+            self.select_active(row_i, gmax)
+        };
+        if gmax + gmax2 < tol || best == NONE {
+            return None;
+        }
+        let i = Var {
+            r: ri,
+            neg: self.st_neg[ri] != Bound::Lower,
+        };
+        let j = Var {
+            r: best,
+            neg: self.st_pos[best] == Bound::Lower,
+        };
+        Some((i, j))
+    }
+
+    /// [`Self::select`]'s second choice over the active points: `gmax2` and the point.
+    fn select_active(&self, row_i: &[f32], gmax: f64) -> (f64, usize) {
+        let (mut gmax2, mut best, mut obj_min) = (f64::NEG_INFINITY, NONE, f64::INFINITY);
+        // K_ii + K_rr - 2 K_ir = 2 - 2 K_ir for the Gaussian kernel, either variable of r.
+        for &r in &self.active {
+            let r = r as usize;
+            let v = self.f[r] + self.low_off[r];
+            gmax2 = gmax2.max(v);
+            let gd = gmax + v;
+            if gd > 0.0 {
+                let quad = (2.0 - 2.0 * row_i[r] as f64).max(TAU);
+                let obj = -(gd * gd) / quad;
+                if obj <= obj_min {
+                    best = r;
+                    obj_min = obj;
+                }
+            }
+        }
+        (gmax2, best)
+    }
+
+    /// One SMO step on the pair: the analytic update, the bounds, `fbar` and `f` (with the
+    /// next iteration's I_up maximum found on the way).
+    fn step(&mut self, i: Var, j: Var, kernel: &mut RbfKernel) {
+        kernel.touch(i.r);
+        kernel.touch(j.r);
+        let kij = kernel.row(i.r)[j.r] as f64;
+        // Q_ij = s_i s_j K_ij ; QD = K_ii = 1 (Gaussian).
+        let qij = i.sign() * j.sign() * kij;
+        let (old_ai, old_aj) = (self.alpha(i), self.alpha(j));
+        let (gi, gj) = (self.grad(i), self.grad(j));
+        let (ai, aj) = pair_step(old_ai, old_aj, gi, gj, qij, i.neg == j.neg, self.c);
+        let (was_i, was_j) = (self.bound(i) == Bound::Upper, self.bound(j) == Bound::Upper);
+        self.set_alpha(i, ai);
+        self.set_alpha(j, aj);
+        self.refresh(i.r);
+        self.refresh(j.r);
+        // f_k += s_i dai K_ik + s_j daj K_jk
+        let (wi, wj) = (i.sign() * (ai - old_ai), j.sign() * (aj - old_aj));
+        self.next_up = Some(self.update_f(kernel.row(i.r), kernel.row(j.r), wi, wj));
+        // fbar when a variable enters or leaves the upper bound.
+        for (v, was_upper) in [(i, was_i), (j, was_j)] {
+            let is_upper = self.bound(v) == Bound::Upper;
+            if was_upper != is_upper {
+                let w = if is_upper { self.c } else { -self.c } * v.sign();
+                add_column(&mut self.fbar, kernel.row(v.r), w);
+            }
+        }
+    }
+
+    /// `f_k += wi K_ik + wj K_jk` over the active points; returns the new I_up maximum.
+    fn update_f(&mut self, row_i: &[f32], row_j: &[f32], wi: f64, wj: f64) -> (f64, usize) {
+        let (mut gmax, mut at) = (f64::NEG_INFINITY, NONE);
+        if self.full_passes() {
+            (gmax, at) = update_all(self.avx2, &mut self.f, &self.up_off, row_i, row_j, wi, wj);
+        } else {
+            self.stale = true;
+            for &r in &self.active {
+                let r = r as usize;
+                let f = self.f[r] + wi * row_i[r] as f64 + wj * row_j[r] as f64;
+                self.f[r] = f;
+                let v = self.up_off[r] - f;
+                if v >= gmax {
+                    gmax = v;
+                    at = r;
+                }
+            }
+        }
+        if gmax == f64::NEG_INFINITY {
+            (gmax, NONE)
+        } else {
+            (gmax, at)
+        }
+    }
+
+    /// libsvm's do_shrinking at point level: a point leaves the active set when both of its
+    /// variables are bounded and cannot move back given the current maximal violations.
+    fn shrink(&mut self, gmax1: f64, gmax2: f64) {
+        let e = self.epsilon;
+        let (f, sp, sn) = (&self.f, &self.st_pos, &self.st_neg);
+        let keeps = |r: usize| {
+            let pos = match sp[r] {
+                Bound::Upper => -(f[r] + e) <= gmax1,
+                Bound::Lower => f[r] + e <= gmax2,
+                Bound::Free => true,
+            };
+            let neg = match sn[r] {
+                Bound::Upper => f[r] - e <= gmax2,
+                Bound::Lower => e - f[r] <= gmax1,
+                Bound::Free => true,
+            };
+            pos || neg
+        };
+        let (kept, dropped): (Vec<u32>, Vec<u32>) =
+            self.active.iter().partition(|&&r| keeps(r as usize));
+        self.active = kept;
+        for r in dropped {
+            let r = r as usize;
+            self.is_active[r] = false;
+            self.up_off[r] = f64::NEG_INFINITY;
+            self.low_off[r] = f64::NEG_INFINITY;
+        }
+        self.next_up = None;
+    }
+
+    /// Recomputes `f` of the inactive points from `fbar` and the free variables.
+    fn reconstruct(&mut self, kernel: &mut RbfKernel) {
+        if !self.stale {
+            return;
+        }
+        self.stale = false;
+        let n = self.n();
+        let inactive: Vec<usize> = (0..n).filter(|&r| !self.is_active[r]).collect();
+        for &k in &inactive {
+            self.f[k] = self.fbar[k] - self.y[k];
+        }
+        for r in 0..n {
+            let free_pos = self.st_pos[r] == Bound::Free;
+            let free_neg = self.st_neg[r] == Bound::Free;
+            if !(free_pos || free_neg) {
+                continue;
+            }
+            let mut w = 0.0;
+            if free_pos {
+                w += self.a_pos[r];
+            }
+            if free_neg {
+                w -= self.a_neg[r];
+            }
+            kernel.touch(r);
+            let row = kernel.row(r);
+            for &k in &inactive {
+                self.f[k] += w * row[k] as f64;
+            }
+        }
+    }
+
+    /// Shrinking, every `min(2n, 1000)` iterations: the first time the violation is below
+    /// `10 tol`, the gradient is reconstructed and every point made active once.
+    fn shrink_step(&mut self, unshrunk: &mut bool, tol: f64, kernel: &mut RbfKernel) {
+        let (gmax1, gmax2) = (self.max_up().0, self.max_low());
+        if !*unshrunk && gmax1 + gmax2 <= tol * 10.0 {
+            *unshrunk = true;
+            self.unshrink(kernel);
+        }
+        self.shrink(gmax1, gmax2);
+    }
+
+    /// rho (libsvm calculate_rho): the mean of `s_t G_t` over the free variables, else the
+    /// middle of the bounds' range; `f(x) = sum coef K - rho`.
+    fn rho(&self) -> f64 {
+        let e = self.epsilon;
+        let (mut ub, mut lb, mut sum_free, mut nr_free) =
+            (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
+        // a+ (s G = f + eps), then a- (s G = f - eps), as libsvm's variable order.
+        let sides = [(&self.st_pos, e, false), (&self.st_neg, -e, true)];
+        for (st, off, neg) in sides {
+            for (r, b) in st.iter().enumerate() {
+                let yg = self.f[r] + off;
+                match (b, neg) {
+                    (Bound::Upper, true) | (Bound::Lower, false) => ub = ub.min(yg),
+                    (Bound::Upper, false) | (Bound::Lower, true) => lb = lb.max(yg),
+                    (Bound::Free, _) => {
+                        nr_free += 1;
+                        sum_free += yg;
+                    }
+                }
+            }
+        }
+        if nr_free > 0 {
+            sum_free / nr_free as f64
+        } else {
+            (ub + lb) / 2.0
+        }
     }
 }
 
@@ -314,88 +733,63 @@ pub(crate) fn solve(x: &[f64], d: usize, y: &[f64], s: &SmoSettings) -> SmoSolut
     solve_with(&mut kernel, y, s, None)
 }
 
-/// The start's alpha, gradient and upper-bound gradient (`alpha`, `grad = p`, `grad_bar = 0`
-/// on entry, as for a start from zero).
-#[allow(clippy::too_many_arguments)]
-fn start_from(
-    start: Start,
+/// The dual at the start: from zero, or from an earlier solution ([`Start`]).
+fn start_from<'y>(
+    start: Option<Start>,
     kernel: &mut RbfKernel,
-    c: f64,
-    epsilon: f64,
-    alpha: &mut [f64],
-    grad: &mut [f64],
-    grad_bar: &mut [f64],
-) {
+    y: &'y [f64],
+    s: &SmoSettings,
+) -> Dual<'y> {
+    let mut dual = Dual::zero(y, s.c, s.epsilon);
     match start {
-        Start::Solved {
-            coef,
-            grads,
-            c: c0,
-            epsilon: e0,
-        } if c0 <= c => {
-            set_alpha(coef, alpha);
-            let de = epsilon - e0;
-            for (g, &g0) in grad.iter_mut().zip(&grads.grad) {
-                *g = g0 + de;
-            }
-            if c0 == c {
-                grad_bar.copy_from_slice(&grads.grad_bar);
+        None => {}
+        Some(Start::Solved { coef, grads, c: c0 }) if c0 <= s.c => {
+            set_alpha(coef, &mut dual);
+            dual.f.copy_from_slice(&grads.f);
+            if c0 == s.c {
+                dual.fbar.copy_from_slice(&grads.fbar);
             }
         }
-        Start::Solved { coef, .. } | Start::Coef(coef) => {
-            start_from_coef(coef, kernel, c, alpha, grad, grad_bar)
+        Some(Start::Solved { coef, .. } | Start::Coef(coef)) => {
+            start_from_coef(coef, kernel, &mut dual)
         }
     }
+    dual.refresh_all();
+    dual
 }
 
 /// `a+ = max(coef, 0)`, `a- = max(-coef, 0)` (one coefficient per point).
-fn set_alpha(coef: &[f64], alpha: &mut [f64]) {
-    let n = alpha.len() / 2;
-    assert_eq!(coef.len(), n, "one start coefficient per point");
+fn set_alpha(coef: &[f64], dual: &mut Dual) {
+    assert_eq!(coef.len(), dual.n(), "one start coefficient per point");
     for (r, &a) in coef.iter().enumerate() {
-        alpha[r] = a.max(0.0);
-        alpha[n + r] = (-a).max(0.0);
+        dual.a_pos[r] = a.max(0.0);
+        dual.a_neg[r] = (-a).max(0.0);
     }
 }
 
-/// [`Start::Coef`]: alpha from the coefficients made feasible, the gradients computed.
-fn start_from_coef(
-    coef: &[f64],
-    kernel: &mut RbfKernel,
-    c: f64,
-    alpha: &mut [f64],
-    grad: &mut [f64],
-    grad_bar: &mut [f64],
-) {
-    let n = kernel.n();
+/// [`Start::Coef`]: alpha from the coefficients made feasible, `f` and `fbar` computed (one
+/// kernel row per non-zero coefficient, in index order: deterministic).
+fn start_from_coef(coef: &[f64], kernel: &mut RbfKernel, dual: &mut Dual) {
+    let c = dual.c;
     let coef = feasible_start(coef, c);
-    set_alpha(&coef, alpha);
-    // grad_t = p_t + sum_u Q_tu a_u = p_t + s_t (K coef)_r; grad_bar likewise over the
-    // variables at their upper bound, in index order (deterministic).
-    let (mut v, mut vbar) = (vec![0.0f64; n], vec![0.0f64; n]);
+    set_alpha(&coef, dual);
     for (r, &a) in coef.iter().enumerate() {
         if a == 0.0 {
             continue;
         }
-        let up = if alpha[r] >= c {
+        let up = if dual.a_pos[r] >= c {
             c
-        } else if alpha[n + r] >= c {
+        } else if dual.a_neg[r] >= c {
             -c
         } else {
             0.0
         };
         kernel.touch(r);
         let row = kernel.row(r);
-        for ((vk, bk), &kk) in v.iter_mut().zip(vbar.iter_mut()).zip(row) {
-            *vk += a * kk as f64;
-            *bk += up * kk as f64;
+        for ((f, fb), &k) in dual.f.iter_mut().zip(dual.fbar.iter_mut()).zip(row) {
+            *f += a * k as f64;
+            *fb += up * k as f64;
         }
-    }
-    for k in 0..n {
-        grad[k] += v[k];
-        grad[n + k] -= v[k];
-        grad_bar[k] = vbar[k];
-        grad_bar[n + k] = -vbar[k];
     }
 }
 
@@ -436,53 +830,12 @@ pub(crate) fn solve_with(
         kernel.gamma().to_bits(),
         "the kernel's gamma"
     );
+    let mut dual = start_from(start, kernel, y, s);
     let l = 2 * n;
-    let c = s.c;
-
-    // Variable t < n is a+_t (label +1), t >= n is a-_{t-n} (label -1).
-    let real = |t: usize| if t < n { t } else { t - n };
-    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
-    let p: Vec<f64> = (0..l)
-        .map(|t| {
-            if t < n {
-                s.epsilon - y[t]
-            } else {
-                s.epsilon + y[t - n]
-            }
-        })
-        .collect();
-
-    let update_status = |a: f64| {
-        if a >= c {
-            Bound::Upper
-        } else if a <= 0.0 {
-            Bound::Lower
-        } else {
-            Bound::Free
-        }
-    };
-    let mut alpha = vec![0.0f64; l];
-    let mut grad = p.clone();
-    let mut grad_bar = vec![0.0f64; l];
-    if let Some(start) = start {
-        start_from(
-            start,
-            kernel,
-            c,
-            s.epsilon,
-            &mut alpha,
-            &mut grad,
-            &mut grad_bar,
-        );
-    }
-    let mut status: Vec<Bound> = alpha.iter().map(|&a| update_status(a)).collect();
-    let mut active = Active::full(n);
-    let mut unshrink = false;
-
+    let mut unshrunk = false;
     let mut iter = 0usize;
     let mut counter = l.min(1000) + 1;
     let mut reached_max_iter = false;
-
     loop {
         if iter >= s.max_iter {
             reached_max_iter = true;
@@ -492,158 +845,203 @@ pub(crate) fn solve_with(
         if counter == 0 {
             counter = l.min(1000);
             if s.shrinking {
-                let (gmax1, gmax2) = max_violations(n, &active, &grad, &status);
-                if !unshrink && gmax1 + gmax2 <= s.tol * 10.0 {
-                    unshrink = true;
-                    reconstruct_inactive(
-                        &active, &mut grad, &grad_bar, &alpha, &status, &p, kernel,
-                    );
-                    active = Active::full(n);
-                }
-                shrink(n, &mut active, &grad, &status, gmax1, gmax2);
+                dual.shrink_step(&mut unshrunk, s.tol, kernel);
             }
         }
-
-        let mut ws = select_working_set(n, &active, &grad, &status, s.tol, kernel);
-        if ws.is_none() {
-            if active.len() < l {
-                reconstruct_inactive(&active, &mut grad, &grad_bar, &alpha, &status, &p, kernel);
-                active = Active::full(n);
-                ws = select_working_set(n, &active, &grad, &status, s.tol, kernel);
-                counter = 1;
-            }
-            if ws.is_none() {
-                break;
-            }
+        let mut ws = dual.select(s.tol, kernel);
+        if ws.is_none() && !dual.is_full() {
+            dual.unshrink(kernel);
+            ws = dual.select(s.tol, kernel);
+            counter = 1;
         }
         let Some((i, j)) = ws else { break };
         iter += 1;
-
-        let (ri, rj) = (real(i), real(j));
-        kernel.touch(ri);
-        kernel.touch(rj);
-        let kij = kernel.row(ri)[rj] as f64;
-        // Q_ij = s_i s_j K_ij ; QD = K_ii = 1 (Gaussian).
-        let qij = sign(i) * sign(j) * kij;
-        let (old_ai, old_aj) = (alpha[i], alpha[j]);
-        let (ai, aj) = pair_step(old_ai, old_aj, grad[i], grad[j], qij, sign(i) == sign(j), c);
-        alpha[i] = ai;
-        alpha[j] = aj;
-        let dai = ai - old_ai;
-        let daj = aj - old_aj;
-        // G_k += Q_ki dai + Q_kj daj = s_k (s_i dai K_ik + s_j daj K_jk)
-        let (wi, wj) = (sign(i) * dai, sign(j) * daj);
-        update_gradient(&active, &mut grad, kernel.row(ri), kernel.row(rj), wi, wj);
-        // grad_bar when a variable enters or leaves the upper bound.
-        for t in [i, j] {
-            let was_upper = status[t] == Bound::Upper;
-            status[t] = update_status(alpha[t]);
-            let is_upper = status[t] == Bound::Upper;
-            if was_upper != is_upper {
-                let w = if is_upper { c } else { -c } * sign(t);
-                add_column(&mut grad_bar, kernel.row(real(t)), w);
-            }
-        }
+        dual.step(i, j, kernel);
     }
-
-    if active.len() < l {
-        reconstruct_inactive(&active, &mut grad, &grad_bar, &alpha, &status, &p, kernel);
-    }
-
-    let rho = calculate_rho(n, &grad, &status);
-    let coef: Vec<f64> = (0..n).map(|r| alpha[r] - alpha[r + n]).collect();
+    dual.reconstruct(kernel);
+    let bias = -dual.rho();
+    let coef: Vec<f64> = dual
+        .a_pos
+        .iter()
+        .zip(&dual.a_neg)
+        .map(|(p, m)| p - m)
+        .collect();
     SmoSolution {
         coef,
-        bias: -rho,
+        bias,
         iterations: iter,
         reached_max_iter,
-        grads: Gradients { grad, grad_bar },
+        grads: Gradients {
+            f: dual.f,
+            fbar: dual.fbar,
+        },
     }
 }
 
-/// Reconstructs the gradient of the inactive variables from `grad_bar` and the free ones.
-fn reconstruct_inactive(
-    active: &Active,
-    grad: &mut [f64],
-    grad_bar: &[f64],
-    alpha: &[f64],
-    status: &[Bound],
-    p: &[f64],
-    kernel: &mut RbfKernel,
-) {
-    let l = grad.len();
-    let n = l / 2;
-    if active.len() == l {
-        return;
-    }
-    let real = |t: usize| if t < n { t } else { t - n };
-    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
-    let mut is_active = vec![false; l];
-    for &r in &active.pos {
-        is_active[r as usize] = true;
-    }
-    for &r in &active.neg {
-        is_active[n + r as usize] = true;
-    }
-    let inactive: Vec<usize> = (0..l).filter(|&t| !is_active[t]).collect();
-    for &k in &inactive {
-        grad[k] = grad_bar[k] + p[k];
-    }
-    for j in 0..l {
-        if status[j] == Bound::Free {
-            kernel.touch(real(j));
-            let row = kernel.row(real(j));
-            let aj = alpha[j] * sign(j);
-            for &k in &inactive {
-                grad[k] += aj * sign(k) * row[real(k)] as f64;
-            }
-        }
+/// Lanes of the full-length passes: independent running maxima and minima, reduced at the
+/// end (the last index wins ties, as in a sequential `>=` / `<=` scan), so that the passes
+/// vectorize; the lane count is fixed, so results do not depend on the vector width.
+const LANES: usize = 8;
+
+/// `s` as whole lanes and the rest (what `slice::as_chunks` gives from Rust 1.88 on; the
+/// chunk length is the constant [`LANES`], so indexing a chunk below it needs no check).
+#[inline(always)]
+fn lanes<T>(s: &[T]) -> (std::slice::ChunksExact<'_, T>, &[T]) {
+    let (body, rest) = s.split_at(s.len() - s.len() % LANES);
+    (body.chunks_exact(LANES), rest)
+}
+
+/// [`lanes`] of a mutable slice.
+#[inline(always)]
+fn lanes_mut<T>(s: &mut [T]) -> (std::slice::ChunksExactMut<'_, T>, &mut [T]) {
+    let at = s.len() - s.len() % LANES;
+    let (body, rest) = s.split_at_mut(at);
+    (body.chunks_exact_mut(LANES), rest)
+}
+
+/// The larger of two (value, index) maxima; the later index on ties.
+fn later_max(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
+    if b.0 > a.0 || (b.0 == a.0 && b.1 > a.1) {
+        b
+    } else {
+        a
     }
 }
 
-/// libsvm's do_shrinking, first half: the largest violations "up" (`gmax1`) and "down"
-/// (`gmax2`) over the active variables.
-fn max_violations(n: usize, active: &Active, grad: &[f64], status: &[Bound]) -> (f64, f64) {
-    let (mut gmax1, mut gmax2) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for &r in &active.pos {
-        let t = r as usize;
-        if status[t] != Bound::Upper {
-            gmax1 = gmax1.max(-grad[t]);
-        }
-        if status[t] != Bound::Lower {
-            gmax2 = gmax2.max(grad[t]);
-        }
+/// The smaller of two (value, index) minima; the later index on ties.
+fn later_min(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
+    if b.0 < a.0 || (b.0 == a.0 && b.1 > a.1) {
+        b
+    } else {
+        a
     }
-    for &r in &active.neg {
-        let t = n + r as usize;
-        if status[t] != Bound::Upper {
-            gmax2 = gmax2.max(-grad[t]);
-        }
-        if status[t] != Bound::Lower {
-            gmax1 = gmax1.max(grad[t]);
-        }
-    }
-    (gmax1, gmax2)
 }
 
-/// libsvm's do_shrinking, second half: drops the bounded variables that cannot move back.
-fn shrink(n: usize, active: &mut Active, grad: &[f64], status: &[Bound], gmax1: f64, gmax2: f64) {
-    active.pos.retain(|&r| {
-        let t = r as usize;
-        match status[t] {
-            Bound::Upper => -grad[t] <= gmax1,
-            Bound::Lower => grad[t] <= gmax2,
-            Bound::Free => true,
+/// `f += wi row_i + wj row_j` on every point; returns the maximum of `up - f` and its point
+/// (the last one on ties).
+#[inline(always)]
+fn update_all_impl(
+    f: &mut [f64],
+    up: &[f64],
+    row_i: &[f32],
+    row_j: &[f32],
+    wi: f64,
+    wj: f64,
+) -> (f64, usize) {
+    let n = f.len();
+    let (fc, ft) = lanes_mut(f);
+    let (uc, ut) = lanes(&up[..n]);
+    let (ic, it) = lanes(&row_i[..n]);
+    let (jc, jt) = lanes(&row_j[..n]);
+    let mut best = [f64::NEG_INFINITY; LANES];
+    let mut at = [0usize; LANES];
+    for (c, (((fv, uv), iv), jv)) in fc.zip(uc).zip(ic).zip(jc).enumerate() {
+        for k in 0..LANES {
+            let nf = fv[k] + (wi * iv[k] as f64 + wj * jv[k] as f64);
+            fv[k] = nf;
+            let v = uv[k] - nf;
+            let take = v >= best[k];
+            best[k] = if take { v } else { best[k] };
+            at[k] = if take { c * LANES + k } else { at[k] };
         }
-    });
-    active.neg.retain(|&r| {
-        let t = n + r as usize;
-        match status[t] {
-            Bound::Upper => -grad[t] <= gmax2,
-            Bound::Lower => grad[t] <= gmax1,
-            Bound::Free => true,
+    }
+    let mut out = (f64::NEG_INFINITY, 0usize);
+    for k in 0..LANES {
+        out = later_max(out, (best[k], at[k]));
+    }
+    let base = n - ft.len();
+    for (k, (((fv, &u), &ki), &kj)) in ft.iter_mut().zip(ut).zip(it).zip(jt).enumerate() {
+        *fv += wi * ki as f64 + wj * kj as f64;
+        out = later_max(out, (u - *fv, base + k));
+    }
+    out
+}
+
+/// The maximum of `up - f` over every point and its point (the last one on ties).
+#[inline(always)]
+fn max_up_all_impl(f: &[f64], up: &[f64]) -> (f64, usize) {
+    let n = f.len();
+    let (fc, ft) = lanes(f);
+    let (uc, ut) = lanes(&up[..n]);
+    let mut best = [f64::NEG_INFINITY; LANES];
+    let mut at = [0usize; LANES];
+    for (c, (fv, uv)) in fc.zip(uc).enumerate() {
+        for k in 0..LANES {
+            let v = uv[k] - fv[k];
+            let take = v >= best[k];
+            best[k] = if take { v } else { best[k] };
+            at[k] = if take { c * LANES + k } else { at[k] };
         }
-    });
+    }
+    let mut out = (f64::NEG_INFINITY, 0usize);
+    for k in 0..LANES {
+        out = later_max(out, (best[k], at[k]));
+    }
+    let base = n - ft.len();
+    for (k, (&fv, &u)) in ft.iter().zip(ut).enumerate() {
+        out = later_max(out, (u - fv, base + k));
+    }
+    out
+}
+
+/// WSS2's second choice over every point: the maximum of `f + low` (`gmax2`) and the point of
+/// the least `-(gmax + f + low)^2 / (2 - 2 K_ir)` among those with `gmax + f + low > 0` (the
+/// last one on ties; `f64::INFINITY` when there is none).
+#[inline(always)]
+fn select_all_impl(f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f64, usize)) {
+    let n = f.len();
+    let (fc, ft) = lanes(f);
+    let (lc, lt) = lanes(&low[..n]);
+    let (ic, it) = lanes(&row_i[..n]);
+    let mut g2 = [f64::NEG_INFINITY; LANES];
+    let mut best = [f64::INFINITY; LANES];
+    let mut at = [0usize; LANES];
+    let obj = |v: f64, k: f32| {
+        let gd = gmax + v;
+        let quad = (2.0 - 2.0 * k as f64).max(TAU);
+        let o = -(gd * gd) / quad;
+        if gd > 0.0 {
+            o
+        } else {
+            f64::INFINITY
+        }
+    };
+    for (c, ((fv, lv), iv)) in fc.zip(lc).zip(ic).enumerate() {
+        for k in 0..LANES {
+            let v = fv[k] + lv[k];
+            g2[k] = g2[k].max(v);
+            let o = obj(v, iv[k]);
+            let take = o <= best[k];
+            best[k] = if take { o } else { best[k] };
+            at[k] = if take { c * LANES + k } else { at[k] };
+        }
+    }
+    let mut gmax2 = f64::NEG_INFINITY;
+    let mut out = (f64::INFINITY, 0usize);
+    for k in 0..LANES {
+        gmax2 = gmax2.max(g2[k]);
+        out = later_min(out, (best[k], at[k]));
+    }
+    let base = n - ft.len();
+    for (k, ((&fv, &l), &ki)) in ft.iter().zip(lt).zip(it).enumerate() {
+        let v = fv + l;
+        gmax2 = gmax2.max(v);
+        out = later_min(out, (obj(v, ki), base + k));
+    }
+    (gmax2, out)
+}
+
+dispatch!(update_all, update_all_avx2, update_all_impl,
+    (f: &mut [f64], up: &[f64], row_i: &[f32], row_j: &[f32], wi: f64, wj: f64) -> (f64, usize));
+dispatch!(max_up_all, max_up_all_avx2, max_up_all_impl, (f: &[f64], up: &[f64]) -> (f64, usize));
+dispatch!(select_all, select_all_avx2, select_all_impl,
+    (f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f64, usize)));
+
+/// `fbar += w K_col` (a variable entering or leaving its upper bound).
+fn add_column(fbar: &mut [f64], row: &[f32], w: f64) {
+    for (b, &k) in fbar.iter_mut().zip(row) {
+        *b += w * k as f64;
+    }
 }
 
 /// The analytic step on the pair `(a_i, a_j)` (gradients `g_i`, `g_j`, `Q_ij = qij`, labels
@@ -706,168 +1104,6 @@ fn pair_step(ai: f64, aj: f64, gi: f64, gj: f64, qij: f64, same_sign: bool, c: f
         }
     }
     (ai, aj)
-}
-
-/// `G_k += w_i K_ik + w_j K_jk` on `a+` and `-=` on `a-`, over the active variables.
-fn update_gradient(
-    active: &Active,
-    grad: &mut [f64],
-    row_i: &[f32],
-    row_j: &[f32],
-    wi: f64,
-    wj: f64,
-) {
-    let n = grad.len() / 2;
-    let (gpos, gneg) = grad.split_at_mut(n);
-    if active.pos.len() == n && active.neg.len() == n {
-        for (((gp, gn), &ki), &kj) in gpos.iter_mut().zip(gneg.iter_mut()).zip(row_i).zip(row_j) {
-            let v = wi * ki as f64 + wj * kj as f64;
-            *gp += v;
-            *gn -= v;
-        }
-    } else {
-        for &r in &active.pos {
-            let r = r as usize;
-            gpos[r] += wi * row_i[r] as f64 + wj * row_j[r] as f64;
-        }
-        for &r in &active.neg {
-            let r = r as usize;
-            gneg[r] -= wi * row_i[r] as f64 + wj * row_j[r] as f64;
-        }
-    }
-}
-
-/// `G_bar += w K_col` on `a+` and `-=` on `a-` (a variable entering or leaving its bound).
-fn add_column(grad_bar: &mut [f64], row: &[f32], w: f64) {
-    let n = grad_bar.len() / 2;
-    let (bpos, bneg) = grad_bar.split_at_mut(n);
-    for ((bp, bn), &k) in bpos.iter_mut().zip(bneg.iter_mut()).zip(row) {
-        let v = w * k as f64;
-        *bp += v;
-        *bn -= v;
-    }
-}
-
-/// rho (libsvm calculate_rho): the mean of `s_t G_t` over the free variables, else the middle
-/// of the bounds' range; `f(x) = sum coef K - rho`.
-fn calculate_rho(n: usize, grad: &[f64], status: &[Bound]) -> f64 {
-    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
-    let (mut ub, mut lb, mut sum_free, mut nr_free) =
-        (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
-    for (t, st) in status.iter().enumerate() {
-        let yg = sign(t) * grad[t];
-        match st {
-            Bound::Upper => {
-                if t >= n {
-                    ub = ub.min(yg)
-                } else {
-                    lb = lb.max(yg)
-                }
-            }
-            Bound::Lower => {
-                if t < n {
-                    ub = ub.min(yg)
-                } else {
-                    lb = lb.max(yg)
-                }
-            }
-            Bound::Free => {
-                nr_free += 1;
-                sum_free += yg;
-            }
-        }
-    }
-    if nr_free > 0 {
-        sum_free / nr_free as f64
-    } else {
-        (ub + lb) / 2.0
-    }
-}
-
-/// WSS2: returns `(i, j)` (variable indices) or `None` when the maximal violation is below
-/// `tol`.
-fn select_working_set(
-    n: usize,
-    active: &Active,
-    grad: &[f64],
-    status: &[Bound],
-    tol: f64,
-    kernel: &mut RbfKernel,
-) -> Option<(usize, usize)> {
-    // i: maximal violating variable "up": label +1 below C (-G), label -1 above 0 (G).
-    let mut gmax = f64::NEG_INFINITY;
-    let mut gmax_idx = NONE;
-    for &r in &active.pos {
-        let t = r as usize;
-        if status[t] != Bound::Upper && -grad[t] >= gmax {
-            gmax = -grad[t];
-            gmax_idx = t;
-        }
-    }
-    for &r in &active.neg {
-        let t = n + r as usize;
-        if status[t] != Bound::Lower && grad[t] >= gmax {
-            gmax = grad[t];
-            gmax_idx = t;
-        }
-    }
-    if gmax_idx == NONE {
-        return None;
-    }
-    let i = gmax_idx;
-    let ri = if i < n { i } else { i - n };
-    kernel.touch(ri);
-    let row_i = kernel.row(ri);
-    let mut gmax2 = f64::NEG_INFINITY;
-    let mut gmin_idx = NONE;
-    let mut obj_diff_min = f64::INFINITY;
-    // j: second-order choice; K_ii + K_tt - 2 K_it = 2 - 2 K_it for the Gaussian kernel.
-    for &r in &active.pos {
-        let t = r as usize;
-        if status[t] != Bound::Lower {
-            let g = grad[t];
-            let grad_diff = gmax + g;
-            if g >= gmax2 {
-                gmax2 = g;
-            }
-            if grad_diff > 0.0 {
-                let mut quad = 2.0 - 2.0 * row_i[t] as f64;
-                if quad <= 0.0 {
-                    quad = TAU;
-                }
-                let obj = -(grad_diff * grad_diff) / quad;
-                if obj <= obj_diff_min {
-                    gmin_idx = t;
-                    obj_diff_min = obj;
-                }
-            }
-        }
-    }
-    for &r in &active.neg {
-        let t = n + r as usize;
-        if status[t] != Bound::Upper {
-            let g = grad[t];
-            let grad_diff = gmax - g;
-            if -g >= gmax2 {
-                gmax2 = -g;
-            }
-            if grad_diff > 0.0 {
-                let mut quad = 2.0 - 2.0 * row_i[r as usize] as f64;
-                if quad <= 0.0 {
-                    quad = TAU;
-                }
-                let obj = -(grad_diff * grad_diff) / quad;
-                if obj <= obj_diff_min {
-                    gmin_idx = t;
-                    obj_diff_min = obj;
-                }
-            }
-        }
-    }
-    if gmax + gmax2 < tol || gmin_idx == NONE {
-        return None;
-    }
-    Some((i, gmin_idx))
 }
 
 #[cfg(test)]
@@ -938,6 +1174,94 @@ mod tests {
         assert!(kernel.rows_computed() <= 150, "{}", kernel.rows_computed());
     }
 
+    /// The full passes agree with a sequential scan (the last index on ties, ineligible points
+    /// at -inf skipped) and give the same bits on the AVX2 and the baseline code.
+    #[test]
+    fn full_passes_match_a_sequential_scan_on_both_code_paths() {
+        let n = 1003; // not a multiple of the lane count
+        let (x, y) = data(n);
+        let mut k = RbfKernel::new(&x, 3, 0.5, 64 << 20, false);
+        k.touch(5);
+        k.touch(700);
+        let (row_i, row_j) = (k.row(5).to_vec(), k.row(700).to_vec());
+        // Offsets with ties (two points share the largest value) and ineligible points.
+        let f: Vec<f64> = y.iter().map(|v| (v * 8.0).round() / 8.0).collect();
+        let up: Vec<f64> = (0..n)
+            .map(|r| match r % 7 {
+                0 => f64::NEG_INFINITY,
+                1 => 0.01,
+                _ => -0.01,
+            })
+            .collect();
+        let low: Vec<f64> = (0..n)
+            .map(|r| match r % 5 {
+                0 => f64::NEG_INFINITY,
+                1 | 2 => 0.01,
+                _ => -0.01,
+            })
+            .collect();
+        let seq_max = |f: &[f64]| {
+            let mut best = (f64::NEG_INFINITY, 0usize);
+            for r in 0..n {
+                let v = up[r] - f[r];
+                if v >= best.0 {
+                    best = (v, r);
+                }
+            }
+            best
+        };
+        assert_eq!(max_up_all(false, &f, &up), seq_max(&f));
+        assert_eq!(max_up_all(has_avx2(), &f, &up), seq_max(&f));
+        let (mut f1, mut f2) = (f.clone(), f.clone());
+        let a = update_all(false, &mut f1, &up, &row_i, &row_j, 0.3, -0.2);
+        let b = update_all(has_avx2(), &mut f2, &up, &row_i, &row_j, 0.3, -0.2);
+        let want: Vec<f64> = (0..n)
+            .map(|r| f[r] + (0.3 * row_i[r] as f64 + -0.2 * row_j[r] as f64))
+            .collect();
+        assert_eq!(f1, want);
+        assert_eq!(f2, want);
+        assert_eq!(a, seq_max(&want));
+        assert_eq!(b, a);
+        let gmax = 0.4;
+        let (mut g2, mut best) = (f64::NEG_INFINITY, (f64::INFINITY, 0usize));
+        for r in 0..n {
+            let v = f[r] + low[r];
+            g2 = g2.max(v);
+            let gd = gmax + v;
+            if gd > 0.0 {
+                let o = -(gd * gd) / (2.0 - 2.0 * row_i[r] as f64).max(TAU);
+                if o <= best.0 {
+                    best = (o, r);
+                }
+            }
+        }
+        assert_eq!(select_all(false, &f, &low, &row_i, gmax), (g2, best));
+        assert_eq!(select_all(has_avx2(), &f, &low, &row_i, gmax), (g2, best));
+    }
+
+    /// Rows filled by the AVX2 and the baseline code are the same bits, and within f32
+    /// rounding of the kernel computed with libm.
+    #[test]
+    fn kernel_rows_match_across_code_paths_and_libm() {
+        let (x, _) = data(2500);
+        let kernel = RbfKernel::new(&x, 3, 0.7, 64 << 20, false);
+        let xi: Vec<f64> = x[..3].to_vec();
+        let sqi: f64 = xi.iter().map(|v| v * v).sum();
+        let (mut a, mut b) = (vec![0f32; 1000], vec![0f32; 1000]);
+        fill_span(false, &kernel.kd, &xi, sqi, 1200, &mut a);
+        fill_span(has_avx2(), &kernel.kd, &xi, sqi, 1200, &mut b);
+        assert_eq!(a, b);
+        for (j, &k) in a.iter().enumerate() {
+            let xj = &x[(1200 + j) * 3..(1201 + j) * 3];
+            let d2: f64 = xi.iter().zip(xj).map(|(p, q)| (p - q) * (p - q)).sum();
+            let exact = (-0.7 * d2).exp();
+            assert!(
+                (k as f64 - exact).abs() <= 1e-7 * exact + 1e-12,
+                "{j}: {k} vs {exact}"
+            );
+        }
+    }
+
     #[test]
     fn feasible_start_is_in_the_box_and_balanced() {
         let coef = [3.0, -0.5, 2.0, -4.0, -0.5];
@@ -1004,24 +1328,25 @@ mod tests {
         let mut kernel = RbfKernel::new(&x, 3, 0.5, 64 << 20, false);
         for (c0, eps0) in [(1.0, 0.02), (10.0, 0.04), (3.0, 0.005), (10.0, 0.02)] {
             let from = solve_with(&mut kernel, &y, &settings(c0, eps0, 1e-3), None);
-            // The carried gradient, shifted to epsilon 0.02, against one computed afresh.
-            let (n, de) = (y.len(), 0.02 - eps0);
-            let (mut a, mut g, mut gb) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
-            for t in 0..2 * n {
-                g[t] = if t < n { 0.02 - y[t] } else { 0.02 + y[t - n] };
-            }
-            start_from_coef(&from.coef, &mut kernel, c0, &mut a, &mut g, &mut gb);
-            for (fresh, carried) in g.iter().zip(&from.grads.grad) {
-                assert!(
-                    (fresh - (carried + de)).abs() < 1e-9,
-                    "{fresh} vs {carried}"
-                );
+            // The carried gradients against ones computed afresh from the coefficients:
+            // f = K coef - y, fbar = C (sum of the columns at +C - those at -C).
+            for (r, (&f, &fbar)) in from.grads.f.iter().zip(&from.grads.fbar).enumerate() {
+                kernel.touch(r);
+                let row = kernel.row(r);
+                let (mut kc, mut kb) = (-y[r], 0.0);
+                for (&a, &k) in from.coef.iter().zip(row) {
+                    kc += a * k as f64;
+                    if a.abs() >= c0 {
+                        kb += c0 * a.signum() * k as f64;
+                    }
+                }
+                assert!((f - kc).abs() < 1e-9, "f[{r}]: {f} vs {kc}");
+                assert!((fbar - kb).abs() < 1e-9, "fbar[{r}]: {fbar} vs {kb}");
             }
             let start = Start::Solved {
                 coef: &from.coef,
                 grads: &from.grads,
                 c: c0,
-                epsilon: eps0,
             };
             let warm = solve_with(&mut kernel, &y, &settings(10.0, 0.02, tight), Some(start));
             let worst = worst_gap(&x, &warm, &f_cold);
