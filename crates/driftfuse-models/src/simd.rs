@@ -6,14 +6,14 @@
 /// Defines `$name(avx2, ..)`, which runs `$imp` (an `#[inline(always)]` function) compiled for
 /// AVX2 when `avx2` is true, and as compiled for the target otherwise.
 macro_rules! dispatch {
-    ($name:ident, $avx:ident, $imp:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+    ($vis:vis $name:ident, $avx:ident, $imp:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         unsafe fn $avx($($arg: $ty),*) -> $ret {
             $imp($($arg),*)
         }
 
-        fn $name(avx2: bool, $($arg: $ty),*) -> $ret {
+        $vis fn $name(avx2: bool, $($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             if avx2 {
                 // SAFETY: `avx2` is true only where the CPU has AVX2 (`has_avx2`).

@@ -137,17 +137,20 @@ fn kernel_value(v: ArrayView1<f64>, zj: ArrayView1<f64>, gamma: f64) -> f64 {
     crate::kexp::kernel_exp(-gamma * d2)
 }
 
-/// Validation × training kernel of one (fold, gamma), row-major, or `None` past the budget.
+/// Validation × training kernel of one (fold, gamma), row-major, or `None` past the budget:
+/// each row by `svr::kernel_row` (the training points by coordinate, vectorized), the same
+/// values as [`kernel_value`].
 fn cross_kernel(zv: &Array2<f64>, zt: &Array2<f64>, gamma: f64, budget: usize) -> Option<Vec<f64>> {
     let (nv, nt) = (zv.nrows(), zt.nrows());
     if nv.saturating_mul(nt).saturating_mul(8) > budget {
         return None;
     }
-    let mut k = Vec::with_capacity(nv * nt);
-    for v in zv.rows() {
-        for zj in zt.rows() {
-            k.push(kernel_value(v, zj, gamma));
-        }
+    let by_coord: Vec<f64> = zt.columns().into_iter().flatten().copied().collect();
+    let avx2 = crate::simd::has_avx2();
+    let mut k = vec![0.0f64; nv * nt];
+    for (v, row) in zv.rows().into_iter().zip(k.chunks_exact_mut(nt.max(1))) {
+        let v: Vec<f64> = v.iter().copied().collect();
+        crate::svr::kernel_row(avx2, &v, &by_coord, -gamma, row);
     }
     Some(k)
 }
@@ -827,6 +830,24 @@ mod tests {
         assert_eq!(bits(&a1), bits(&b1));
         assert_eq!(bits(&a2), bits(&b2));
         assert_eq!(kept, 2 * grid().len() * 5);
+    }
+
+    #[test]
+    fn the_cross_kernel_is_kernel_value_bit_for_bit() {
+        let (x, _, _) = data();
+        let zt = x.slice(ndarray::s![..150, ..]).to_owned();
+        let zv = x.slice(ndarray::s![150..190, ..]).to_owned();
+        let k = cross_kernel(&zv, &zt, 0.37, usize::MAX).expect("within the budget");
+        for (i, v) in zv.rows().into_iter().enumerate() {
+            for (j, t) in zt.rows().into_iter().enumerate() {
+                let want = kernel_value(v, t, 0.37);
+                assert_eq!(k[i * 150 + j].to_bits(), want.to_bits(), "({i}, {j})");
+            }
+        }
+        assert!(
+            cross_kernel(&zv, &zt, 0.37, 1000).is_none(),
+            "past the budget"
+        );
     }
 
     #[test]

@@ -469,16 +469,15 @@ impl SvrModel {
     }
 }
 
-/// `sum_i dual_i exp(neg_gamma |z - sv_i|^2)` over the support vectors (`svt`: their
-/// coordinates, coordinate-major), each `|z - sv_i|^2` summed coordinate by coordinate and
-/// the sum taken in support-vector order: what the C and Rust exports compute, bit for bit.
+/// `buf[i] = exp(neg_gamma |z - p_i|^2)` for the points `p_i` of `pt` (their coordinates,
+/// coordinate-major, `buf.len()` points), each `|z - p_i|^2` summed coordinate by coordinate:
+/// one row of kernel values, as prediction and the search's validation compute them.
 #[inline(always)]
-fn kernel_sum_impl(z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &mut [f64]) -> f64 {
-    let nsv = dual.len();
-    let buf = &mut buf[..nsv];
+fn kernel_row_impl(z: &[f64], pt: &[f64], neg_gamma: f64, buf: &mut [f64]) {
+    let n = buf.len();
     buf.fill(0.0);
     for (k, &zk) in z.iter().enumerate() {
-        for (d2, &c) in buf.iter_mut().zip(&svt[k * nsv..(k + 1) * nsv]) {
+        for (d2, &c) in buf.iter_mut().zip(&pt[k * n..(k + 1) * n]) {
             let t = zk - c;
             *d2 += t * t;
         }
@@ -486,6 +485,18 @@ fn kernel_sum_impl(z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &m
     for d2 in buf.iter_mut() {
         *d2 = kexp::kernel_exp(neg_gamma * *d2);
     }
+}
+
+crate::simd::dispatch!(pub(crate) kernel_row, kernel_row_avx2, kernel_row_impl,
+    (z: &[f64], pt: &[f64], neg_gamma: f64, buf: &mut [f64]) -> ());
+
+/// `sum_i dual_i exp(neg_gamma |z - sv_i|^2)` over the support vectors (`svt`: their
+/// coordinates, coordinate-major): [`kernel_row`]'s values summed in support-vector order,
+/// what the C and Rust exports compute, bit for bit.
+#[inline(always)]
+fn kernel_sum_impl(z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &mut [f64]) -> f64 {
+    let buf = &mut buf[..dual.len()];
+    kernel_row_impl(z, svt, neg_gamma, buf);
     let mut s = 0.0;
     for (a, &k) in dual.iter().zip(buf.iter()) {
         s += a * k;
