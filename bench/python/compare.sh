@@ -48,9 +48,10 @@ if [ "${KEEP_CACHE:-0}" != 1 ] || [ ! -d "$CACHE" ]; then
     echo "driftfuse cold run (simulates both datasets): $(secs "$t0" "$t1") s wall, of which simulation $(stage "$OUT/driftfuse-cold/manifest.json" datasets) s"
 fi
 
-# 2. driftfuse from the warm cache.
+# 2. driftfuse from the warm dataset cache, decoding the MCAP files again as the Python side
+#    does (--no-signal-cache: the decoded-signal cache would make ingest a file read).
 t0=$(now)
-"$BIN" run "$PIPELINE" --cache "$CACHE" --out "$OUT/driftfuse" -q > "$OUT/driftfuse.txt" || [ $? -eq 3 ]
+"$BIN" run "$PIPELINE" --cache "$CACHE" --out "$OUT/driftfuse" -q --no-signal-cache > "$OUT/driftfuse.txt" || [ $? -eq 3 ]
 t1=$(now)
 DF_WALL=$(secs "$t0" "$t1")
 M=$OUT/driftfuse/manifest.json

@@ -347,6 +347,15 @@ struct Dual<'y> {
     next_up: Option<(f64, usize)>,
 }
 
+/// An I_up maximum and its point, `NONE` when it is `-inf` (no active variable in I_up).
+fn up_found(gmax: f64, at: usize) -> (f64, usize) {
+    if gmax == f64::NEG_INFINITY {
+        (gmax, NONE)
+    } else {
+        (gmax, at)
+    }
+}
+
 /// A variable: point `r`, `neg` for `a-_r`.
 #[derive(Clone, Copy)]
 struct Var {
@@ -502,11 +511,7 @@ impl<'y> Dual<'y> {
                 }
             }
         }
-        if gmax == f64::NEG_INFINITY {
-            (gmax, NONE)
-        } else {
-            (gmax, at)
-        }
+        up_found(gmax, at)
     }
 
     /// The maximal I_low value over the active points.
@@ -617,11 +622,7 @@ impl<'y> Dual<'y> {
                 }
             }
         }
-        if gmax == f64::NEG_INFINITY {
-            (gmax, NONE)
-        } else {
-            (gmax, at)
-        }
+        up_found(gmax, at)
     }
 
     /// libsvm's do_shrinking at point level: a point leaves the active set when both of its
