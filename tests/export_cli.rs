@@ -1,6 +1,6 @@
 //! `driftfuse export` end to end: a short simulated campaign through `driftfuse run` (LS, SVR, a
 //! weighted fusion, a stacking fusion, an `auto` fusion and a gated one), every row exported as C and as Rust, compiled with the
-//! system C compiler (`-std=c99 -Wall -Wextra -pedantic -Werror -O2`, only `exp` from libm) and
+//! system C compiler (`-std=c99 -Wall -Wextra -pedantic -Werror -O2`, no libm function) and
 //! rustc, and run on the recorded sequence: the features derived from the run's own log on its
 //! evaluation grid (predict mode) and the raw grid bins (streaming mode). Both must reproduce
 //! driftfuse's predictions (the run's predictions CSV and `FittedModel::predict`) and its

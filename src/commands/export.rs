@@ -10,7 +10,7 @@ use driftfuse_export::{export, write_atomic, ExportOptions, Grid, Lang, RunModel
 /// Output language.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum LangArg {
-    /// C99 (only `exp` from libm).
+    /// C99 (no libm function: the kernel's exp is written out).
     C,
     /// Rust (no crates).
     Rust,

@@ -2,8 +2,6 @@
 //! Rust from the same constants, so that an exported SVR computes driftfuse's bits on any C
 //! library (libm's `exp` differs between them).
 
-use std::fmt::Write as _;
-
 use driftfuse_models::kexp::{LN2_HI, LN2_LO, LOWEST, ROUND_MAGIC, TAYLOR};
 
 use crate::lower::{Body, ModelIr};
@@ -16,78 +14,73 @@ pub(crate) fn needed(ir: &ModelIr) -> bool {
     ir.funcs.iter().any(|f| matches!(f.body, Body::Svr { .. }))
 }
 
+/// `template` with the constants written by `lit` (`@COEF@`, `@NC@`, `@LOWEST@`, `@LOG2E@`,
+/// `@MAGIC@`, `@MAGIC_BITS@`, `@HI@`, `@LO@`): the one place both languages take them from.
+fn render(template: &str, lit: fn(f64) -> String) -> String {
+    let coef: Vec<String> = TAYLOR.iter().map(|&c| lit(c)).collect();
+    template
+        .replace("@COEF@", &coef.join(", "))
+        .replace("@NC@", &TAYLOR.len().to_string())
+        .replace("@LOWEST@", &lit(LOWEST))
+        .replace("@LOG2E@", &lit(std::f64::consts::LOG2_E))
+        .replace("@MAGIC_BITS@", &ROUND_MAGIC.to_bits().to_string())
+        .replace("@MAGIC@", &lit(ROUND_MAGIC))
+        .replace("@HI@", &lit(LN2_HI))
+        .replace("@LO@", &lit(LN2_LO))
+}
+
 /// The C helper `df_{id}_kexp` (needs `<stdint.h>` and `<string.h>`).
 pub(crate) fn c_helper(id: &str) -> String {
-    let coef: Vec<String> = TAYLOR.iter().map(|&c| c_hex(c)).collect();
-    let mut o = String::new();
-    let _ = write!(
-        o,
-        "/* {doc} */
-static double df_{id}_kexp(double x)
-{{
-    static const double c[{nc}] = {{{coef}}};
+    let body = render(
+        "static double df_@ID@_kexp(double x)
+{
+    static const double c[@NC@] = {@COEF@};
     double t, k, r, p, scale;
     uint64_t bits;
     int i;
-    if (x < {lowest})
-        x = {lowest};
-    t = x * {log2e} + {magic};
-    k = t - {magic};
-    r = (x - k * {hi}) - k * {lo};
+    if (x < @LOWEST@)
+        x = @LOWEST@;
+    t = x * @LOG2E@ + @MAGIC@;
+    k = t - @MAGIC@;
+    r = (x - k * @HI@) - k * @LO@;
     p = c[0];
-    for (i = 1; i < {nc}; i++)
+    for (i = 1; i < @NC@; i++)
         p = p * r + c[i];
     memcpy(&bits, &t, sizeof bits);
-    bits = (bits - UINT64_C({magic_bits}) + 1023u) << 52;
+    bits = (bits - UINT64_C(@MAGIC_BITS@) + 1023u) << 52;
     memcpy(&scale, &bits, sizeof scale);
     return p * scale;
-}}
+}
 
 ",
-        doc = DOC.replace('\n', "\n *"),
-        nc = TAYLOR.len(),
-        coef = coef.join(", "),
-        lowest = c_hex(LOWEST),
-        log2e = c_hex(std::f64::consts::LOG2_E),
-        magic = c_hex(ROUND_MAGIC),
-        magic_bits = ROUND_MAGIC.to_bits(),
-        hi = c_hex(LN2_HI),
-        lo = c_hex(LN2_LO),
+        c_hex,
     );
-    o
+    format!(
+        "/* {} */\n{}",
+        DOC.replace('\n', "\n *"),
+        body.replace("@ID@", id)
+    )
 }
 
 /// The Rust helper `kexp`.
 pub(crate) fn rust_helper() -> String {
-    let coef: Vec<String> = TAYLOR.iter().map(|&c| rust_lit(c)).collect();
-    let mut o = String::new();
-    let _ = write!(
-        o,
-        "/// {doc}
-fn kexp(x: f64) -> f64 {{
-    const C: [f64; {nc}] = [{coef}];
-    let x = if x < {lowest} {{ {lowest} }} else {{ x }};
-    let t = x * {log2e} + {magic};
-    let k = t - {magic};
-    let r = (x - k * {hi}) - k * {lo};
+    let body = render(
+        "fn kexp(x: f64) -> f64 {
+    const C: [f64; @NC@] = [@COEF@];
+    let x = if x < @LOWEST@ { @LOWEST@ } else { x };
+    let t = x * @LOG2E@ + @MAGIC@;
+    let k = t - @MAGIC@;
+    let r = (x - k * @HI@) - k * @LO@;
     let mut p = C[0];
-    for c in &C[1..] {{
+    for c in &C[1..] {
         p = p * r + c;
-    }}
-    let bits = t.to_bits().wrapping_sub({magic_bits}).wrapping_add(1023) << 52;
+    }
+    let bits = t.to_bits().wrapping_sub(@MAGIC_BITS@).wrapping_add(1023) << 52;
     p * f64::from_bits(bits)
-}}
+}
 
 ",
-        doc = DOC.replace("\n   ", " "),
-        nc = TAYLOR.len(),
-        coef = coef.join(", "),
-        lowest = rust_lit(LOWEST),
-        log2e = rust_lit(std::f64::consts::LOG2_E),
-        magic = rust_lit(ROUND_MAGIC),
-        magic_bits = ROUND_MAGIC.to_bits(),
-        hi = rust_lit(LN2_HI),
-        lo = rust_lit(LN2_LO),
+        rust_lit,
     );
-    o
+    format!("/// {}\n{}", DOC.replace("\n   ", " "), body)
 }

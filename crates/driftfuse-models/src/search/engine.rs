@@ -148,9 +148,11 @@ fn cross_kernel(zv: &Array2<f64>, zt: &Array2<f64>, gamma: f64, budget: usize) -
     let by_coord: Vec<f64> = zt.columns().into_iter().flatten().copied().collect();
     let avx2 = crate::simd::has_avx2();
     let mut k = vec![0.0f64; nv * nt];
+    let mut vr = Vec::with_capacity(zv.ncols());
     for (v, row) in zv.rows().into_iter().zip(k.chunks_exact_mut(nt.max(1))) {
-        let v: Vec<f64> = v.iter().copied().collect();
-        crate::svr::kernel_row(avx2, &v, &by_coord, -gamma, row);
+        vr.clear();
+        vr.extend(v.iter().copied());
+        crate::svr::kernel_row(avx2, &vr, &by_coord, -gamma, row);
     }
     Some(k)
 }

@@ -458,10 +458,16 @@ impl SvrModel {
             .par_iter()
             .with_min_len(64)
             .map_init(
-                || vec![0.0f64; nsv],
-                |buf, r| {
-                    let zr: Vec<f64> = r.iter().copied().collect();
-                    kernel_sum(avx2, &zr, &svt, &self.dual_coef, -g, buf) + self.bias
+                || {
+                    (
+                        vec![0.0f64; nsv],
+                        Vec::with_capacity(svt.len() / nsv.max(1)),
+                    )
+                },
+                |(buf, zr), r| {
+                    zr.clear();
+                    zr.extend(r.iter().copied());
+                    kernel_sum(avx2, zr, &svt, &self.dual_coef, -g, buf) + self.bias
                 },
             )
             .collect();

@@ -98,6 +98,8 @@ struct KernelData {
     sq: Vec<f64>,
     gamma: f64,
     parallel: bool,
+    /// Whether rows are filled by the AVX2 build (detected once, with the kernel).
+    avx2: bool,
 }
 
 impl KernelData {
@@ -105,7 +107,7 @@ impl KernelData {
         let xi: Vec<f64> = (0..self.d).map(|k| self.xt[k * self.n + i]).collect();
         let span = |(c, o): (usize, &mut [f32])| {
             let j0 = c * ROW_SPAN;
-            fill_span(has_avx2(), self, &xi, self.sq[i], j0, o);
+            fill_span(self.avx2, self, &xi, self.sq[i], j0, o);
         };
         if self.parallel && self.n >= PARALLEL_ROW_MIN {
             out.par_chunks_mut(ROW_SPAN).enumerate().for_each(span);
@@ -269,6 +271,7 @@ impl RbfKernel {
                 sq,
                 gamma,
                 parallel,
+                avx2: has_avx2(),
             },
             cache: KernelCache::new(n, cache_bytes),
         }
@@ -900,6 +903,39 @@ fn lanes_mut<T>(s: &mut [T]) -> (std::slice::ChunksExactMut<'_, T>, &mut [T]) {
     (body.chunks_exact_mut(LANES), rest)
 }
 
+/// Running maxima of `v` by lane (the last index on ties), reduced with [`later_max`].
+struct LaneMax {
+    best: [f64; LANES],
+    at: [usize; LANES],
+}
+
+impl LaneMax {
+    fn new() -> Self {
+        Self {
+            best: [f64::NEG_INFINITY; LANES],
+            at: [0; LANES],
+        }
+    }
+
+    /// Value `v` of the point `c * LANES + k` (lane k of chunk c).
+    #[inline(always)]
+    fn push(&mut self, c: usize, k: usize, v: f64) {
+        let take = v >= self.best[k];
+        self.best[k] = if take { v } else { self.best[k] };
+        self.at[k] = if take { c * LANES + k } else { self.at[k] };
+    }
+
+    /// The maximum over the lanes and its point.
+    #[inline(always)]
+    fn reduce(&self) -> (f64, usize) {
+        let mut out = (f64::NEG_INFINITY, 0usize);
+        for k in 0..LANES {
+            out = later_max(out, (self.best[k], self.at[k]));
+        }
+        out
+    }
+}
+
 /// The larger of two (value, index) maxima; the later index on ties.
 fn later_max(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
     if b.0 > a.0 || (b.0 == a.0 && b.1 > a.1) {
@@ -934,22 +970,15 @@ fn update_all_impl(
     let (uc, ut) = lanes(&up[..n]);
     let (ic, it) = lanes(&row_i[..n]);
     let (jc, jt) = lanes(&row_j[..n]);
-    let mut best = [f64::NEG_INFINITY; LANES];
-    let mut at = [0usize; LANES];
+    let mut lanes_max = LaneMax::new();
     for (c, (((fv, uv), iv), jv)) in fc.zip(uc).zip(ic).zip(jc).enumerate() {
         for k in 0..LANES {
             let nf = fv[k] + (wi * iv[k] as f64 + wj * jv[k] as f64);
             fv[k] = nf;
-            let v = uv[k] - nf;
-            let take = v >= best[k];
-            best[k] = if take { v } else { best[k] };
-            at[k] = if take { c * LANES + k } else { at[k] };
+            lanes_max.push(c, k, uv[k] - nf);
         }
     }
-    let mut out = (f64::NEG_INFINITY, 0usize);
-    for k in 0..LANES {
-        out = later_max(out, (best[k], at[k]));
-    }
+    let mut out = lanes_max.reduce();
     let base = n - ft.len();
     for (k, (((fv, &u), &ki), &kj)) in ft.iter_mut().zip(ut).zip(it).zip(jt).enumerate() {
         *fv += wi * ki as f64 + wj * kj as f64;
@@ -964,20 +993,13 @@ fn max_up_all_impl(f: &[f64], up: &[f64]) -> (f64, usize) {
     let n = f.len();
     let (fc, ft) = lanes(f);
     let (uc, ut) = lanes(&up[..n]);
-    let mut best = [f64::NEG_INFINITY; LANES];
-    let mut at = [0usize; LANES];
+    let mut lanes_max = LaneMax::new();
     for (c, (fv, uv)) in fc.zip(uc).enumerate() {
         for k in 0..LANES {
-            let v = uv[k] - fv[k];
-            let take = v >= best[k];
-            best[k] = if take { v } else { best[k] };
-            at[k] = if take { c * LANES + k } else { at[k] };
+            lanes_max.push(c, k, uv[k] - fv[k]);
         }
     }
-    let mut out = (f64::NEG_INFINITY, 0usize);
-    for k in 0..LANES {
-        out = later_max(out, (best[k], at[k]));
-    }
+    let mut out = lanes_max.reduce();
     let base = n - ft.len();
     for (k, (&fv, &u)) in ft.iter().zip(ut).enumerate() {
         out = later_max(out, (u - fv, base + k));
