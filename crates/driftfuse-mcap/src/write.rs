@@ -4,8 +4,14 @@
 //! renames it into place on [`McapFileWriter::finish`]; dropped without `finish`, the temporary
 //! file is removed, so a destination path never holds a half-written log. Nothing in the output
 //! depends on the wall clock, the machine or the thread count: the same calls give the same bytes
-//! (zstd runs single-threaded in the caller unless [`WriterOptions::compression_threads`] says
-//! otherwise).
+//! (each chunk is compressed in one call, in the caller's thread).
+//!
+//! The records are this crate's own, not `mcap::Writer`'s: that writer hands every record to
+//! zstd as about six small writes, and on the simulator's logs those calls cost more than the
+//! compression. Here a message is one append to the chunk's buffer, and a full chunk is
+//! compressed at once (simulating paper-default: 4.2 s -> 2.3 s). The layout is the one
+//! `mcap::Writer` writes, with every index, statistic and CRC (`tests/writer_conformance.rs`
+//! checks it with the mcap crate's readers).
 //!
 //! [`CdrWriter`] is a small serializer for ROS 2 messages (XCDR1 little-endian with the 4-byte
 //! encapsulation header, primitives aligned to their size relative to the end of that header),
@@ -16,9 +22,12 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions, Writer};
 use tempfile::NamedTempFile;
+
+mod file;
+mod records;
+
+use file::{Fault, RawWriter};
 
 /// Everything that can go wrong while writing an MCAP file.
 #[derive(Debug, thiserror::Error)]
@@ -35,16 +44,34 @@ pub enum WriteError {
         #[source]
         source: std::io::Error,
     },
-    /// The MCAP library rejected a record or the disk write failed.
+    /// Writing to the temporary file (or compressing a chunk) failed.
     #[error("writing MCAP {what} for {} failed", path.display())]
-    Mcap {
+    Io {
         /// Destination path.
         path: PathBuf,
         /// Which record or step (e.g. `channel /rlg/gyro`).
         what: String,
         /// Underlying error.
         #[source]
-        source: mcap::McapError,
+        source: std::io::Error,
+    },
+    /// A record the MCAP format cannot hold, or that contradicts one already written.
+    #[error("cannot write MCAP {what} for {}: {why}", path.display())]
+    Refused {
+        /// Destination path.
+        path: PathBuf,
+        /// Which record (e.g. `schema sensor_msgs/msg/Imu (id 3)`).
+        what: String,
+        /// Why, and what would be accepted.
+        why: String,
+    },
+    /// An earlier write to this file failed; nothing more is written to it.
+    #[error("MCAP {what} for {} not written: an earlier write to the file failed", path.display())]
+    AfterFailure {
+        /// Destination path.
+        path: PathBuf,
+        /// Which record.
+        what: String,
     },
     /// Flushing or renaming the finished temporary file failed.
     #[error("cannot move the finished MCAP into place at {}", path.display())]
@@ -74,9 +101,6 @@ pub struct WriterOptions {
     pub compression: ChunkCompression,
     /// zstd compression level; default 1 (fast; `0` means zstd's default, 3).
     pub compression_level: u32,
-    /// zstd worker threads; default 0 = compress in the calling thread (deterministic on any
-    /// machine; the mcap crate's own default is one thread per physical core).
-    pub compression_threads: u32,
     /// Target uncompressed chunk size in bytes; default 4 MiB.
     pub chunk_size_bytes: u64,
     /// MCAP header `profile`; default empty. Use `"ros2"` for CDR files.
@@ -88,7 +112,6 @@ impl Default for WriterOptions {
         Self {
             compression: ChunkCompression::Zstd,
             compression_level: 1,
-            compression_threads: 0,
             chunk_size_bytes: 4 * 1024 * 1024,
             profile: String::new(),
         }
@@ -134,7 +157,7 @@ pub struct WriteSummary {
 /// A chunked MCAP writer that only ever exposes a complete file at its destination.
 pub struct McapFileWriter {
     path: PathBuf,
-    inner: Option<Writer<BufWriter<NamedTempFile>>>,
+    inner: Option<RawWriter<BufWriter<NamedTempFile>>>,
     sequences: BTreeMap<u16, u32>,
     message_count: u64,
 }
@@ -164,24 +187,16 @@ impl McapFileWriter {
                     source,
                 }
             })?;
-        let compression = match options.compression {
-            ChunkCompression::None => None,
-            ChunkCompression::Zstd => Some(Compression::Zstd),
-            ChunkCompression::Lz4 => Some(Compression::Lz4),
-        };
-        let writer = WriteOptions::new()
-            .compression(compression)
-            .compression_level(options.compression_level)
-            .compression_threads(options.compression_threads)
-            .chunk_size(Some(options.chunk_size_bytes))
-            .profile(options.profile.clone())
-            .library(format!("driftfuse-mcap {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::with_capacity(1 << 20, tmp))
-            .map_err(|source| WriteError::Mcap {
-                path: path.clone(),
-                what: "header".into(),
-                source,
-            })?;
+        let library = format!("driftfuse-mcap {}", env!("CARGO_PKG_VERSION"));
+        let writer = RawWriter::new(
+            BufWriter::with_capacity(1 << 20, tmp),
+            options.compression,
+            options.compression_level,
+            options.chunk_size_bytes,
+            &options.profile,
+            &library,
+        )
+        .map_err(|f| fault(&path, "header", f))?;
         Ok(Self {
             path,
             inner: Some(writer),
@@ -195,16 +210,17 @@ impl McapFileWriter {
         &self.path
     }
 
-    fn writer(&mut self) -> &mut Writer<BufWriter<NamedTempFile>> {
+    fn writer(&mut self) -> (&Path, &mut RawWriter<BufWriter<NamedTempFile>>) {
         // `inner` is only taken by `finish`, which consumes `self`.
         match self.inner.as_mut() {
-            Some(w) => w,
+            Some(w) => (&self.path, w),
             None => unreachable!("McapFileWriter used after finish"),
         }
     }
 
     /// Registers a channel on `topic` with `message_encoding` (`json`, `cdr`, ...), its schema
-    /// (or none) and channel metadata (e.g. `unit`).
+    /// (or none) and channel metadata (e.g. `unit`). A schema or channel with the content of
+    /// one registered before gets that one's id.
     pub fn add_channel(
         &mut self,
         topic: &str,
@@ -212,26 +228,16 @@ impl McapFileWriter {
         schema: Option<SchemaDef<'_>>,
         metadata: &BTreeMap<String, String>,
     ) -> Result<ChannelId, WriteError> {
-        let path = self.path.clone();
-        let w = self.writer();
+        let (path, w) = self.writer();
         let schema_id = match schema {
-            Some(s) => {
-                w.add_schema(s.name, s.encoding, s.data)
-                    .map_err(|source| WriteError::Mcap {
-                        path: path.clone(),
-                        what: format!("schema {}", s.name),
-                        source,
-                    })?
-            }
+            Some(s) => w
+                .add_schema(s.content())
+                .map_err(|f| fault(path, &format!("schema {}", s.name), f))?,
             None => 0,
         };
         let id = w
-            .add_channel(schema_id, topic, message_encoding, metadata)
-            .map_err(|source| WriteError::Mcap {
-                path,
-                what: format!("channel {topic}"),
-                source,
-            })?;
+            .add_channel(channel(schema_id, topic, message_encoding, metadata))
+            .map_err(|f| fault(path, &format!("channel {topic}"), f))?;
         self.sequences.entry(id).or_insert(0);
         Ok(ChannelId(id))
     }
@@ -243,14 +249,9 @@ impl McapFileWriter {
         id: u16,
         schema: SchemaDef<'_>,
     ) -> Result<u16, WriteError> {
-        let path = self.path.clone();
-        self.writer()
-            .add_schema_with_id(id, schema.name, schema.encoding, schema.data)
-            .map_err(|source| WriteError::Mcap {
-                path,
-                what: format!("schema {} (id {id})", schema.name),
-                source,
-            })
+        let (path, w) = self.writer();
+        w.add_schema_with_id(id, schema.content())
+            .map_err(|f| fault(path, &format!("schema {} (id {id})", schema.name), f))
     }
 
     /// Registers a channel under its id in another file, on a schema registered with
@@ -263,15 +264,10 @@ impl McapFileWriter {
         message_encoding: &str,
         metadata: &BTreeMap<String, String>,
     ) -> Result<ChannelId, WriteError> {
-        let path = self.path.clone();
-        let id = self
-            .writer()
-            .add_channel_with_id(id, schema_id, topic, message_encoding, metadata)
-            .map_err(|source| WriteError::Mcap {
-                path,
-                what: format!("channel {topic} (id {id})"),
-                source,
-            })?;
+        let (path, w) = self.writer();
+        let id = w
+            .add_channel_with_id(id, channel(schema_id, topic, message_encoding, metadata))
+            .map_err(|f| fault(path, &format!("channel {topic} (id {id})"), f))?;
         self.sequences.entry(id).or_insert(0);
         Ok(ChannelId(id))
     }
@@ -285,20 +281,15 @@ impl McapFileWriter {
         media_type: &str,
         data: &[u8],
     ) -> Result<(), WriteError> {
-        let path = self.path.clone();
-        self.writer()
-            .attach(&mcap::Attachment {
-                log_time: log_time_ns,
-                create_time: create_time_ns,
-                name: name.to_string(),
-                media_type: media_type.to_string(),
-                data: std::borrow::Cow::Borrowed(data),
-            })
-            .map_err(|source| WriteError::Mcap {
-                path,
-                what: format!("attachment {name}"),
-                source,
-            })
+        let (path, w) = self.writer();
+        w.attachment(&records::Attachment {
+            log_time_ns,
+            create_time_ns,
+            name,
+            media_type,
+            data,
+        })
+        .map_err(|f| fault(path, &format!("attachment {name}"), f))
     }
 
     /// Writes one message with an explicit sequence number.
@@ -310,23 +301,15 @@ impl McapFileWriter {
         publish_time_ns: u64,
         data: &[u8],
     ) -> Result<(), WriteError> {
-        let header = MessageHeader {
+        let header = records::MessageHeader {
             channel_id: channel.0,
             sequence,
-            log_time: log_time_ns,
-            publish_time: publish_time_ns,
+            log_time_ns,
+            publish_time_ns,
         };
-        let path = &self.path;
-        let w = match self.inner.as_mut() {
-            Some(w) => w,
-            None => unreachable!("McapFileWriter used after finish"),
-        };
-        w.write_to_known_channel(&header, data)
-            .map_err(|source| WriteError::Mcap {
-                path: path.clone(),
-                what: format!("message on channel {}", channel.0),
-                source,
-            })?;
+        let (path, w) = self.writer();
+        w.message(&header, data)
+            .map_err(|f| fault(path, &format!("message on channel {}", channel.0), f))?;
         self.message_count += 1;
         Ok(())
     }
@@ -361,32 +344,21 @@ impl McapFileWriter {
         name: &str,
         entries: &BTreeMap<String, String>,
     ) -> Result<(), WriteError> {
-        let path = self.path.clone();
-        self.writer()
-            .write_metadata(&Metadata {
-                name: name.to_string(),
-                metadata: entries.clone(),
-            })
-            .map_err(|source| WriteError::Mcap {
-                path,
-                what: format!("metadata {name}"),
-                source,
-            })
+        let (path, w) = self.writer();
+        w.metadata(name, entries)
+            .map_err(|f| fault(path, &format!("metadata {name}"), f))
     }
 
     /// Writes the summary and footer, flushes, and renames the file into place.
     pub fn finish(mut self) -> Result<WriteSummary, WriteError> {
         let path = self.path.clone();
-        let mut w = match self.inner.take() {
+        let w = match self.inner.take() {
             Some(w) => w,
             None => unreachable!("McapFileWriter finished twice"),
         };
-        w.finish().map_err(|source| WriteError::Mcap {
-            path: path.clone(),
-            what: "summary and footer".into(),
-            source,
-        })?;
-        let buf = w.into_inner();
+        let buf = w
+            .finish()
+            .map_err(|f| fault(&path, "summary and footer", f))?;
         let tmp = buf.into_inner().map_err(|e| WriteError::Persist {
             path: path.clone(),
             source: e.into_error(),
@@ -407,6 +379,57 @@ impl McapFileWriter {
             message_count: self.message_count,
         })
     }
+}
+
+impl SchemaDef<'_> {
+    fn content(&self) -> records::Schema {
+        records::Schema {
+            name: self.name.to_string(),
+            encoding: self.encoding.to_string(),
+            data: self.data.to_vec(),
+        }
+    }
+}
+
+fn channel(
+    schema_id: u16,
+    topic: &str,
+    message_encoding: &str,
+    metadata: &BTreeMap<String, String>,
+) -> records::Channel {
+    records::Channel {
+        schema_id,
+        topic: topic.to_string(),
+        message_encoding: message_encoding.to_string(),
+        metadata: metadata.clone(),
+    }
+}
+
+/// The public error for a writer fault on `what` in the file for `path`.
+fn fault(path: &Path, what: &str, f: Fault) -> WriteError {
+    let path = path.to_path_buf();
+    let what = what.to_string();
+    let why = match f {
+        Fault::Io(source) => return WriteError::Io { path, what, source },
+        Fault::Failed => return WriteError::AfterFailure { path, what },
+        Fault::UnknownChannel(channel) => return WriteError::UnknownChannel { path, channel },
+        Fault::TooLong => {
+            "a string, map or byte array is longer than MCAP's 4 GiB length field".into()
+        }
+        Fault::SchemaIdZero => "schema id 0 means 'no schema'; give an id from 1 to 65535".into(),
+        Fault::UnknownSchema(id) => {
+            format!("schema id {id} is not registered; register it with add_schema_with_id first")
+        }
+        Fault::ConflictingSchema(id) => {
+            format!("schema id {id} is already registered with other content")
+        }
+        Fault::ConflictingChannel(id) => {
+            format!("channel id {id} is already registered with other content")
+        }
+        Fault::TooManySchemas => "all 65535 schema ids are taken".into(),
+        Fault::TooManyChannels => "all 65536 channel ids are taken".into(),
+    };
+    WriteError::Refused { path, what, why }
 }
 
 /// Serializer for ROS 2 CDR messages (little-endian, with the `00 01 00 00` encapsulation
