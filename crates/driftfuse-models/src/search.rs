@@ -50,9 +50,9 @@ pub enum Pruning {
     /// Successive halving over folds and iterations (the default): each round's candidates
     /// (at least [`PRUNE_MIN_CANDIDATES`], with 3 folds or more) are scored on two of the folds
     /// first ([`rung_folds`]), each warm-started solve there within an iteration budget
-    /// ([`RUNG_BUDGET_FACTOR`]), and only the best third of them (at least 3) on the others,
-    /// their rung solves that stopped at the budget finished; a candidate that stopped at the
-    /// rung keeps its rung score in the table ([`CvRow::scored_folds`], and
+    /// ([`RUNG_BUDGET_FACTOR`]), and only the best third of them (at least [`RUNG_KEEP`]) on
+    /// the others, their rung solves that stopped at the budget finished; a candidate that
+    /// stopped at the rung keeps its rung score in the table ([`CvRow::scored_folds`], and
     /// [`CvRow::capped_folds`] where it was scored on a solve stopped at the budget) and
     /// cannot be chosen.
     #[default]
@@ -63,6 +63,9 @@ pub enum Pruning {
 
 /// Fewest candidates in a round that [`Pruning::Halving`] prunes.
 pub const PRUNE_MIN_CANDIDATES: usize = 6;
+
+/// Fewest candidates a halving round keeps for every fold.
+pub const RUNG_KEEP: usize = 3;
 
 /// A rung solve may take this many times the iterations of the solve it is warm-started
 /// from (at least [`RUNG_BUDGET_MIN_PER_ROW`] per training row); past that it is scored on the

@@ -27,7 +27,7 @@ use ndarray::{Array2, ArrayView1, ArrayView2, Axis};
 use super::{
     blocked_folds, candidates, cross, grid_axes, grow_at_edges, rung_folds, Candidate, CvRow, Fold,
     FoldSummary, Pruning, SearchMethod, SearchReport, SearchSpec, SvrDefaults,
-    PRUNE_MIN_CANDIDATES, RUNG_BUDGET_FACTOR, RUNG_BUDGET_MIN_PER_ROW,
+    PRUNE_MIN_CANDIDATES, RUNG_BUDGET_FACTOR, RUNG_BUDGET_MIN_PER_ROW, RUNG_KEEP,
 };
 use crate::standardize::Standardizer;
 use crate::svr::smo::{self, RbfKernel, SmoSettings};
@@ -221,16 +221,17 @@ pub(super) struct Scored {
     pub(super) capped: Vec<Vec<bool>>,
 }
 
-/// Validation SSE of every candidate on the folds `ids`; with `budgeted` (a halving rung) each
-/// warm-started SMO solve stops at its budget ([`RUNG_BUDGET_FACTOR`]). New solutions are added
-/// to `warm` in task order; `observer` hears of every finished solve.
+/// Validation SSE of every candidate `i` on its folds `want[i]` (NaN elsewhere), one task per
+/// (fold, gamma) that has any; with `budgeted` (a halving rung) each warm-started SMO solve
+/// stops at its budget ([`RUNG_BUDGET_FACTOR`]). New solutions are added to `warm` in task
+/// order; `observer` hears of every finished solve.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn score(
     base: &SvrParams,
     cands: &[Candidate],
     folds: &[Fold],
     prepared: &[PreparedFold],
-    ids: &[usize],
+    want: &[Vec<usize>],
     budgeted: bool,
     y: ArrayView1<f64>,
     warm: &mut WarmStarts,
@@ -258,11 +259,14 @@ pub(super) fn score(
         }
     }
     let mut tasks = Vec::new();
-    for &fold in ids {
+    for fold in 0..folds.len() {
         for &gamma in &gammas {
             let mut idx: Vec<usize> = (0..cands.len())
-                .filter(|&i| cands[i].gamma.to_bits() == gamma.to_bits())
+                .filter(|&i| cands[i].gamma.to_bits() == gamma.to_bits() && want[i].contains(&fold))
                 .collect();
+            if idx.is_empty() {
+                continue;
+            }
             idx.sort_by(|&a, &b| {
                 cands[a]
                     .c
@@ -282,7 +286,7 @@ pub(super) fn score(
         .map(|f| f.valid.clone().map(|i| y[i]).collect())
         .collect();
     let warm_ref = &*warm;
-    counts.total += cands.len() * ids.len();
+    counts.total += want.iter().map(Vec::len).sum::<usize>();
     let (before, total) = (counts.done, counts.total);
     observer.search_progress(before, total);
     let finished = std::sync::atomic::AtomicUsize::new(before);
@@ -538,10 +542,22 @@ impl Search<'_, '_, '_> {
         self.folds.len()
     }
 
+    /// Every candidate on the folds `ids`.
     fn score(
         &mut self,
         cands: &[Candidate],
         ids: &[usize],
+        budgeted: bool,
+    ) -> Result<Scored, ModelError> {
+        let want = vec![ids.to_vec(); cands.len()];
+        self.score_on(cands, &want, budgeted)
+    }
+
+    /// Candidate `i` on its folds `want[i]`, all in one parallel batch.
+    fn score_on(
+        &mut self,
+        cands: &[Candidate],
+        want: &[Vec<usize>],
         budgeted: bool,
     ) -> Result<Scored, ModelError> {
         score(
@@ -549,7 +565,7 @@ impl Search<'_, '_, '_> {
             cands,
             &self.folds,
             &self.prepared,
-            ids,
+            want,
             budgeted,
             self.y,
             &mut self.warm,
@@ -595,12 +611,11 @@ impl Search<'_, '_, '_> {
     }
 
     /// The rung: every candidate on two folds, each solve within its budget; then the best
-    /// third on the rest, and their rung solves that stopped at the budget finished.
+    /// third (at least [`RUNG_KEEP`]) on the rest, their rung solves that stopped at the
+    /// budget finished in the same batch.
     fn halving_round(&mut self, cands: &[Candidate]) -> Result<Vec<CvRow>, ModelError> {
         let k = self.k();
-        let all: Vec<usize> = (0..k).collect();
         let rung = rung_folds(k);
-        let rest: Vec<usize> = all.iter().copied().filter(|f| !rung.contains(f)).collect();
         let r0 = self.score(cands, &rung, true)?;
         let mut table: Vec<CvRow> = cands
             .iter()
@@ -609,38 +624,46 @@ impl Search<'_, '_, '_> {
             .collect();
         let mut order: Vec<usize> = (0..cands.len()).collect();
         order.sort_by(|&a, &b| table[a].rmse.total_cmp(&table[b].rmse).then(a.cmp(&b)));
-        let mut keep: Vec<usize> = order[..cands.len().div_ceil(3).max(3)].to_vec();
+        let mut keep: Vec<usize> = order[..cands.len().div_ceil(3).max(RUNG_KEEP)].to_vec();
         keep.sort_unstable();
-        let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
-        let r1 = self.score(&kept, &rest, false)?;
-        let mut sse: Vec<Vec<f64>> = keep
-            .iter()
-            .zip(&r1.sse)
-            .map(|(&i, s1)| {
-                let mut s = r0.sse[i].clone();
-                for &f in &rest {
-                    s[f] = s1[f];
-                }
-                s
-            })
-            .collect();
-        for &f in &rung {
-            // Continued from the point each stopped at (its own solution is its warm start).
-            let again: Vec<usize> = (0..keep.len()).filter(|&q| r0.capped[keep[q]][f]).collect();
-            if again.is_empty() {
-                continue;
-            }
-            let cs: Vec<Candidate> = again.iter().map(|&q| kept[q]).collect();
-            let r2 = self.score(&cs, &[f], false)?;
-            for (w, &q) in again.iter().enumerate() {
-                sse[q][f] = r2.sse[w][f];
-            }
-        }
+        let mut sse = r0.sse;
+        self.finish_survivors(cands, &keep, &rung, &mut sse, &r0.capped)?;
+        let all: Vec<usize> = (0..k).collect();
         let none = vec![false; k];
-        for (q, &i) in keep.iter().enumerate() {
-            table[i] = self.row(&cands[i], &sse[q], &all, &none);
+        for &i in &keep {
+            table[i] = self.row(&cands[i], &sse[i], &all, &none);
         }
         Ok(table)
+    }
+
+    /// Scores the survivors `alive` on the folds the rung did not reach and finishes their
+    /// rung solves that stopped at the budget (each continued from the point it stopped at:
+    /// its own solution is its nearest warm start), all in one parallel batch. Finishing them
+    /// fold by fold, after the rest, left one core idle: one (fold, gamma) task at a time.
+    fn finish_survivors(
+        &mut self,
+        cands: &[Candidate],
+        alive: &[usize],
+        reached: &[usize],
+        sse: &mut [Vec<f64>],
+        capped: &[Vec<bool>],
+    ) -> Result<(), ModelError> {
+        let kept: Vec<Candidate> = alive.iter().map(|&i| cands[i]).collect();
+        let want: Vec<Vec<usize>> = alive
+            .iter()
+            .map(|&i| {
+                (0..self.k())
+                    .filter(|f| !reached.contains(f) || capped[i][*f])
+                    .collect()
+            })
+            .collect();
+        let r = self.score_on(&kept, &want, false)?;
+        for (q, &i) in alive.iter().enumerate() {
+            for &f in &want[q] {
+                sse[i][f] = r.sse[q][f];
+            }
+        }
+        Ok(())
     }
 }
 
@@ -766,7 +789,7 @@ mod tests {
             &grid(),
             &folds,
             &prepared,
-            &ids,
+            &vec![ids; grid().len()],
             false,
             y.view(),
             warm,
