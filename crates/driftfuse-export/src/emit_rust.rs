@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::emit_c::{dot_lines, gate_lines, term_statement, Lang};
-use crate::lower::{op_char, Body, Combine, FeatureDag, ModelIr};
+use crate::lower::{op_char, Body, Combine, FeatureDag, Member, ModelIr, Term};
 use crate::num::{approx, rust_lit};
 use crate::Header;
 use driftfuse_features::GraphNode;
@@ -32,18 +32,7 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
         let _ = writeln!(out, "// inputs: {}", cols.join(", "));
     }
     match &f.body {
-        Body::Poly(terms) => {
-            let used = terms.iter().any(|t| !t.factors.is_empty());
-            let x = if used { "x" } else { "_x" };
-            let _ = writeln!(out, "fn {name}({x}: &[f64; {n}]) -> f64 {{");
-            // driftfuse: Σ_k c_k · Π_f x_f^p_f, the product folded from 1.0 and the sum an
-            // iterator sum (which starts from -0.0).
-            out.push_str("    let mut s: f64 = -0.0;\n");
-            for t in terms {
-                let _ = writeln!(out, "    {} // {}", term_statement(t, rust_lit), t.text);
-            }
-            out.push_str("    s\n}\n\n");
-        }
+        Body::Poly(terms) => poly_fn(out, &name, n, terms),
         Body::Svr {
             mean,
             std,
@@ -51,30 +40,80 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
             dual,
             neg_gamma,
             bias,
-        } => {
-            let d = mean.len();
-            let up = name.to_ascii_uppercase();
-            if sv.is_empty() || d == 0 {
-                let _ = writeln!(
-                    out,
-                    "fn {name}(_x: &[f64; {n}]) -> f64 {{\n    {} // no support vectors: the bias\n}}\n",
-                    rust_lit(*bias)
-                );
-                return;
-            }
-            let nsv = sv.len();
-            list(out, &format!("static {up}_MEAN: [f64; {d}]"), mean, 4);
-            list(out, &format!("static {up}_STD: [f64; {d}]"), std, 4);
-            let _ = writeln!(out, "static {up}_SV: [[f64; {d}]; {nsv}] = [");
-            for v in sv {
-                let items: Vec<String> = v.iter().map(|&x| rust_lit(x)).collect();
-                let _ = writeln!(out, "    [{}],", items.join(", "));
-            }
-            out.push_str("];\n");
-            list(out, &format!("static {up}_DUAL: [f64; {nsv}]"), dual, 4);
-            let _ = write!(
-                out,
-                "fn {name}(x: &[f64; {n}]) -> f64 {{
+        } => svr_fn(
+            out,
+            &name,
+            n,
+            SvrParts {
+                mean,
+                std,
+                sv,
+                dual,
+                neg_gamma: *neg_gamma,
+                bias: *bias,
+            },
+        ),
+        Body::Fusion { members, combine } => fusion_fn(out, &name, n, members, combine),
+    }
+}
+
+/// A polynomial: Σ_k c_k · Π_f x_f^p_f.
+fn poly_fn(out: &mut String, name: &str, n: usize, terms: &[Term]) {
+    let used = terms.iter().any(|t| !t.factors.is_empty());
+    let x = if used { "x" } else { "_x" };
+    let _ = writeln!(out, "fn {name}({x}: &[f64; {n}]) -> f64 {{");
+    // driftfuse: Σ_k c_k · Π_f x_f^p_f, the product folded from 1.0 and the sum an
+    // iterator sum (which starts from -0.0).
+    out.push_str("    let mut s: f64 = -0.0;\n");
+    for t in terms {
+        let _ = writeln!(out, "    {} // {}", term_statement(t, rust_lit), t.text);
+    }
+    out.push_str("    s\n}\n\n");
+}
+
+/// The pieces of an SVR body the emitter writes out.
+struct SvrParts<'a> {
+    mean: &'a [f64],
+    std: &'a [f64],
+    sv: &'a [Vec<f64>],
+    dual: &'a [f64],
+    neg_gamma: f64,
+    bias: f64,
+}
+
+/// An SVR: its tables as statics, then standardization and the kernel sum in order.
+fn svr_fn(out: &mut String, name: &str, n: usize, p: SvrParts<'_>) {
+    let SvrParts {
+        mean,
+        std,
+        sv,
+        dual,
+        neg_gamma,
+        bias,
+    } = p;
+    let d = mean.len();
+    let up = name.to_ascii_uppercase();
+    if sv.is_empty() || d == 0 {
+        let _ = writeln!(
+            out,
+            "fn {name}(_x: &[f64; {n}]) -> f64 {{\n    {} // no support vectors: the bias\n}}\n",
+            rust_lit(bias)
+        );
+        return;
+    }
+    let nsv = sv.len();
+    list(out, &format!("static {up}_MEAN: [f64; {d}]"), mean, 4);
+    list(out, &format!("static {up}_STD: [f64; {d}]"), std, 4);
+    let _ = writeln!(out, "static {up}_SV: [[f64; {d}]; {nsv}] = [");
+    for v in sv {
+        let items: Vec<String> = v.iter().map(|&x| rust_lit(x)).collect();
+        let _ = writeln!(out, "    [{}],", items.join(", "));
+    }
+    out.push_str("];\n");
+    list(out, &format!("static {up}_DUAL: [f64; {nsv}]"), dual, 4);
+    let _ = write!(
+        out,
+        "fn {name}(x: &[f64; {n}]) -> f64 {{
     // standardize as in training: z = (x - mean) / std
     let mut z = [0.0f64; {d}];
     for j in 0..{d} {{
@@ -95,58 +134,58 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
 }}
 
 ",
-                ng = rust_lit(*neg_gamma),
-                nga = approx(*neg_gamma),
-                b = rust_lit(*bias),
-                ba = approx(*bias),
+        ng = rust_lit(neg_gamma),
+        nga = approx(neg_gamma),
+        b = rust_lit(bias),
+        ba = approx(bias),
+    );
+}
+
+/// A fusion: every member's output, then the weighted sum, the stacker or the gate.
+fn fusion_fn(out: &mut String, name: &str, n: usize, members: &[Member], combine: &Combine) {
+    let used = members.iter().any(|m| !m.cols.is_empty());
+    let x = if used { "x" } else { "_x" };
+    let _ = writeln!(out, "fn {name}({x}: &[f64; {n}]) -> f64 {{");
+    out.push_str("    let p = [\n");
+    for m in members {
+        let args: Vec<String> = m.cols.iter().map(|c| format!("x[{c}]")).collect();
+        let _ = writeln!(
+            out,
+            "        f{}(&[{}]), // {}",
+            m.func,
+            args.join(", "),
+            m.name
+        );
+    }
+    out.push_str("    ];\n");
+    match combine {
+        Combine::Weights(w) => {
+            out.push_str(
+                "    // weighted sum in the order of ndarray's dot (8 partial sums from 8 members on)\n    let mut s = 0.0f64;\n",
             );
+            for line in dot_lines(w, rust_lit, "let mut ") {
+                let _ = writeln!(out, "    {line}");
+            }
+            for (m, &wk) in members.iter().zip(w) {
+                let _ = writeln!(out, "    // weight of {}: {}", m.name, approx(wk));
+            }
+            out.push_str("    s\n");
         }
-        Body::Fusion { members, combine } => {
-            let used = members.iter().any(|m| !m.cols.is_empty());
-            let x = if used { "x" } else { "_x" };
-            let _ = writeln!(out, "fn {name}({x}: &[f64; {n}]) -> f64 {{");
-            out.push_str("    let p = [\n");
-            for m in members {
-                let args: Vec<String> = m.cols.iter().map(|c| format!("x[{c}]")).collect();
-                let _ = writeln!(
-                    out,
-                    "        f{}(&[{}]), // {}",
-                    m.func,
-                    args.join(", "),
-                    m.name
-                );
+        Combine::Stacker(s) => {
+            let _ = writeln!(out, "    // stacker over the member outputs\n    f{s}(&p)");
+        }
+        Combine::Gated {
+            weights,
+            halve_at,
+            ranges,
+        } => {
+            out.push_str("    let mut s = 0.0f64;\n");
+            for line in gate_lines(weights, *halve_at, ranges, Lang::Rust) {
+                let _ = writeln!(out, "    {line}");
             }
-            out.push_str("    ];\n");
-            match combine {
-                Combine::Weights(w) => {
-                    out.push_str(
-                        "    // weighted sum in the order of ndarray's dot (8 partial sums from 8 members on)\n    let mut s = 0.0f64;\n",
-                    );
-                    for line in dot_lines(w, rust_lit, "let mut ") {
-                        let _ = writeln!(out, "    {line}");
-                    }
-                    for (m, &wk) in members.iter().zip(w) {
-                        let _ = writeln!(out, "    // weight of {}: {}", m.name, approx(wk));
-                    }
-                    out.push_str("    s\n");
-                }
-                Combine::Stacker(s) => {
-                    let _ = writeln!(out, "    // stacker over the member outputs\n    f{s}(&p)");
-                }
-                Combine::Gated {
-                    weights,
-                    halve_at,
-                    ranges,
-                } => {
-                    out.push_str("    let mut s = 0.0f64;\n");
-                    for line in gate_lines(weights, *halve_at, ranges, Lang::Rust) {
-                        let _ = writeln!(out, "    {line}");
-                    }
-                }
-            }
-            out.push_str("}\n\n");
         }
     }
+    out.push_str("}\n\n");
 }
 
 /// The whole Rust module.
