@@ -437,57 +437,7 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
         }
     );
     if let Some(d) = dag {
-        let ns = d.signals.len();
-        let _ = writeln!(o, "#define DRIFTFUSE_{up}_N_SIGNALS {ns}");
-        let _ = writeln!(o, "#define DRIFTFUSE_{up}_PERIOD_NS {}LL", d.period.as_ns());
-        let _ = writeln!(
-            o,
-            "typedef struct {{\n    int64_t count, sx, sxx;\n    double sy, sxy, y0;\n    int have_y0;\n}} df_{id}_sums;"
-        );
-        o.push_str("/* Derivation state: one per gyro; initialise with driftfuse_");
-        let _ = writeln!(o, "{id}_init. */\ntypedef struct {{");
-        o.push_str("    int64_t k; /* grid bins since the first present bin, -1 before it */\n");
-        for (i, n) in d.nodes.iter().enumerate() {
-            match n {
-                GraphNode::Slope { bins: width, .. } => {
-                    let _ = writeln!(o, "    df_{id}_sums sums{i};\n    double ring{i}[{width}];");
-                }
-                GraphNode::Lag { bins: m, .. } => {
-                    let _ = writeln!(o, "    double lag{i}[{m}];");
-                }
-                GraphNode::FromStart(_) => {
-                    let _ = writeln!(
-                        o,
-                        "    double ref{i}; /* first defined value, NaN before */"
-                    );
-                }
-                _ => {}
-            }
-        }
-        let _ = writeln!(o, "}} driftfuse_{id}_state;");
-        let _ = writeln!(o, "void driftfuse_{id}_init(driftfuse_{id}_state *st);");
-        let _ = writeln!(
-            o,
-            "/* One grid bin: s[] = each signal's bin value (NaN: bin dropped by the gap policy).\n * Returns 1 and fills x[] when every feature is defined, else 0 (warm-up, holes). */\nint driftfuse_{id}_update(driftfuse_{id}_state *st, const double s[DRIFTFUSE_{up}_N_SIGNALS], double x[DRIFTFUSE_{up}_N_FEATURES]);"
-        );
-        let _ = writeln!(
-            o,
-            "/* update + predict: returns 1 and sets *bias_dph when defined, else 0. */\nint driftfuse_{id}_step(driftfuse_{id}_state *st, const double s[DRIFTFUSE_{up}_N_SIGNALS], double *bias_dph);"
-        );
-        let names: Vec<String> = d.signals.iter().map(|s| c_string(s)).collect();
-        let _ = writeln!(
-            o,
-            "extern const char *const driftfuse_{id}_signal_names[DRIFTFUSE_{up}_N_SIGNALS];"
-        );
-        let _ = writeln!(
-            o,
-            "extern const char *const driftfuse_{id}_feature_names[DRIFTFUSE_{up}_N_FEATURES];\n"
-        );
-        let _ = writeln!(
-            o,
-            "const char *const driftfuse_{id}_signal_names[DRIFTFUSE_{up}_N_SIGNALS] = {{{}}};",
-            names.join(", ")
-        );
+        state_interface(o, id, &up, d);
     } else if nf > 0 {
         let _ = writeln!(
             o,
@@ -526,6 +476,62 @@ pub(crate) fn emit(h: &Header, ir: &ModelIr, dag: Option<&FeatureDag>) -> String
     c.out
 }
 
+/// The derivation's part of the interface: its sizes, the state struct, init, update and step,
+/// and the signal names.
+fn state_interface(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
+    let ns = d.signals.len();
+    let _ = writeln!(o, "#define DRIFTFUSE_{up}_N_SIGNALS {ns}");
+    let _ = writeln!(o, "#define DRIFTFUSE_{up}_PERIOD_NS {}LL", d.period.as_ns());
+    let _ = writeln!(
+        o,
+        "typedef struct {{\n    int64_t count, sx, sxx;\n    double sy, sxy, y0;\n    int have_y0;\n}} df_{id}_sums;"
+    );
+    o.push_str("/* Derivation state: one per gyro; initialise with driftfuse_");
+    let _ = writeln!(o, "{id}_init. */\ntypedef struct {{");
+    o.push_str("    int64_t k; /* grid bins since the first present bin, -1 before it */\n");
+    for (i, n) in d.nodes.iter().enumerate() {
+        match n {
+            GraphNode::Slope { bins: width, .. } => {
+                let _ = writeln!(o, "    df_{id}_sums sums{i};\n    double ring{i}[{width}];");
+            }
+            GraphNode::Lag { bins: m, .. } => {
+                let _ = writeln!(o, "    double lag{i}[{m}];");
+            }
+            GraphNode::FromStart(_) => {
+                let _ = writeln!(
+                    o,
+                    "    double ref{i}; /* first defined value, NaN before */"
+                );
+            }
+            _ => {}
+        }
+    }
+    let _ = writeln!(o, "}} driftfuse_{id}_state;");
+    let _ = writeln!(o, "void driftfuse_{id}_init(driftfuse_{id}_state *st);");
+    let _ = writeln!(
+        o,
+        "/* One grid bin: s[] = each signal's bin value (NaN: bin dropped by the gap policy).\n * Returns 1 and fills x[] when every feature is defined, else 0 (warm-up, holes). */\nint driftfuse_{id}_update(driftfuse_{id}_state *st, const double s[DRIFTFUSE_{up}_N_SIGNALS], double x[DRIFTFUSE_{up}_N_FEATURES]);"
+    );
+    let _ = writeln!(
+        o,
+        "/* update + predict: returns 1 and sets *bias_dph when defined, else 0. */\nint driftfuse_{id}_step(driftfuse_{id}_state *st, const double s[DRIFTFUSE_{up}_N_SIGNALS], double *bias_dph);"
+    );
+    let names: Vec<String> = d.signals.iter().map(|s| c_string(s)).collect();
+    let _ = writeln!(
+        o,
+        "extern const char *const driftfuse_{id}_signal_names[DRIFTFUSE_{up}_N_SIGNALS];"
+    );
+    let _ = writeln!(
+        o,
+        "extern const char *const driftfuse_{id}_feature_names[DRIFTFUSE_{up}_N_FEATURES];\n"
+    );
+    let _ = writeln!(
+        o,
+        "const char *const driftfuse_{id}_signal_names[DRIFTFUSE_{up}_N_SIGNALS] = {{{}}};",
+        names.join(", ")
+    );
+}
+
 /// The feature derivation in C: the helpers its nodes need, the state's init and the per-bin
 /// update (with the step that predicts from it).
 fn emit_state(o: &mut String, id: &str, up: &str, d: &FeatureDag) {
@@ -545,9 +551,24 @@ fn emit_helpers(o: &mut String, id: &str, d: &FeatureDag) {
         .any(|n| matches!(n, GraphNode::Powi(_, p) if p.unsigned_abs() > INLINE_POWER));
     o.push_str("\n/* ---- feature derivation ---- */\n\n");
     if big_pow {
-        let _ = writeln!(
-            o,
-            "/* x^b by repeated squaring, in the order of Rust's powi. */
+        c_powi(o, id);
+    }
+    if has_slope {
+        c_slope(o, id);
+    }
+    if has_lag {
+        c_lag(o, id);
+    }
+    if has_from_start {
+        c_from_start(o, id);
+    }
+}
+
+/// `df_ID_powi`: x^b by repeated squaring, in the order of Rust's `powi`.
+fn c_powi(o: &mut String, id: &str) {
+    let _ = writeln!(
+        o,
+        "/* x^b by repeated squaring, in the order of Rust's powi. */
 static double df_{id}_powi(double a, int32_t b)
 {{
     uint32_t n = b < 0 ? 0u - (uint32_t)b : (uint32_t)b;
@@ -563,12 +584,15 @@ static double df_{id}_powi(double a, int32_t b)
     return b < 0 ? 1.0 / r : r;
 }}
 "
-        );
-    }
-    if has_slope {
-        let _ = writeln!(
-            o,
-            "static const df_{id}_sums df_{id}_sums0 = {{0, 0, 0, 0.0, 0.0, 0.0, 0}};
+    );
+}
+
+/// `df_ID_sums_add` and `df_ID_slope`: a least-squares slope over a ring of bins, from
+/// running sums.
+fn c_slope(o: &mut String, id: &str) {
+    let _ = writeln!(
+        o,
+        "static const df_{id}_sums df_{id}_sums0 = {{0, 0, 0, 0.0, 0.0, 0.0, 0}};
 
 static void df_{id}_sums_add(df_{id}_sums *s, int64_t x, double y)
 {{
@@ -624,12 +648,14 @@ static double df_{id}_slope(df_{id}_sums *s, double *ring, int64_t width, int64_
     return NAN;
 }}
 "
-        );
-    }
-    if has_lag {
-        let _ = writeln!(
-            o,
-            "/* The value m bins earlier (NaN for the first m bins). */
+    );
+}
+
+/// `df_ID_lag`: the value `m` bins back, from a ring.
+fn c_lag(o: &mut String, id: &str) {
+    let _ = writeln!(
+        o,
+        "/* The value m bins earlier (NaN for the first m bins). */
 static double df_{id}_lag(double *ring, int64_t m, int64_t k, double a)
 {{
     int64_t slot = k % m;
@@ -638,12 +664,14 @@ static double df_{id}_lag(double *ring, int64_t m, int64_t k, double a)
     return k >= m ? out : NAN;
 }}
 "
-        );
-    }
-    if has_from_start {
-        let _ = writeln!(
-            o,
-            "/* a minus its first defined value (NaN before it). */
+    );
+}
+
+/// `df_ID_from_start`: the difference from the first defined value.
+fn c_from_start(o: &mut String, id: &str) {
+    let _ = writeln!(
+        o,
+        "/* a minus its first defined value (NaN before it). */
 static double df_{id}_from_start(double *ref, double a)
 {{
     if (isnan(*ref) && isfinite(a))
@@ -651,8 +679,7 @@ static double df_{id}_from_start(double *ref, double a)
     return a - *ref;
 }}
 "
-        );
-    }
+    );
 }
 
 /// `driftfuse_ID_init`: every ring NaN, every slope's sums empty, `k = -1`.

@@ -255,8 +255,20 @@ fn emit_helpers(o: &mut String, d: &FeatureDag) {
         d.period.as_ns()
     );
     if has_slope {
-        o.push_str(
-            "#[derive(Clone, Copy, Debug)]
+        rust_slope(o);
+    }
+    if d.nodes.iter().any(|n| matches!(n, GraphNode::FromStart(_))) {
+        rust_from_start(o);
+    }
+    if has_lag {
+        rust_lag(o);
+    }
+}
+
+/// `Sums` and `slope`: a least-squares slope over a ring of bins, from running sums.
+fn rust_slope(o: &mut String) {
+    o.push_str(
+        "#[derive(Clone, Copy, Debug)]
 struct Sums {
     count: i64,
     sx: i64,
@@ -321,11 +333,13 @@ fn slope(s: &mut Sums, ring: &mut [f64], need: i64, period_s: f64, k: i64, a: f6
 }
 
 ",
-        );
-    }
-    if d.nodes.iter().any(|n| matches!(n, GraphNode::FromStart(_))) {
-        o.push_str(
-            "/// `a` minus its first defined value (NaN before it).
+    );
+}
+
+/// `from_start`: the difference from the first defined value.
+fn rust_from_start(o: &mut String) {
+    o.push_str(
+        "/// `a` minus its first defined value (NaN before it).
 fn from_start(r: &mut f64, a: f64) -> f64 {
     if r.is_nan() && a.is_finite() {
         *r = a;
@@ -334,11 +348,13 @@ fn from_start(r: &mut f64, a: f64) -> f64 {
 }
 
 ",
-        );
-    }
-    if has_lag {
-        o.push_str(
-            "/// The value `ring.len()` bins earlier (NaN for the first bins).
+    );
+}
+
+/// `lag`: the value `ring.len()` bins back, from a ring.
+fn rust_lag(o: &mut String) {
+    o.push_str(
+        "/// The value `ring.len()` bins earlier (NaN for the first bins).
 fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
     let m = ring.len() as i64;
     let slot = (k % m) as usize;
@@ -352,8 +368,7 @@ fn lag(ring: &mut [f64], k: i64, a: f64) -> f64 {
 }
 
 ",
-        );
-    }
+    );
 }
 
 /// `struct FeatureState` (a ring per lag and slope, a reference per `from_start`) and `new`.
