@@ -246,6 +246,28 @@ fn header(
     for (i, f) in ir.funcs.iter().enumerate() {
         l.push(format!("  {}: {}", f.path, ir.formula_of(i)));
     }
+    derivation_lines(&mut l, run, opts, id, dag);
+    l.push(String::new());
+    match opts.lang {
+        Lang::C => l.push("Build: C99; no libm function is called (the kernel's exp is written out). Results match driftfuse bit for bit on any C library when compiled without FMA contraction (GCC -std=c99 does not contract; in GNU modes pass -ffp-contract=off).".into()),
+        Lang::Rust => l.push("Use: `#[path = \"this_file.rs\"] mod model;`, then model::predict(&x). No crates, no allocation, no libm call.".into()),
+    }
+    Header {
+        ident: id.to_string(),
+        sha256: model.sha256.clone(),
+        lines: l,
+    }
+}
+
+/// The header's feature-derivation section: what to call per grid bin, the signals in order,
+/// the gap policy to apply first; or that it was not exported.
+fn derivation_lines(
+    l: &mut Vec<String>,
+    run: &RunModels,
+    opts: &ExportOptions,
+    id: &str,
+    dag: Option<&FeatureDag>,
+) {
     match dag {
         Some(d) => {
             let (update, step) = match opts.lang {
@@ -291,16 +313,6 @@ fn header(
             l.push(String::new());
             l.push("Feature derivation: not exported (--model-only); compute the features as driftfuse derives them.".into());
         }
-    }
-    l.push(String::new());
-    match opts.lang {
-        Lang::C => l.push("Build: C99; no libm function is called (the kernel's exp is written out). Results match driftfuse bit for bit on any C library when compiled without FMA contraction (GCC -std=c99 does not contract; in GNU modes pass -ffp-contract=off).".into()),
-        Lang::Rust => l.push("Use: `#[path = \"this_file.rs\"] mod model;`, then model::predict(&x). No crates, no allocation, no libm call.".into()),
-    }
-    Header {
-        ident: id.to_string(),
-        sha256: model.sha256.clone(),
-        lines: l,
     }
 }
 
