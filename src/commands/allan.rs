@@ -695,6 +695,22 @@ fn table(
         );
     }
     let f = |v: Option<f64>| v.map(|x| format!("{x:.4e}")).unwrap_or_else(|| "-".into());
+    b_lines(&mut o, args, s);
+    ieee_lines(&mut o, c, note);
+    let _ = writeln!(
+        o,
+        "slope lines: Q {} urad, N {} deg/sqrt(h), K {} deg/h^1.5, R {} deg/h^2",
+        f(s.q_urad),
+        f(s.n_deg_rt_h),
+        f(s.k_deg_h_rt_h),
+        f(s.r_deg_h2)
+    );
+    o
+}
+
+/// The ranking B (the slope-line reading at the flat bottom), with its CI and why it ranks.
+fn b_lines(o: &mut String, args: &Args, s: &SlopeCoefficients) {
+    use std::fmt::Write as _;
     let pct = args.confidence * 100.0;
     match (s.b_deg_h, s.tau_read_s[2]) {
         (Some(b), Some(tau)) => {
@@ -730,6 +746,11 @@ fn table(
         o,
         "  why this B: on drifting curves the IEEE fit's R/K terms absorb the drift, so its B is not comparable across compensations"
     );
+}
+
+/// The IEEE fit's coefficients with their sigmas and fit quality, or why there are none.
+fn ieee_lines(o: &mut String, c: Option<&Coefficients>, note: Option<&str>) {
+    use std::fmt::Write as _;
     match c {
         Some(c) => {
             let weighting = match c.weighting {
@@ -779,15 +800,6 @@ fn table(
             );
         }
     }
-    let _ = writeln!(
-        o,
-        "slope lines: Q {} urad, N {} deg/sqrt(h), K {} deg/h^1.5, R {} deg/h^2",
-        f(s.q_urad),
-        f(s.n_deg_rt_h),
-        f(s.k_deg_h_rt_h),
-        f(s.r_deg_h2)
-    );
-    o
 }
 
 /// `tau 0.000e0 (default)..5.243e3 s (default)`: the window and where each end came from.
