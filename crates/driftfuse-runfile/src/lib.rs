@@ -378,30 +378,47 @@ impl RunModels {
         training_set: Option<&str>,
         row: Option<&str>,
     ) -> Result<Selected, RunFileError> {
-        let sets: Vec<String> = self.training_sets.keys().cloned().collect();
+        let (ts, rows) = self.pick_training_set(training_set)?;
+        let (name, entry) = self.pick_row(ts, rows, row)?;
+        self.load_entry(ts, name, entry)
+    }
+
+    /// The training set named, or the only one.
+    fn pick_training_set(
+        &self,
+        training_set: Option<&str>,
+    ) -> Result<(&String, &BTreeMap<String, Entry>), RunFileError> {
         let ts_err = |problem: String| RunFileError::TrainingSet {
             path: self.path.clone(),
             problem,
-            available: sets.clone(),
+            available: self.training_sets.keys().cloned().collect(),
         };
-        let (ts, rows) = match training_set {
+        match training_set {
             Some(name) => self
                 .training_sets
                 .get_key_value(name)
-                .ok_or_else(|| ts_err(format!("it has no training set `{name}`")))?,
-            None if self.training_sets.len() == 1 => {
-                self.training_sets.iter().next().expect("one training set")
-            }
-            None if self.training_sets.is_empty() => {
-                return Err(ts_err("it holds no training set".into()))
-            }
+                .ok_or_else(|| ts_err(format!("it has no training set `{name}`"))),
             None => {
-                return Err(ts_err(format!(
-                    "it holds {} training sets",
-                    self.training_sets.len()
-                )))
+                let mut sets = self.training_sets.iter();
+                match (sets.next(), sets.next()) {
+                    (Some(only), None) => Ok(only),
+                    (None, _) => Err(ts_err("it holds no training set".into())),
+                    (Some(_), Some(_)) => Err(ts_err(format!(
+                        "it holds {} training sets",
+                        self.training_sets.len()
+                    ))),
+                }
             }
-        };
+        }
+    }
+
+    /// The model row named, or the training set's only fusion.
+    fn pick_row<'r>(
+        &self,
+        ts: &str,
+        rows: &'r BTreeMap<String, Entry>,
+        row: Option<&str>,
+    ) -> Result<(&'r String, &'r Entry), RunFileError> {
         let kind = |e: &Entry| {
             e.artifact
                 .get("model")
@@ -410,38 +427,38 @@ impl RunModels {
                 .unwrap_or("?")
                 .to_string()
         };
-        let listing: Vec<String> = rows
-            .iter()
-            .map(|(n, e)| format!("{n} ({})", kind(e)))
-            .collect();
         let row_err = |problem: String| RunFileError::Row {
             path: self.path.clone(),
             problem,
-            available: listing.clone(),
+            available: rows
+                .iter()
+                .map(|(n, e)| format!("{n} ({})", kind(e)))
+                .collect(),
         };
-        let (name, entry) = match row {
+        match row {
             Some(r) => rows
                 .get_key_value(r)
-                .ok_or_else(|| row_err(format!("training set `{ts}` has no model `{r}`")))?,
+                .ok_or_else(|| row_err(format!("training set `{ts}` has no model `{r}`"))),
             None => {
                 let fusions: Vec<(&String, &Entry)> =
                     rows.iter().filter(|(_, e)| kind(e) == "fusion").collect();
                 match fusions.as_slice() {
-                    [one] => *one,
-                    [] => {
-                        return Err(row_err(format!(
-                            "training set `{ts}` has no fusion to default to"
-                        )))
-                    }
-                    many => {
-                        return Err(row_err(format!(
-                            "training set `{ts}` has {} fusions",
-                            many.len()
-                        )))
-                    }
+                    [one] => Ok(*one),
+                    [] => Err(row_err(format!(
+                        "training set `{ts}` has no fusion to default to"
+                    ))),
+                    many => Err(row_err(format!(
+                        "training set `{ts}` has {} fusions",
+                        many.len()
+                    ))),
                 }
             }
-        };
+        }
+    }
+
+    /// The entry's artifact loaded and checked: its format version, its feature list, its
+    /// sha256 (of the compact JSON).
+    fn load_entry(&self, ts: &str, name: &str, entry: &Entry) -> Result<Selected, RunFileError> {
         let found = entry
             .artifact
             .get("format_version")
@@ -450,8 +467,8 @@ impl RunModels {
             if found != u64::from(ARTIFACT_FORMAT_VERSION) {
                 return Err(RunFileError::ArtifactVersion {
                     path: self.path.clone(),
-                    training_set: ts.clone(),
-                    row: name.clone(),
+                    training_set: ts.to_string(),
+                    row: name.to_string(),
                     found,
                     supported: ARTIFACT_FORMAT_VERSION,
                 });
@@ -459,8 +476,8 @@ impl RunModels {
         }
         let art_err = |source| RunFileError::Artifact {
             path: self.path.clone(),
-            training_set: ts.clone(),
-            row: name.clone(),
+            training_set: ts.to_string(),
+            row: name.to_string(),
             source: Box::new(source),
         };
         let text = entry.artifact.to_string();
@@ -476,14 +493,14 @@ impl RunModels {
         if entry.features != model.feature_names() {
             return Err(RunFileError::FeatureList {
                 path: self.path.clone(),
-                row: name.clone(),
+                row: name.to_string(),
                 listed: entry.features.join(", "),
                 artifact: model.feature_names().join(", "),
             });
         }
         Ok(Selected {
-            training_set: ts.clone(),
-            row: name.clone(),
+            training_set: ts.to_string(),
+            row: name.to_string(),
             role: entry.role.clone(),
             model,
             artifact_crate_version: artifact.crate_version,
