@@ -451,6 +451,85 @@ struct Plan {
     history_ns: i64,
 }
 
+/// The signals apply reads: the gyro (the training set's axis of it) first, then the model's
+/// signals, each on the topic and field the run's `inputs` name.
+fn signal_specs(
+    inputs: &Inputs,
+    training_set: &str,
+    signals: &[String],
+    bad: &impl Fn(String) -> ApplyError,
+) -> Result<Vec<SignalSpec>, ApplyError> {
+    // A multi-axis run's training set `LABEL@AXIS` reads that axis's field.
+    let gyro_field = inputs.gyro.field_for(training_set).ok_or_else(|| {
+        bad(format!(
+            "training set `{}` names an axis that inputs.gyro.axes does not list ({})",
+            training_set,
+            inputs
+                .gyro
+                .axes
+                .keys()
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    })?;
+    let mut specs = vec![SignalSpec::new("gyro", &inputs.gyro.topic, gyro_field)];
+    for s in signals {
+        let c = inputs.signals.get(s).ok_or_else(|| {
+            bad(format!(
+                "the model reads signal `{s}`, which `inputs.signals` does not list"
+            ))
+        })?;
+        specs.push(SignalSpec::new(s, &c.topic, &c.field));
+    }
+    Ok(specs)
+}
+
+/// The evaluation grid as the run resampled it, with the gyro's scale (its rate unit, or the
+/// training datasets' pulse equivalent) and reference rate.
+fn resample_spec(
+    run: &RunModels,
+    inputs: &Inputs,
+    datasets: &[(String, DatasetInput)],
+    bad: &impl Fn(String) -> ApplyError,
+) -> Result<ResampleSpec, ApplyError> {
+    let fill: GapFill = match run.grid.fill.as_str() {
+        "hold" => GapFill::Hold,
+        "linear" => GapFill::Linear,
+        other => return Err(bad(format!("grid.fill is `{other}`, not hold or linear"))),
+    };
+    let scale = match inputs.gyro.unit {
+        Some(unit) => GyroScale::Rate { unit },
+        None => {
+            let q = datasets
+                .iter()
+                .find_map(|(_, d)| d.pulse_equivalent_arcsec)
+                .ok_or_else(|| {
+                    bad("the gyro is pulse counts but no training dataset records its pulse equivalent".into())
+                })?;
+            let q = driftfuse_core::units::PulseEquivalent::from_arcsec(q)
+                .map_err(|e| bad(format!("the training dataset's pulse equivalent: {e}")))?;
+            GyroScale::pulses(q)
+        }
+    };
+    let reference_rate_dph = datasets
+        .first()
+        .map(|(_, d)| d.reference_rate_dph)
+        .unwrap_or(0.0);
+    let resample = ResampleSpec {
+        period: run.grid.evaluation,
+        coverage_min_fraction: run.grid.coverage_min_fraction,
+        max_gap: run.grid.max_gap,
+        fill,
+        gyro: GyroSpec {
+            signal: "gyro".into(),
+            scale,
+            reference_rate_dph,
+        },
+    };
+    Ok(resample)
+}
+
 impl Plan {
     fn new(run: &RunModels, sel: &Selected, opts: &ApplyOptions) -> Result<Self, ApplyError> {
         let bad = |problem: String| ApplyError::BadModelFile {
@@ -477,29 +556,7 @@ impl Plan {
             .map(|f| FeatureExpr::parse(f).map_err(|e| bad(format!("feature `{f}`: {e}"))))
             .collect::<Result<_, _>>()?;
         let signals = derive.signals_of(&features);
-        // A multi-axis run's training set `LABEL@AXIS` reads that axis's field.
-        let gyro_field = inputs.gyro.field_for(&sel.training_set).ok_or_else(|| {
-            bad(format!(
-                "training set `{}` names an axis that inputs.gyro.axes does not list ({})",
-                sel.training_set,
-                inputs
-                    .gyro
-                    .axes
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-        })?;
-        let mut specs = vec![SignalSpec::new("gyro", &inputs.gyro.topic, gyro_field)];
-        for s in &signals {
-            let c = inputs.signals.get(s).ok_or_else(|| {
-                bad(format!(
-                    "the model reads signal `{s}`, which `inputs.signals` does not list"
-                ))
-            })?;
-            specs.push(SignalSpec::new(s, &c.topic, &c.field));
-        }
+        let specs = signal_specs(&inputs, &sel.training_set, &signals, &bad)?;
         // The training set's datasets: its label is `a+b`, a split side `a[..0.5]`, one axis of
         // several `a@x`.
         let mut datasets = Vec::new();
@@ -510,40 +567,7 @@ impl Plan {
                 datasets.push((name.to_string(), d.clone()));
             }
         }
-        let fill: GapFill = match run.grid.fill.as_str() {
-            "hold" => GapFill::Hold,
-            "linear" => GapFill::Linear,
-            other => return Err(bad(format!("grid.fill is `{other}`, not hold or linear"))),
-        };
-        let scale = match inputs.gyro.unit {
-            Some(unit) => GyroScale::Rate { unit },
-            None => {
-                let q = datasets
-                    .iter()
-                    .find_map(|(_, d)| d.pulse_equivalent_arcsec)
-                    .ok_or_else(|| {
-                        bad("the gyro is pulse counts but no training dataset records its pulse equivalent".into())
-                    })?;
-                let q = driftfuse_core::units::PulseEquivalent::from_arcsec(q)
-                    .map_err(|e| bad(format!("the training dataset's pulse equivalent: {e}")))?;
-                GyroScale::pulses(q)
-            }
-        };
-        let reference_rate_dph = datasets
-            .first()
-            .map(|(_, d)| d.reference_rate_dph)
-            .unwrap_or(0.0);
-        let resample = ResampleSpec {
-            period: run.grid.evaluation,
-            coverage_min_fraction: run.grid.coverage_min_fraction,
-            max_gap: run.grid.max_gap,
-            fill,
-            gyro: GyroSpec {
-                signal: "gyro".into(),
-                scale,
-                reference_rate_dph,
-            },
-        };
+        let resample = resample_spec(run, &inputs, &datasets, &bad)?;
         let probe = driftfuse_features::FeatureStream::new(
             &features,
             &derive,
