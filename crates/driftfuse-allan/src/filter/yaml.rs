@@ -198,13 +198,17 @@ fn yaml_rate(v: f64) -> String {
     }
 }
 
-/// The Kalibr `imu.yaml` or OpenVINS `kalibr_imu_chain.yaml` text for `gyro` (see the module
-/// docs of [`crate::filter_params`]), with a comment block saying which values were written, their
-/// confidence and inflation, and the point estimates beside them.
-///
-/// Errors: a non-finite or negative figure, a non-positive update rate, a `rostopic` that is
-/// not a ROS name, or the OpenVINS layout without accelerometer figures.
-pub fn imu_yaml(gyro: &GyroNoise, opts: &ImuYamlOptions) -> Result<String> {
+/// What [`imu_yaml`] writes, checked: the update rate, the topic, the figures in gyro-first
+/// order and which values they are.
+struct Checked<'a> {
+    rate: f64,
+    topic: &'a str,
+    figures: Vec<(&'static str, f64)>,
+    what: String,
+}
+
+/// The options and figures checked (see [`imu_yaml`]'s errors).
+fn check<'a>(gyro: &GyroNoise, opts: &'a ImuYamlOptions) -> Result<Checked<'a>> {
     let bad = |name: &'static str, reason: String| Err(AllanError::BadOption { name, reason });
     let rate = opts.update_rate_hz.unwrap_or(gyro.rate_hz);
     if !(rate.is_finite() && rate > 0.0) {
@@ -261,6 +265,27 @@ pub fn imu_yaml(gyro: &GyroNoise, opts: &ImuYamlOptions) -> Result<String> {
             );
         }
     }
+    Ok(Checked {
+        rate,
+        topic,
+        figures,
+        what,
+    })
+}
+
+/// The Kalibr `imu.yaml` or OpenVINS `kalibr_imu_chain.yaml` text for `gyro` (see the module
+/// docs of [`crate::filter_params`]), with a comment block saying which values were written, their
+/// confidence and inflation, and the point estimates beside them.
+///
+/// Errors: a non-finite or negative figure, a non-positive update rate, a `rostopic` that is
+/// not a ROS name, or the OpenVINS layout without accelerometer figures.
+pub fn imu_yaml(gyro: &GyroNoise, opts: &ImuYamlOptions) -> Result<String> {
+    let Checked {
+        rate,
+        topic,
+        mut figures,
+        what,
+    } = check(gyro, opts)?;
     let axes = if gyro.from_axis.iter().all(|a| a.is_empty()) {
         String::new()
     } else {
