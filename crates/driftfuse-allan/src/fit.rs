@@ -650,6 +650,60 @@ pub fn fit_ieee(curve: &AllanCurve, unit: RateUnit, opts: &FitOptions) -> Result
     Ok(c)
 }
 
+/// The five IEEE terms and their sigmas in the report's units (and SI), from the fitted
+/// variance coefficients `c` (of tau^-2, tau^-1, tau^0, tau^1, tau^2 in (deg/h)^2) and their
+/// variances, with the fit's summary.
+fn ieee_coefficients(
+    c: &[f64],
+    var: &[f64],
+    taus: &[f64],
+    red: f64,
+    misfit: f64,
+    window: FitWindow,
+    weighting: FitWeighting,
+) -> Coefficients {
+    let (q, sq) = root_with_sigma(c[0], var[0], 3.0); // deg/h * s
+    let (n, sn) = root_with_sigma(c[1], var[1], 1.0); // deg/h * sqrt(s)
+    let (b, sb) = root_with_sigma(c[2], var[2], FLICKER_FACTOR * FLICKER_FACTOR);
+    let (k, sk) = root_with_sigma(c[3], var[3], 1.0 / 3.0); // deg/h / sqrt(s)
+    let (r, sr) = root_with_sigma(c[4], var[4], 0.5); // deg/h / s
+    let q_urad = q / 3600.0 * DEG * 1e6;
+    let si = DEG / 3600.0; // deg/h -> rad/s
+    Coefficients {
+        method: FitMethod::Ieee,
+        q_urad,
+        q_urad_sigma: sq / 3600.0 * DEG * 1e6,
+        n_deg_rt_h: n / 60.0,
+        n_deg_rt_h_sigma: sn / 60.0,
+        b_deg_h: b,
+        b_deg_h_sigma: sb,
+        k_deg_h_rt_h: k * 60.0,
+        k_deg_h_rt_h_sigma: sk * 60.0,
+        r_deg_h2: r * 3600.0,
+        r_deg_h2_sigma: sr * 3600.0,
+        q_rad: q * si,
+        n_rad_rt_s: n * si,
+        b_rad_s: b * si,
+        k_rad_s_rt_s: k * si,
+        r_rad_s2: r * si,
+        q_rad_sigma: sq * si,
+        n_rad_rt_s_sigma: sn * si,
+        b_rad_s_sigma: sb * si,
+        k_rad_s_rt_s_sigma: sk * si,
+        r_rad_s2_sigma: sr * si,
+        tau_min_s: taus.iter().copied().fold(f64::INFINITY, f64::min),
+        tau_max_s: taus.iter().copied().fold(0.0, f64::max),
+        n_points: taus.len(),
+        reduced_chi2: red,
+        rms_relative_misfit: Some(misfit),
+        fit_poor: red > FIT_POOR_REDUCED_CHI2 && misfit > FIT_POOR_RELATIVE_MISFIT,
+        window,
+        weighting,
+        deviation: None,
+        convention: FitConvention::Ieee952,
+    }
+}
+
 /// [`fit_ieee`] on bare points (Allan deviations, `dev` in `unit`) of a record `duration_s`
 /// long; `deviation` is `None` in the result.
 pub fn fit_ieee_points(
@@ -727,47 +781,15 @@ pub fn fit_ieee_points(
         &opts.terms,
         red.max(1.0),
     );
-    let c = f.coef;
-    let (q, sq) = root_with_sigma(c[0], var[0], 3.0); // deg/h * s
-    let (n, sn) = root_with_sigma(c[1], var[1], 1.0); // deg/h * sqrt(s)
-    let (b, sb) = root_with_sigma(c[2], var[2], FLICKER_FACTOR * FLICKER_FACTOR);
-    let (k, sk) = root_with_sigma(c[3], var[3], 1.0 / 3.0); // deg/h / sqrt(s)
-    let (r, sr) = root_with_sigma(c[4], var[4], 0.5); // deg/h / s
-    let q_urad = q / 3600.0 * DEG * 1e6;
-    let si = DEG / 3600.0; // deg/h -> rad/s
-    Ok(Coefficients {
-        method: FitMethod::Ieee,
-        q_urad,
-        q_urad_sigma: sq / 3600.0 * DEG * 1e6,
-        n_deg_rt_h: n / 60.0,
-        n_deg_rt_h_sigma: sn / 60.0,
-        b_deg_h: b,
-        b_deg_h_sigma: sb,
-        k_deg_h_rt_h: k * 60.0,
-        k_deg_h_rt_h_sigma: sk * 60.0,
-        r_deg_h2: r * 3600.0,
-        r_deg_h2_sigma: sr * 3600.0,
-        q_rad: q * si,
-        n_rad_rt_s: n * si,
-        b_rad_s: b * si,
-        k_rad_s_rt_s: k * si,
-        r_rad_s2: r * si,
-        q_rad_sigma: sq * si,
-        n_rad_rt_s_sigma: sn * si,
-        b_rad_s_sigma: sb * si,
-        k_rad_s_rt_s_sigma: sk * si,
-        r_rad_s2_sigma: sr * si,
-        tau_min_s: taus.iter().copied().fold(f64::INFINITY, f64::min),
-        tau_max_s: taus.iter().copied().fold(0.0, f64::max),
-        n_points: sel.len(),
-        reduced_chi2: red,
-        rms_relative_misfit: Some(misfit),
-        fit_poor: red > FIT_POOR_REDUCED_CHI2 && misfit > FIT_POOR_RELATIVE_MISFIT,
+    Ok(ieee_coefficients(
+        &f.coef,
+        &var,
+        &taus,
+        red,
+        misfit,
         window,
-        weighting: opts.weighting,
-        deviation: None,
-        convention: FitConvention::Ieee952,
-    })
+        opts.weighting,
+    ))
 }
 
 /// Each term's coefficient variance at the final weights `w` (reference variances `refv`,
