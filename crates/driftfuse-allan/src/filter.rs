@@ -418,6 +418,96 @@ fn gm_window(curve: &AllanCurve, coeffs: &Coefficients, opts: &FilterOptions) ->
     )
 }
 
+/// A Gauss-Markov result without its estimates: the window it was read from.
+fn gm_base(taus: &[f64], method: GmMethod, reason: Option<String>) -> GaussMarkov {
+    GaussMarkov {
+        sigma_rad_s: Estimate::upper(0.0, 0.0, 0.0, 1.0),
+        tau_c_s: Estimate::upper(0.0, 0.0, 0.0, 1.0),
+        method,
+        fallback_reason: reason,
+        tau_min_s: taus[0],
+        tau_max_s: *taus.last().unwrap_or(&taus[0]),
+        n_points: taus.len(),
+        white_rad_s_sqrt_hz: 0.0,
+        random_walk_rad_s2_sqrt_hz: 0.0,
+        rms_relative_misfit: None,
+        fit_poor: false,
+        at_window_edge: false,
+    }
+}
+
+/// The fitted Gauss-Markov process with its confidence intervals.
+fn gm_fitted(
+    taus: &[f64],
+    y: &[f64],
+    edf: &[f64],
+    with_k: bool,
+    f: &GmFit,
+    opts: &FilterOptions,
+) -> GaussMarkov {
+    let (s_ci, t_ci) = gm_ci(
+        taus,
+        y,
+        edf,
+        with_k,
+        opts.confidence,
+        opts.gm_ci_octave_correlation,
+    );
+    let sigma = f.s2.sqrt();
+    // The draws' quantiles are of the draws, not of the point estimate; widen to hold it.
+    let s_ci = [s_ci[0].min(sigma), s_ci[1].max(sigma)];
+    let t_ci = [t_ci[0].min(f.tau_c), t_ci[1].max(f.tau_c)];
+    let misfit = rms_misfit(taus, y, f);
+    GaussMarkov {
+        sigma_rad_s: Estimate::upper(sigma, s_ci[0], s_ci[1], opts.inflation),
+        tau_c_s: Estimate {
+            value: f.tau_c,
+            ci_low: t_ci[0],
+            ci_high: t_ci[1],
+            conservative: t_ci[0],
+        },
+        white_rad_s_sqrt_hz: f.n2.sqrt(),
+        random_walk_rad_s2_sqrt_hz: (3.0 * f.k2_3).sqrt(),
+        rms_relative_misfit: Some(misfit),
+        fit_poor: misfit > FIT_POOR_RELATIVE_MISFIT,
+        ..gm_base(taus, GmMethod::Fitted, None)
+    }
+}
+
+/// The fallback when the fit fails: sigma and tau_c read from the curve's minimum (the bias
+/// instability's peak ratios), with `reason` kept.
+fn gm_from_minimum(
+    pts: &[&Point],
+    taus: &[f64],
+    rad_s: f64,
+    reason: String,
+    opts: &FilterOptions,
+) -> Result<GaussMarkov> {
+    let (i, p) = pts
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.dev.total_cmp(&b.1.dev))
+        .map(|(i, p)| (i, **p))
+        .ok_or_else(|| AllanError::Fit {
+            reason: "no point in the Gauss-Markov window".into(),
+        })?;
+    let (ci_low, ci_high) = chi2_bounds(p.dev, p.edf, opts.confidence);
+    let s = rad_s / GM_PEAK_DEV_RATIO;
+    let t_lo = if i > 0 { taus[i - 1] } else { p.tau_s };
+    let t_hi = taus.get(i + 1).copied().unwrap_or(p.tau_s);
+    Ok(GaussMarkov {
+        sigma_rad_s: Estimate::upper(p.dev * s, ci_low * s, ci_high * s, opts.inflation),
+        tau_c_s: Estimate {
+            value: p.tau_s / GM_PEAK_TAU_RATIO,
+            ci_low: t_lo / GM_PEAK_TAU_RATIO,
+            ci_high: t_hi / GM_PEAK_TAU_RATIO,
+            conservative: t_lo / GM_PEAK_TAU_RATIO,
+        },
+        at_window_edge: i == 0 || i + 1 == pts.len(),
+        ..gm_base(taus, GmMethod::FromBiasInstability, Some(reason))
+    })
+}
+
 fn gm_params(
     curve: &AllanCurve,
     coeffs: &Coefficients,
@@ -454,73 +544,9 @@ fn gm_params(
     } else {
         fit_gm(&taus, &y, &edf, with_k)
     };
-    let base = |method, reason| GaussMarkov {
-        sigma_rad_s: Estimate::upper(0.0, 0.0, 0.0, 1.0),
-        tau_c_s: Estimate::upper(0.0, 0.0, 0.0, 1.0),
-        method,
-        fallback_reason: reason,
-        tau_min_s: taus[0],
-        tau_max_s: *taus.last().unwrap_or(&taus[0]),
-        n_points: taus.len(),
-        white_rad_s_sqrt_hz: 0.0,
-        random_walk_rad_s2_sqrt_hz: 0.0,
-        rms_relative_misfit: None,
-        fit_poor: false,
-        at_window_edge: false,
-    };
     match fitted {
-        Ok(f) => {
-            let (s_ci, t_ci) = gm_ci(
-                &taus,
-                &y,
-                &edf,
-                with_k,
-                opts.confidence,
-                opts.gm_ci_octave_correlation,
-            );
-            let sigma = f.s2.sqrt();
-            // The draws' quantiles are of the draws, not of the point estimate; widen to hold it.
-            let s_ci = [s_ci[0].min(sigma), s_ci[1].max(sigma)];
-            let t_ci = [t_ci[0].min(f.tau_c), t_ci[1].max(f.tau_c)];
-            let misfit = rms_misfit(&taus, &y, &f);
-            Ok(GaussMarkov {
-                sigma_rad_s: Estimate::upper(sigma, s_ci[0], s_ci[1], opts.inflation),
-                tau_c_s: Estimate {
-                    value: f.tau_c,
-                    ci_low: t_ci[0],
-                    ci_high: t_ci[1],
-                    conservative: t_ci[0],
-                },
-                white_rad_s_sqrt_hz: f.n2.sqrt(),
-                random_walk_rad_s2_sqrt_hz: (3.0 * f.k2_3).sqrt(),
-                rms_relative_misfit: Some(misfit),
-                fit_poor: misfit > FIT_POOR_RELATIVE_MISFIT,
-                ..base(GmMethod::Fitted, None)
-            })
-        }
-        Err(reason) => {
-            let (i, p) = pts
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.dev.total_cmp(&b.1.dev))
-                .map(|(i, p)| (i, **p))
-                .expect("pts is not empty");
-            let (ci_low, ci_high) = chi2_bounds(p.dev, p.edf, opts.confidence);
-            let s = rad_s / GM_PEAK_DEV_RATIO;
-            let t_lo = if i > 0 { taus[i - 1] } else { p.tau_s };
-            let t_hi = taus.get(i + 1).copied().unwrap_or(p.tau_s);
-            Ok(GaussMarkov {
-                sigma_rad_s: Estimate::upper(p.dev * s, ci_low * s, ci_high * s, opts.inflation),
-                tau_c_s: Estimate {
-                    value: p.tau_s / GM_PEAK_TAU_RATIO,
-                    ci_low: t_lo / GM_PEAK_TAU_RATIO,
-                    ci_high: t_hi / GM_PEAK_TAU_RATIO,
-                    conservative: t_lo / GM_PEAK_TAU_RATIO,
-                },
-                at_window_edge: i == 0 || i + 1 == pts.len(),
-                ..base(GmMethod::FromBiasInstability, Some(reason))
-            })
-        }
+        Ok(f) => Ok(gm_fitted(&taus, &y, &edf, with_k, &f, opts)),
+        Err(reason) => gm_from_minimum(&pts, &taus, rad_s, reason, opts),
     }
 }
 
