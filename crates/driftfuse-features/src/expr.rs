@@ -417,6 +417,30 @@ impl Parser<'_> {
             self.expect(')', "to close the `(`")?;
             return Ok(inner);
         }
+        let name = self.name(c)?;
+        if name == "d" && self.rest_starts_with("/dt") {
+            self.pos += 3;
+            return self.slope();
+        }
+        if name.len() > 1 && name.starts_with('d') && self.rest_starts_with("/dt") {
+            return Err(self.error(
+                start,
+                "derivatives are written d/dt(x)@W",
+                Some(&format!("write `d/dt({})@W`, e.g. @10min", &name[1..])),
+            ));
+        }
+        if self.peek() != Some('(') {
+            return Ok(Node::Signal { name, pos: start });
+        }
+        self.pos += 1;
+        let node = self.call(&name, start)?;
+        self.expect(')', &format!("to close `{name}(`"))?;
+        Ok(node)
+    }
+
+    /// A name starting with `c` at the cursor: ASCII letters, digits, `_` and `.`.
+    fn name(&mut self, c: char) -> PResult<String> {
+        let start = self.pos;
         let non_ascii = |c: char| {
             format!("`{c}` is not allowed in a name: names use ASCII letters, digits, `_` and `.`")
         };
@@ -447,32 +471,26 @@ impl Parser<'_> {
         }
         let name: String = self.chars[start..end].iter().collect();
         self.pos = end;
+        Ok(name)
+    }
 
-        if name == "d" && self.rest_starts_with("/dt") {
-            self.pos += 3;
-            self.expect('(', "after `d/dt`: write d/dt(x)@W")?;
-            let arg = self.expr()?;
-            self.expect(')', "to close `d/dt(`")?;
-            self.expect('@', "after `d/dt(...)`: give the window, e.g. @10min")?;
-            let (window, pos) = self.duration("for the window after `@`")?;
-            return Ok(Node::Slope {
-                arg: Box::new(arg),
-                window,
-                pos,
-            });
-        }
-        if name.len() > 1 && name.starts_with('d') && self.rest_starts_with("/dt") {
-            return Err(self.error(
-                start,
-                "derivatives are written d/dt(x)@W",
-                Some(&format!("write `d/dt({})@W`, e.g. @10min", &name[1..])),
-            ));
-        }
-        if self.peek() != Some('(') {
-            return Ok(Node::Signal { name, pos: start });
-        }
-        self.pos += 1;
-        let node = match name.as_str() {
+    /// `(x)@W` after `d/dt`.
+    fn slope(&mut self) -> PResult<Node> {
+        self.expect('(', "after `d/dt`: write d/dt(x)@W")?;
+        let arg = self.expr()?;
+        self.expect(')', "to close `d/dt(`")?;
+        self.expect('@', "after `d/dt(...)`: give the window, e.g. @10min")?;
+        let (window, pos) = self.duration("for the window after `@`")?;
+        Ok(Node::Slope {
+            arg: Box::new(arg),
+            window,
+            pos,
+        })
+    }
+
+    /// The arguments of function `name` (the `(` read, the `)` not yet).
+    fn call(&mut self, name: &str, start: usize) -> PResult<Node> {
+        Ok(match name {
             "mean" => {
                 let mut args = vec![self.expr()?];
                 while self.eat(',') {
@@ -514,9 +532,7 @@ impl Parser<'_> {
                     Some(hint),
                 ));
             }
-        };
-        self.expect(')', &format!("to close `{name}(`"))?;
-        Ok(node)
+        })
     }
 }
 
