@@ -212,6 +212,57 @@ fn split_numeric(out: Vec<TableColumn>, numeric: Vec<bool>) -> (Vec<TableColumn>
     (columns, skipped)
 }
 
+/// What a data row's cells are read against.
+struct Row<'a> {
+    path: &'a Path,
+    header: &'a [String],
+    decimal: u8,
+    /// Every column was asked for: a non-numeric one is skipped, not an error.
+    all: bool,
+    line: u64,
+}
+
+impl Row<'_> {
+    /// Appends the row's numeric cells (at time `t`) to their columns; a blank cell is a gap.
+    fn push(
+        &self,
+        record: &csv::StringRecord,
+        cols: &[usize],
+        numeric: &mut [bool],
+        out: &mut [TableColumn],
+        t: i64,
+    ) -> Result<(), TableError> {
+        for (k, &ci) in cols.iter().enumerate() {
+            if !numeric[k] {
+                continue;
+            }
+            let cell = record.get(ci).unwrap_or("");
+            match number(cell, self.decimal) {
+                Ok(Some(v)) => {
+                    out[k].t_ns.push(t);
+                    out[k].values.push(v);
+                }
+                Ok(None) => {}
+                Err(()) if self.all => numeric[k] = false,
+                Err(()) => {
+                    return Err(TableError::BadNumber {
+                        path: self.path.to_path_buf(),
+                        line: self.line,
+                        column: self.header[ci].clone(),
+                        value: cell.to_string(),
+                        hint: if self.decimal == b'.' && cell.contains(',') {
+                            "a decimal comma? set decimal = \",\"".into()
+                        } else {
+                            "check the column mapping".into()
+                        },
+                    })
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Reads `wanted` columns of the table at `path` (all numeric columns but the time when
 /// `wanted` is empty) into one series each.
 ///
@@ -282,33 +333,14 @@ pub fn read_table(path: &Path, opts: &TableOptions, wanted: &[&str]) -> Result<T
         }
         last = Some(t);
         rows += 1;
-        for (k, &ci) in cols.iter().enumerate() {
-            if !numeric[k] {
-                continue;
-            }
-            let cell = record.get(ci).unwrap_or("");
-            match number(cell, src.decimal) {
-                Ok(Some(v)) => {
-                    out[k].t_ns.push(t);
-                    out[k].values.push(v);
-                }
-                Ok(None) => {}
-                Err(()) if all => numeric[k] = false,
-                Err(()) => {
-                    return Err(TableError::BadNumber {
-                        path: path.to_path_buf(),
-                        line,
-                        column: header[ci].clone(),
-                        value: cell.to_string(),
-                        hint: if src.decimal == b'.' && cell.contains(',') {
-                            "a decimal comma? set decimal = \",\"".into()
-                        } else {
-                            "check the column mapping".into()
-                        },
-                    })
-                }
-            }
-        }
+        let row = Row {
+            path,
+            header: &header,
+            decimal: src.decimal,
+            all,
+            line,
+        };
+        row.push(&record, &cols, &mut numeric, &mut out, t)?;
     }
     if rows == 0 {
         return Err(TableError::Empty {
