@@ -194,31 +194,7 @@ impl Engine {
     fn chunk(&mut self, cut: i64, end: i64, out: &mut Vec<Row>) -> Result<(), FeatureError> {
         let lo = cut - self.back_ns;
         let hi = end + self.look_ns;
-        let mut frames = Vec::with_capacity(self.buffers.len());
-        let mut empty = false;
-        for (name, buf) in self.names.iter().zip(&self.buffers) {
-            let mut pts: Vec<(i64, f64)> = buf
-                .iter()
-                .filter(|(t, _)| *t >= lo && *t < hi)
-                .copied()
-                .collect();
-            // Stable, as ingest sorts (equal stamps keep read order).
-            if pts.windows(2).any(|w| w[1].0 < w[0].0) {
-                pts.sort_by_key(|p| p.0);
-            }
-            empty |= pts.is_empty();
-            let (t, v): (Vec<i64>, Vec<f64>) = pts.into_iter().unzip();
-            let n = t.len();
-            let frame = DataFrame::new(
-                n,
-                vec![
-                    Column::new(TIME_COLUMN.into(), t),
-                    Column::new(VALUE_COLUMN.into(), v),
-                ],
-            )
-            .map_err(polars_err(format!("building the frame of `{name}`")))?;
-            frames.push((name.clone(), frame));
-        }
+        let (frames, empty) = self.frames(lo, hi)?;
         let aligned = if empty {
             None
         } else {
@@ -291,5 +267,36 @@ impl Engine {
             }
         }
         Ok(())
+    }
+
+    /// Each signal's buffered samples in `[lo, hi)` as a frame in time order, and whether any
+    /// signal has none.
+    fn frames(&self, lo: i64, hi: i64) -> Result<(Vec<(String, DataFrame)>, bool), FeatureError> {
+        let mut frames = Vec::with_capacity(self.buffers.len());
+        let mut empty = false;
+        for (name, buf) in self.names.iter().zip(&self.buffers) {
+            let mut pts: Vec<(i64, f64)> = buf
+                .iter()
+                .filter(|(t, _)| *t >= lo && *t < hi)
+                .copied()
+                .collect();
+            // Stable, as ingest sorts (equal stamps keep read order).
+            if pts.windows(2).any(|w| w[1].0 < w[0].0) {
+                pts.sort_by_key(|p| p.0);
+            }
+            empty |= pts.is_empty();
+            let (t, v): (Vec<i64>, Vec<f64>) = pts.into_iter().unzip();
+            let n = t.len();
+            let frame = DataFrame::new(
+                n,
+                vec![
+                    Column::new(TIME_COLUMN.into(), t),
+                    Column::new(VALUE_COLUMN.into(), v),
+                ],
+            )
+            .map_err(polars_err(format!("building the frame of `{name}`")))?;
+            frames.push((name.clone(), frame));
+        }
+        Ok((frames, empty))
     }
 }

@@ -275,9 +275,49 @@ pub fn derive(
     };
     let nodes = grid.evaluate(&graph, options)?;
     let values: Vec<&Vec<f64>> = graph.outputs().iter().map(|&o| &nodes[o]).collect();
+    let (keep, report) = kept_rows(&index, &values, features)?;
+
+    // Rows of the aligned table at the kept grid positions, for t_ns, rate and bias.
+    let mut row_of = vec![usize::MAX; len];
+    for (row, &k) in index.iter().enumerate() {
+        row_of[k] = row;
+    }
+    let rows: Vec<usize> = keep.iter().map(|&k| row_of[k]).collect();
+    let mut ts = Series::new(
+        TIME_COLUMN.into(),
+        rows.iter().map(|&r| t[r]).collect::<Vec<i64>>(),
+    );
+    ts.set_sorted_flag(IsSorted::Ascending);
+    let mut columns = vec![Column::from(ts)];
+    for (f, v) in features.iter().zip(&values) {
+        let col: Vec<f64> = keep.iter().map(|&k| v[k]).collect();
+        columns.push(Column::new(f.name().into(), col));
+    }
+    for name in [RATE_COLUMN, BIAS_COLUMN] {
+        let src = grid.column(name)?;
+        let col: Vec<f64> = keep.iter().map(|&k| src[k]).collect();
+        columns.push(Column::new(name.into(), col));
+    }
+    let out = DataFrame::new(keep.len(), columns)
+        .map_err(FeatureError::polars("assembling the feature table"))?;
+    Ok(FeatureTable {
+        frame: out,
+        features: features.iter().map(|f| f.name().to_string()).collect(),
+        report,
+        period: aligned.period,
+    })
+}
+
+/// The grid positions where every feature is defined and finite, and the report counting the
+/// rows each feature left undefined; an error when none is left.
+fn kept_rows(
+    index: &[usize],
+    values: &[&Vec<f64>],
+    features: &[FeatureExpr],
+) -> Result<(Vec<usize>, DeriveReport), FeatureError> {
     let mut keep = Vec::with_capacity(index.len());
     let mut undefined = vec![0usize; features.len()];
-    for &k in &index {
+    for &k in index {
         let mut ok = true;
         for (j, v) in values.iter().enumerate() {
             if !v[k].is_finite() {
@@ -312,36 +352,7 @@ pub fn derive(
             ),
         });
     }
-
-    // Rows of the aligned table at the kept grid positions, for t_ns, rate and bias.
-    let mut row_of = vec![usize::MAX; len];
-    for (row, &k) in index.iter().enumerate() {
-        row_of[k] = row;
-    }
-    let rows: Vec<usize> = keep.iter().map(|&k| row_of[k]).collect();
-    let mut ts = Series::new(
-        TIME_COLUMN.into(),
-        rows.iter().map(|&r| t[r]).collect::<Vec<i64>>(),
-    );
-    ts.set_sorted_flag(IsSorted::Ascending);
-    let mut columns = vec![Column::from(ts)];
-    for (f, v) in features.iter().zip(&values) {
-        let col: Vec<f64> = keep.iter().map(|&k| v[k]).collect();
-        columns.push(Column::new(f.name().into(), col));
-    }
-    for name in [RATE_COLUMN, BIAS_COLUMN] {
-        let src = grid.column(name)?;
-        let col: Vec<f64> = keep.iter().map(|&k| src[k]).collect();
-        columns.push(Column::new(name.into(), col));
-    }
-    let out = DataFrame::new(keep.len(), columns)
-        .map_err(FeatureError::polars("assembling the feature table"))?;
-    Ok(FeatureTable {
-        frame: out,
-        features: features.iter().map(|f| f.name().to_string()).collect(),
-        report,
-        period: aligned.period,
-    })
+    Ok((keep, report))
 }
 
 /// The aligned table on its full grid: row `r` of the table is grid position `index[r]`.

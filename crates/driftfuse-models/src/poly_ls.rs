@@ -345,30 +345,7 @@ impl PolyLsParams {
             .map(|(f, t)| resolve(t, f, feature_names))
             .collect::<Result<_, _>>()?;
         let m = x.nrows();
-        let mut a = ColMajor::zeros(m, p);
-        let mut scale = vec![0.0; p];
-        for (k, fac) in resolved.iter().enumerate() {
-            let col = a.col_mut(k);
-            for (i, row) in x.outer_iter().enumerate() {
-                col[i] = term_value(row, fac);
-            }
-            if let Some(v) = col.iter().find(|v| !v.is_finite()) {
-                return Err(ModelError::InvalidParam {
-                    name: format!("term '{}'", self.terms[k]),
-                    value: v.to_string(),
-                    why: "term overflows f64 on the training rows".into(),
-                });
-            }
-            let norm = col.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if norm == 0.0 {
-                return Err(ModelError::RankDeficient {
-                    term: self.terms[k].clone(),
-                    relative_pivot: 0.0,
-                });
-            }
-            col.iter_mut().for_each(|v| *v /= norm);
-            scale[k] = norm;
-        }
+        let (a, scale) = self.design(x, &resolved)?;
         let qr = householder_qr(a);
         for k in 0..p {
             let rel = qr.rdiag[k].abs();
@@ -413,6 +390,41 @@ impl PolyLsParams {
             },
             solver: "householder_qr".into(),
         })
+    }
+
+    /// The design matrix, one column per term over the rows of `x`, each column scaled to unit
+    /// norm (the norms returned beside it).
+    fn design(
+        &self,
+        x: ArrayView2<f64>,
+        resolved: &[Vec<(usize, i32)>],
+    ) -> Result<(ColMajor, Vec<f64>), ModelError> {
+        let (m, p) = (x.nrows(), resolved.len());
+        let mut a = ColMajor::zeros(m, p);
+        let mut scale = vec![0.0; p];
+        for (k, fac) in resolved.iter().enumerate() {
+            let col = a.col_mut(k);
+            for (i, row) in x.outer_iter().enumerate() {
+                col[i] = term_value(row, fac);
+            }
+            if let Some(v) = col.iter().find(|v| !v.is_finite()) {
+                return Err(ModelError::InvalidParam {
+                    name: format!("term '{}'", self.terms[k]),
+                    value: v.to_string(),
+                    why: "term overflows f64 on the training rows".into(),
+                });
+            }
+            let norm = col.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm == 0.0 {
+                return Err(ModelError::RankDeficient {
+                    term: self.terms[k].clone(),
+                    relative_pivot: 0.0,
+                });
+            }
+            col.iter_mut().for_each(|v| *v /= norm);
+            scale[k] = norm;
+        }
+        Ok((a, scale))
     }
 }
 
