@@ -233,12 +233,15 @@ pub fn dependencies(own: &str, section: &str) -> Result<Vec<String>, DecodeError
     Ok(out)
 }
 
-/// Parses schema text for the message named `root_name`.
-pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> {
+/// One section of a schema text: its type name, the line number of its first body line, and
+/// its body lines.
+type Section<'t> = (String, usize, Vec<&'t str>);
+
+/// The schema text split at its `===` separators; the first section is `root_name`'s.
+fn sections<'t>(root_name: &str, text: &'t str) -> Result<Vec<Section<'t>>, DecodeError> {
     let lines: Vec<&str> = text.lines().collect();
     // Split into sections at separator lines.
-    let mut sections: Vec<(String, usize, Vec<&str>)> =
-        vec![(root_name.to_string(), 1, Vec::new())];
+    let mut sections: Vec<Section<'t>> = vec![(root_name.to_string(), 1, Vec::new())];
     let mut i = 0;
     while i < lines.len() {
         let line = lines[i].trim();
@@ -264,6 +267,49 @@ pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> 
         }
         i += 1;
     }
+    Ok(sections)
+}
+
+/// The section a field's type `n` names, as rosidl resolves it: a full name, `Header` in the
+/// own package or std_msgs, a bare name in the own package, else the only section of that
+/// short name.
+fn resolve(
+    n: &str,
+    field: &str,
+    own: &str,
+    by_name: &HashMap<String, usize>,
+    short: &HashMap<String, Vec<usize>>,
+) -> Result<usize, DecodeError> {
+    let candidates = if n.contains('/') {
+        vec![normalise(n)]
+    } else if n == "Header" {
+        vec![
+            format!("{}/Header", package_of(own)),
+            "std_msgs/Header".to_string(),
+        ]
+    } else {
+        vec![format!("{}/{n}", package_of(own))]
+    };
+    let found = candidates
+        .iter()
+        .find_map(|c| by_name.get(c).copied())
+        .or_else(|| {
+            let last = n.rsplit('/').next().unwrap_or(n);
+            match short.get(last).map(Vec::as_slice) {
+                Some([only]) => Some(*only),
+                _ => None,
+            }
+        });
+    found.ok_or_else(|| {
+        DecodeError::Schema(format!(
+            "type `{n}` of field `{field}` in `{own}` has no `MSG: {n}` section"
+        ))
+    })
+}
+
+/// Parses schema text for the message named `root_name`.
+pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> {
+    let sections = sections(root_name, text)?;
     let mut by_name: HashMap<String, usize> = HashMap::new();
     let mut raws = Vec::new();
     for (k, (name, first, body)) in sections.iter().enumerate() {
@@ -284,34 +330,7 @@ pub(crate) fn parse(root_name: &str, text: &str) -> Result<MsgSet, DecodeError> 
                 RawTy::Prim(p) => Ty::Prim(p),
                 RawTy::String => Ty::String,
                 RawTy::WString => Ty::WString,
-                RawTy::Named(n) => {
-                    let candidates = if n.contains('/') {
-                        vec![normalise(&n)]
-                    } else if n == "Header" {
-                        vec![
-                            format!("{}/Header", package_of(own)),
-                            "std_msgs/Header".to_string(),
-                        ]
-                    } else {
-                        vec![format!("{}/{n}", package_of(own))]
-                    };
-                    let found = candidates
-                        .iter()
-                        .find_map(|c| by_name.get(c).copied())
-                        .or_else(|| {
-                            let last = n.rsplit('/').next().unwrap_or(&n);
-                            match short.get(last).map(Vec::as_slice) {
-                                Some([only]) => Some(*only),
-                                _ => None,
-                            }
-                        });
-                    Ty::Msg(found.ok_or_else(|| {
-                        DecodeError::Schema(format!(
-                            "type `{n}` of field `{}` in `{own}` has no `MSG: {n}` section",
-                            f.name
-                        ))
-                    })?)
-                }
+                RawTy::Named(n) => Ty::Msg(resolve(&n, &f.name, own, &by_name, &short)?),
             };
             fields.push(Field {
                 name: f.name,
