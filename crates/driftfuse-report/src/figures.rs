@@ -14,6 +14,7 @@
 
 use crate::compare::CompareReport;
 use crate::ReportError;
+use plotters::chart::DualCoordChartContext;
 use plotters::coord::combinators::LogCoord;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -553,6 +554,38 @@ struct TimeSeries {
     temperatures: Vec<Vec<(f64, f64)>>,
 }
 
+/// The time panel's axes: hours along, bias on the left, temperature on the right.
+fn time_axes(
+    chart: &mut DualCoordChartContext<
+        '_,
+        SVGBackend<'_>,
+        Cartesian2d<RangedCoordf64, RangedCoordf64>,
+        Cartesian2d<RangedCoordf64, RangedCoordf64>,
+    >,
+) -> Result<(), String> {
+    let e = text_of;
+    chart
+        .configure_mesh()
+        .x_desc("time since segment start (h)")
+        .y_desc("bias (deg/h)")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .y_label_formatter(&|v| tick(*v, 3))
+        .x_labels(12)
+        .y_labels(6)
+        .draw()
+        .map_err(e)?;
+    chart
+        .configure_secondary_axes()
+        .y_desc("temperature (degC)")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .y_labels(6)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
 /// One model's panel: bias, truth, prediction and residual on the left axis, temperatures on
 /// the right.
 fn draw_time_panel(
@@ -596,25 +629,7 @@ fn draw_time_panel(
         .build_cartesian_2d(t0..t1, (lo - ypad)..(hi + ypad))
         .map_err(e)?
         .set_secondary_coord(t0..t1, s.temp.0..s.temp.1);
-    chart
-        .configure_mesh()
-        .x_desc("time since segment start (h)")
-        .y_desc("bias (deg/h)")
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
-        .y_label_formatter(&|v| tick(*v, 3))
-        .x_labels(12)
-        .y_labels(6)
-        .draw()
-        .map_err(e)?;
-    chart
-        .configure_secondary_axes()
-        .y_desc("temperature (degC)")
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
-        .y_labels(6)
-        .draw()
-        .map_err(e)?;
+    time_axes(&mut chart)?;
     let grey = RGBColor(150, 150, 150);
     chart
         .draw_series(LineSeries::new(
