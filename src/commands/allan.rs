@@ -209,38 +209,17 @@ fn analyze_series(args: &Args) -> anyhow::Result<Analysis> {
     analyze_loaded(args, scale, data)
 }
 
-/// Analyses `data`, the series `args` names, read at `scale`.
-fn analyze_loaded(args: &Args, scale: Scale, mut data: Vec<f64>) -> anyhow::Result<Analysis> {
-    let rate_hz = scale.rate_hz;
-    let unit = scale.unit;
-    let kind = if args.kind == "angle" {
-        DataKind::Angle
-    } else {
-        DataKind::Rate
-    };
-    let deviation = Deviation::from_name(&args.deviation)
-        .with_context(|| format!("unknown deviation `{}`", args.deviation))?;
-    let taus: TauSet = args.taus.parse()?;
-    let gaps = if args.gaps == "split" {
-        GapPolicy::Split
-    } else {
-        GapPolicy::Error
-    };
-
-    if let Some(q) = scale.pulse_equivalent {
-        let dph_per_pulse = q.dph_per_pulse_at_hz(rate_hz);
-        data.iter_mut().for_each(|v| *v *= dph_per_pulse);
-    }
-    if kind == DataKind::Angle && unit.per_time_s() != 1.0 {
-        // Angle in the unit's angle (deg for deg/h); the phase of a rate per hour is in
-        // (angle/h) · s, so 3600 times the angle.
-        let k = unit.per_time_s();
-        data.iter_mut().for_each(|v| *v *= k);
-    }
+/// The analysis and fit options `args` give, the fit window checked.
+fn options(
+    args: &Args,
+    deviation: Deviation,
+    taus: TauSet,
+    gaps: GapPolicy,
+) -> anyhow::Result<(AllanOptions, FitOptions)> {
     let stop: StopRule = args.tau_stop.parse()?;
     let opts = AllanOptions {
         deviation,
-        taus: taus.clone(),
+        taus,
         stop,
         gaps,
         ci: CiOptions {
@@ -278,6 +257,38 @@ fn analyze_loaded(args: &Args, scale: Scale, mut data: Vec<f64>) -> anyhow::Resu
         },
         ..FitOptions::default()
     };
+    Ok((opts, fit_opts))
+}
+
+/// Analyses `data`, the series `args` names, read at `scale`.
+fn analyze_loaded(args: &Args, scale: Scale, mut data: Vec<f64>) -> anyhow::Result<Analysis> {
+    let rate_hz = scale.rate_hz;
+    let unit = scale.unit;
+    let kind = if args.kind == "angle" {
+        DataKind::Angle
+    } else {
+        DataKind::Rate
+    };
+    let deviation = Deviation::from_name(&args.deviation)
+        .with_context(|| format!("unknown deviation `{}`", args.deviation))?;
+    let taus: TauSet = args.taus.parse()?;
+    let gaps = if args.gaps == "split" {
+        GapPolicy::Split
+    } else {
+        GapPolicy::Error
+    };
+
+    if let Some(q) = scale.pulse_equivalent {
+        let dph_per_pulse = q.dph_per_pulse_at_hz(rate_hz);
+        data.iter_mut().for_each(|v| *v *= dph_per_pulse);
+    }
+    if kind == DataKind::Angle && unit.per_time_s() != 1.0 {
+        // Angle in the unit's angle (deg for deg/h); the phase of a rate per hour is in
+        // (angle/h) · s, so 3600 times the angle.
+        let k = unit.per_time_s();
+        data.iter_mut().for_each(|v| *v *= k);
+    }
+    let (opts, fit_opts) = options(args, deviation, taus, gaps)?;
     let n = data.len();
     let context = || {
         format!(
