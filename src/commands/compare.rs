@@ -209,29 +209,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tool: tool_id()?,
     };
     let plan = matrix::plan(&spec)?;
-    if let Some(dir) = &args.plan {
-        let cluster = matrix::ClusterSpec {
-            cpus_per_task: args.cpus_per_task,
-            mem: args.mem.clone(),
-            time: args.time.clone(),
-            partition: args.partition.clone(),
-            max_parallel: args.max_parallel,
-            image: args.image.clone(),
-        }
-        .check()?;
-        let files = matrix::write_plan(&plan, dir, &args.exe, &cluster)?;
-        let d = dir.display();
-        eprintln!(
-            "wrote {d} ({}): {} jobs for {} cells; run them (`bash {d}/submit.sh` on Slurm: the datasets job, then the array; or `driftfuse compare --prepare {d}` and then `tr '\\n' '\\0' < {d}/jobs.txt | xargs -0 -n 1 -P 4 sh -c`), then `driftfuse compare --gather {d}`",
-            files.join(", "),
-            plan.jobs().len(),
-            plan.cells.len(),
-        );
-        return Ok(());
+    match &args.plan {
+        Some(dir) => write_cluster_plan(&args, &plan, dir),
+        None => run_matrix(&args, &plan),
     }
+}
+
+/// Writes the plan's job files for a cluster into `dir` and says how to run them.
+fn write_cluster_plan(args: &Args, plan: &matrix::MatrixPlan, dir: &Path) -> anyhow::Result<()> {
+    let cluster = matrix::ClusterSpec {
+        cpus_per_task: args.cpus_per_task,
+        mem: args.mem.clone(),
+        time: args.time.clone(),
+        partition: args.partition.clone(),
+        max_parallel: args.max_parallel,
+        image: args.image.clone(),
+    }
+    .check()?;
+    let files = matrix::write_plan(plan, dir, &args.exe, &cluster)?;
+    let d = dir.display();
+    eprintln!(
+        "wrote {d} ({}): {} jobs for {} cells; run them (`bash {d}/submit.sh` on Slurm: the datasets job, then the array; or `driftfuse compare --prepare {d}` and then `tr '\\n' '\\0' < {d}/jobs.txt | xargs -0 -n 1 -P 4 sh -c`), then `driftfuse compare --gather {d}`",
+        files.join(", "),
+        plan.jobs().len(),
+        plan.cells.len(),
+    );
+    Ok(())
+}
+
+/// Computes the plan's cells here (`-j` at a time), then gathers and writes the comparison.
+fn run_matrix(args: &Args, plan: &matrix::MatrixPlan) -> anyhow::Result<()> {
     let jobs = jobs_or_cpus(args.jobs);
     let start = std::time::Instant::now();
-    let statuses = matrix::run_cells(&plan, &args.cache, jobs, &|e| match e {
+    let statuses = matrix::run_cells(plan, &args.cache, jobs, &|e| match e {
         MatrixEvent::Simulating(f) => eprintln!("simulating {f}"),
         MatrixEvent::Started(c) => eprintln!("computing {} [{}]", c.title(), &c.key[..12]),
         MatrixEvent::Done(c, CellStatus::Computed(s)) => {
