@@ -53,10 +53,10 @@ fn col_f64(f: &DataFrame, c: &str) -> Vec<f64> {
         .collect()
 }
 
-#[test]
-fn chunked_streaming_features_are_the_whole_log_bits() {
-    let dir = tempfile::tempdir().unwrap();
-    let log = dir.path().join("bits.mcap");
+/// A simulated log's (seed 5) gyro, T_a, T_b and I as frames, with a gap cut into the gyro
+/// (30-31 min) and into T_a (50-52 min).
+fn simulated_frames(dir: &std::path::Path) -> Vec<(String, DataFrame)> {
+    let log = dir.join("bits.mcap");
     let spec = driftfuse_sim::DatasetSpec::from_toml_str(SPEC).unwrap();
     driftfuse_sim::simulate(
         &spec,
@@ -81,6 +81,45 @@ fn chunked_streaming_features_are_the_whole_log_bits() {
     frames[0].1 = cut(&frames[0].1, 30 * MIN, 31 * MIN);
     frames[1].1 = cut(&frames[1].1, 50 * MIN, 52 * MIN);
 
+    frames
+}
+
+/// Apply's path: the frames' samples in log-time order through the engine, 7-minute chunks.
+fn streamed(
+    frames: &[(String, DataFrame)],
+    rs: &ResampleSpec,
+    features: &[FeatureExpr],
+    options: &DeriveOptions,
+) -> Vec<Row> {
+    let mut engine = Engine::new(EngineSpec {
+        resample: rs.clone(),
+        signals: vec!["T_a".into(), "T_b".into(), "I".into()],
+        features: features.to_vec(),
+        derive: options.clone(),
+        chunk: TimeSpan::parse("7min").unwrap(),
+    })
+    .unwrap();
+    let mut samples: Vec<(i64, usize, f64)> = Vec::new();
+    for (j, (_, f)) in frames.iter().enumerate() {
+        for (t, v) in col_i64(f, "t_ns").into_iter().zip(col_f64(f, "value")) {
+            samples.push((t, j, v));
+        }
+    }
+    samples.sort_by_key(|s| (s.0, s.1));
+    let mut rows: Vec<Row> = Vec::new();
+    for (t, j, v) in samples {
+        engine.advance(t, &mut rows).unwrap();
+        engine.push(j, t, v);
+    }
+    engine.finish(&mut rows).unwrap();
+
+    rows
+}
+
+#[test]
+fn chunked_streaming_features_are_the_whole_log_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = simulated_frames(dir.path());
     let rs = ResampleSpec {
         period: TimeSpan::parse("1s").unwrap(),
         coverage_min_fraction: 0.5,
@@ -119,28 +158,7 @@ fn chunked_streaming_features_are_the_whole_log_bits() {
     assert!(table.report.output_rows > 3000, "{:?}", table.report);
     assert!(aligned.gap_report.dropped_low_coverage + aligned.gap_report.dropped_gap > 100);
 
-    // Apply's path: samples in log-time order, 7-minute chunks.
-    let mut engine = Engine::new(EngineSpec {
-        resample: rs.clone(),
-        signals: vec!["T_a".into(), "T_b".into(), "I".into()],
-        features: features.clone(),
-        derive: options.clone(),
-        chunk: TimeSpan::parse("7min").unwrap(),
-    })
-    .unwrap();
-    let mut samples: Vec<(i64, usize, f64)> = Vec::new();
-    for (j, (_, f)) in frames.iter().enumerate() {
-        for (t, v) in col_i64(f, "t_ns").into_iter().zip(col_f64(f, "value")) {
-            samples.push((t, j, v));
-        }
-    }
-    samples.sort_by_key(|s| (s.0, s.1));
-    let mut rows: Vec<Row> = Vec::new();
-    for (t, j, v) in samples {
-        engine.advance(t, &mut rows).unwrap();
-        engine.push(j, t, v);
-    }
-    engine.finish(&mut rows).unwrap();
+    let rows = streamed(&frames, &rs, &features, &options);
 
     let defined: Vec<&Row> = rows.iter().filter(|r| r.defined()).collect();
     assert_eq!(defined.len(), kept_t.len(), "defined rows");

@@ -95,10 +95,9 @@ fn the_base_file_is_valid() {
     assert_eq!(names, ["T", "d/dt(T)@10min", "I"]);
 }
 
-#[test]
-fn malformed_files_give_their_exact_errors() {
-    // (edit from, edit to, expected start of the message (location and key), expected part)
-    let cases: Vec<(&str, &str, &str, &str)> = vec![
+/// (edit from, edit to, expected start of the message (location and key), expected part).
+#[rustfmt::skip]
+const CASES: &[(&str, &str, &str, &str)] = &[
         // 1. unknown top-level key with did-you-mean
         ("name = \"t\"", "name = \"t\"\ndescripton = \"x\"", "p.toml:2:1", "did you mean `description`?"),
         // 2. missing name
@@ -229,7 +228,11 @@ fn malformed_files_give_their_exact_errors() {
         ("c = 10.0", "search = { cv = { folds = 1 } }", "(key `models.opt.search.cv.folds`)", "need at least 2 folds"),
         // 44. TOML syntax error
         ("[signals]", "[signals", "p.toml:19:", "invalid table header"),
-    ];
+];
+
+#[test]
+fn malformed_files_give_their_exact_errors() {
+    let cases = CASES;
     assert!(cases.len() >= 30);
     let mut failures = Vec::new();
     for (i, (from, to, at, part)) in cases.iter().enumerate() {
