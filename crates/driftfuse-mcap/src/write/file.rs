@@ -150,8 +150,6 @@ pub(crate) struct RawWriter<W: Write> {
     scratch: Vec<u8>,
     reg: Registry,
     stats: rec::Statistics,
-    /// The first and last message log times in the file.
-    bounds: Option<(u64, u64)>,
     chunk_indexes: Vec<ChunkIndex>,
     attachment_indexes: Vec<u8>,
     metadata_indexes: Vec<u8>,
@@ -188,7 +186,6 @@ impl<W: Write> RawWriter<W> {
                 ..Registry::default()
             },
             stats: rec::Statistics::default(),
-            bounds: None,
             chunk_indexes: Vec::new(),
             attachment_indexes: Vec::new(),
             metadata_indexes: Vec::new(),
@@ -322,16 +319,11 @@ impl<W: Write> RawWriter<W> {
             .or_default()
             .push((t, c.records.len() as u64));
         rec::message(&mut c.records, h, data);
-        self.bounds = Some(match self.bounds {
-            None => (t, t),
-            Some((a, b)) => (a.min(t), b.max(t)),
-        });
         *self
             .stats
             .channel_message_counts
             .entry(h.channel_id)
             .or_insert(0) += 1;
-        self.stats.message_count += 1;
         Ok(())
     }
 
@@ -391,10 +383,8 @@ impl<W: Write> RawWriter<W> {
         self.guard(|w| {
             let mut buf = Vec::new();
             rec::metadata(&mut buf, name, entries)?;
-            w.close_chunk()?;
-            let (offset, length) = (w.sink.pos, buf.len() as u64);
-            w.sink.put(&buf)?;
-            // The name fitted the record above, so it fits the index.
+            let (offset, length) = w.between_chunks(&buf)?;
+            // The name fitted the record, so it fits the index.
             rec::metadata_index(&mut w.metadata_indexes, offset, length, name)?;
             w.stats.metadata_count += 1;
             Ok(())
@@ -406,13 +396,20 @@ impl<W: Write> RawWriter<W> {
         self.guard(|w| {
             let mut buf = Vec::with_capacity(a.data.len() + 64);
             rec::attachment(&mut buf, a)?;
-            w.close_chunk()?;
-            let (offset, length) = (w.sink.pos, buf.len() as u64);
-            w.sink.put(&buf)?;
+            let (offset, length) = w.between_chunks(&buf)?;
             rec::attachment_index(&mut w.attachment_indexes, offset, length, a)?;
             w.stats.attachment_count += 1;
             Ok(())
         })
+    }
+
+    /// Closes the open chunk and writes the finished record `buf` after it; its offset and
+    /// length, for its summary index.
+    fn between_chunks(&mut self, buf: &[u8]) -> Result<(u64, u64), Fault> {
+        self.close_chunk()?;
+        let offset = self.sink.pos;
+        self.sink.put(buf)?;
+        Ok((offset, buf.len() as u64))
     }
 
     /// Closes the last chunk, writes Data End, the summary section, the Footer and the magic,
@@ -466,7 +463,18 @@ impl<W: Write> RawWriter<W> {
         st.schema_count = u16::try_from(self.reg.schemas.len()).unwrap_or(u16::MAX);
         st.channel_count = self.reg.channels.len() as u32;
         st.chunk_count = u32::try_from(self.chunk_indexes.len()).unwrap_or(u32::MAX);
-        (st.message_start_time, st.message_end_time) = self.bounds.unwrap_or((0, 0));
+        st.message_count = st.channel_message_counts.values().sum();
+        // The file's first and last log times: over the chunks that hold messages.
+        let with_messages = self
+            .chunk_indexes
+            .iter()
+            .filter(|c| !c.message_index_offsets.is_empty());
+        st.message_start_time = with_messages
+            .clone()
+            .map(|c| c.message_start_time)
+            .min()
+            .unwrap_or(0);
+        st.message_end_time = with_messages.map(|c| c.message_end_time).max().unwrap_or(0);
         rec::statistics(&mut s, st)?;
         group(&mut s, op::STATISTICS, from);
         let from = s.len();

@@ -636,29 +636,29 @@ impl Search<'_, '_, '_> {
         Ok(table)
     }
 
-    /// Scores the survivors `alive` on the folds the rung did not reach and finishes their
+    /// Scores the survivors `keep` on the folds the rung did not reach and finishes their
     /// rung solves that stopped at the budget (each continued from the point it stopped at:
     /// its own solution is its nearest warm start), all in one parallel batch. Finishing them
     /// fold by fold, after the rest, left one core idle: one (fold, gamma) task at a time.
     fn finish_survivors(
         &mut self,
         cands: &[Candidate],
-        alive: &[usize],
-        reached: &[usize],
+        keep: &[usize],
+        rung: &[usize],
         sse: &mut [Vec<f64>],
         capped: &[Vec<bool>],
     ) -> Result<(), ModelError> {
-        let kept: Vec<Candidate> = alive.iter().map(|&i| cands[i]).collect();
-        let want: Vec<Vec<usize>> = alive
+        let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
+        let want: Vec<Vec<usize>> = keep
             .iter()
             .map(|&i| {
                 (0..self.k())
-                    .filter(|f| !reached.contains(f) || capped[i][*f])
+                    .filter(|f| !rung.contains(f) || capped[i][*f])
                     .collect()
             })
             .collect();
         let r = self.score_on(&kept, &want, false)?;
-        for (q, &i) in alive.iter().enumerate() {
+        for (q, &i) in keep.iter().enumerate() {
             for &f in &want[q] {
                 sse[i][f] = r.sse[q][f];
             }
