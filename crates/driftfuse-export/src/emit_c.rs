@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use crate::lower::{op_char, Body, Combine, FeatureDag, Func, Member, ModelIr, Term};
+use crate::lower::{op_char, Body, Combine, FeatureDag, Func, Member, ModelIr, Svr, Term};
 use crate::num::{approx, c_hex, rust_lit};
 use crate::Header;
 use driftfuse_features::GraphNode;
@@ -94,14 +94,7 @@ impl C<'_> {
         }
         match &f.body {
             Body::Poly(terms) => self.poly(&name, n, terms),
-            Body::Svr {
-                mean,
-                std,
-                sv,
-                dual,
-                neg_gamma,
-                bias,
-            } => self.svr(&name, n, mean, std, sv, dual, *neg_gamma, *bias),
+            Body::Svr(s) => self.svr(&name, n, s),
             Body::Fusion { members, combine } => self.fusion(&name, n, members, combine),
         }
     }
@@ -124,18 +117,9 @@ impl C<'_> {
 
     /// An `svr` function: the standardizer, the support vectors and dual coefficients as
     /// tables, the kernel sum in order.
-    #[allow(clippy::too_many_arguments)]
-    fn svr(
-        &mut self,
-        name: &str,
-        n: usize,
-        mean: &[f64],
-        std: &[f64],
-        sv: &[Vec<f64>],
-        dual: &[f64],
-        neg_gamma: f64,
-        bias: f64,
-    ) {
+    fn svr(&mut self, name: &str, n: usize, s: &Svr) {
+        let (mean, std, sv, dual) = (&s.mean, &s.std, &s.sv, &s.dual);
+        let (neg_gamma, bias) = (s.neg_gamma, s.bias);
         let d = mean.len();
         if sv.is_empty() || d == 0 {
             let _ = writeln!(

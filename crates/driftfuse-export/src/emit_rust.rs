@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::emit_c::{dot_lines, gate_lines, term_statement, Lang};
-use crate::lower::{op_char, Body, Combine, FeatureDag, Member, ModelIr, Term};
+use crate::lower::{op_char, Body, Combine, FeatureDag, Member, ModelIr, Svr, Term};
 use crate::num::{approx, rust_lit};
 use crate::Header;
 use driftfuse_features::GraphNode;
@@ -33,26 +33,7 @@ fn func(out: &mut String, ir: &ModelIr, i: usize) {
     }
     match &f.body {
         Body::Poly(terms) => poly_fn(out, &name, n, terms),
-        Body::Svr {
-            mean,
-            std,
-            sv,
-            dual,
-            neg_gamma,
-            bias,
-        } => svr_fn(
-            out,
-            &name,
-            n,
-            SvrParts {
-                mean,
-                std,
-                sv,
-                dual,
-                neg_gamma: *neg_gamma,
-                bias: *bias,
-            },
-        ),
+        Body::Svr(s) => svr_fn(out, &name, n, s),
         Body::Fusion { members, combine } => fusion_fn(out, &name, n, members, combine),
     }
 }
@@ -71,26 +52,10 @@ fn poly_fn(out: &mut String, name: &str, n: usize, terms: &[Term]) {
     out.push_str("    s\n}\n\n");
 }
 
-/// The pieces of an SVR body the emitter writes out.
-struct SvrParts<'a> {
-    mean: &'a [f64],
-    std: &'a [f64],
-    sv: &'a [Vec<f64>],
-    dual: &'a [f64],
-    neg_gamma: f64,
-    bias: f64,
-}
-
 /// An SVR: its tables as statics, then standardization and the kernel sum in order.
-fn svr_fn(out: &mut String, name: &str, n: usize, p: SvrParts<'_>) {
-    let SvrParts {
-        mean,
-        std,
-        sv,
-        dual,
-        neg_gamma,
-        bias,
-    } = p;
+fn svr_fn(out: &mut String, name: &str, n: usize, s: &Svr) {
+    let (mean, std, sv, dual) = (&s.mean, &s.std, &s.sv, &s.dual);
+    let (neg_gamma, bias) = (s.neg_gamma, s.bias);
     let d = mean.len();
     let up = name.to_ascii_uppercase();
     if sv.is_empty() || d == 0 {

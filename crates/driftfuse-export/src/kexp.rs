@@ -11,7 +11,7 @@ const DOC: &str = "exp(x) for x <= 0 as driftfuse computes it (driftfuse_models:
 
 /// Whether any function of the model is an SVR (and needs the helper).
 pub(crate) fn needed(ir: &ModelIr) -> bool {
-    ir.funcs.iter().any(|f| matches!(f.body, Body::Svr { .. }))
+    ir.funcs.iter().any(|f| matches!(f.body, Body::Svr(_)))
 }
 
 /// `template` with the constants written by `lit` (`@COEF@`, `@NC@`, `@LOWEST@`, `@LOG2E@`,

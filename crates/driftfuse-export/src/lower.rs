@@ -64,26 +64,30 @@ pub struct Member {
     pub cols: Vec<usize>,
 }
 
+/// An SVR with its standardizer, as the emitters write it out.
+#[derive(Debug, Clone)]
+pub struct Svr {
+    /// Column means.
+    pub mean: Vec<f64>,
+    /// Column standard deviations.
+    pub std: Vec<f64>,
+    /// Support vectors (standardized).
+    pub sv: Vec<Vec<f64>>,
+    /// Dual coefficients.
+    pub dual: Vec<f64>,
+    /// The kernel's `-gamma`.
+    pub neg_gamma: f64,
+    /// Intercept.
+    pub bias: f64,
+}
+
 /// The body of one model function.
 #[derive(Debug, Clone)]
 pub enum Body {
     /// `poly_ls`.
     Poly(Vec<Term>),
     /// `svr` with its standardizer.
-    Svr {
-        /// Column means.
-        mean: Vec<f64>,
-        /// Column standard deviations.
-        std: Vec<f64>,
-        /// Support vectors (standardized).
-        sv: Vec<Vec<f64>>,
-        /// Dual coefficients.
-        dual: Vec<f64>,
-        /// The kernel's `-gamma`.
-        neg_gamma: f64,
-        /// Intercept.
-        bias: f64,
-    },
+    Svr(Svr),
     /// A fusion of member functions.
     Fusion {
         /// Members in order.
@@ -181,9 +185,9 @@ impl ModelIr {
                 }
                 o
             }
-            Body::Svr { mean, sv, .. } => {
-                let d = mean.len() as u64;
-                let n = sv.len() as u64;
+            Body::Svr(s) => {
+                let d = s.mean.len() as u64;
+                let n = s.sv.len() as u64;
                 Ops {
                     add: d + n * (2 * d + 1) + 1,
                     mul: n * (d + 2),
@@ -227,10 +231,10 @@ impl ModelIr {
                 "poly_ls: per term 1 add, 1 mul per factor and floor(log2 p) + popcount(p) - 1 mul per power p ({} terms)",
                 terms.len()
             ),
-            Body::Svr { mean, sv, .. } => format!(
+            Body::Svr(s) => format!(
                 "svr: n_sv*(3d+3) + 2d + 1 flops and n_sv exp (n_sv = {}, d = {})",
-                sv.len(),
-                mean.len()
+                s.sv.len(),
+                s.mean.len()
             ),
             Body::Fusion { members, combine } => {
                 let parts: Vec<String> = members
@@ -394,7 +398,7 @@ fn lower_svr(row: &str, m: &SvrModel, inputs: &[String]) -> Result<(String, Body
             m.params().c,
             m.params().epsilon
         ),
-        Body::Svr {
+        Body::Svr(Svr {
             mean: st.mean.clone(),
             std: st.std.clone(),
             sv: m.support_vectors().to_vec(),
@@ -402,7 +406,7 @@ fn lower_svr(row: &str, m: &SvrModel, inputs: &[String]) -> Result<(String, Body
             // driftfuse computes `-g * d2` with `g = gamma`: the negation is exact.
             neg_gamma: -gamma,
             bias,
-        },
+        }),
     ))
 }
 
