@@ -904,25 +904,35 @@ fn lanes_mut<T>(s: &mut [T]) -> (std::slice::ChunksExactMut<'_, T>, &mut [T]) {
 }
 
 /// Running maxima of `v` by lane (the last index on ties), reduced with [`later_max`].
+///
+/// Point indices are kept as `f64` lanes (exact below 2^53): a `usize` index chosen by a
+/// comparison does not vectorize (each lane was extracted and moved with a scalar `cmov`), an
+/// `f64` one is a blend, like the value beside it. The lanes are plain local arrays in the
+/// loops that use them (`[f64; LANES]` values, kept in registers).
+#[derive(Clone, Copy)]
 struct LaneMax {
     best: [f64; LANES],
-    at: [usize; LANES],
+    at: [f64; LANES],
 }
 
 impl LaneMax {
     fn new() -> Self {
         Self {
             best: [f64::NEG_INFINITY; LANES],
-            at: [0; LANES],
+            at: [0.0; LANES],
         }
     }
 
-    /// Value `v` of the point `c * LANES + k` (lane k of chunk c).
+    /// One chunk's values `v`, its points' indices `here`.
     #[inline(always)]
-    fn push(&mut self, c: usize, k: usize, v: f64) {
-        let take = v >= self.best[k];
-        self.best[k] = if take { v } else { self.best[k] };
-        self.at[k] = if take { c * LANES + k } else { self.at[k] };
+    fn push(self, v: [f64; LANES], here: [f64; LANES]) -> Self {
+        let mut out = self;
+        for k in 0..LANES {
+            let take = v[k] >= self.best[k];
+            out.best[k] = if take { v[k] } else { self.best[k] };
+            out.at[k] = if take { here[k] } else { self.at[k] };
+        }
+        out
     }
 
     /// The maximum over the lanes and its point.
@@ -930,10 +940,61 @@ impl LaneMax {
     fn reduce(&self) -> (f64, usize) {
         let mut out = (f64::NEG_INFINITY, 0usize);
         for k in 0..LANES {
-            out = later_max(out, (self.best[k], self.at[k]));
+            out = later_max(out, (self.best[k], self.at[k] as usize));
         }
         out
     }
+}
+
+/// Running minima by lane (the last index on ties), reduced with [`later_min`]; indices as
+/// in [`LaneMax`].
+#[derive(Clone, Copy)]
+struct LaneMin {
+    best: [f64; LANES],
+    at: [f64; LANES],
+}
+
+impl LaneMin {
+    fn new() -> Self {
+        Self {
+            best: [f64::INFINITY; LANES],
+            at: [0.0; LANES],
+        }
+    }
+
+    /// One chunk's values `v`, its points' indices `here`.
+    #[inline(always)]
+    fn push(self, v: [f64; LANES], here: [f64; LANES]) -> Self {
+        let mut out = self;
+        for k in 0..LANES {
+            let take = v[k] <= self.best[k];
+            out.best[k] = if take { v[k] } else { self.best[k] };
+            out.at[k] = if take { here[k] } else { self.at[k] };
+        }
+        out
+    }
+
+    /// The minimum over the lanes and its point.
+    #[inline(always)]
+    fn reduce(&self) -> (f64, usize) {
+        let mut out = (f64::INFINITY, 0usize);
+        for k in 0..LANES {
+            out = later_min(out, (self.best[k], self.at[k] as usize));
+        }
+        out
+    }
+}
+
+/// The next chunk's point indices.
+#[inline(always)]
+fn next_chunk(here: [f64; LANES]) -> [f64; LANES] {
+    here.map(|h| h + LANES as f64)
+}
+
+/// `[0, 1, .., LANES - 1]` as `f64`: the first chunk's point indices.
+#[inline(always)]
+fn lane_indices() -> [f64; LANES] {
+    std::array::from_fn(|k| k as f64)
 }
 
 /// The larger of two (value, index) maxima; the later index on ties.
@@ -971,12 +1032,16 @@ fn update_all_impl(
     let (ic, it) = lanes(&row_i[..n]);
     let (jc, jt) = lanes(&row_j[..n]);
     let mut lanes_max = LaneMax::new();
-    for (c, (((fv, uv), iv), jv)) in fc.zip(uc).zip(ic).zip(jc).enumerate() {
+    let mut here = lane_indices();
+    for (((fv, uv), iv), jv) in fc.zip(uc).zip(ic).zip(jc) {
+        let mut v = [0.0; LANES];
         for k in 0..LANES {
             let nf = fv[k] + (wi * iv[k] as f64 + wj * jv[k] as f64);
             fv[k] = nf;
-            lanes_max.push(c, k, uv[k] - nf);
+            v[k] = uv[k] - nf;
         }
+        lanes_max = lanes_max.push(v, here);
+        here = next_chunk(here);
     }
     let mut out = lanes_max.reduce();
     let base = n - ft.len();
@@ -994,10 +1059,11 @@ fn max_up_all_impl(f: &[f64], up: &[f64]) -> (f64, usize) {
     let (fc, ft) = lanes(f);
     let (uc, ut) = lanes(&up[..n]);
     let mut lanes_max = LaneMax::new();
-    for (c, (fv, uv)) in fc.zip(uc).enumerate() {
-        for k in 0..LANES {
-            lanes_max.push(c, k, uv[k] - fv[k]);
-        }
+    let mut here = lane_indices();
+    for (fv, uv) in fc.zip(uc) {
+        let v: [f64; LANES] = std::array::from_fn(|k| uv[k] - fv[k]);
+        lanes_max = lanes_max.push(v, here);
+        here = next_chunk(here);
     }
     let mut out = lanes_max.reduce();
     let base = n - ft.len();
@@ -1017,8 +1083,8 @@ fn select_all_impl(f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f
     let (lc, lt) = lanes(&low[..n]);
     let (ic, it) = lanes(&row_i[..n]);
     let mut g2 = [f64::NEG_INFINITY; LANES];
-    let mut best = [f64::INFINITY; LANES];
-    let mut at = [0usize; LANES];
+    let mut least = LaneMin::new();
+    let mut here = lane_indices();
     let obj = |v: f64, k: f32| {
         let gd = gmax + v;
         let quad = (2.0 - 2.0 * k as f64).max(TAU);
@@ -1029,22 +1095,18 @@ fn select_all_impl(f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f
             f64::INFINITY
         }
     };
-    for (c, ((fv, lv), iv)) in fc.zip(lc).zip(ic).enumerate() {
-        for k in 0..LANES {
-            let v = fv[k] + lv[k];
-            g2[k] = g2[k].max(v);
-            let o = obj(v, iv[k]);
-            let take = o <= best[k];
-            best[k] = if take { o } else { best[k] };
-            at[k] = if take { c * LANES + k } else { at[k] };
-        }
+    for ((fv, lv), iv) in fc.zip(lc).zip(ic) {
+        let v: [f64; LANES] = std::array::from_fn(|k| fv[k] + lv[k]);
+        g2 = std::array::from_fn(|k| g2[k].max(v[k]));
+        let o: [f64; LANES] = std::array::from_fn(|k| obj(v[k], iv[k]));
+        least = least.push(o, here);
+        here = next_chunk(here);
     }
     let mut gmax2 = f64::NEG_INFINITY;
-    let mut out = (f64::INFINITY, 0usize);
-    for k in 0..LANES {
-        gmax2 = gmax2.max(g2[k]);
-        out = later_min(out, (best[k], at[k]));
+    for g in g2 {
+        gmax2 = gmax2.max(g);
     }
+    let mut out = least.reduce();
     let base = n - ft.len();
     for (k, ((&fv, &l), &ki)) in ft.iter().zip(lt).zip(it).enumerate() {
         let v = fv + l;
