@@ -454,23 +454,40 @@ impl SvrModel {
             .collect();
         let rows: Vec<ArrayView1<f64>> = z.axis_iter(Axis(0)).collect();
         let avx2 = crate::simd::has_avx2();
-        let out: Vec<f64> = rows
-            .par_iter()
-            .with_min_len(64)
-            .map_init(
+        let d = self.feature_names.len();
+        let mut out = vec![0.0f64; rows.len()];
+        // Rows in blocks of SUM_ROWS: each row's sum still runs in support-vector order (the
+        // exports' bits), but the block's sums are independent chains, so they overlap instead
+        // of each waiting on its own last addition.
+        out.par_chunks_mut(SUM_ROWS)
+            .zip(rows.par_chunks(SUM_ROWS))
+            .with_min_len(16)
+            .for_each_init(
                 || {
                     (
-                        vec![0.0f64; nsv],
-                        Vec::with_capacity(svt.len() / nsv.max(1)),
+                        vec![0.0f64; SUM_ROWS * nsv],
+                        Vec::with_capacity(SUM_ROWS * d),
                     )
                 },
-                |(buf, zr), r| {
-                    zr.clear();
-                    zr.extend(r.iter().copied());
-                    kernel_sum(avx2, zr, &svt, &self.dual_coef, -g, buf) + self.bias
+                |(buf, zr), (o, block)| {
+                    if block.len() == SUM_ROWS {
+                        zr.clear();
+                        for r in block {
+                            zr.extend(r.iter().copied());
+                        }
+                        let s = kernel_sums(avx2, zr, &svt, &self.dual_coef, -g, buf);
+                        for (o, s) in o.iter_mut().zip(s) {
+                            *o = s + self.bias;
+                        }
+                    } else {
+                        for (o, r) in o.iter_mut().zip(block) {
+                            zr.clear();
+                            zr.extend(r.iter().copied());
+                            *o = kernel_sum(avx2, zr, &svt, &self.dual_coef, -g, buf) + self.bias;
+                        }
+                    }
                 },
-            )
-            .collect();
+            );
         Array1::from(out)
     }
 }
@@ -513,6 +530,48 @@ fn kernel_sum_impl(z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &m
 crate::simd::dispatch!(kernel_sum, kernel_sum_avx2, kernel_sum_impl,
     (z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &mut [f64]) -> f64);
 
+/// Rows whose kernel sums [`kernel_sums`] computes together.
+const SUM_ROWS: usize = 4;
+
+/// [`kernel_sum_impl`] of [`SUM_ROWS`] rows at once (`z`: the rows one after another): each
+/// row's kernel values summed in support-vector order, so every sum has the bits of
+/// [`kernel_sum`]'s; the rows' additions are independent, so they run side by side.
+#[inline(always)]
+fn kernel_sums_impl(
+    z: &[f64],
+    svt: &[f64],
+    dual: &[f64],
+    neg_gamma: f64,
+    buf: &mut [f64],
+) -> [f64; SUM_ROWS] {
+    let n = dual.len();
+    let d = z.len() / SUM_ROWS;
+    let buf = &mut buf[..SUM_ROWS * n];
+    for r in 0..SUM_ROWS {
+        kernel_row_impl(
+            &z[r * d..(r + 1) * d],
+            svt,
+            neg_gamma,
+            &mut buf[r * n..(r + 1) * n],
+        );
+    }
+    let (b0, rest) = buf.split_at(n);
+    let (b1, rest) = rest.split_at(n);
+    let (b2, b3) = rest.split_at(n);
+    let mut s = [0.0; SUM_ROWS];
+    for j in 0..n {
+        let a = dual[j];
+        s[0] += a * b0[j];
+        s[1] += a * b1[j];
+        s[2] += a * b2[j];
+        s[3] += a * b3[j];
+    }
+    s
+}
+
+crate::simd::dispatch!(kernel_sums, kernel_sums_avx2, kernel_sums_impl,
+    (z: &[f64], svt: &[f64], dual: &[f64], neg_gamma: f64, buf: &mut [f64]) -> [f64; SUM_ROWS]);
+
 /// Support vectors as a matrix (rows = vectors), for inspection.
 pub fn support_matrix(model: &SvrModel) -> Array2<f64> {
     let d = model.feature_names.len();
@@ -521,4 +580,27 @@ pub fn support_matrix(model: &SvrModel) -> Array2<f64> {
         row.assign(&ArrayView1::from(sv.as_slice()));
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_sums_have_the_bits_of_one_row_sums_on_both_code_paths() {
+        // 37 support vectors in 3 coordinates, coefficients of both signs, 4 rows.
+        let (nsv, d) = (37usize, 3usize);
+        let unit = |i: usize| ((i * 7919 + 13) % 1000) as f64 / 1000.0 - 0.5;
+        let svt: Vec<f64> = (0..nsv * d).map(|i| 3.0 * unit(i)).collect();
+        let dual: Vec<f64> = (0..nsv).map(|i| unit(i + 500) * 4.0).collect();
+        let z: Vec<f64> = (0..SUM_ROWS * d).map(|i| 2.0 * unit(i + 900)).collect();
+        let mut buf = vec![0.0; SUM_ROWS * nsv];
+        for avx2 in [false, crate::simd::has_avx2()] {
+            let block = kernel_sums(avx2, &z, &svt, &dual, -0.8, &mut buf);
+            for (r, s) in block.iter().enumerate() {
+                let one = kernel_sum(false, &z[r * d..(r + 1) * d], &svt, &dual, -0.8, &mut buf);
+                assert_eq!(s.to_bits(), one.to_bits(), "row {r}, avx2 {avx2}");
+            }
+        }
+    }
 }
