@@ -908,7 +908,9 @@ fn lanes_mut<T>(s: &mut [T]) -> (std::slice::ChunksExactMut<'_, T>, &mut [T]) {
 /// Point indices are kept as `f64` lanes (exact below 2^53): a `usize` index chosen by a
 /// comparison does not vectorize (each lane was extracted and moved with a scalar `cmov`), an
 /// `f64` one is a blend, like the value beside it. The lanes are plain local arrays in the
-/// loops that use them (`[f64; LANES]` values, kept in registers).
+/// loops that use them (`[f64; LANES]` values, kept in registers), filled by plain `for k in
+/// 0..LANES` loops: `std::array::from_fn` there was left uninlined when an unrelated change
+/// moved LLVM's inlining budget, and the search ran 3x slower.
 #[derive(Clone, Copy)]
 struct LaneMax {
     best: [f64; LANES],
@@ -988,13 +990,21 @@ impl LaneMin {
 /// The next chunk's point indices.
 #[inline(always)]
 fn next_chunk(here: [f64; LANES]) -> [f64; LANES] {
-    here.map(|h| h + LANES as f64)
+    let mut next = here;
+    for h in &mut next {
+        *h += LANES as f64;
+    }
+    next
 }
 
 /// `[0, 1, .., LANES - 1]` as `f64`: the first chunk's point indices.
 #[inline(always)]
 fn lane_indices() -> [f64; LANES] {
-    std::array::from_fn(|k| k as f64)
+    let mut here = [0.0; LANES];
+    for (k, h) in here.iter_mut().enumerate() {
+        *h = k as f64;
+    }
+    here
 }
 
 /// The larger of two (value, index) maxima; the later index on ties.
@@ -1061,7 +1071,10 @@ fn max_up_all_impl(f: &[f64], up: &[f64]) -> (f64, usize) {
     let mut lanes_max = LaneMax::new();
     let mut here = lane_indices();
     for (fv, uv) in fc.zip(uc) {
-        let v: [f64; LANES] = std::array::from_fn(|k| uv[k] - fv[k]);
+        let mut v = [0.0; LANES];
+        for k in 0..LANES {
+            v[k] = uv[k] - fv[k];
+        }
         lanes_max = lanes_max.push(v, here);
         here = next_chunk(here);
     }
@@ -1096,9 +1109,12 @@ fn select_all_impl(f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f
         }
     };
     for ((fv, lv), iv) in fc.zip(lc).zip(ic) {
-        let v: [f64; LANES] = std::array::from_fn(|k| fv[k] + lv[k]);
-        g2 = std::array::from_fn(|k| g2[k].max(v[k]));
-        let o: [f64; LANES] = std::array::from_fn(|k| obj(v[k], iv[k]));
+        let mut o = [0.0; LANES];
+        for k in 0..LANES {
+            let v = fv[k] + lv[k];
+            g2[k] = g2[k].max(v);
+            o[k] = obj(v, iv[k]);
+        }
         least = least.push(o, here);
         here = next_chunk(here);
     }
