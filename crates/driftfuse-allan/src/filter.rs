@@ -276,10 +276,12 @@ fn gm_shape(x: f64) -> f64 {
     let h = if x < 0.5 {
         // h(x) = sum_{n >= 3} (-1)^n (4 - 2^n) x^n / n!
         let mut term = x * x / 2.0; // x^n / n! at n = 2
+        let mut pow2 = 4.0; // 2^n at n = 2 (exact: the doubling is what powi(2, n) gives)
         let mut sum = 0.0;
         for n in 3..30 {
             term *= x / n as f64;
-            let c = 4.0 - 2f64.powi(n);
+            pow2 *= 2.0;
+            let c = 4.0 - pow2;
             let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
             sum += sign * c * term;
         }
