@@ -8,10 +8,13 @@
 //! `--csv-dir DIR` writes each data set as `DIR/svr_n<N>_{train,test}.csv` (x0..x4,y) so that
 //! `examples/bench_libsvm.py DIR` can time scikit-learn's libsvm on identical data.
 //!
-//! Measured 2026-12-12 on the 2-core dev machine (shared, load ~2.5), fit seconds, test RMSE:
-//! n = 1000: smo 0.191, linfa 0.962, libsvm (scikit-learn 1.9.1) 0.203, all 0.1408;
-//! n = 3000: smo 0.929, linfa 19.5, libsvm 1.565, all 0.1158;
-//! n = 6000: smo 3.73, libsvm 6.52, both 0.1090 (linfa skipped).
+//! Measured 2026-12-24 on the 2-core dev machine (load ~1.7), fit seconds, test RMSE
+//! (`--linfa-max 0 --csv-dir D`, then `bench_libsvm.py D`):
+//! n = 1000: smo 0.051, libsvm (scikit-learn 1.9.1) 0.216, both 0.1408;
+//! n = 3000: smo 0.410, libsvm 1.416, both 0.1158;
+//! n = 6000: smo 1.459, libsvm 4.892, both 0.1090 (0.24-0.30 x libsvm's time).
+//! On 2026-12-12 (load ~2.5): smo 0.191 / 0.929 / 3.73, linfa 0.962 / 19.5 / -, libsvm 0.203 /
+//! 1.565 / 6.52.
 
 use std::time::Instant;
 
