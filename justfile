@@ -141,7 +141,7 @@ bench-models:
 # Issue 21's figures, with the machine's load before and after.
 bench-search:
     @echo "load before: $(uptime)"
-    cargo run --release -q -p driftfuse-models --example bench_search -- --rows 1500
+    cargo run --release -q -p driftfuse-models --example bench_search -- --rows 1500 --grid-unpruned
     rm -rf .cache/bench-search
     cargo run --release -q -- run pipelines/paper.toml --out runs/bench-search-paper --cache .cache/bench-search -q
     cargo run --release -q -- run pipelines/paper.toml --out runs/bench-search-paper --cache .cache/bench-search -q

@@ -3,11 +3,13 @@
 //! with `SvrSpec { search: Some(SearchSpec::default()), .. }` (the grown default grid, 5 blocked
 //! folds), then with the plain 27-candidate grid around the same data-driven centres.
 //!
-//! `cargo run --release -p driftfuse-models --example bench_search [-- --rows N] [--threads N] [--skip-default] [--skip-27] [--no-prune]`
+//! `cargo run --release -p driftfuse-models --example bench_search [-- --rows N] [--threads N] [--skip-default] [--skip-27] [--no-prune] [--grid-unpruned]`
 //!
 //! Prints wall time, candidates × folds, how many reached every fold (successive halving scores
 //! the rest on the rung's two folds only) and the (candidate, fold) solves, the chosen C,
-//! gamma, epsilon and CV RMSE for each. `--no-prune` runs both without pruning.
+//! gamma, epsilon and CV RMSE for each, and the default's time over the grid's. `--no-prune`
+//! runs both without pruning; `--grid-unpruned` also times the grid with every candidate on
+//! every fold (the grid as issue 21 measured it, before pruning existed).
 
 use std::time::Instant;
 
@@ -69,7 +71,7 @@ fn report(m: &FittedModel) -> &SearchReport {
     s.search().expect("a search ran")
 }
 
-fn run(label: &str, spec: &SvrSpec, x: &Array2<f64>, names: &[String], y: &Array1<f64>) {
+fn run(label: &str, spec: &SvrSpec, x: &Array2<f64>, names: &[String], y: &Array1<f64>) -> f64 {
     let t0 = Instant::now();
     let m = spec.fit(x.view(), names, y.view()).expect("fit");
     let secs = t0.elapsed().as_secs_f64();
@@ -103,6 +105,7 @@ fn run(label: &str, spec: &SvrSpec, x: &Array2<f64>, names: &[String], y: &Array
         best.candidate.epsilon,
         best.rmse
     );
+    secs
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -145,21 +148,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }),
         ..Default::default()
     };
-    if !args.iter().any(|a| a == "--skip-default") {
-        run("default search", &default, &x, &names, &y);
-    }
+    let t_default = (!args.iter().any(|a| a == "--skip-default"))
+        .then(|| run("default search", &default, &x, &names, &y));
+    let grid = |pruning| SvrSpec {
+        search: Some(SearchSpec {
+            c: Some(vec![d.c / 10.0, d.c, d.c * 10.0]),
+            gamma: Some(vec![d.gamma / 4.0, d.gamma, d.gamma * 4.0]),
+            epsilon: Some(vec![d.epsilon / 2.0, d.epsilon, d.epsilon * 2.0]),
+            pruning,
+            ..SearchSpec::default()
+        }),
+        ..Default::default()
+    };
     if !args.iter().any(|a| a == "--skip-27") {
-        let fixed = SvrSpec {
-            search: Some(SearchSpec {
-                c: Some(vec![d.c / 10.0, d.c, d.c * 10.0]),
-                gamma: Some(vec![d.gamma / 4.0, d.gamma, d.gamma * 4.0]),
-                epsilon: Some(vec![d.epsilon / 2.0, d.epsilon, d.epsilon * 2.0]),
-                pruning,
-                ..SearchSpec::default()
-            }),
-            ..Default::default()
-        };
-        run("27-candidate grid", &fixed, &x, &names, &y);
+        let t = run("27-candidate grid", &grid(pruning), &x, &names, &y);
+        if let Some(td) = t_default {
+            println!("default / 27-candidate grid: {:.2}x", td / t);
+        }
+    }
+    if args.iter().any(|a| a == "--grid-unpruned") {
+        let none = driftfuse_models::Pruning::None;
+        let t = run(
+            "27-candidate grid, every candidate on every fold",
+            &grid(none),
+            &x,
+            &names,
+            &y,
+        );
+        if let Some(td) = t_default {
+            println!("default / 27-candidate grid on every fold: {:.2}x", td / t);
+        }
     }
     Ok(())
 }
