@@ -404,97 +404,143 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
     );
     for row in ["eq1", "optical", "fused", "stacked", "chosen", "gated"] {
         let sel = run.select(None, Some(row)).expect("select");
-        if let driftfuse_models::FittedModel::Fusion(f) = &sel.model {
-            assert_eq!(f.gate().is_some(), row == "gated", "{row}");
-            // `auto` stores the rule it chose and why; a named rule stores no selection.
-            assert_eq!(f.selection().is_some(), row == "chosen", "{row}");
-            if let Some(s) = f.selection() {
-                assert_eq!(s.chosen, f.rule());
-                assert_eq!(s.candidates.len(), driftfuse_models::AUTO_CANDIDATES.len());
-                assert!(s.nested_cv_rmse.is_some(), "{row}: nested score");
-            }
-        }
-        let names = sel.model.feature_names().to_vec();
-        let exprs: Vec<FeatureExpr> = names
-            .iter()
-            .map(|n| FeatureExpr::parse(n).expect("feature"))
-            .collect();
-        let table = derive(&grid, &exprs, &derive_options()).expect("derive");
-        let (x, t) = table.to_matrix(&names).expect("matrix");
-        let want = sel.model.predict(x.view()).expect("predict");
-        // The rebuilt features give the run's own predictions.
-        let mut in_csv = 0;
-        for (k, tk) in t.iter().enumerate() {
-            if let Some(v) = csv.get(tk).and_then(|r| r.get(&format!("{row}_dph"))) {
-                assert_eq!(v.to_bits(), want[k].to_bits(), "{row} at t = {tk}");
-                in_csv += 1;
-            }
-        }
-        assert!(
-            in_csv > 1000,
-            "{row}: only {in_csv} rows matched the run's CSV"
-        );
+        check_fusion_metadata(&sel.model, row);
+        let rebuilt = rebuild_predictions(&sel.model, &grid, &csv, row);
         let progs = build_row(dir, row, cc.as_deref());
-        let input: String = x
-            .outer_iter()
-            .map(|r| {
-                let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
-                v.join(" ") + "\n"
-            })
-            .collect();
-        let dag = driftfuse_export::export(&run, &sel, &Default::default())
-            .expect("export")
-            .features
-            .expect("features");
-        let (lines, grid_t) = grid_lines(&grid, &dag.signals);
-        let at: BTreeMap<i64, usize> = t.iter().enumerate().map(|(i, &tk)| (tk, i)).collect();
-        for (lang, prog) in &progs {
-            let got: Vec<f64> = run_with_input(prog, &[], &input)
-                .lines()
-                .map(parse)
-                .collect();
-            assert_eq!(got.len(), want.len(), "{row} {lang}");
-            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "{row} {lang} row {k}: {g:e} vs {w:e}"
-                );
-            }
-            let streamed = run_with_input(prog, &["stream"], &lines);
-            let mut n_def = 0;
-            for (line, tk) in streamed.lines().zip(&grid_t) {
-                match at.get(tk) {
-                    None => assert_eq!(line, "undef", "{row} {lang} at t = {tk}"),
-                    Some(&i) => {
-                        n_def += 1;
-                        let (f, p) = line
-                            .split_once(" | ")
-                            .unwrap_or_else(|| panic!("{row} {lang} at t = {tk}: `{line}`"));
-                        for (j, v) in f.split_whitespace().map(parse).enumerate() {
-                            assert_eq!(
-                                v.to_bits(),
-                                x[[i, j]].to_bits(),
-                                "{row} {lang} t = {tk}: {} = {v:e}, driftfuse {:e}",
-                                names[j],
-                                x[[i, j]]
-                            );
-                        }
-                        assert_eq!(parse(p).to_bits(), want[i].to_bits(), "{row} {lang} {tk}");
-                    }
-                }
-            }
-            assert_eq!(streamed.lines().count(), grid_t.len(), "{row} {lang}");
-            assert_eq!(n_def, t.len(), "{row} {lang}");
-            eprintln!(
-                "{row} ({lang}): {} feature rows and {} streamed bins ({n_def} defined) bit-identical",
-                want.len(),
-                grid_t.len()
-            );
+        programs_reproduce(&progs, &run, &sel, &grid, &rebuilt, row);
+    }
+    export_needs_a_known_row_and_training_set(dir);
+    export_refuses_other_format_versions(dir);
+}
+
+/// A fusion row's stored gate and rule choice: only `gated` has a gate, only `chosen` (rule
+/// `auto`) a selection with its nested score.
+fn check_fusion_metadata(model: &driftfuse_models::FittedModel, row: &str) {
+    if let driftfuse_models::FittedModel::Fusion(f) = model {
+        assert_eq!(f.gate().is_some(), row == "gated", "{row}");
+        // `auto` stores the rule it chose and why; a named rule stores no selection.
+        assert_eq!(f.selection().is_some(), row == "chosen", "{row}");
+        if let Some(s) = f.selection() {
+            assert_eq!(s.chosen, f.rule());
+            assert_eq!(s.candidates.len(), driftfuse_models::AUTO_CANDIDATES.len());
+            assert!(s.nested_cv_rmse.is_some(), "{row}: nested score");
         }
     }
+}
 
-    // Defaults and choices: four fusions, so --row is needed, and the message lists the rows.
+/// A row's feature matrix rebuilt from the logs, its times and the model's predictions on it.
+struct Rebuilt {
+    names: Vec<String>,
+    x: ndarray::Array2<f64>,
+    t: Vec<i64>,
+    want: ndarray::Array1<f64>,
+}
+
+/// Rebuilds `row`'s features on the evaluation grid and checks that they give the run's own
+/// predictions (its CSV), bit for bit.
+fn rebuild_predictions(
+    model: &driftfuse_models::FittedModel,
+    grid: &Aligned,
+    csv: &BTreeMap<i64, BTreeMap<String, f64>>,
+    row: &str,
+) -> Rebuilt {
+    let names = model.feature_names().to_vec();
+    let exprs: Vec<FeatureExpr> = names
+        .iter()
+        .map(|n| FeatureExpr::parse(n).expect("feature"))
+        .collect();
+    let table = derive(grid, &exprs, &derive_options()).expect("derive");
+    let (x, t) = table.to_matrix(&names).expect("matrix");
+    let want = model.predict(x.view()).expect("predict");
+    // The rebuilt features give the run's own predictions.
+    let mut in_csv = 0;
+    for (k, tk) in t.iter().enumerate() {
+        if let Some(v) = csv.get(tk).and_then(|r| r.get(&format!("{row}_dph"))) {
+            assert_eq!(v.to_bits(), want[k].to_bits(), "{row} at t = {tk}");
+            in_csv += 1;
+        }
+    }
+    assert!(
+        in_csv > 1000,
+        "{row}: only {in_csv} rows matched the run's CSV"
+    );
+    Rebuilt { names, x, t, want }
+}
+
+/// Each exported program (C, Rust) gives the predictions bit for bit, on feature rows and
+/// streamed from the raw signals (features and prediction per grid bin, `undef` where the
+/// run has none).
+fn programs_reproduce(
+    progs: &[(&'static str, PathBuf)],
+    run: &driftfuse_export::RunModels,
+    sel: &driftfuse_export::Selected,
+    grid: &Aligned,
+    rebuilt: &Rebuilt,
+    row: &str,
+) {
+    let Rebuilt { names, x, t, want } = rebuilt;
+    let input: String = x
+        .outer_iter()
+        .map(|r| {
+            let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
+            v.join(" ") + "\n"
+        })
+        .collect();
+    let dag = driftfuse_export::export(run, sel, &Default::default())
+        .expect("export")
+        .features
+        .expect("features");
+    let (lines, grid_t) = grid_lines(grid, &dag.signals);
+    let at: BTreeMap<i64, usize> = t.iter().enumerate().map(|(i, &tk)| (tk, i)).collect();
+    for (lang, prog) in progs {
+        let got: Vec<f64> = run_with_input(prog, &[], &input)
+            .lines()
+            .map(parse)
+            .collect();
+        assert_eq!(got.len(), want.len(), "{row} {lang}");
+        for (k, (g, w)) in got.iter().zip(want.iter()).enumerate() {
+            assert_eq!(
+                g.to_bits(),
+                w.to_bits(),
+                "{row} {lang} row {k}: {g:e} vs {w:e}"
+            );
+        }
+        let streamed = run_with_input(prog, &["stream"], &lines);
+        let mut n_def = 0;
+        for (line, tk) in streamed.lines().zip(&grid_t) {
+            match at.get(tk) {
+                None => assert_eq!(line, "undef", "{row} {lang} at t = {tk}"),
+                Some(&i) => {
+                    n_def += 1;
+                    let (f, p) = line
+                        .split_once(" | ")
+                        .unwrap_or_else(|| panic!("{row} {lang} at t = {tk}: `{line}`"));
+                    for (j, v) in f.split_whitespace().map(parse).enumerate() {
+                        assert_eq!(
+                            v.to_bits(),
+                            x[[i, j]].to_bits(),
+                            "{row} {lang} t = {tk}: {} = {v:e}, driftfuse {:e}",
+                            names[j],
+                            x[[i, j]]
+                        );
+                    }
+                    assert_eq!(parse(p).to_bits(), want[i].to_bits(), "{row} {lang} {tk}");
+                }
+            }
+        }
+        assert_eq!(streamed.lines().count(), grid_t.len(), "{row} {lang}");
+        assert_eq!(n_def, t.len(), "{row} {lang}");
+        eprintln!(
+            "{row} ({lang}): {} feature rows and {} streamed bins ({n_def} defined) bit-identical",
+            want.len(),
+            grid_t.len()
+        );
+    }
+}
+
+/// With four fusions `--row` is needed and the message lists the rows; an unknown row or
+/// training set is refused and nothing is written.
+fn export_needs_a_known_row_and_training_set(dir: &Path) {
     let m = dir.join("out/model.json");
     let m = m.to_str().expect("path");
     let err = fails(
@@ -543,8 +589,11 @@ fn exported_models_reproduce_the_run_bit_for_bit() {
         "{err}"
     );
     assert!(!dir.join("x.c").exists(), "nothing written on errors");
+}
 
-    // Another format version of the file, or of one artifact, is refused with what to do.
+/// Another format version of the file, or of one artifact, is refused with what to do; the
+/// other rows of that file still export, and no temp file is left.
+fn export_refuses_other_format_versions(dir: &Path) {
     let text = std::fs::read_to_string(dir.join("out/model.json")).expect("model.json");
     let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
     v["format_version"] = 2.into();
