@@ -120,9 +120,41 @@ fn apply_copies_the_log_and_adds_the_models_bias_and_compensated_rate() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("model `fused`"), "{stderr}");
 
-    // Every original message intact, in order; channels, schemas and metadata unchanged.
     let input = read_all(&dir.join("rerun.mcap"));
     let output = read_all(&dir.join("out/applied.mcap"));
+    originals_are_intact(dir, &input, &output);
+    let comp = bias_topics(&output);
+    predictions_are_the_runs(dir, &comp);
+    compensated_b_is_the_reports(dir);
+
+    // Same inputs, same bytes.
+    ok(&driftfuse(
+        &[
+            "apply",
+            "--model",
+            "run/model.json",
+            "--input",
+            "rerun.mcap",
+            "--out",
+            "again.mcap",
+            "--chunk",
+            "13min",
+            "-q",
+        ],
+        dir,
+    ));
+    assert!(
+        std::fs::read(dir.join("again.mcap")).unwrap()
+            == std::fs::read(dir.join("out/applied.mcap")).unwrap()
+    );
+
+    python_reader_sees_the_originals(dir, &input);
+    mismatched_logs_are_refused(dir);
+}
+
+/// Every original message intact, in order; channels, schemas and metadata unchanged, and the
+/// apply's own metadata record added (model hash, row, version).
+fn originals_are_intact(dir: &Path, input: &All, output: &All) {
     let originals: Vec<&Msg> = output
         .msgs
         .iter()
@@ -157,8 +189,11 @@ fn apply_copies_the_log_and_adds_the_models_bias_and_compensated_rate() {
     assert_eq!(rec.entries["model_sha256"], sha256_hex(&model_bytes));
     assert_eq!(rec.entries["row"], "fused");
     assert_eq!(rec.entries["driftfuse_version"], env!("CARGO_PKG_VERSION"));
+}
 
-    // The new topics: one bias message per 10 s bin, undefined ones marked, no value filled.
+/// The new topics: one bias message per 10 s bin, undefined ones marked, no value filled;
+/// returns the compensated-rate messages as (log time, JSON).
+fn bias_topics(output: &All) -> Vec<(u64, serde_json::Value)> {
     let bias: Vec<serde_json::Value> = output
         .msgs
         .iter()
@@ -178,8 +213,11 @@ fn apply_copies_the_log_and_adds_the_models_bias_and_compensated_rate() {
     assert!(undefined.iter().all(|b| b.get("bias_dph").is_none()));
     assert_eq!(undefined[0]["reason"], "warm-up");
     assert_eq!(bias.len() - undefined.len(), comp.len());
+    comp
+}
 
-    // The predictions are the pipeline's own for the held-out rows, bit for bit.
+/// The predictions are the pipeline's own for the held-out rows, bit for bit.
+fn predictions_are_the_runs(dir: &Path, comp: &[(u64, serde_json::Value)]) {
     let csv = std::fs::read_dir(dir.join("run"))
         .expect("run dir")
         .map(|e| e.expect("entry").path())
@@ -213,8 +251,10 @@ fn apply_copies_the_log_and_adds_the_models_bias_and_compensated_rate() {
         compared += 1;
     }
     assert!(compared > 200, "{compared}");
+}
 
-    // The compensated rate's B, by `driftfuse allan`, is the report's held-out fused B.
+/// The compensated rate's B, by `driftfuse allan`, is the report's held-out fused B.
+fn compensated_b_is_the_reports(dir: &Path) {
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("run/report.json")).expect("report"))
             .expect("report JSON");
@@ -249,30 +289,6 @@ fn apply_copies_the_log_and_adds_the_models_bias_and_compensated_rate() {
         (got_b - want_b).abs() <= 1e-9 * want_b.abs(),
         "B from apply's output {got_b} vs the report's {want_b}"
     );
-
-    // Same inputs, same bytes.
-    ok(&driftfuse(
-        &[
-            "apply",
-            "--model",
-            "run/model.json",
-            "--input",
-            "rerun.mcap",
-            "--out",
-            "again.mcap",
-            "--chunk",
-            "13min",
-            "-q",
-        ],
-        dir,
-    ));
-    assert!(
-        std::fs::read(dir.join("again.mcap")).unwrap()
-            == std::fs::read(dir.join("out/applied.mcap")).unwrap()
-    );
-
-    python_reader_sees_the_originals(dir, &input);
-    mismatched_logs_are_refused(dir);
 }
 
 /// Python's `mcap` reader (installed into the target folder with pip where possible).

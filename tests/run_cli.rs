@@ -4,6 +4,7 @@
 
 mod common;
 use common::{driftfuse, SPEC};
+use std::path::Path;
 
 const PIPELINE: &str = r#"name = "short"
 [datasets.train]
@@ -107,10 +108,19 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
     let m1 = std::fs::read(dir.path().join("out1/model.json")).expect("model 1");
     let m2 = std::fs::read(dir.path().join("out2/model.json")).expect("model 2");
     assert!(m1 == m2, "model.json must be reproducible too");
-    // The first run kept each dataset's decoded signals and hash in cache/signals; the second
-    // read them from there, and a run that decodes and hashes afresh agrees with both.
+    signal_cache_agrees(dir.path(), &a);
+    outputs_are_whole(dir.path());
+    report_rows_compensate(&a);
+    compare_gathers_the_two_runs(dir.path());
+    models_load_on_their_own(&m1);
+}
+
+/// The first run kept each dataset's decoded signals and hash in cache/signals; the second read
+/// them from there, and a run that decodes and hashes afresh agrees with both (`a`: the first
+/// run's report.json).
+fn signal_cache_agrees(dir: &Path, a: &[u8]) {
     let kept = |ext: &str| {
-        std::fs::read_dir(dir.path().join("cache/signals"))
+        std::fs::read_dir(dir.join("cache/signals"))
             .expect("cache/signals")
             .flatten()
             .filter(|e| e.file_name().to_string_lossy().ends_with(ext))
@@ -128,21 +138,21 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
             "-q",
             "--no-signal-cache",
         ],
-        dir.path(),
+        dir,
     );
     assert!(
         fresh.status.success(),
         "{}",
         String::from_utf8_lossy(&fresh.stderr)
     );
-    let c = std::fs::read(dir.path().join("out3/report.json")).expect("report 3");
+    let c = std::fs::read(dir.join("out3/report.json")).expect("report 3");
     assert!(
-        a == c,
+        a == c.as_slice(),
         "a cached decode must give the report a fresh one does"
     );
     let hashes = |run: &str| {
         let m: serde_json::Value = serde_json::from_slice(
-            &std::fs::read(dir.path().join(run).join("manifest.json")).expect("manifest"),
+            &std::fs::read(dir.join(run).join("manifest.json")).expect("manifest"),
         )
         .expect("manifest json");
         m["datasets"]
@@ -154,23 +164,31 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
     };
     assert_eq!(hashes("out2"), hashes("out3"));
     assert_eq!(hashes("out1"), hashes("out3"));
+}
+
+/// The run directory has its files and no temporary folder is left beside it.
+fn outputs_are_whole(dir: &Path) {
     for f in [
         "report.md",
         "manifest.json",
         "e01-in_sample-train-predictions.csv",
         "e02-cross_dataset-rerun-allan.csv",
     ] {
-        assert!(dir.path().join("out1").join(f).is_file(), "{f} missing");
+        assert!(dir.join("out1").join(f).is_file(), "{f} missing");
     }
     // No temporary folders are left beside the run directory.
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
         .expect("list")
         .filter_map(|e| e.ok())
         .filter(|e| e.file_name().to_string_lossy().starts_with(".driftfuse"))
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+}
 
-    let report: serde_json::Value = serde_json::from_slice(&a).expect("json");
+/// Every evaluation lists its rows; the compensations beat raw in B and RMSE, the fusion's
+/// weights sum to 1, and a held-out segment reports what lies outside the training range.
+fn report_rows_compensate(a: &[u8]) {
+    let report: serde_json::Value = serde_json::from_slice(a).expect("json");
     let evals = report["evaluations"].as_array().expect("evaluations");
     assert_eq!(evals.len(), 2);
     for e in evals {
@@ -219,18 +237,19 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
                 .is_some_and(|m| !m.is_empty()));
         }
     }
+}
 
-    // The two runs gathered: one held-out dataset (same name, same bytes), strategies ranked.
-    let cmp = driftfuse(&["compare", "out1", "out2", "--out", "cmp"], dir.path());
+/// The two runs gathered: one held-out dataset (same name, same bytes), strategies ranked.
+fn compare_gathers_the_two_runs(dir: &Path) {
+    let cmp = driftfuse(&["compare", "out1", "out2", "--out", "cmp"], dir);
     assert!(
         cmp.status.success(),
         "{}",
         String::from_utf8_lossy(&cmp.stderr)
     );
-    let c: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("cmp/compare.json")).expect("compare"),
-    )
-    .expect("json");
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("cmp/compare.json")).expect("compare"))
+            .expect("json");
     assert_eq!(
         c["datasets"].as_array().map(Vec::len),
         Some(1),
@@ -242,12 +261,12 @@ fn run_writes_a_reproducible_report_and_loadable_models() {
         "{}",
         c["summary"]
     );
-    assert!(
-        dir.path().join("cmp/compare.md").is_file() && dir.path().join("cmp/compare.csv").is_file()
-    );
+    assert!(dir.join("cmp/compare.md").is_file() && dir.join("cmp/compare.csv").is_file());
+}
 
-    // Every fitted model in model.json loads on its own and predicts.
-    let models: serde_json::Value = serde_json::from_slice(&m1).expect("json");
+/// Every fitted model in model.json loads on its own and predicts.
+fn models_load_on_their_own(m1: &[u8]) {
+    let models: serde_json::Value = serde_json::from_slice(m1).expect("json");
     let set = &models["training_sets"]["train"];
     for name in ["eq1", "optical", "fused"] {
         let art = serde_json::to_string(&set[name]["artifact"]).expect("artifact");
