@@ -140,7 +140,44 @@ fn the_matrix_runs_caches_plans_and_gathers_the_same_answer() {
     std::fs::write(dir.join("full.toml"), FULL).expect("full");
     std::fs::write(dir.join("small.toml"), SMALL).expect("small");
 
-    // Serial, in-process.
+    serial_run_ranks_every_strategy_on_both_datasets(dir);
+
+    // A rerun computes nothing and gives the same bytes.
+    let err = ok(&driftfuse(
+        &matrix_args(&["--cache", "c", "-j", "2", "--out", "o2"]),
+        dir,
+    ));
+    assert!(
+        err.contains("cells: 4 (4 cache hits, 0 computed, 0 failed)"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("o1/compare.json")).expect("1"),
+        std::fs::read(dir.join("o2/compare.json")).expect("2")
+    );
+
+    let jobs = plan_has_one_job_per_cell(dir);
+    gather_names_missing_cells_and_matches_the_serial_run(dir, &jobs);
+
+    // A changed pipeline recomputes only its own cells (two at a time).
+    std::fs::write(
+        dir.join("small.toml"),
+        SMALL.replace("train_fraction = 0.5", "train_fraction = 0.6"),
+    )
+    .expect("edit");
+    let err = ok(&driftfuse(
+        &matrix_args(&["--cache", "c", "-j", "2", "--out", "o3"]),
+        dir,
+    ));
+    assert!(
+        err.contains("cells: 4 (2 cache hits, 2 computed, 0 failed)"),
+        "{err}"
+    );
+}
+
+/// Serial, in-process: four cells computed; held-out columns only; every strategy ranked on
+/// both datasets; the csv, svg and html beside the json.
+fn serial_run_ranks_every_strategy_on_both_datasets(dir: &Path) {
     let err = ok(&driftfuse(
         &matrix_args(&["--cache", "c", "-j", "1", "--out", "o1"]),
         dir,
@@ -174,22 +211,11 @@ fn the_matrix_runs_caches_plans_and_gathers_the_same_answer() {
     for f in ["compare.csv", "compare.svg", "compare.html"] {
         assert!(dir.join("o1").join(f).is_file(), "{f}");
     }
+}
 
-    // A rerun computes nothing and gives the same bytes.
-    let err = ok(&driftfuse(
-        &matrix_args(&["--cache", "c", "-j", "2", "--out", "o2"]),
-        dir,
-    ));
-    assert!(
-        err.contains("cells: 4 (4 cache hits, 0 computed, 0 failed)"),
-        "{err}"
-    );
-    assert_eq!(
-        std::fs::read(dir.join("o1/compare.json")).expect("1"),
-        std::fs::read(dir.join("o2/compare.json")).expect("2")
-    );
-
-    // The plan: one job per cell, ready files for Slurm and Kubernetes.
+/// The plan: one job per cell, ready files for Slurm (bash -n clean, one array task a cell)
+/// and Kubernetes (an Indexed Job of as many completions); returns jobs.jsonl.
+fn plan_has_one_job_per_cell(dir: &Path) -> String {
     ok(&driftfuse(&matrix_args(&["--plan", "plan"]), dir));
     let jobs = std::fs::read_to_string(dir.join("plan/jobs.jsonl")).expect("jobs");
     assert_eq!(jobs.lines().count(), 4);
@@ -228,8 +254,13 @@ fn the_matrix_runs_caches_plans_and_gathers_the_same_answer() {
         Ok(o) => panic!("k8s manifest: {}", String::from_utf8_lossy(&o.stderr)),
         Err(e) => eprintln!("skipped the YAML check: no python3 ({e})"),
     }
+    jobs
+}
 
-    // Nothing finished: gather names every cell as missing.
+/// Gathering names every missing cell, then after one job the three others; after every job
+/// by a local process runner (two at a time) the gathered answer is the in-process one, and
+/// every cell's files are the serial run's bytes.
+fn gather_names_missing_cells_and_matches_the_serial_run(dir: &Path, jobs: &str) {
     let g = driftfuse(&["compare", "--gather", "plan", "--out", "g0"], dir);
     assert!(!g.status.success());
     assert!(String::from_utf8_lossy(&g.stderr).contains("missing"));
@@ -292,21 +323,6 @@ fn the_matrix_runs_caches_plans_and_gathers_the_same_answer() {
             "cell {line}: a serial run and two parallel jobs must write the same bytes"
         );
     }
-
-    // A changed pipeline recomputes only its own cells (two at a time).
-    std::fs::write(
-        dir.join("small.toml"),
-        SMALL.replace("train_fraction = 0.5", "train_fraction = 0.6"),
-    )
-    .expect("edit");
-    let err = ok(&driftfuse(
-        &matrix_args(&["--cache", "c", "-j", "2", "--out", "o3"]),
-        dir,
-    ));
-    assert!(
-        err.contains("cells: 4 (2 cache hits, 2 computed, 0 failed)"),
-        "{err}"
-    );
 }
 
 #[test]
