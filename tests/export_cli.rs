@@ -743,45 +743,7 @@ fn paper_model_costs() {
         eprintln!("SKIPPED: no C compiler");
         return;
     };
-    let manifest: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(run_dir.join("manifest.json")).expect("manifest"))
-            .expect("json");
-    let ds = &manifest["datasets"][0];
-    let specs = [
-        SignalSpec::new("gyro", "/rlg/gyro", "pulses"),
-        SignalSpec::new("I", "/rlg/photodiode", "data"),
-        SignalSpec::new("T_a", "/rlg/temperature/cavity_a", "temperature"),
-        SignalSpec::new("T_b", "/rlg/temperature/cavity_b", "temperature"),
-        SignalSpec::new("T_h", "/rlg/temperature/housing", "temperature"),
-        SignalSpec::new("v", "/rlg/dither", "data"),
-        SignalSpec::new("truth", "/truth/drift_dph", "data"),
-    ];
-    let set = read_signals(
-        &root.join(ds["file"].as_str().expect("file")),
-        &specs,
-        &ReadOptions::default(),
-    )
-    .expect("read the paper log");
-    let frames: Vec<(String, polars::prelude::DataFrame)> = set
-        .signals
-        .iter()
-        .map(|s| (s.spec.name.clone(), s.frame.clone()))
-        .collect();
-    let grid = resample(
-        &frames,
-        &ResampleSpec {
-            period: run.grid.evaluation,
-            coverage_min_fraction: run.grid.coverage_min_fraction,
-            max_gap: run.grid.max_gap,
-            fill: GapFill::Hold,
-            gyro: GyroSpec::pulses(
-                "gyro",
-                ds["pulse_equivalent_arcsec"].as_f64().expect("pe") / 3600.0,
-                ds["reference_rate_dph"].as_f64().expect("ref"),
-            ),
-        },
-    )
-    .expect("resample");
+    let grid = paper_grid(root, &run_dir, &run);
     let tmp = tempfile::tempdir().expect("tmp");
     let csv = predictions_csv(&run_dir.join("e01-in_sample-train-predictions.csv"));
     println!("| model | kind | features | source lines | source bytes (C / Rust) | .o text+data bytes | ops per prediction | ns/prediction | ns/bin (derivation) |");
@@ -816,52 +778,14 @@ fn paper_model_costs() {
                 .current_dir(&d),
             "cc -c",
         );
-        let size = Command::new("size").arg("model.o").current_dir(&d).output();
-        let obj = size
-            .ok()
-            .and_then(|o| {
-                let s = String::from_utf8_lossy(&o.stdout).into_owned();
-                let v: Vec<u64> = s
-                    .lines()
-                    .nth(1)?
-                    .split_whitespace()
-                    .take(2)
-                    .filter_map(|x| x.parse().ok())
-                    .collect();
-                Some((v.first()? + v.get(1)?).to_string())
-            })
-            .unwrap_or_else(|| "?".into());
+        let obj = object_bytes(&d);
         check(
             Command::new(&cc)
                 .args(["-std=c99", "-O2", "bench.c", "-o", "bench", "-lm"])
                 .current_dir(&d),
             "cc bench",
         );
-        let names = sel.model.feature_names().to_vec();
-        let exprs: Vec<FeatureExpr> = names
-            .iter()
-            .map(|n| FeatureExpr::parse(n).expect("feature"))
-            .collect();
-        let mut opts = derive_options();
-        opts.min_window_fraction = run.derive.min_window_fraction;
-        let table = derive(&grid, &exprs, &opts).expect("derive");
-        let (x, t) = table.to_matrix(&names).expect("matrix");
-        // The recorded rows are the run's: their predictions are in its CSV.
-        let want = sel.model.predict(x.view()).expect("predict");
-        let matched = t
-            .iter()
-            .zip(&want)
-            .filter(|(tk, w)| {
-                csv.get(tk)
-                    .and_then(|r| r.get(&format!("{row}_dph")))
-                    .is_some_and(|v| v.to_bits() == w.to_bits())
-            })
-            .count();
-        assert!(
-            matched > x.nrows() / 2,
-            "{row}: {matched} of {} rows match the CSV",
-            x.nrows()
-        );
+        let (names, x) = recorded_rows(&sel.model, &run, &grid, &csv, &row);
         let input: String = x
             .outer_iter()
             .take(2000)
@@ -889,4 +813,103 @@ fn paper_model_costs() {
             first(&ns_bin)
         );
     }
+}
+
+/// The paper run's first dataset read from the log its manifest names and resampled onto the
+/// run's evaluation grid.
+fn paper_grid(root: &Path, run_dir: &Path, run: &driftfuse_export::RunModels) -> Aligned {
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("manifest.json")).expect("manifest"))
+            .expect("json");
+    let ds = &manifest["datasets"][0];
+    let specs = [
+        SignalSpec::new("gyro", "/rlg/gyro", "pulses"),
+        SignalSpec::new("I", "/rlg/photodiode", "data"),
+        SignalSpec::new("T_a", "/rlg/temperature/cavity_a", "temperature"),
+        SignalSpec::new("T_b", "/rlg/temperature/cavity_b", "temperature"),
+        SignalSpec::new("T_h", "/rlg/temperature/housing", "temperature"),
+        SignalSpec::new("v", "/rlg/dither", "data"),
+        SignalSpec::new("truth", "/truth/drift_dph", "data"),
+    ];
+    let set = read_signals(
+        &root.join(ds["file"].as_str().expect("file")),
+        &specs,
+        &ReadOptions::default(),
+    )
+    .expect("read the paper log");
+    let frames: Vec<(String, polars::prelude::DataFrame)> = set
+        .signals
+        .iter()
+        .map(|s| (s.spec.name.clone(), s.frame.clone()))
+        .collect();
+    resample(
+        &frames,
+        &ResampleSpec {
+            period: run.grid.evaluation,
+            coverage_min_fraction: run.grid.coverage_min_fraction,
+            max_gap: run.grid.max_gap,
+            fill: GapFill::Hold,
+            gyro: GyroSpec::pulses(
+                "gyro",
+                ds["pulse_equivalent_arcsec"].as_f64().expect("pe") / 3600.0,
+                ds["reference_rate_dph"].as_f64().expect("ref"),
+            ),
+        },
+    )
+    .expect("resample")
+}
+
+/// `text + data` bytes of `model.o` in `d` by `size`, `?` where `size` is missing.
+fn object_bytes(d: &Path) -> String {
+    let size = Command::new("size").arg("model.o").current_dir(d).output();
+    size.ok()
+        .and_then(|o| {
+            let s = String::from_utf8_lossy(&o.stdout).into_owned();
+            let v: Vec<u64> = s
+                .lines()
+                .nth(1)?
+                .split_whitespace()
+                .take(2)
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            Some((v.first()? + v.get(1)?).to_string())
+        })
+        .unwrap_or_else(|| "?".into())
+}
+
+/// `row`'s feature names and matrix on the paper grid, checked to be the run's own rows (their
+/// predictions are in its CSV).
+fn recorded_rows(
+    model: &driftfuse_models::FittedModel,
+    run: &driftfuse_export::RunModels,
+    grid: &Aligned,
+    csv: &BTreeMap<i64, BTreeMap<String, f64>>,
+    row: &str,
+) -> (Vec<String>, ndarray::Array2<f64>) {
+    let names = model.feature_names().to_vec();
+    let exprs: Vec<FeatureExpr> = names
+        .iter()
+        .map(|n| FeatureExpr::parse(n).expect("feature"))
+        .collect();
+    let mut opts = derive_options();
+    opts.min_window_fraction = run.derive.min_window_fraction;
+    let table = derive(grid, &exprs, &opts).expect("derive");
+    let (x, t) = table.to_matrix(&names).expect("matrix");
+    // The recorded rows are the run's: their predictions are in its CSV.
+    let want = model.predict(x.view()).expect("predict");
+    let matched = t
+        .iter()
+        .zip(&want)
+        .filter(|(tk, w)| {
+            csv.get(tk)
+                .and_then(|r| r.get(&format!("{row}_dph")))
+                .is_some_and(|v| v.to_bits() == w.to_bits())
+        })
+        .count();
+    assert!(
+        matched > x.nrows() / 2,
+        "{row}: {matched} of {} rows match the CSV",
+        x.nrows()
+    );
+    (names, x)
 }
