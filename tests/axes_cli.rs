@@ -70,12 +70,19 @@ fn each_axis_is_the_run_its_one_axis_pipeline_gives_and_one_model_file_serves_al
     );
     assert_eq!(evals[1]["train"][0], "rov[..0.6]@y");
 
-    // Axis y alone, as a one-axis pipeline: the same rows, figure for figure.
+    let one = axis_y_alone_gives_the_same_rows(dir.path(), evals);
+    applied_axes_match_the_one_axis_model(dir.path(), &all, &one);
+    export_serves_one_axis(dir.path(), &all);
+}
+
+/// Axis y alone, as a one-axis pipeline: the same rows, figure for figure (`evals`: the
+/// three-axis run's evaluations); returns that run's directory.
+fn axis_y_alone_gives_the_same_rows(dir: &Path, evals: &[Value]) -> PathBuf {
     let y = RovLog {
         gyro: ("/table", "gyro_y_mrad_s", "mrad/s"),
         ..ROV_TABLE
     };
-    let (o, one) = run(dir.path(), "y", &rov_pipeline(&csv(), &y, TABLE, ""));
+    let (o, one) = run(dir, "y", &rov_pipeline(&csv(), &y, TABLE, ""));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let single = report(&one);
     assert!(
@@ -102,10 +109,13 @@ fn each_axis_is_the_run_its_one_axis_pipeline_gives_and_one_model_file_serves_al
         figures(&evals[0]["rows"]) != axis_y,
         "x and y are different gyros"
     );
+    one
+}
 
-    // One model.json: axis y applied to the log gives what the one-axis run's model gives,
-    // under the axis's own topics, so the axes of one log can be applied one after another.
-    let mcap = dir.path().join("rov.mcap");
+/// One model.json: axis y applied to the log gives what the one-axis run's model gives, under
+/// the axis's own topics, so the axes of one log can be applied one after another.
+fn applied_axes_match_the_one_axis_model(dir: &Path, all: &Path, one: &Path) {
+    let mcap = dir.join("rov.mcap");
     let table = csv();
     let args = [
         "import",
@@ -115,7 +125,7 @@ fn each_axis_is_the_run_its_one_axis_pipeline_gives_and_one_model_file_serves_al
         "--out",
         mcap.to_str().unwrap(),
     ];
-    assert!(driftfuse(&args, dir.path()).status.success());
+    assert!(driftfuse(&args, dir).status.success());
     let apply = |model: &Path, set: &str, input: &Path, out: &Path| {
         let o = driftfuse(
             &[
@@ -130,16 +140,16 @@ fn each_axis_is_the_run_its_one_axis_pipeline_gives_and_one_model_file_serves_al
                 out.to_str().unwrap(),
                 "-q",
             ],
-            dir.path(),
+            dir,
         );
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
-    let ax = dir.path().join("x.mcap");
-    let axy = dir.path().join("xy.mcap");
-    let ys = dir.path().join("y-alone.mcap");
-    apply(&all, "rov[..0.6]@x", &mcap, &ax);
-    apply(&all, "rov[..0.6]@y", &ax, &axy);
-    apply(&one, "rov[..0.6]", &mcap, &ys);
+    let ax = dir.join("x.mcap");
+    let axy = dir.join("xy.mcap");
+    let ys = dir.join("y-alone.mcap");
+    apply(all, "rov[..0.6]@x", &mcap, &ax);
+    apply(all, "rov[..0.6]@y", &ax, &axy);
+    apply(one, "rov[..0.6]", &mcap, &ys);
     let from_axes = values(&axy, "/driftfuse/y/compensated_rate_dph", "rate_dph");
     let alone = values(&ys, "/driftfuse/compensated_rate_dph", "rate_dph");
     assert!(!alone.is_empty());
@@ -148,9 +158,11 @@ fn each_axis_is_the_run_its_one_axis_pipeline_gives_and_one_model_file_serves_al
         values(&axy, "/driftfuse/x/compensated_rate_dph", "rate_dph"),
         alone
     );
+}
 
-    // export serves one axis's models like any training set.
-    let c = dir.path().join("y.c");
+/// export serves one axis's models like any training set.
+fn export_serves_one_axis(dir: &Path, all: &Path) {
+    let c = dir.join("y.c");
     let o = driftfuse(
         &[
             "export",
@@ -163,7 +175,7 @@ fn each_axis_is_the_run_its_one_axis_pipeline_gives_and_one_model_file_serves_al
             "--out",
             c.to_str().unwrap(),
         ],
-        dir.path(),
+        dir,
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
