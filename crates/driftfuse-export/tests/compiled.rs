@@ -132,6 +132,32 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
         s.fit(head, names, y.slice(ndarray::s![..rows]))
             .expect("fit")
     };
+    let [eq1, svr, odd] = leaf_specs();
+    let [fused, stacked, nine, nested, gated] = fusion_specs(&all, &eq1, &svr, &odd);
+    let mut out = Vec::new();
+    for (name, role, m, rows) in [
+        ("eq1", "baseline", &eq1, usize::MAX),
+        ("svr", "submodel", &svr, usize::MAX),
+        ("odd", "baseline", &odd, usize::MAX),
+        ("fused", "fusion", &fused, usize::MAX),
+        ("stacked", "fusion", &stacked, usize::MAX),
+        ("nine", "fusion", &nine, usize::MAX),
+        ("nested", "fusion", &nested, usize::MAX),
+        ("gated", "fusion", &gated, x.nrows() / 2),
+    ] {
+        let fitted = fit(&m.1, &m.0, rows);
+        assert_eq!(fitted.feature_names(), m.0.as_slice(), "{name}");
+        out.push((name.to_string(), role.to_string(), m.0.clone(), fitted));
+    }
+    out
+}
+
+/// A row's features and model spec.
+type Row = (Vec<String>, ModelSpec);
+
+/// The three single models: a polynomial (with a lag and a gradient), an SVR, and a polynomial
+/// on odd feature expressions.
+fn leaf_specs() -> [Row; 3] {
     let eq1 = (
         strings(&["T", "d/dt(T)@5min", "grad(T_a,T_b)", "lag(T, 2min)"]),
         spec(
@@ -155,30 +181,42 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
             serde_json::json!({"kind": "poly_ls", "terms": ["1", "(T_a - 20)^3 / 1000 + -T_b * I", "pow(I, -2)", "d/dt(lag(I, 1min))@3min", "from_start(I)"]}),
         ),
     );
-    let member = |name: &str, m: &(Vec<String>, ModelSpec)| serde_json::json!({"name": name, "features": m.0, "model": m.1});
-    let union = |lists: &[&Vec<String>]| {
-        let mut u: Vec<String> = Vec::new();
-        for l in lists {
-            for f in *l {
-                if !u.contains(f) {
-                    u.push(f.clone());
-                }
+    [eq1, svr, odd]
+}
+
+/// `m` as a fusion member named `name`.
+fn member(name: &str, m: &Row) -> serde_json::Value {
+    serde_json::json!({"name": name, "features": m.0, "model": m.1})
+}
+
+/// The features of `lists`, each once, in first-seen order.
+fn union(lists: &[&Vec<String>]) -> Vec<String> {
+    let mut u: Vec<String> = Vec::new();
+    for l in lists {
+        for f in *l {
+            if !u.contains(f) {
+                u.push(f.clone());
             }
         }
-        u
-    };
+    }
+    u
+}
+
+/// The fusions over them: inverse variance, stacking, nine one-feature members, a fusion
+/// nested in a fusion, and a gated one.
+fn fusion_specs(all: &[String], eq1: &Row, svr: &Row, odd: &Row) -> [Row; 5] {
     let fused = (
         union(&[&eq1.0, &svr.0]),
         spec(
             serde_json::json!({"kind": "fusion", "rule": "inverse_variance",
-            "members": [member("eq1", &eq1), member("svr", &svr)], "cv": {"folds": 4}}),
+            "members": [member("eq1", eq1), member("svr", svr)], "cv": {"folds": 4}}),
         ),
     );
     let stacked = (
         union(&[&eq1.0, &svr.0, &odd.0]),
         spec(serde_json::json!({"kind": "fusion", "rule": "stacking",
             "stacker": {"kind": "poly_ls", "terms": ["1", "eq1", "svr", "odd"]},
-            "members": [member("eq1", &eq1), member("svr", &svr), member("odd", &odd)], "cv": {"folds": 4}})),
+            "members": [member("eq1", eq1), member("svr", svr), member("odd", odd)], "cv": {"folds": 4}})),
     );
     let nine_members: Vec<serde_json::Value> = (0..9)
         .map(|k| {
@@ -196,7 +234,7 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
     let nested = (
         union(&[&fused.0, &odd.0]),
         spec(serde_json::json!({"kind": "fusion", "rule": "equal",
-            "members": [member("inner", &fused), member("odd", &odd)], "cv": {"folds": 3}})),
+            "members": [member("inner", &fused), member("odd", odd)], "cv": {"folds": 3}})),
     );
     // Gated by the members' training ranges, fitted on the first half of the rows: the second
     // half takes the gate's outside branches.
@@ -204,25 +242,10 @@ fn models(a: &Aligned) -> Vec<(String, String, Vec<String>, FittedModel)> {
         union(&[&eq1.0, &svr.0, &odd.0]),
         spec(
             serde_json::json!({"kind": "fusion", "rule": "equal", "gate": 0.25,
-            "members": [member("eq1", &eq1), member("svr", &svr), member("odd", &odd)], "cv": {"folds": 4}}),
+            "members": [member("eq1", eq1), member("svr", svr), member("odd", odd)], "cv": {"folds": 4}}),
         ),
     );
-    let mut out = Vec::new();
-    for (name, role, m, rows) in [
-        ("eq1", "baseline", &eq1, usize::MAX),
-        ("svr", "submodel", &svr, usize::MAX),
-        ("odd", "baseline", &odd, usize::MAX),
-        ("fused", "fusion", &fused, usize::MAX),
-        ("stacked", "fusion", &stacked, usize::MAX),
-        ("nine", "fusion", &nine, usize::MAX),
-        ("nested", "fusion", &nested, usize::MAX),
-        ("gated", "fusion", &gated, x.nrows() / 2),
-    ] {
-        let fitted = fit(&m.1, &m.0, rows);
-        assert_eq!(fitted.feature_names(), m.0.as_slice(), "{name}");
-        out.push((name.to_string(), role.to_string(), m.0.clone(), fitted));
-    }
-    out
+    [fused, stacked, nine, nested, gated]
 }
 
 fn run_file(rows: &[(String, String, Vec<String>, FittedModel)]) -> String {
@@ -466,54 +489,97 @@ fn exported_c_and_rust_reproduce_driftfuse_bit_for_bit() {
         let (x, t) = features(&a, feats);
         assert!(x.nrows() > 200, "{name}: {} rows", x.nrows());
         let want = model.predict(x.view()).expect("predict");
-        if let FittedModel::Fusion(f) = model {
-            if f.gate().is_some() {
-                // The test must see rows where the gate moves weight, and rows where it does not.
-                let rw = f.row_weights(x.view()).expect("row weights");
-                let moved = rw
-                    .outer_iter()
-                    .filter(|r| (r[0] - 1.0 / 3.0).abs() > 1e-9)
-                    .count();
-                assert!(
-                    moved > 10 && moved < x.nrows(),
-                    "{name}: {moved} rows gated"
-                );
-            }
-        }
-        let input: String = x
-            .outer_iter()
-            .map(|r| {
-                let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
-                v.join(" ") + "\n"
-            })
-            .collect();
+        gate_moves_some_rows(model, &x, name);
         let mut progs = vec![("rust", built.rust.clone())];
         if let Some(c) = &built.c {
             progs.push(("c", c.clone()));
         }
-        for (lang, prog) in &progs {
-            let got: Vec<f64> = run_with_input(prog, &[], &input)
-                .lines()
-                .map(parse)
-                .collect();
-            assert_eq!(got.len(), want.len(), "{name} {lang}");
-            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "{name} {lang} row {k}: {g:e} vs {w:e}"
-                );
-            }
-        }
+        programs_predict_the_rows(&progs, &x, &want, name);
         // 2. stream the raw grid through the state machine.
+        let stream = Streamed {
+            run: &run,
+            a: &a,
+            t: &t,
+            x: &x,
+            want: &want,
+        };
+        stream.check(&progs, feats, name);
+    }
+    // --model-only builds without the state machine, too.
+    build(&root, &run, "fused", true, cc.as_deref());
+}
+
+/// A gated fusion's row weights move on some rows and not on others, so the test sees both
+/// branches of the gate.
+fn gate_moves_some_rows(model: &FittedModel, x: &ndarray::Array2<f64>, name: &str) {
+    if let FittedModel::Fusion(f) = model {
+        if f.gate().is_some() {
+            // The test must see rows where the gate moves weight, and rows where it does not.
+            let rw = f.row_weights(x.view()).expect("row weights");
+            let moved = rw
+                .outer_iter()
+                .filter(|r| (r[0] - 1.0 / 3.0).abs() > 1e-9)
+                .count();
+            assert!(
+                moved > 10 && moved < x.nrows(),
+                "{name}: {moved} rows gated"
+            );
+        }
+    }
+}
+
+/// Each program predicts the recorded feature rows `x` as driftfuse does (`want`), bit for bit.
+fn programs_predict_the_rows(
+    progs: &[(&str, PathBuf)],
+    x: &ndarray::Array2<f64>,
+    want: &ndarray::Array1<f64>,
+    name: &str,
+) {
+    let input: String = x
+        .outer_iter()
+        .map(|r| {
+            let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
+            v.join(" ") + "\n"
+        })
+        .collect();
+    for (lang, prog) in progs {
+        let got: Vec<f64> = run_with_input(prog, &[], &input)
+            .lines()
+            .map(parse)
+            .collect();
+        assert_eq!(got.len(), want.len(), "{name} {lang}");
+        for (k, (g, w)) in got.iter().zip(want.iter()).enumerate() {
+            assert_eq!(
+                g.to_bits(),
+                w.to_bits(),
+                "{name} {lang} row {k}: {g:e} vs {w:e}"
+            );
+        }
+    }
+}
+
+/// One row's recorded features and predictions beside the raw grid they came from.
+struct Streamed<'a> {
+    run: &'a RunModels,
+    a: &'a Aligned,
+    t: &'a [i64],
+    x: &'a ndarray::Array2<f64>,
+    want: &'a ndarray::Array1<f64>,
+}
+
+impl Streamed<'_> {
+    /// The raw grid streamed through each program's state machine gives, bin by bin, the
+    /// recorded features and prediction where driftfuse has a row and `undef` elsewhere.
+    fn check(&self, progs: &[(&str, PathBuf)], feats: &[String], name: &str) {
+        let Streamed { run, a, t, x, want } = *self;
         let sel = run.select(None, Some(name)).expect("select");
-        let dag = export(&run, &sel, &ExportOptions::default())
+        let dag = export(run, &sel, &ExportOptions::default())
             .expect("export")
             .features
             .expect("features");
-        let (lines, grid_t) = grid_lines(&a, &dag.signals);
+        let (lines, grid_t) = grid_lines(a, &dag.signals);
         let defined: BTreeMap<i64, usize> = t.iter().enumerate().map(|(i, &tk)| (tk, i)).collect();
-        for (lang, prog) in &progs {
+        for (lang, prog) in progs {
             let out = run_with_input(prog, &["stream"], &lines);
             let out: Vec<&str> = out.lines().collect();
             assert_eq!(out.len(), grid_t.len(), "{name} {lang}");
@@ -552,8 +618,6 @@ fn exported_c_and_rust_reproduce_driftfuse_bit_for_bit() {
             );
         }
     }
-    // --model-only builds without the state machine, too.
-    build(&root, &run, "fused", true, cc.as_deref());
 }
 
 /// The features the bit-for-bit test above exports hold every kind of graph node the emitters
