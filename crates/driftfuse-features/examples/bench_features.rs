@@ -39,19 +39,15 @@ fn show(v: Option<f64>) -> String {
     v.map_or_else(|| "n/a".to_string(), |m| format!("{m:.0} MiB"))
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let rows: usize = match std::env::args().nth(1) {
-        Some(a) => a.parse()?,
-        None => 10_000_000,
-    };
-    let as_rate = match std::env::args().nth(2).as_deref() {
-        None | Some("pulses") => false,
-        Some("rate") => true,
-        Some(other) => return Err(format!("gyro form `{other}`: use pulses or rate").into()),
-    };
+/// Named signal frames, as `resample` takes them.
+type Signals = Vec<(String, DataFrame)>;
+type BoxError = Box<dyn std::error::Error>;
+
+/// The four signals, 100 Hz, deterministic: gyro pulses (or, with `as_rate`, the same motion
+/// as rad/s samples), two thermometers on a slow sine and a current; and the gyro's spec.
+fn synthetic_signals(rows: usize, as_rate: bool) -> Result<(Signals, GyroSpec), BoxError> {
     // Deterministic synthetic data: 100 Hz, one shared time column (polars columns are shared, not
     // copied, between the four frames).
-    let t0 = Instant::now();
     let t: Vec<i64> = (0..rows as i64).map(|i| i * 10_000_000).collect();
     let mut rng = driftfuse_core::rng::SplitMix64::new(0x9E37_79B9_7F4A_7C15);
     let mut noise = move || rng.uniform() - 0.5;
@@ -93,6 +89,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         signal("T_b", t_b)?,
         signal("I", current)?,
     ];
+    Ok((signals, gyro))
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let rows: usize = match std::env::args().nth(1) {
+        Some(a) => a.parse()?,
+        None => 10_000_000,
+    };
+    let as_rate = match std::env::args().nth(2).as_deref() {
+        None | Some("pulses") => false,
+        Some("rate") => true,
+        Some(other) => return Err(format!("gyro form `{other}`: use pulses or rate").into()),
+    };
+    let t0 = Instant::now();
+    let (signals, gyro) = synthetic_signals(rows, as_rate)?;
     let build_s = t0.elapsed().as_secs_f64();
     let input_hwm = status_mib("VmHWM");
     // Reset the peak so the figure below is the pipeline's own peak on top of its input.
