@@ -532,6 +532,8 @@ crate::simd::dispatch!(kernel_sum, kernel_sum_avx2, kernel_sum_impl,
 
 /// Rows whose kernel sums [`kernel_sums`] computes together.
 const SUM_ROWS: usize = 4;
+// `kernel_sums_impl` writes its four chains out by hand.
+const _: () = assert!(SUM_ROWS == 4, "kernel_sums_impl sums exactly four rows");
 
 /// [`kernel_sum_impl`] of [`SUM_ROWS`] rows at once (`z`: the rows one after another): each
 /// row's kernel values summed in support-vector order, so every sum has the bits of
