@@ -903,7 +903,8 @@ fn lanes_mut<T>(s: &mut [T]) -> (std::slice::ChunksExactMut<'_, T>, &mut [T]) {
     (body.chunks_exact_mut(LANES), rest)
 }
 
-/// Running maxima of `v` by lane (the last index on ties), reduced with [`later_max`].
+/// Running maxima of `v` by lane (the last index on ties), reduced with [`later_max`];
+/// `select_all` finds its least objective as the greatest negated one.
 ///
 /// Point indices are kept as `f64` lanes (exact below 2^53): a `usize` index chosen by a
 /// comparison does not vectorize (each lane was extracted and moved with a scalar `cmov`), an
@@ -943,45 +944,6 @@ impl LaneMax {
         let mut out = (f64::NEG_INFINITY, 0usize);
         for k in 0..LANES {
             out = later_max(out, (self.best[k], self.at[k] as usize));
-        }
-        out
-    }
-}
-
-/// Running minima by lane (the last index on ties), reduced with [`later_min`]; indices as
-/// in [`LaneMax`].
-#[derive(Clone, Copy)]
-struct LaneMin {
-    best: [f64; LANES],
-    at: [f64; LANES],
-}
-
-impl LaneMin {
-    fn new() -> Self {
-        Self {
-            best: [f64::INFINITY; LANES],
-            at: [0.0; LANES],
-        }
-    }
-
-    /// One chunk's values `v`, its points' indices `here`.
-    #[inline(always)]
-    fn push(self, v: [f64; LANES], here: [f64; LANES]) -> Self {
-        let mut out = self;
-        for k in 0..LANES {
-            let take = v[k] <= self.best[k];
-            out.best[k] = if take { v[k] } else { self.best[k] };
-            out.at[k] = if take { here[k] } else { self.at[k] };
-        }
-        out
-    }
-
-    /// The minimum over the lanes and its point.
-    #[inline(always)]
-    fn reduce(&self) -> (f64, usize) {
-        let mut out = (f64::INFINITY, 0usize);
-        for k in 0..LANES {
-            out = later_min(out, (self.best[k], self.at[k] as usize));
         }
         out
     }
@@ -1096,7 +1058,8 @@ fn select_all_impl(f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f
     let (lc, lt) = lanes(&low[..n]);
     let (ic, it) = lanes(&row_i[..n]);
     let mut g2 = [f64::NEG_INFINITY; LANES];
-    let mut least = LaneMin::new();
+    // The least objective is the greatest of its negations (exact; ties keep the last point).
+    let mut least = LaneMax::new();
     let mut here = lane_indices();
     let obj = |v: f64, k: f32| {
         let gd = gmax + v;
@@ -1109,20 +1072,21 @@ fn select_all_impl(f: &[f64], low: &[f64], row_i: &[f32], gmax: f64) -> (f64, (f
         }
     };
     for ((fv, lv), iv) in fc.zip(lc).zip(ic) {
-        let mut o = [0.0; LANES];
+        let mut neg_o = [0.0; LANES];
         for k in 0..LANES {
             let v = fv[k] + lv[k];
             g2[k] = g2[k].max(v);
-            o[k] = obj(v, iv[k]);
+            neg_o[k] = -obj(v, iv[k]);
         }
-        least = least.push(o, here);
+        least = least.push(neg_o, here);
         here = next_chunk(here);
     }
     let mut gmax2 = f64::NEG_INFINITY;
     for g in g2 {
         gmax2 = gmax2.max(g);
     }
-    let mut out = least.reduce();
+    let (neg_min, at) = least.reduce();
+    let mut out = (-neg_min, at);
     let base = n - ft.len();
     for (k, ((&fv, &l), &ki)) in ft.iter().zip(lt).zip(it).enumerate() {
         let v = fv + l;
